@@ -1,0 +1,267 @@
+"""Linear constraints W q_dot <= w: vector field inequalities and joint limits.
+
+A VFI keeps a distance d between two primitives on one side of a safe distance
+d_safe (Sec. III-B). With D_dot = J q_dot + zeta (eq. 3), D_tilde the distance
+error and zeta_safe = zeta - D_safe_dot:
+
+    restricted zone (stay out, D >= D_safe), eq. (4):
+        -J q_dot <= eta_d (D - D_safe) + zeta_safe
+    safe zone (stay in, D <= D_safe), eq. (5):
+         J q_dot <= eta_d (D_safe - D) - zeta_safe
+
+Squared distances (point, line, segment pairs) use D_safe = d_safe^2 and
+D_safe_dot = 2 d_safe d_safe_dot; signed plane distances use d_safe as is.
+
+Each constraint reads robot primitives from per-robot kinematics objects that
+have ``tip`` (Point) and ``shaft`` (Segment) attributes; ``robots`` names the
+indices of the robots it couples, so a shaft-shaft constraint spans both
+robots' columns of the centralized q_dot (eq. 1).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal, NamedTuple, Sequence
+
+import numpy as np
+
+from . import distances as dist
+from .dq import Array
+
+Zone = Literal["restricted", "safe"]
+
+
+class VFIRow(NamedTuple):
+    """One measured inequality before assembly: D, J per robot index, zeta, D_safe."""
+
+    D: float
+    J: dict[int, Array]
+    zeta: float
+    D_safe: float
+    D_safe_dot: float
+    sign: float  # -1 restricted (eq. 4), +1 safe (eq. 5)
+
+
+class ConstraintReport(NamedTuple):
+    """What a constraint reports each step, in SI units (m)."""
+
+    id: str
+    enabled: bool
+    distance: float
+    safe_distance: float
+    violation: float
+    detail: str = ""
+
+
+class VFI:
+    """Base class: one or more VFI rows between primitives (eqs. 4 and 5)."""
+
+    squared: bool = True
+    robots: tuple[int, ...] = ()
+
+    def __init__(self, id: str, d_safe: float, zone: Zone, enabled: bool = True):
+        if not np.isfinite(d_safe) or d_safe < 0.0:
+            raise ValueError(f"constraint {id!r}: d_safe must be finite and >= 0 m, got {d_safe!r}")
+        if zone not in ("restricted", "safe"):
+            raise ValueError(f"constraint {id!r}: zone must be 'restricted' or 'safe', got {zone!r}")
+        self.id = id
+        self.d_safe = float(d_safe)
+        self.d_safe_dot = 0.0
+        self.zone: Zone = zone
+        self.enabled = enabled
+        self.last: list[dist.Distance | dist.PairDistance] = []
+        self.last_detail: list[str] = []
+
+    # subclasses: list of (Distance or PairDistance, label) per row
+    def measure(self, kins: Sequence[Any]) -> list[tuple[Any, str]]:
+        raise NotImplementedError
+
+    def rows(self, kins: Sequence[Any]) -> list[VFIRow]:
+        """Measure the distances and return one VFIRow per inequality."""
+        measured = self.measure(kins)
+        self.last = [m for m, _ in measured]
+        self.last_detail = [label for _, label in measured]
+        if self.squared:
+            D_safe, D_safe_dot = self.d_safe**2, 2.0 * self.d_safe * self.d_safe_dot
+        else:
+            D_safe, D_safe_dot = self.d_safe, self.d_safe_dot
+        sign = -1.0 if self.zone == "restricted" else 1.0
+        out = []
+        for m, _ in measured:
+            if isinstance(m, dist.PairDistance):
+                J = {self.robots[0]: m.J1, self.robots[1]: m.J2}
+                zeta = 0.0
+            else:
+                J = {self.robots[0]: m.J}
+                zeta = m.zeta
+            out.append(VFIRow(m.D, J, zeta, D_safe, D_safe_dot, sign))
+        return out
+
+    def distance_of(self, D: float) -> float:
+        """Distance in m from the measured D (square root of squared distances)."""
+        return float(np.sqrt(max(D, 0.0))) if self.squared else float(D)
+
+    def report(self) -> ConstraintReport:
+        """Current distance, safe distance and violation (m) of the worst row."""
+        if not self.last:
+            return ConstraintReport(self.id, self.enabled, float("nan"), self.d_safe, 0.0)
+        d = np.array([self.distance_of(m.D) for m in self.last])
+        v = self.d_safe - d if self.zone == "restricted" else d - self.d_safe
+        i = int(np.argmax(v))
+        return ConstraintReport(
+            self.id, self.enabled, float(d[i]), self.d_safe, float(max(v[i], 0.0)), self.last_detail[i]
+        )
+
+
+class PointToPlane(VFI):
+    """Robot tip against a workspace plane n + eps d_pi: signed d = <t, n> - d_pi.
+
+    Restricted zone: the tip stays on the side the normal points to, at least d_safe away.
+    """
+
+    squared = False
+
+    def __init__(self, id: str, robot: int, n: Array, d_pi: float, d_safe: float = 0.0,
+                 zone: Zone = "restricted", enabled: bool = True):
+        super().__init__(id, d_safe, zone, enabled)
+        self.robots = (robot,)
+        self.n = np.asarray(n, dtype=float) / np.linalg.norm(n)
+        self.d_pi = float(d_pi)
+        self.n_dot = np.zeros(3)
+        self.d_pi_dot = 0.0
+
+    def measure(self, kins):
+        k = kins[self.robots[0]]
+        return [(dist.point_to_plane(k.tip, self.n, self.d_pi, self.n_dot, self.d_pi_dot), "")]
+
+
+class Cuboid(VFI):
+    """Tip inside a box: six restricted point-plane rows with inward normals.
+
+    ``center`` (m), ``half_extents`` (m) along the box axes, ``R`` the box axes
+    (columns) in the world. Row k keeps <t, n_k> - d_k >= d_safe.
+    """
+
+    squared = False
+    FACES = ("+x", "-x", "+y", "-y", "+z", "-z")
+
+    def __init__(self, id: str, robot: int, center: Array, half_extents: Array,
+                 R: Array | None = None, d_safe: float = 0.0, enabled: bool = True):
+        super().__init__(id, d_safe, "restricted", enabled)
+        self.robots = (robot,)
+        self.center = np.asarray(center, dtype=float)
+        self.half_extents = np.asarray(half_extents, dtype=float)
+        if np.any(self.half_extents <= 0.0):
+            raise ValueError(f"constraint {id!r}: half_extents must be > 0 m, got {half_extents!r}")
+        self.R = np.eye(3) if R is None else np.asarray(R, dtype=float)
+        # inward normals of the faces +x, -x, +y, -y, +z, -z and their offsets
+        axes = self.R.T
+        self.normals = np.concatenate([-axes, axes], 0)[[0, 3, 1, 4, 2, 5]]
+        wall = self.center[None, :] - self.normals * np.repeat(self.half_extents, 2)[:, None]
+        self.offsets = np.einsum("ij,ij->i", wall, self.normals)
+
+    def measure(self, kins):
+        tip = kins[self.robots[0]].tip
+        d = self.normals @ tip.t - self.offsets
+        J = self.normals @ tip.J_t
+        return [(dist.Distance(float(d[k]), J[k], 0.0), f"wall {self.FACES[k]}") for k in range(6)]
+
+
+class PointToPoint(VFI):
+    """Robot tip against a workspace point p: D = ||t - p||^2 (a sphere of radius d_safe)."""
+
+    def __init__(self, id: str, robot: int, p: Array, d_safe: float,
+                 zone: Zone = "restricted", enabled: bool = True):
+        super().__init__(id, d_safe, zone, enabled)
+        self.robots = (robot,)
+        self.p = np.asarray(p, dtype=float)
+        self.p_dot = np.zeros(3)
+
+    def measure(self, kins):
+        return [(dist.point_to_point(kins[self.robots[0]].tip, self.p, self.p_dot), "")]
+
+
+class LineToPoint(VFI):
+    """Robot shaft line against a workspace point p: D = ||p x l - m||^2.
+
+    As a safe zone this is the paper's entry sphere: the shaft stays within
+    d_safe (the sphere radius) of the entry point p.
+    """
+
+    def __init__(self, id: str, robot: int, p: Array, d_safe: float,
+                 zone: Zone = "safe", enabled: bool = True):
+        super().__init__(id, d_safe, zone, enabled)
+        self.robots = (robot,)
+        self.p = np.asarray(p, dtype=float)
+        self.p_dot = np.zeros(3)
+
+    def measure(self, kins):
+        return [(dist.line_to_point(kins[self.robots[0]].shaft.line, self.p, self.p_dot), "")]
+
+
+class TipToTip(VFI):
+    """Tips of two robots apart: D = ||t1 - t2||^2, restricted zone (couples both robots)."""
+
+    def __init__(self, id: str, robot1: int, robot2: int, d_safe: float, enabled: bool = True):
+        super().__init__(id, d_safe, "restricted", enabled)
+        self.robots = (robot1, robot2)
+
+    def measure(self, kins):
+        a, b = self.robots
+        return [(dist.point_to_point_pair(kins[a].tip, kins[b].tip), "point-point")]
+
+
+class ShaftToShaft(VFI):
+    """Two tool shafts apart: segment-segment squared distance, restricted zone.
+
+    Couples both robots: each row has robot 1's and robot 2's Jacobians side by side.
+    d_safe is typically the sum of the shaft radii plus a margin.
+    """
+
+    def __init__(self, id: str, robot1: int, robot2: int, d_safe: float, enabled: bool = True):
+        super().__init__(id, d_safe, "restricted", enabled)
+        self.robots = (robot1, robot2)
+
+    def measure(self, kins):
+        a, b = self.robots
+        m = dist.segment_to_segment_pair(kins[a].shaft, kins[b].shaft)
+        return [(m, m.feature)]
+
+
+class JointLimits:
+    """Joint position and velocity limits of one robot as bounds on q_dot.
+
+    Position limits as velocity dampers (Cheng et al. 1994):
+        -k (q - q_min) <= q_dot <= k (q_max - q),  with 0 < k <= 1/dt
+    so q never crosses a limit in discrete time, intersected with the velocity
+    limits -qd_max <= q_dot <= qd_max. In the form W q_dot <= w this is
+    [-I; I] q_dot <= [k (q - q_min); k (q_max - q)] plus the velocity rows;
+    the QP passes it to the solver as box bounds.
+    """
+
+    def __init__(self, q_min: Array, q_max: Array, qd_max: Array, k: float = 10.0):
+        self.q_min = np.asarray(q_min, dtype=float)
+        self.q_max = np.asarray(q_max, dtype=float)
+        self.qd_max = np.asarray(qd_max, dtype=float)
+        if np.any(self.q_min >= self.q_max) or np.any(self.qd_max <= 0.0):
+            raise ValueError("joint limits need q_min < q_max and qd_max > 0 for every joint")
+        self.k = float(k)
+
+    def bounds(self, q: Array, dt: float) -> tuple[Array, Array]:
+        """(lb, ub) on q_dot; when q is outside a limit the bound lets it move back only."""
+        k = min(self.k, 1.0 / dt)
+        lb = np.maximum(k * (self.q_min - q), -self.qd_max)
+        ub = np.minimum(k * (self.q_max - q), self.qd_max)
+        # outside a limit by more than qd_max/k: move back at full speed, never further out
+        lb = np.minimum(lb, np.maximum(ub, 0.0))
+        ub = np.maximum(ub, np.minimum(lb, 0.0))
+        return lb, ub
+
+    def inequality(self, q: Array, dt: float) -> tuple[Array, Array]:
+        """The same limits as rows W q_dot <= w (for inspection and tests)."""
+        lb, ub = self.bounds(q, dt)
+        n = len(q)
+        return np.vstack([-np.eye(n), np.eye(n)]), np.concatenate([-lb, ub])
+
+    def margin(self, q: Array) -> float:
+        """Smallest distance of q to its position limits (rad or m; < 0 means outside)."""
+        return float(np.min(np.minimum(q - self.q_min, self.q_max - q)))

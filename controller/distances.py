@@ -1,0 +1,246 @@
+"""VFI distance functions, distance Jacobians and residuals (eq. 3).
+
+Every pair of primitives gives a distance D with D_dot = J q_dot + zeta, where
+zeta collects the motion of workspace primitives that does not depend on q
+(Marinho et al., T-RO 2019, Sec. IV; DQ Robotics' ``DQ_Kinematics.*``).
+
+Point, line and line-line distances are *squared* (m^2) as in DQ Robotics;
+point-plane distances are *signed* and not squared (m).
+
+The building blocks are gradients of D with respect to the primitives' own
+parameters (t, l, m). A distance between a robot primitive and a workspace
+primitive chains the robot part with its Jacobian and the workspace part with its
+velocity (the residual). A distance between two robots' primitives chains each
+part with its own robot's Jacobian; the controller puts them side by side in one
+row of the centralized problem (eq. 1).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .dq import Array, cross
+from .primitives import Line, Plane, Point, Segment
+
+PARALLEL_TOLERANCE = 1e-12
+"""Lines with ||l1 x l2||^2 below this are treated as parallel (sin^2 of the angle)."""
+
+_ZERO3 = np.zeros(3)
+
+
+class Distance(NamedTuple):
+    """D (m^2 or m), its Jacobian J (n,) and residual zeta: D_dot = J q_dot + zeta."""
+
+    D: float
+    J: Array
+    zeta: float
+
+
+class PairDistance(NamedTuple):
+    """A distance between primitives on two robots: D_dot = J1 q1_dot + J2 q2_dot.
+
+    ``feature`` names the closest features for segment pairs
+    ("line-line", "point-line", "line-point", "point-point").
+    """
+
+    D: float
+    J1: Array
+    J2: Array
+    feature: str = ""
+
+
+# --- gradients of the distance functions with respect to primitive parameters ---
+
+
+def point_point_gradient(t1: Array, t2: Array) -> tuple[float, Array, Array]:
+    """D = ||t1 - t2||^2; returns (D, dD/dt1, dD/dt2)."""
+    e = t1 - t2
+    return float(e @ e), 2.0 * e, -2.0 * e
+
+
+def point_line_gradient(t: Array, l: Array, m: Array) -> tuple[float, Array, Array, Array]:
+    """D = ||t x l - m||^2 (point t, line l + eps m); returns (D, dD/dt, dD/dl, dD/dm).
+
+    With e = t x l - m: de = -S(l) dt + S(t) dl - dm, so
+    dD/dt = 2 l x e,  dD/dl = 2 e x t,  dD/dm = -2 e.
+    """
+    e = cross(t, l) - m
+    return float(e @ e), 2.0 * cross(l, e), 2.0 * cross(e, t), -2.0 * e
+
+
+def line_line_gradient(
+    l1: Array, m1: Array, l2: Array, m2: Array, tolerance: float = PARALLEL_TOLERANCE
+) -> tuple[float, Array, Array, Array, Array, bool]:
+    """Squared distance between lines l1 + eps m1 and l2 + eps m2, with gradients.
+
+    Not parallel (||l1 x l2||^2 = c >= tolerance): D = s^2 / c, s = <l1, m2> + <m1, l2>
+    (the dual part of <l1, l2>); with u = l1 x l2:
+        dD/dl1 = (2 s/c) m2 - (s^2/c^2) 2 l2 x u,   dD/dm1 = (2 s/c) l2,
+        dD/dl2 = (2 s/c) m1 - (s^2/c^2) 2 u x l1,   dD/dm2 = (2 s/c) l1.
+    Parallel: D = ||w||^2, w = l1 x m2 + m1 x l2 (the dual part of l1 x l2):
+        dD/dl1 = 2 m2 x w, dD/dm1 = 2 l2 x w, dD/dl2 = 2 w x m1, dD/dm2 = 2 w x l1.
+    Returns (D, dD/dl1, dD/dm1, dD/dl2, dD/dm2, parallel).
+    """
+    u = cross(l1, l2)
+    c = float(u @ u)
+    if c >= tolerance:
+        s = float(l1 @ m2 + m1 @ l2)
+        k = 2.0 * s / c
+        k2 = 2.0 * s * s / (c * c)
+        return (
+            s * s / c,
+            k * m2 - k2 * cross(l2, u),
+            k * l2,
+            k * m1 - k2 * cross(u, l1),
+            k * l1,
+            False,
+        )
+    w = cross(l1, m2) + cross(m1, l2)
+    return (
+        float(w @ w),
+        2.0 * cross(m2, w),
+        2.0 * cross(l2, w),
+        2.0 * cross(w, m1),
+        2.0 * cross(w, l1),
+        True,
+    )
+
+
+def _line_chain(line: Line, g_l: Array, g_m: Array) -> Array:
+    return g_l @ line.J_l + g_m @ line.J_m
+
+
+# --- robot primitive against workspace primitive (DQ Robotics names) ---
+
+
+def point_to_point(point: Point, p: Array, p_dot: Array = _ZERO3) -> Distance:
+    """D = ||t - p||^2; J = 2 vec3(t - p)^T J_t; zeta = 2 <t - p, -p_dot>."""
+    D, g_t, g_p = point_point_gradient(point.t, p)
+    return Distance(D, g_t @ point.J_t, float(g_p @ p_dot))
+
+
+def point_to_line(
+    point: Point, l: Array, m: Array, l_dot: Array = _ZERO3, m_dot: Array = _ZERO3
+) -> Distance:
+    """Robot point t, workspace line l + eps m: D = ||t x l - m||^2.
+
+    J = 2 vec3(t x l - m)^T S(l)^T J_t;  zeta = 2 <t x l_dot - m_dot, t x l - m>.
+    """
+    D, g_t, g_l, g_m = point_line_gradient(point.t, l, m)
+    return Distance(D, g_t @ point.J_t, float(g_l @ l_dot + g_m @ m_dot))
+
+
+def line_to_point(line: Line, p: Array, p_dot: Array = _ZERO3) -> Distance:
+    """Robot line l + eps m, workspace point p (the entry sphere): D = ||p x l - m||^2.
+
+    J = 2 vec3(p x l - m)^T (S(p) J_l - J_m);  zeta = 2 <p_dot x l, p x l - m>.
+    """
+    D, g_p, g_l, g_m = point_line_gradient(p, line.l, line.m)
+    return Distance(D, _line_chain(line, g_l, g_m), float(g_p @ p_dot))
+
+
+def line_to_line(
+    line: Line, l2: Array, m2: Array, l2_dot: Array = _ZERO3, m2_dot: Array = _ZERO3
+) -> Distance:
+    """Robot line against a workspace line: squared distance of ``line_line_gradient``."""
+    D, g_l1, g_m1, g_l2, g_m2, _ = line_line_gradient(line.l, line.m, l2, m2)
+    return Distance(D, _line_chain(line, g_l1, g_m1), float(g_l2 @ l2_dot + g_m2 @ m2_dot))
+
+
+def point_to_plane(
+    point: Point, n: Array, d_pi: float, n_dot: Array = _ZERO3, d_pi_dot: float = 0.0
+) -> Distance:
+    """Signed distance d = <t, n> - d_pi from a robot point to a workspace plane.
+
+    J = vec3(n)^T J_t;  zeta = <t, n_dot> - d_pi_dot.
+    """
+    return Distance(
+        float(point.t @ n - d_pi), n @ point.J_t, float(point.t @ n_dot - d_pi_dot)
+    )
+
+
+def plane_to_point(plane: Plane, p: Array, p_dot: Array = _ZERO3) -> Distance:
+    """Signed distance d = <p, n> - d_pi from a robot plane to a workspace point p.
+
+    J = vec3(p)^T J_n - J_dpi;  zeta = <p_dot, n>.
+    """
+    return Distance(
+        float(p @ plane.n - plane.d_pi), p @ plane.J_n - plane.J_dpi, float(p_dot @ plane.n)
+    )
+
+
+# --- primitives on two robots ---
+
+
+def point_to_point_pair(p1: Point, p2: Point) -> PairDistance:
+    """D = ||t1 - t2||^2 between points on robots 1 and 2."""
+    D, g1, g2 = point_point_gradient(p1.t, p2.t)
+    return PairDistance(D, g1 @ p1.J_t, g2 @ p2.J_t, "point-point")
+
+
+def point_to_line_pair(point: Point, line: Line) -> PairDistance:
+    """D = ||t x l - m||^2, point on robot 1 and line on robot 2."""
+    D, g_t, g_l, g_m = point_line_gradient(point.t, line.l, line.m)
+    return PairDistance(D, g_t @ point.J_t, _line_chain(line, g_l, g_m), "point-line")
+
+
+def line_to_line_pair(line1: Line, line2: Line) -> PairDistance:
+    """Squared line-line distance, line on robot 1 and line on robot 2."""
+    D, g_l1, g_m1, g_l2, g_m2, _ = line_line_gradient(line1.l, line1.m, line2.l, line2.m)
+    return PairDistance(
+        D, _line_chain(line1, g_l1, g_m1), _line_chain(line2, g_l2, g_m2), "line-line"
+    )
+
+
+def closest_segment_parameters(
+    a1: Array, b1: Array, a2: Array, b2: Array, tolerance: float = PARALLEL_TOLERANCE
+) -> tuple[float, float]:
+    """Parameters (s, u) in [0, 1]^2 of the closest points a1 + s (b1 - a1), a2 + u (b2 - a2).
+
+    Minimises ||c1(s) - c2(u)||^2 over the square; for parallel segments the
+    overlap's midpoint-free choice s from the end of segment 2 nearest to it.
+    """
+    d1 = b1 - a1
+    d2 = b2 - a2
+    r = a1 - a2
+    A = float(d1 @ d1)
+    E = float(d2 @ d2)
+    F = float(d2 @ r)
+    C = float(d1 @ r)
+    B = float(d1 @ d2)
+    den = A * E - B * B
+    s = min(max((B * F - C * E) / den, 0.0), 1.0) if den > tolerance * A * E else 0.0
+    u = (B * s + F) / E
+    if u < 0.0:
+        u, s = 0.0, min(max(-C / A, 0.0), 1.0)
+    elif u > 1.0:
+        u, s = 1.0, min(max((B - C) / A, 0.0), 1.0)
+    return s, u
+
+
+def segment_to_segment_pair(
+    seg1: Segment, seg2: Segment, end_tolerance: float = 1e-9
+) -> PairDistance:
+    """Squared distance between two shaft segments on two robots, closest-feature form.
+
+    The closest points are found on the finite segments; then the matching
+    infinite-primitive form gives D and its Jacobians: both interior ->
+    line-line; an end of one and the interior of the other -> point-line;
+    two ends -> point-point. Two coplanar shafts that do not touch therefore
+    have a positive distance, where the infinite lines would give 0.
+    """
+    s, u = closest_segment_parameters(seg1.a.t, seg1.b.t, seg2.a.t, seg2.b.t)
+    end1 = s <= end_tolerance or s >= 1.0 - end_tolerance
+    end2 = u <= end_tolerance or u >= 1.0 - end_tolerance
+    if not end1 and not end2:
+        return line_to_line_pair(seg1.line, seg2.line)
+    p1 = seg1.a if s < 0.5 else seg1.b
+    p2 = seg2.a if u < 0.5 else seg2.b
+    if end1 and end2:
+        return point_to_point_pair(p1, p2)
+    if end1:
+        return point_to_line_pair(p1, seg2.line)
+    D, J2, J1, _ = point_to_line_pair(p2, seg1.line)
+    return PairDistance(D, J1, J2, "line-point")

@@ -1,0 +1,135 @@
+"""QP backends for  min (1/2) x^T H x + f^T x  s.t.  W x <= w,  lb <= x <= ub.
+
+lb and ub may hold -inf / +inf for unbounded variables.
+
+``piqp`` keeps one ``piqp.DenseSolver`` and updates it in place (qpsolvers'
+``solve_qp`` would build a fresh solver each call); ``daqp`` calls DAQP
+directly; any other name goes through ``qpsolvers.solve_qp``. Every backend
+returns a ``Solution`` and never raises on a numerical failure: a failure is
+``x = None`` plus a status text.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import NamedTuple
+
+import numpy as np
+
+from .dq import Array
+
+
+class Solution(NamedTuple):
+    x: Array | None
+    status: str  # "solved" or a failure reason
+    solve_time: float  # s, wall time of the backend call
+
+
+class Backend:
+    name = ""
+
+    def solve(self, H: Array, f: Array, W: Array, w: Array, lb: Array, ub: Array) -> Solution:
+        t0 = time.perf_counter()
+        try:
+            x, status = self._solve(H, f, W, w, lb, ub)
+        except (ValueError, ArithmeticError, RuntimeError) as exc:  # solver refused the data
+            x, status = None, f"{self.name} error: {exc}"
+        dt = time.perf_counter() - t0
+        if x is not None and not np.all(np.isfinite(x)):
+            x, status = None, f"{self.name} returned a non-finite solution"
+        return Solution(x, status, dt)
+
+    def _solve(self, H, f, W, w, lb, ub) -> tuple[Array | None, str]:
+        raise NotImplementedError
+
+
+class PIQPBackend(Backend):
+    """Persistent dense PIQP solver, re-set-up only when the problem shape changes."""
+
+    name = "piqp"
+
+    def __init__(self, eps_abs: float = 1e-9, eps_rel: float = 1e-10):
+        import piqp
+
+        self._piqp = piqp
+        self._solver = None
+        self._shape: tuple[int, int] | None = None
+        self.eps_abs = eps_abs
+        self.eps_rel = eps_rel
+
+    def _solve(self, H, f, W, w, lb, ub):
+        piqp = self._piqp
+        H = np.asfortranarray(H)
+        W = np.asfortranarray(W)
+        shape = W.shape
+        if self._solver is None or shape != self._shape:
+            s = piqp.DenseSolver()
+            s.settings.eps_abs = self.eps_abs
+            s.settings.eps_rel = self.eps_rel
+            s.settings.max_iter = 100
+            s.setup(H, f, None, None, W, None, w, lb, ub)
+            self._solver, self._shape = s, shape
+        else:
+            self._solver.update(P=H, c=f, G=W, h_u=w, x_l=lb, x_u=ub)
+        status = self._solver.solve()
+        if status != piqp.PIQP_SOLVED:
+            self._solver = None  # start clean after a failure
+            return None, f"piqp: {status.name}"
+        return self._solver.result.x.copy(), "solved"
+
+
+class DAQPBackend(Backend):
+    """DAQP dual active-set solver (bounds as the first, simple constraints)."""
+
+    name = "daqp"
+
+    def __init__(self, primal_tol: float = 1e-10):
+        import daqp
+
+        self._daqp = daqp
+        self.primal_tol = primal_tol
+
+    def _solve(self, H, f, W, w, lb, ub):
+        bu = np.minimum(np.concatenate([ub, w]), 1e30)  # DAQP's infinity is 1e30
+        bl = np.maximum(np.concatenate([lb, np.full(len(w), -1e30)]), -1e30)
+        x, _, exitflag, _ = self._daqp.solve(
+            H, f, np.ascontiguousarray(W), bu, bl, np.zeros(len(bu), dtype=np.int32),
+            primal_tol=self.primal_tol,
+        )
+        if exitflag < 1:
+            return None, f"daqp: exit flag {exitflag}"
+        return np.asarray(x, dtype=float), "solved"
+
+
+class QPSolversBackend(Backend):
+    """Any solver qpsolvers knows, by name (quadprog, osqp, ...)."""
+
+    def __init__(self, name: str):
+        import qpsolvers
+
+        if name not in qpsolvers.available_solvers:
+            raise ValueError(
+                f"unknown QP solver {name!r}; available: {sorted(set(qpsolvers.available_solvers) | {'piqp', 'daqp'})}"
+            )
+        self._qpsolvers = qpsolvers
+        self.name = name
+
+    def _solve(self, H, f, W, w, lb, ub):
+        big = 1e20  # finite stand-in for "no bound": not every solver accepts inf
+        x = self._qpsolvers.solve_qp(H, f, W, w, lb=np.maximum(lb, -big), ub=np.minimum(ub, big), solver=self.name)
+        return (None, f"{self.name}: no solution") if x is None else (x, "solved")
+
+
+def make_backend(name: str) -> Backend:
+    """Backend by name: 'piqp' (default), 'daqp', or any qpsolvers solver."""
+    if name == "piqp":
+        return PIQPBackend()
+    if name == "daqp":
+        return DAQPBackend()
+    return QPSolversBackend(name)
+
+
+def available_solvers() -> list[str]:
+    import qpsolvers
+
+    return sorted(set(qpsolvers.available_solvers) | {"piqp", "daqp"})
