@@ -1,0 +1,74 @@
+"""The `vfi-teleop` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="vfi-teleop",
+        description="Teleoperation of surgical robots in constrained workspaces "
+        "(vector field inequalities; Marinho et al., ICRA 2019).",
+    )
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    b = sub.add_parser("bench", help="time full control steps (median / p90 / p99 in us)")
+    b.add_argument("--steps", type=_positive_int, default=5000, help="control steps to time (default 5000)")
+    b.add_argument("--solver", default="piqp",
+                   help="QP backend: piqp (default), daqp, or any qpsolvers solver; "
+                   "a comma-separated list runs an A/B comparison")
+    b.add_argument("--scene", default=None, help="run a scene's full step instead of the built-in problem")
+    b.add_argument("--json", action="store_true", help="print one JSON object per solver")
+    return p
+
+
+def _bench(args) -> int:
+    from controller.solvers import available_solvers
+
+    from .bench import bench
+
+    solvers = [s.strip() for s in args.solver.split(",") if s.strip()]
+    for s in solvers:
+        if s not in available_solvers():
+            print(f"vfi-teleop bench: unknown --solver {s!r}; available: {', '.join(available_solvers())}",
+                  file=sys.stderr)
+            return 2
+    for s in solvers:
+        out = bench(steps=args.steps, solver=s, scene=args.scene)
+        if args.json:
+            print(json.dumps(out))
+        else:
+            st, so = out["step_us"], out["solve_us"]
+            print(f"{s:>10}: step median {st['median']:8.1f} us  p90 {st['p90']:8.1f}  p99 {st['p99']:8.1f}"
+                  f"   | solve median {so['median']:7.1f} us  p99 {so['p99']:7.1f}"
+                  f"   | failed {out['failed_solves']} of {out['steps']}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 0
+    try:
+        return {"bench": _bench}[args.command](args)
+    except (ValueError, OSError) as exc:
+        print(f"vfi-teleop {args.command}: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
