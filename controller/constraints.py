@@ -20,11 +20,13 @@ robots' columns of the centralized q_dot (eq. 1).
 
 from __future__ import annotations
 
+import math
 from typing import Any, Literal, NamedTuple, Sequence
 
 import numpy as np
 
 from . import distances as dist
+from .assembly import joint_bounds_into
 from .dq import Array
 
 Zone = Literal["restricted", "safe"]
@@ -34,11 +36,11 @@ class VFIRow(NamedTuple):
     """One measured inequality before assembly: D, J per robot index, zeta, D_safe."""
 
     D: float
-    J: dict[int, Array]
     zeta: float
     D_safe: float
     D_safe_dot: float
     sign: float  # -1 restricted (eq. 4), +1 safe (eq. 5)
+    J: dict[int, Array]
 
 
 class ConstraintReport(NamedTuple):
@@ -93,23 +95,26 @@ class VFI:
             else:
                 J = {self.robots[0]: m.J}
                 zeta = m.zeta
-            out.append(VFIRow(m.D, J, zeta, D_safe, D_safe_dot, sign))
+            out.append(VFIRow(m.D, zeta, D_safe, D_safe_dot, sign, J))
         return out
 
     def distance_of(self, D: float) -> float:
         """Distance in m from the measured D (square root of squared distances)."""
-        return float(np.sqrt(max(D, 0.0))) if self.squared else float(D)
+        return math.sqrt(max(D, 0.0)) if self.squared else float(D)
 
     def report(self) -> ConstraintReport:
         """Current distance, safe distance and violation (m) of the worst row."""
         if not self.last:
             return ConstraintReport(self.id, self.enabled, float("nan"), self.d_safe, 0.0)
-        d = np.array([self.distance_of(m.D) for m in self.last])
-        v = self.d_safe - d if self.zone == "restricted" else d - self.d_safe
-        i = int(np.argmax(v))
-        return ConstraintReport(
-            self.id, self.enabled, float(d[i]), self.d_safe, float(max(v[i], 0.0)), self.last_detail[i]
-        )
+        sign = 1.0 if self.zone == "restricted" else -1.0
+        worst = None
+        for m, label in zip(self.last, self.last_detail):
+            d = self.distance_of(m.D)
+            v = sign * (self.d_safe - d)
+            if worst is None or v > worst[1]:
+                worst = (d, v, label)
+        d, v, label = worst
+        return ConstraintReport(self.id, self.enabled, d, self.d_safe, max(v, 0.0), label)
 
 
 class PointToPlane(VFI):
@@ -248,13 +253,14 @@ class JointLimits:
 
     def bounds(self, q: Array, dt: float) -> tuple[Array, Array]:
         """(lb, ub) on q_dot; when q is outside a limit the bound lets it move back only."""
-        k = min(self.k, 1.0 / dt)
-        lb = np.maximum(k * (self.q_min - q), -self.qd_max)
-        ub = np.minimum(k * (self.q_max - q), self.qd_max)
-        # outside a limit by more than qd_max/k: move back at full speed, never further out
-        lb = np.minimum(lb, np.maximum(ub, 0.0))
-        ub = np.maximum(ub, np.minimum(lb, 0.0))
+        lb, ub = np.empty(len(q)), np.empty(len(q))
+        self.bounds_into(lb, ub, 0, np.asarray(q, dtype=float), dt)
         return lb, ub
+
+    def bounds_into(self, lb: Array, ub: Array, off: int, q: Array, dt: float) -> None:
+        """Write the bounds into lb[off:off+n], ub[off:off+n] (outside a limit by more
+        than qd_max/k the joint moves back at full speed, never further out)."""
+        joint_bounds_into(lb, ub, off, q, self.q_min, self.q_max, self.qd_max, min(self.k, 1.0 / dt))
 
     def inequality(self, q: Array, dt: float) -> tuple[Array, Array]:
         """The same limits as rows W q_dot <= w (for inspection and tests)."""

@@ -21,6 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ._jit import jit
 from .dq import Array, cross
 from .primitives import Line, Plane, Point, Segment
 
@@ -54,22 +55,25 @@ class PairDistance(NamedTuple):
 # --- gradients of the distance functions with respect to primitive parameters ---
 
 
+@jit
 def point_point_gradient(t1: Array, t2: Array) -> tuple[float, Array, Array]:
     """D = ||t1 - t2||^2; returns (D, dD/dt1, dD/dt2)."""
     e = t1 - t2
     return float(e @ e), 2.0 * e, -2.0 * e
 
 
+@jit
 def point_line_gradient(t: Array, l: Array, m: Array) -> tuple[float, Array, Array, Array]:
     """D = ||t x l - m||^2 (point t, line l + eps m); returns (D, dD/dt, dD/dl, dD/dm).
 
     With e = t x l - m: de = -S(l) dt + S(t) dl - dm, so
     dD/dt = 2 l x e,  dD/dl = 2 e x t,  dD/dm = -2 e.
     """
-    e = cross(t, l) - m
-    return float(e @ e), 2.0 * cross(l, e), 2.0 * cross(e, t), -2.0 * e
+    e = np.cross(t, l) - m
+    return float(e @ e), 2.0 * np.cross(l, e), 2.0 * np.cross(e, t), -2.0 * e
 
 
+@jit
 def line_line_gradient(
     l1: Array, m1: Array, l2: Array, m2: Array, tolerance: float = PARALLEL_TOLERANCE
 ) -> tuple[float, Array, Array, Array, Array, bool]:
@@ -83,7 +87,7 @@ def line_line_gradient(
         dD/dl1 = 2 m2 x w, dD/dm1 = 2 l2 x w, dD/dl2 = 2 w x m1, dD/dm2 = 2 w x l1.
     Returns (D, dD/dl1, dD/dm1, dD/dl2, dD/dm2, parallel).
     """
-    u = cross(l1, l2)
+    u = np.cross(l1, l2)
     c = float(u @ u)
     if c >= tolerance:
         s = float(l1 @ m2 + m1 @ l2)
@@ -91,19 +95,19 @@ def line_line_gradient(
         k2 = 2.0 * s * s / (c * c)
         return (
             s * s / c,
-            k * m2 - k2 * cross(l2, u),
+            k * m2 - k2 * np.cross(l2, u),
             k * l2,
-            k * m1 - k2 * cross(u, l1),
+            k * m1 - k2 * np.cross(u, l1),
             k * l1,
             False,
         )
-    w = cross(l1, m2) + cross(m1, l2)
+    w = np.cross(l1, m2) + np.cross(m1, l2)
     return (
         float(w @ w),
-        2.0 * cross(m2, w),
-        2.0 * cross(l2, w),
-        2.0 * cross(w, m1),
-        2.0 * cross(w, l1),
+        2.0 * np.cross(m2, w),
+        2.0 * np.cross(l2, w),
+        2.0 * np.cross(w, m1),
+        2.0 * np.cross(w, l1),
         True,
     )
 
@@ -194,30 +198,57 @@ def line_to_line_pair(line1: Line, line2: Line) -> PairDistance:
     )
 
 
+@jit
+def _clamp01(x):
+    return min(max(x, 0.0), 1.0)
+
+
+@jit
 def closest_segment_parameters(
     a1: Array, b1: Array, a2: Array, b2: Array, tolerance: float = PARALLEL_TOLERANCE
 ) -> tuple[float, float]:
     """Parameters (s, u) in [0, 1]^2 of the closest points a1 + s (b1 - a1), a2 + u (b2 - a2).
 
-    Minimises ||c1(s) - c2(u)||^2 over the square; for parallel segments the
-    overlap's midpoint-free choice s from the end of segment 2 nearest to it.
+    ||c1(s) - c2(u)||^2 is a convex quadratic on the unit square: its minimum is
+    the interior stationary point when that lies inside (the common
+    perpendicular of the two lines), and otherwise on an edge, i.e. one
+    segment's end against the other segment; the best of the four edge
+    candidates is taken. Parallel segments (no unique stationary point) fall to
+    the edge candidates too, so they need no special case.
     """
     d1 = b1 - a1
     d2 = b2 - a2
     r = a1 - a2
-    A = float(d1 @ d1)
-    E = float(d2 @ d2)
-    F = float(d2 @ r)
-    C = float(d1 @ r)
-    B = float(d1 @ d2)
+    A = d1 @ d1
+    E = d2 @ d2
+    B = d1 @ d2
+    C = d1 @ r
+    F = d2 @ r
     den = A * E - B * B
-    s = min(max((B * F - C * E) / den, 0.0), 1.0) if den > tolerance * A * E else 0.0
-    u = (B * s + F) / E
-    if u < 0.0:
-        u, s = 0.0, min(max(-C / A, 0.0), 1.0)
-    elif u > 1.0:
-        u, s = 1.0, min(max((B - C) / A, 0.0), 1.0)
-    return s, u
+    if den > tolerance * A * E:
+        s = (B * F - C * E) / den
+        u = (A * F - B * C) / den
+        if 0.0 <= s <= 1.0 and 0.0 <= u <= 1.0:
+            return s, u
+    best_s, best_u, best = 0.0, 0.0, np.inf
+    for k in range(4):
+        if k == 0:  # a1 against segment 2
+            s = 0.0
+            u = _clamp01(F / E)
+        elif k == 1:  # b1 against segment 2
+            s = 1.0
+            u = _clamp01((B + F) / E)
+        elif k == 2:  # a2 against segment 1
+            u = 0.0
+            s = _clamp01(-C / A)
+        else:  # b2 against segment 1
+            u = 1.0
+            s = _clamp01((B - C) / A)
+        e = r + s * d1 - u * d2
+        D = e @ e
+        if D < best:
+            best_s, best_u, best = s, u, D
+    return best_s, best_u
 
 
 def segment_to_segment_pair(

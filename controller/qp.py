@@ -33,8 +33,8 @@ import numpy as np
 
 from .constraints import VFI, ConstraintReport, JointLimits
 from .dq import Array
-from .solvers import Backend, make_backend
-from .tasks import pose_objective, rotation_error_jacobian, switching_rotation_error
+from .solvers import INF, Backend, make_backend
+from .assembly import all_finite, robot_objective_into, vfi_inequalities
 
 HESSIAN_REGULARIZATION = 1e-9
 """Added to the Hessian diagonal so it is positive definite even for a weight of 0."""
@@ -119,12 +119,16 @@ class TeleopQP:
     discretization: Literal["predictive", "plain"] = "predictive"
 
     def __post_init__(self):
+        self.Lambda = [np.ascontiguousarray(L, dtype=float) for L in self.Lambda]
+        for i, (L, n) in enumerate(zip(self.Lambda, self.dofs)):
+            if L.shape != (n,) or not np.all(np.isfinite(L)) or np.any(L < 0.0):
+                raise ValueError(f"Lambda of robot {i} must be {n} finite values >= 0, got {L.tolist()}")
         self.offsets = np.concatenate([[0], np.cumsum(self.dofs)]).astype(int)
         self.N = int(self.offsets[-1])
         self.params.validate(len(self.dofs))
         self._backend: Backend = make_backend(self.solver)
         self._prediction: dict[tuple[str, int], tuple[float, float]] = {}
-        self._unbounded = np.full(self.N, np.inf)  # robots without limits
+        self._unbounded = np.full(self.N, INF)  # robots without limits
 
     def set_solver(self, name: str) -> None:
         self._backend = make_backend(name)  # raises ValueError for an unknown name
@@ -134,98 +138,81 @@ class TeleopQP:
         """Forget the discretization predictions (after a reset or a jump of q)."""
         self._prediction.clear()
 
-    def _fail(self, status: str, t_tilde, r_tilde, reports, solve_time=0.0) -> StepResult:
+    def _fail(self, status: str, t_tilde, r_tilde, solve_time=0.0) -> StepResult:
         zeros = [np.zeros(n) for n in self.dofs]
-        return StepResult(zeros, False, status, solve_time, t_tilde, r_tilde, reports)
+        return StepResult(zeros, False, status, solve_time, t_tilde, r_tilde, self.reports())
 
     def step(self, q: Sequence[Array], kins: Sequence[Any], targets: Sequence[Target]) -> StepResult:
         with np.errstate(invalid="ignore", over="ignore"):  # non-finite input is reported, not warned
             return self._step(q, kins, targets)
 
     def _step(self, q: Sequence[Array], kins: Sequence[Any], targets: Sequence[Target]) -> StepResult:
-        """One control step: (H, f, W, w, lb, ub) from the kinematics, then the solve.
-
-        ``kins[i]`` has ``tip`` (Point), ``rotation`` (Rotation) and ``shaft``
-        (Segment) of robot i at ``q[i]``; ``targets[i]`` its desired pose.
-        """
         p = len(self.dofs)
         P = self.params
         dt = P.dt
-        t_tilde: list[Array] = []
-        r_tilde: list[Array] = []
-        # --- objective -------------------------------------------------------
+        off = self.offsets
+        # --- objective: sum_i beta_i F_i ----------------------------------------
         H = np.zeros((self.N, self.N))
         f = np.zeros(self.N)
         weights = P.robot_weights(p)
+        t_tilde: list[Array] = []
+        r_tilde: list[Array] = []
         for i in range(p):
             k, tgt = kins[i], targets[i]
-            tt = k.tip.t - tgt.t_d
-            rt = switching_rotation_error(k.rotation.r, tgt.r_d)
+            tt, rt = robot_objective_into(
+                H, f, off[i], k.tip.J_t, k.tip.t, np.asarray(tgt.t_d, dtype=float), k.rotation.J_r,
+                k.rotation.r, np.asarray(tgt.r_d, dtype=float), self.Lambda[i], P.alpha, P.eta, weights[i],
+            )
             t_tilde.append(tt)
             r_tilde.append(rt)
-            N_r = rotation_error_jacobian(tgt.r_d, k.rotation.J_r)
-            obj = pose_objective(k.tip.J_t, tt, N_r, rt, self.Lambda[i], P.alpha, P.eta, weights[i])
-            a, b = self.offsets[i], self.offsets[i + 1]
-            H[a:b, a:b] = obj.H
-            f[a:b] = obj.f
         H.flat[:: self.N + 1] += HESSIAN_REGULARIZATION
         # --- joint limits as bounds ---------------------------------------------
+        q_all = np.concatenate([np.asarray(qi, dtype=float) for qi in q]) if p > 1 else np.asarray(q[0], dtype=float)
         lb = -self._unbounded
         ub = self._unbounded.copy()
         for i, lim in enumerate(self.limits):
             if lim is not None:
-                a, b = self.offsets[i], self.offsets[i + 1]
-                lb[a:b], ub[a:b] = lim.bounds(np.asarray(q[i], dtype=float), dt)
-        # --- VFI rows ---------------------------------------------------------
+                lim.bounds_into(lb, ub, off[i], q_all[off[i]:off[i + 1]], dt)
+        # --- VFI rows (eqs. 4, 5) -----------------------------------------------
         rows, keys = [], []
         for c in self.constraints:
-            if not c.enabled:
-                continue
-            for j, row in enumerate(c.rows(kins)):
-                rows.append(row)
-                keys.append((c.id, j))
-        reports = [c.report() for c in self.constraints]
+            if c.enabled:
+                for j, row in enumerate(c.rows(kins)):
+                    rows.append(row)
+                    keys.append((c.id, j))
         m = len(rows)
-        W = np.zeros((m, self.N))
-        w = np.zeros(m)
-        J_rows = np.zeros((m, self.N))
-        zeta = np.zeros(m)
-        D = np.zeros(m)
+        J = np.zeros((m, self.N))
+        e = [0.0] * m
+        predictive = self.discretization == "predictive"
         for r, row in enumerate(rows):
-            for i, J in row.J.items():
-                J_rows[r, self.offsets[i]:self.offsets[i + 1]] = J
-            zeta[r] = row.zeta
-            D[r] = row.D
-            e = 0.0
-            if self.discretization == "predictive":
+            for i, Ji in row.J.items():
+                J[r, off[i]:off[i + 1]] = Ji
+            if predictive:
                 pred = self._prediction.get(keys[r])
-                if pred is not None:
-                    e = row.D - pred[0]
-                    if abs(e) > pred[1]:
-                        e = 0.0
-            W[r] = row.sign * J_rows[r]
-            w[r] = -row.sign * (P.eta_d * (row.D - row.D_safe) + row.zeta - row.D_safe_dot + e / dt)
-        # one sum is finite iff every entry is (a NaN or inf anywhere propagates)
-        q_sum = sum(float(np.sum(qi)) for qi in q)
-        if not math.isfinite(float(H.sum() + f.sum() + W.sum() + w.sum()) + q_sum):
+                if pred is not None and abs(row.D - pred[0]) <= pred[1]:
+                    e[r] = row.D - pred[0]
+        cols = [np.array(c, dtype=float) for c in list(zip(*rows))[:5]] if m else [np.zeros(0)] * 5
+        D, zeta, D_safe, D_safe_dot, sign = cols
+        W, w, norms = vfi_inequalities(J, D, zeta, D_safe, D_safe_dot, sign, np.array(e, dtype=float), P.eta_d, dt)
+        if not all_finite(H, f, W, w, q_all):
             self._prediction.clear()
-            return self._fail("non-finite input (q, target or kinematics): holding still", t_tilde, r_tilde, reports)
-        # row scaling: the same feasible set, better conditioned for the solver
-        norms = np.sqrt(np.einsum("ij,ij->i", W, W))
-        scale = np.where(norms > 1e-12, 1.0 / np.maximum(norms, 1e-300), 1.0)
-        sol = self._backend.solve(H, f, W * scale[:, None], w * scale, lb, ub)
-        if sol.x is None:
-            q_dot = np.zeros(self.N)
-        else:
-            q_dot = sol.x
-        # --- remember each row's one-step prediction ------------------------
+            return self._fail("non-finite input (q, target or kinematics): holding still", t_tilde, r_tilde)
+        sol = self._backend.solve(H, f, W, w, lb, ub)
+        q_dot = sol.x if sol.x is not None else np.zeros(self.N)
+        # --- remember each row's one-step prediction ------------------------------
         self._prediction = {}
-        if self.discretization == "predictive":
-            step = dt * (J_rows @ q_dot + zeta)
-            bound = dt * (norms * math.sqrt(q_dot @ q_dot) + np.abs(zeta)) + 1e-15
+        if predictive and m:
+            step = (dt * (J @ q_dot + zeta)).tolist()
+            speed = math.sqrt(float(q_dot @ q_dot))
+            bound = (dt * (norms * speed + np.abs(zeta)) + 1e-15).tolist()
+            Dl = D.tolist()
             for r, key in enumerate(keys):
-                self._prediction[key] = (D[r] + step[r], bound[r])
+                self._prediction[key] = (Dl[r] + step[r], bound[r])
         if sol.x is None:
-            return self._fail(f"QP failed ({sol.status}): holding still", t_tilde, r_tilde, reports, sol.solve_time)
-        q_dots = [q_dot[self.offsets[i]:self.offsets[i + 1]].copy() for i in range(p)]
-        return StepResult(q_dots, True, "solved", sol.solve_time, t_tilde, r_tilde, reports)
+            return self._fail(f"QP failed ({sol.status}): holding still", t_tilde, r_tilde, sol.solve_time)
+        q_dots = [q_dot[off[i]:off[i + 1]] for i in range(p)]
+        return StepResult(q_dots, True, "solved", sol.solve_time, t_tilde, r_tilde, self.reports())
+
+    def reports(self) -> list[ConstraintReport]:
+        """Distance, safe distance and violation of every constraint at the last step."""
+        return [c.report() for c in self.constraints]

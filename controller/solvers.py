@@ -1,6 +1,6 @@
 """QP backends for  min (1/2) x^T H x + f^T x  s.t.  W x <= w,  lb <= x <= ub.
 
-lb and ub may hold -inf / +inf for unbounded variables.
+Unbounded variables have lb = -INF, ub = INF (1e30, what PIQP and DAQP take as infinite).
 
 ``piqp`` keeps one ``piqp.DenseSolver`` and updates it in place (qpsolvers'
 ``solve_qp`` would build a fresh solver each call); ``daqp`` calls DAQP
@@ -17,6 +17,9 @@ from typing import NamedTuple
 import numpy as np
 
 from .dq import Array
+
+
+INF = 1e30
 
 
 class Solution(NamedTuple):
@@ -88,14 +91,17 @@ class DAQPBackend(Backend):
 
         self._daqp = daqp
         self.primal_tol = primal_tol
+        self._m = -1
 
     def _solve(self, H, f, W, w, lb, ub):
-        bu = np.minimum(np.concatenate([ub, w]), 1e30)  # DAQP's infinity is 1e30
-        bl = np.maximum(np.concatenate([lb, np.full(len(w), -1e30)]), -1e30)
-        x, _, exitflag, _ = self._daqp.solve(
-            H, f, np.ascontiguousarray(W), bu, bl, np.zeros(len(bu), dtype=np.int32),
-            primal_tol=self.primal_tol,
-        )
+        m = len(w)
+        if self._m != m:  # constant parts, cached per number of rows
+            self._m = m
+            self._no_lower = np.full(m, -INF)
+            self._sense = np.zeros(len(lb) + m, dtype=np.int32)
+        bu = np.concatenate((ub, w))
+        bl = np.concatenate((lb, self._no_lower))
+        x, _, exitflag, _ = self._daqp.solve(H, f, W, bu, bl, self._sense, primal_tol=self.primal_tol)
         if exitflag < 1:
             return None, f"daqp: exit flag {exitflag}"
         return np.asarray(x, dtype=float), "solved"
@@ -115,8 +121,7 @@ class QPSolversBackend(Backend):
         self.name = name
 
     def _solve(self, H, f, W, w, lb, ub):
-        big = 1e20  # finite stand-in for "no bound": not every solver accepts inf
-        x = self._qpsolvers.solve_qp(H, f, W, w, lb=np.maximum(lb, -big), ub=np.minimum(ub, big), solver=self.name)
+        x = self._qpsolvers.solve_qp(H, f, W, w, lb=lb, ub=ub, solver=self.name)
         return (None, f"{self.name}: no solution") if x is None else (x, "solved")
 
 

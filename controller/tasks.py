@@ -14,40 +14,52 @@ r_d), which makes N_r q_dot = -eta r_tilde give r_tilde_dot = -eta r_tilde.
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 
-from .dq import C4, Array, haminus4, qmul
-
-
-class Objective(NamedTuple):
-    """Quadratic objective (1/2) q_dot^T H q_dot + f^T q_dot."""
-
-    H: Array
-    f: Array
+from ._jit import jit
+from .dq import Array
 
 
 def conj4(r: Array) -> Array:
+    """vec4 of the conjugate r*."""
     return r * np.array([1.0, -1.0, -1.0, -1.0])
 
 
+@jit
+def _qmul(a: Array, b: Array) -> Array:
+    out = np.empty(4)
+    out[0] = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3]
+    out[1] = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2]
+    out[2] = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1]
+    out[3] = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0]
+    return out
+
+
+@jit
 def switching_rotation_error(r: Array, r_d: Array) -> Array:
     """r_tilde = r* r_d - 1 if that is closer to 0 than r* r_d + 1, else r* r_d + 1.
 
     Both r and -r are the same orientation; the switch removes unwinding:
     r_d = -r gives r_tilde = 0. ||r* r_d - 1|| < ||r* r_d + 1|| iff Re(r* r_d) > 0.
     """
-    e = qmul(conj4(r), r_d)
+    rc = np.empty(4)
+    rc[0] = r[0]
+    rc[1:] = -r[1:]
+    e = _qmul(rc, r_d)
     e[0] += -1.0 if e[0] > 0.0 else 1.0
     return e
 
 
+@jit
 def rotation_error_jacobian(r_d: Array, J_r: Array) -> Array:
     """N_r = H-4(r_d) C4 J_r, the Jacobian of r* r_d (and of r_tilde) for constant r_d."""
-    return haminus4(r_d) @ C4 @ J_r
+    w, x, y, z = r_d[0], r_d[1], r_d[2], r_d[3]
+    # H-4(r_d) C4: H-4(r_d) with its last three columns negated
+    M = np.array([[w, x, y, z], [x, -w, -z, y], [y, z, -w, -x], [z, -y, x, -w]])
+    return M @ np.ascontiguousarray(J_r)
 
 
+@jit
 def pose_objective(
     J_t: Array,
     t_tilde: Array,
@@ -57,7 +69,7 @@ def pose_objective(
     alpha: float,
     eta: float,
     weight: float,
-) -> Objective:
+) -> tuple[Array, Array]:
     """weight * F_i as (H, f) for one robot's q_dot.
 
     Expanding the squares (constant terms dropped, factor 2 kept so H is the
@@ -67,10 +79,10 @@ def pose_objective(
     """
     a = 2.0 * weight * alpha
     b = 2.0 * weight * (1.0 - alpha)
-    J = np.concatenate((J_t, N_r))
-    c = np.array([a, a, a, b, b, b, b])
-    Jc = J.T * c
-    H = Jc @ J
-    H.flat[:: H.shape[0] + 1] += 2.0 * weight * Lambda * Lambda
-    f = Jc @ (eta * np.concatenate((t_tilde, r_tilde)))
-    return Objective(H, f)
+    Jt = np.ascontiguousarray(J_t)
+    Nr = np.ascontiguousarray(N_r)
+    H = a * (Jt.T @ Jt) + b * (Nr.T @ Nr)
+    for i in range(H.shape[0]):
+        H[i, i] += 2.0 * weight * Lambda[i] * Lambda[i]
+    f = eta * (a * (Jt.T @ t_tilde) + b * (Nr.T @ r_tilde))
+    return H, f

@@ -1,0 +1,30 @@
+"""Numba compilation for the small numeric kernels of the control step.
+
+Every step evaluates dozens of 3-vector and 3 x n expressions; as numpy calls
+each costs about a microsecond of dispatch on this class of machine, compiled
+they cost nanoseconds. ``jit`` compiles in nopython mode and caches the machine
+code next to the sources, so only the first run on a machine pays the compile.
+Set ``VFI_TELEOP_NO_JIT=1`` to run the same functions as plain Python/numpy.
+"""
+
+from __future__ import annotations
+
+import os
+
+if os.environ.get("VFI_TELEOP_NO_JIT"):
+
+    def jit(fn):
+        return fn
+
+else:
+    from numba import njit
+
+    def jit(fn):
+        return njit(cache=True)(fn)
+
+    import warnings
+
+    from numba.core.errors import NumbaPerformanceWarning
+
+    # '@' on a strided 3-vector view: correct, and at this size not slower in practice
+    warnings.filterwarnings("ignore", category=NumbaPerformanceWarning)

@@ -1,0 +1,75 @@
+"""Compiled assembly of Problem (6): objective blocks, joint bounds, VFI rows.
+
+Each kernel writes into preallocated buffers, so a control step makes a
+handful of compiled calls instead of hundreds of small numpy ones. The math is
+the one documented in ``tasks`` (objective), ``constraints`` (eqs. 4, 5 and
+the joint-limit dampers) and ``qp`` (the discretization feedback).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._jit import jit
+from .dq import Array
+from .tasks import pose_objective, rotation_error_jacobian, switching_rotation_error
+
+
+@jit
+def robot_objective_into(H, f, off, J_t, t, t_d, J_r, r, r_d, Lambda, alpha, eta, weight):
+    """Write weight * F_i's (H, f) into rows/columns off.. of H and f; return (t_tilde, r_tilde)."""
+    t_tilde = t - t_d
+    r_tilde = switching_rotation_error(r, r_d)
+    N_r = rotation_error_jacobian(r_d, J_r)
+    Hi, fi = pose_objective(J_t, t_tilde, N_r, r_tilde, Lambda, alpha, eta, weight)
+    n = Hi.shape[0]
+    H[off:off + n, off:off + n] = Hi
+    f[off:off + n] = fi
+    return t_tilde, r_tilde
+
+
+@jit
+def joint_bounds_into(lb, ub, off, q, q_min, q_max, qd_max, k):
+    """Velocity-damper position limits intersected with velocity limits (see JointLimits)."""
+    for j in range(q.shape[0]):
+        lo = max(k * (q_min[j] - q[j]), -qd_max[j])
+        hi = min(k * (q_max[j] - q[j]), qd_max[j])
+        lo = min(lo, max(hi, 0.0))  # outside a limit: only back toward it
+        hi = max(hi, min(lo, 0.0))
+        lb[off + j] = lo
+        ub[off + j] = hi
+
+
+@jit
+def vfi_inequalities(J, D, zeta, D_safe, D_safe_dot, sign, e, eta_d, dt):
+    """Rows sign J q_dot <= -sign [eta_d (D - D_safe) + zeta - D_safe_dot + e/dt], row-normalised.
+
+    sign = -1: restricted zone, eq. (4); sign = +1: safe zone, eq. (5); e is each
+    row's measured one-step prediction error (0 for the plain discretization).
+    Returns (W, w, norms) with every row of W scaled to unit norm (the same
+    feasible set, better conditioned); norms are the rows' norms before scaling.
+    """
+    m, N = J.shape
+    W = np.empty((m, N))
+    w = np.empty(m)
+    norms = np.empty(m)
+    for i in range(m):
+        s2 = 0.0
+        for j in range(N):
+            s2 += J[i, j] * J[i, j]
+        nrm = np.sqrt(s2)
+        norms[i] = nrm
+        scale = 1.0 / nrm if nrm > 1e-12 else 1.0
+        for j in range(N):
+            W[i, j] = sign[i] * J[i, j] * scale
+        w[i] = -sign[i] * (eta_d * (D[i] - D_safe[i]) + zeta[i] - D_safe_dot[i] + e[i] / dt) * scale
+    return W, w, norms
+
+
+@jit
+def all_finite(H: Array, f: Array, W: Array, w: Array, q: Array) -> bool:
+    """True when no entry of the QP data or of q is NaN or infinite."""
+    return bool(
+        np.isfinite(H).all() and np.isfinite(f).all() and np.isfinite(W).all()
+        and np.isfinite(w).all() and np.isfinite(q).all()
+    )
