@@ -41,11 +41,12 @@ def joint_bounds_into(lb, ub, off, q, q_min, q_max, qd_max, k):
 
 
 @jit
-def vfi_inequalities(J, D, zeta, D_safe, D_safe_dot, sign, e, eta_d, dt):
+def vfi_inequalities(J, D, zeta, D_safe, D_safe_dot, sign, pred, bound, eta_d, dt):
     """Rows sign J q_dot <= -sign [eta_d (D - D_safe) + zeta - D_safe_dot + e/dt], row-normalised.
 
-    sign = -1: restricted zone, eq. (4); sign = +1: safe zone, eq. (5); e is each
-    row's measured one-step prediction error (0 for the plain discretization).
+    sign = -1: restricted zone, eq. (4); sign = +1: safe zone, eq. (5).
+    e = D - pred is each row's one-step prediction error, used when
+    |e| <= bound (pred = NaN: no prediction, e = 0; see ``qp``).
     Returns (W, w, norms) with every row of W scaled to unit norm (the same
     feasible set, better conditioned); norms are the rows' norms before scaling.
     """
@@ -62,8 +63,45 @@ def vfi_inequalities(J, D, zeta, D_safe, D_safe_dot, sign, e, eta_d, dt):
         scale = 1.0 / nrm if nrm > 1e-12 else 1.0
         for j in range(N):
             W[i, j] = sign[i] * J[i, j] * scale
-        w[i] = -sign[i] * (eta_d * (D[i] - D_safe[i]) + zeta[i] - D_safe_dot[i] + e[i] / dt) * scale
+        e = D[i] - pred[i]
+        if not abs(e) <= bound[i]:  # also false for NaN
+            e = 0.0
+        w[i] = -sign[i] * (eta_d * (D[i] - D_safe[i]) + zeta[i] - D_safe_dot[i] + e / dt) * scale
     return W, w, norms
+
+
+@jit
+def predictions(J, D, zeta, q_dot, norms, dt):
+    """Each row's prediction D + dt (J q_dot + zeta) for the next step, and the bound
+    dt (||J|| ||q_dot|| + |zeta|) beyond which a prediction error is not a discretization error."""
+    m = J.shape[0]
+    pred = np.empty(m)
+    bound = np.empty(m)
+    speed = np.sqrt(q_dot @ q_dot)
+    for i in range(m):
+        pred[i] = D[i] + dt * (J[i] @ q_dot + zeta[i])
+        bound[i] = dt * (norms[i] * speed + abs(zeta[i])) + 1e-15
+    return pred, bound
+
+
+@jit
+def point_plane_rows(t, J_t, normals, offsets, normals_dot, offsets_dot):
+    """Signed point-plane rows for k planes n_k + eps d_k against one robot point.
+
+    d_k = <t, n_k> - d_k;  J_k = n_k^T J_t;  zeta_k = <t, n_k_dot> - d_k_dot.
+    Returns (D (k,), zeta (k,), J (k x n)).
+    """
+    k = normals.shape[0]
+    n = J_t.shape[1]
+    D = np.empty(k)
+    zeta = np.empty(k)
+    J = np.empty((k, n))
+    for i in range(k):
+        D[i] = normals[i, 0] * t[0] + normals[i, 1] * t[1] + normals[i, 2] * t[2] - offsets[i]
+        zeta[i] = normals_dot[i, 0] * t[0] + normals_dot[i, 1] * t[1] + normals_dot[i, 2] * t[2] - offsets_dot[i]
+        for j in range(n):
+            J[i, j] = normals[i, 0] * J_t[0, j] + normals[i, 1] * J_t[1, j] + normals[i, 2] * J_t[2, j]
+    return D, zeta, J
 
 
 @jit

@@ -26,7 +26,7 @@ from typing import Any, Literal, NamedTuple, Sequence
 import numpy as np
 
 from . import distances as dist
-from .assembly import joint_bounds_into
+from .assembly import joint_bounds_into, point_plane_rows
 from .dq import Array
 
 Zone = Literal["restricted", "safe"]
@@ -41,6 +41,14 @@ class VFIRow(NamedTuple):
     D_safe_dot: float
     sign: float  # -1 restricted (eq. 4), +1 safe (eq. 5)
     J: dict[int, Array]
+
+
+class VFIBlock(NamedTuple):
+    """A constraint's k rows: D (k,), zeta (k,), and J (k x n_i) for each robot it couples."""
+
+    D: Array
+    zeta: Array
+    J: tuple[Array, ...]
 
 
 class ConstraintReport(NamedTuple):
@@ -70,33 +78,51 @@ class VFI:
         self.d_safe_dot = 0.0
         self.zone: Zone = zone
         self.enabled = enabled
-        self.last: list[dist.Distance | dist.PairDistance] = []
+        self.last_D: list[float] = []
         self.last_detail: list[str] = []
 
-    # subclasses: list of (Distance or PairDistance, label) per row
+    @property
+    def sign(self) -> float:
+        """-1 for a restricted zone (eq. 4), +1 for a safe zone (eq. 5)."""
+        return -1.0 if self.zone == "restricted" else 1.0
+
+    def D_safe(self) -> tuple[float, float]:
+        """(D_safe, D_safe_dot): d_safe^2 and 2 d_safe d_safe_dot for squared distances."""
+        if self.squared:
+            return self.d_safe**2, 2.0 * self.d_safe * self.d_safe_dot
+        return self.d_safe, self.d_safe_dot
+
     def measure(self, kins: Sequence[Any]) -> list[tuple[Any, str]]:
+        """Subclasses: a list of (Distance or PairDistance, label), one per row."""
         raise NotImplementedError
 
-    def rows(self, kins: Sequence[Any]) -> list[VFIRow]:
-        """Measure the distances and return one VFIRow per inequality."""
+    def _block(self, kins: Sequence[Any]) -> tuple[VFIBlock, list[str]]:
+        """Rows stacked; the default builds them from ``measure``, subclasses may compile it."""
         measured = self.measure(kins)
-        self.last = [m for m, _ in measured]
-        self.last_detail = [label for _, label in measured]
-        if self.squared:
-            D_safe, D_safe_dot = self.d_safe**2, 2.0 * self.d_safe * self.d_safe_dot
+        D = np.array([m.D for m, _ in measured])
+        if len(self.robots) == 2:
+            J = (np.array([m.J1 for m, _ in measured]), np.array([m.J2 for m, _ in measured]))
+            zeta = np.zeros(len(measured))
         else:
-            D_safe, D_safe_dot = self.d_safe, self.d_safe_dot
-        sign = -1.0 if self.zone == "restricted" else 1.0
-        out = []
-        for m, _ in measured:
-            if isinstance(m, dist.PairDistance):
-                J = {self.robots[0]: m.J1, self.robots[1]: m.J2}
-                zeta = 0.0
-            else:
-                J = {self.robots[0]: m.J}
-                zeta = m.zeta
-            out.append(VFIRow(m.D, zeta, D_safe, D_safe_dot, sign, J))
-        return out
+            J = (np.array([m.J for m, _ in measured]),)
+            zeta = np.array([m.zeta for m, _ in measured])
+        return VFIBlock(D, zeta, J), [label for _, label in measured]
+
+    def block(self, kins: Sequence[Any]) -> VFIBlock:
+        """Measure the distances at the current kinematics: D, zeta and J per robot (stacked rows)."""
+        b, self.last_detail = self._block(kins)
+        self.last_D = b.D.tolist()
+        return b
+
+    def rows(self, kins: Sequence[Any]) -> list[VFIRow]:
+        """The same measurement as ``block``, one VFIRow per inequality."""
+        b = self.block(kins)
+        D_safe, D_safe_dot = self.D_safe()
+        return [
+            VFIRow(float(b.D[k]), float(b.zeta[k]), D_safe, D_safe_dot, self.sign,
+                   {r: J[k] for r, J in zip(self.robots, b.J)})
+            for k in range(len(b.D))
+        ]
 
     def distance_of(self, D: float) -> float:
         """Distance in m from the measured D (square root of squared distances)."""
@@ -104,12 +130,12 @@ class VFI:
 
     def report(self) -> ConstraintReport:
         """Current distance, safe distance and violation (m) of the worst row."""
-        if not self.last:
+        if not self.last_D:
             return ConstraintReport(self.id, self.enabled, float("nan"), self.d_safe, 0.0)
-        sign = 1.0 if self.zone == "restricted" else -1.0
+        sign = -self.sign
         worst = None
-        for m, label in zip(self.last, self.last_detail):
-            d = self.distance_of(m.D)
+        for D, label in zip(self.last_D, self.last_detail):
+            d = self.distance_of(D)
             v = sign * (self.d_safe - d)
             if worst is None or v > worst[1]:
                 worst = (d, v, label)
@@ -138,6 +164,12 @@ class PointToPlane(VFI):
         k = kins[self.robots[0]]
         return [(dist.point_to_plane(k.tip, self.n, self.d_pi, self.n_dot, self.d_pi_dot), "")]
 
+    def _block(self, kins):
+        tip = kins[self.robots[0]].tip
+        D, zeta, J = point_plane_rows(tip.t, tip.J_t, self.n[None], np.array([self.d_pi]),
+                                      self.n_dot[None], np.array([self.d_pi_dot]))
+        return VFIBlock(D, zeta, (J,)), [""]
+
 
 class Cuboid(VFI):
     """Tip inside a box: six restricted point-plane rows with inward normals.
@@ -163,12 +195,14 @@ class Cuboid(VFI):
         self.normals = np.concatenate([-axes, axes], 0)[[0, 3, 1, 4, 2, 5]]
         wall = self.center[None, :] - self.normals * np.repeat(self.half_extents, 2)[:, None]
         self.offsets = np.einsum("ij,ij->i", wall, self.normals)
+        self._zero6x3, self._zero6 = np.zeros((6, 3)), np.zeros(6)
 
-    def measure(self, kins):
+    LABELS = [f"wall {f}" for f in FACES]
+
+    def _block(self, kins):
         tip = kins[self.robots[0]].tip
-        d = self.normals @ tip.t - self.offsets
-        J = self.normals @ tip.J_t
-        return [(dist.Distance(float(d[k]), J[k], 0.0), f"wall {self.FACES[k]}") for k in range(6)]
+        D, zeta, J = point_plane_rows(tip.t, tip.J_t, self.normals, self.offsets, self._zero6x3, self._zero6)
+        return VFIBlock(D, zeta, (J,)), self.LABELS
 
 
 class PointToPoint(VFI):
@@ -230,6 +264,12 @@ class ShaftToShaft(VFI):
         a, b = self.robots
         m = dist.segment_to_segment_pair(kins[a].shaft, kins[b].shaft)
         return [(m, m.feature)]
+
+    def _block(self, kins):
+        a, b = self.robots
+        D, J1, J2, k = dist.segment_pair_kernel(
+            *dist._segment_args(kins[a].shaft), *dist._segment_args(kins[b].shaft), 1e-9)
+        return VFIBlock(np.array((D,)), np.zeros(1), (J1[None], J2[None])), [dist.FEATURES[k]]
 
 
 class JointLimits:

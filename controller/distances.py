@@ -251,6 +251,47 @@ def closest_segment_parameters(
     return best_s, best_u
 
 
+FEATURES = ("line-line", "point-line", "line-point", "point-point")
+
+
+@jit
+def _vecmat(g: Array, J: Array) -> Array:
+    """g^T J for a 3-vector g and a 3 x n Jacobian."""
+    n = J.shape[1]
+    out = np.empty(n)
+    for j in range(n):
+        out[j] = g[0] * J[0, j] + g[1] * J[1, j] + g[2] * J[2, j]
+    return out
+
+
+@jit
+def segment_pair_kernel(a1, Ja1, b1, Jb1, l1, m1, Jl1, Jm1, a2, Ja2, b2, Jb2, l2, m2, Jl2, Jm2, end_tolerance):
+    """(D, J1, J2, feature index into FEATURES) of ``segment_to_segment_pair``, compiled."""
+    s, u = closest_segment_parameters(a1, b1, a2, b2)
+    end1 = s <= end_tolerance or s >= 1.0 - end_tolerance
+    end2 = u <= end_tolerance or u >= 1.0 - end_tolerance
+    if not end1 and not end2:
+        D, gl1, gm1, gl2, gm2, _ = line_line_gradient(l1, m1, l2, m2)
+        return D, _vecmat(gl1, Jl1) + _vecmat(gm1, Jm1), _vecmat(gl2, Jl2) + _vecmat(gm2, Jm2), 0
+    p1 = a1 if s < 0.5 else b1
+    Jp1 = Ja1 if s < 0.5 else Jb1
+    p2 = a2 if u < 0.5 else b2
+    Jp2 = Ja2 if u < 0.5 else Jb2
+    if end1 and end2:
+        D, g1, g2 = point_point_gradient(p1, p2)
+        return D, _vecmat(g1, Jp1), _vecmat(g2, Jp2), 3
+    if end1:
+        D, gt, gl, gm = point_line_gradient(p1, l2, m2)
+        return D, _vecmat(gt, Jp1), _vecmat(gl, Jl2) + _vecmat(gm, Jm2), 1
+    D, gt, gl, gm = point_line_gradient(p2, l1, m1)
+    return D, _vecmat(gl, Jl1) + _vecmat(gm, Jm1), _vecmat(gt, Jp2), 2
+
+
+def _segment_args(seg: Segment) -> tuple:
+    c = np.ascontiguousarray
+    return (seg.a.t, c(seg.a.J_t), seg.b.t, c(seg.b.J_t), seg.line.l, seg.line.m, c(seg.line.J_l), c(seg.line.J_m))
+
+
 def segment_to_segment_pair(
     seg1: Segment, seg2: Segment, end_tolerance: float = 1e-9
 ) -> PairDistance:
@@ -262,16 +303,5 @@ def segment_to_segment_pair(
     two ends -> point-point. Two coplanar shafts that do not touch therefore
     have a positive distance, where the infinite lines would give 0.
     """
-    s, u = closest_segment_parameters(seg1.a.t, seg1.b.t, seg2.a.t, seg2.b.t)
-    end1 = s <= end_tolerance or s >= 1.0 - end_tolerance
-    end2 = u <= end_tolerance or u >= 1.0 - end_tolerance
-    if not end1 and not end2:
-        return line_to_line_pair(seg1.line, seg2.line)
-    p1 = seg1.a if s < 0.5 else seg1.b
-    p2 = seg2.a if u < 0.5 else seg2.b
-    if end1 and end2:
-        return point_to_point_pair(p1, p2)
-    if end1:
-        return point_to_line_pair(p1, seg2.line)
-    D, J2, J1, _ = point_to_line_pair(p2, seg1.line)
-    return PairDistance(D, J1, J2, "line-point")
+    D, J1, J2, k = segment_pair_kernel(*_segment_args(seg1), *_segment_args(seg2), end_tolerance)
+    return PairDistance(D, J1, J2, FEATURES[k])

@@ -34,7 +34,7 @@ import numpy as np
 from .constraints import VFI, ConstraintReport, JointLimits
 from .dq import Array
 from .solvers import INF, Backend, make_backend
-from .assembly import all_finite, robot_objective_into, vfi_inequalities
+from .assembly import all_finite, predictions, robot_objective_into, vfi_inequalities
 
 HESSIAN_REGULARIZATION = 1e-9
 """Added to the Hessian diagonal so it is positive definite even for a weight of 0."""
@@ -127,7 +127,8 @@ class TeleopQP:
         self.N = int(self.offsets[-1])
         self.params.validate(len(self.dofs))
         self._backend: Backend = make_backend(self.solver)
-        self._prediction: dict[tuple[str, int], tuple[float, float]] = {}
+        self._layout: tuple | None = None  # (constraint id, rows) of the last step's VFI rows
+        self._pred = self._bound = np.zeros(0)
         self._unbounded = np.full(self.N, INF)  # robots without limits
 
     def set_solver(self, name: str) -> None:
@@ -136,7 +137,11 @@ class TeleopQP:
 
     def reset(self) -> None:
         """Forget the discretization predictions (after a reset or a jump of q)."""
-        self._prediction.clear()
+        self._layout = None
+
+    @staticmethod
+    def _no_prediction(m: int) -> Array:
+        return np.full(m, np.nan)
 
     def _fail(self, status: str, t_tilde, r_tilde, solve_time=0.0) -> StepResult:
         zeros = [np.zeros(n) for n in self.dofs]
@@ -174,40 +179,36 @@ class TeleopQP:
             if lim is not None:
                 lim.bounds_into(lb, ub, off[i], q_all[off[i]:off[i + 1]], dt)
         # --- VFI rows (eqs. 4, 5) -----------------------------------------------
-        rows, keys = [], []
-        for c in self.constraints:
-            if c.enabled:
-                for j, row in enumerate(c.rows(kins)):
-                    rows.append(row)
-                    keys.append((c.id, j))
-        m = len(rows)
+        blocks = [(c, c.block(kins)) for c in self.constraints if c.enabled]
+        layout = tuple((c.id, len(b.D)) for c, b in blocks)
+        m = sum(k for _, k in layout)
         J = np.zeros((m, self.N))
-        e = [0.0] * m
-        predictive = self.discretization == "predictive"
-        for r, row in enumerate(rows):
-            for i, Ji in row.J.items():
-                J[r, off[i]:off[i + 1]] = Ji
-            if predictive:
-                pred = self._prediction.get(keys[r])
-                if pred is not None and abs(row.D - pred[0]) <= pred[1]:
-                    e[r] = row.D - pred[0]
-        cols = [np.array(c, dtype=float) for c in list(zip(*rows))[:5]] if m else [np.zeros(0)] * 5
-        D, zeta, D_safe, D_safe_dot, sign = cols
-        W, w, norms = vfi_inequalities(J, D, zeta, D_safe, D_safe_dot, sign, np.array(e, dtype=float), P.eta_d, dt)
+        per_row: list[list[float]] = [[], [], []]  # D_safe, D_safe_dot, sign
+        r0 = 0
+        for c, b in blocks:
+            k = len(b.D)
+            for i, Jb in zip(c.robots, b.J):
+                J[r0:r0 + k, off[i]:off[i + 1]] = Jb
+            D_safe, D_safe_dot = c.D_safe()
+            per_row[0] += [D_safe] * k
+            per_row[1] += [D_safe_dot] * k
+            per_row[2] += [c.sign] * k
+            r0 += k
+        D = np.concatenate([b.D for _, b in blocks]) if m else np.zeros(0)
+        zeta = np.concatenate([b.zeta for _, b in blocks]) if m else np.zeros(0)
+        predictive = self.discretization == "predictive" and layout == self._layout
+        pred, bound = (self._pred, self._bound) if predictive else (self._no_prediction(m), self._no_prediction(m))
+        W, w, norms = vfi_inequalities(J, D, zeta, np.array(per_row[0]), np.array(per_row[1]),
+                                       np.array(per_row[2]), pred, bound, P.eta_d, dt)
         if not all_finite(H, f, W, w, q_all):
-            self._prediction.clear()
+            self.reset()
             return self._fail("non-finite input (q, target or kinematics): holding still", t_tilde, r_tilde)
         sol = self._backend.solve(H, f, W, w, lb, ub)
         q_dot = sol.x if sol.x is not None else np.zeros(self.N)
         # --- remember each row's one-step prediction ------------------------------
-        self._prediction = {}
-        if predictive and m:
-            step = (dt * (J @ q_dot + zeta)).tolist()
-            speed = math.sqrt(float(q_dot @ q_dot))
-            bound = (dt * (norms * speed + np.abs(zeta)) + 1e-15).tolist()
-            Dl = D.tolist()
-            for r, key in enumerate(keys):
-                self._prediction[key] = (Dl[r] + step[r], bound[r])
+        self._layout = layout
+        if self.discretization == "predictive":
+            self._pred, self._bound = predictions(J, D, zeta, q_dot, norms, dt)
         if sol.x is None:
             return self._fail(f"QP failed ({sol.status}): holding still", t_tilde, r_tilde, sol.solve_time)
         q_dots = [q_dot[off[i]:off[i + 1]] for i in range(p)]
