@@ -1,0 +1,107 @@
+"""Real time around a Session: a background control thread stepping at the scene's dt.
+
+Inputs (master poses, clutches, parameters, toggles) go straight to the
+Session, which takes its lock; the control thread steps it every dt on
+absolute deadlines (no drift) and publishes an immutable snapshot that readers
+(the console's render loop, the API) take without waiting for control.
+Real time is a loop around ``Session.step``, never inside it.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+
+from .session import Session
+
+
+class RealtimeSession:
+    """Runs ``session`` in a daemon thread; ``snapshot`` is the latest published state."""
+
+    def __init__(self, session: Session, snapshot_period: float = 1.0 / 60.0):
+        self.session = session
+        self.snapshot_period = snapshot_period
+        self._snapshot = session.snapshot()
+        self._stop = threading.Event()
+        self._running = threading.Event()
+        self._running.set()
+        self._thread: threading.Thread | None = None
+        self.late_periods = 0
+        self.periods = 0
+        self._step_times: deque[float] = deque(maxlen=2000)  # s, for the status line
+        self._solve_times: deque[tuple[float, float]] = deque(maxlen=4000)  # (wall time, solve s)
+
+    # ------------------------------------------------------------------ control
+    def start(self) -> RealtimeSession:
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._loop, name=f"control-{self.session.scene.id}", daemon=True)
+            self._thread.start()
+        return self
+
+    def stop(self, timeout: float = 2.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+            self._thread = None
+
+    def pause(self) -> None:
+        self._running.clear()
+
+    def resume(self) -> None:
+        self._running.set()
+
+    @property
+    def paused(self) -> bool:
+        return not self._running.is_set()
+
+    def _loop(self) -> None:
+        dt = self.session.params.dt
+        next_deadline = time.perf_counter()
+        last_publish = 0.0
+        while not self._stop.is_set():
+            if not self._running.wait(0.05):
+                next_deadline = time.perf_counter()
+                continue
+            t0 = time.perf_counter()
+            self.session.step(1)
+            t1 = time.perf_counter()
+            self._step_times.append(t1 - t0)
+            last = self.session.last
+            if last is not None:
+                self._solve_times.append((t1, last.solve_time))
+            if t1 - last_publish >= self.snapshot_period:
+                self._snapshot = self.session.snapshot()
+                last_publish = t1
+            self.periods += 1
+            next_deadline += dt
+            now = time.perf_counter()
+            if now > next_deadline:
+                self.late_periods += 1
+                if now - next_deadline > 0.05:  # far behind (e.g. paused debugger): resynchronise
+                    next_deadline = now
+                continue
+            time.sleep(next_deadline - now)  # releases the GIL for the render and API threads
+
+    # ------------------------------------------------------------------ reading
+    def snapshot(self) -> dict:
+        """The latest published state (refreshed at ~60 Hz while running, now when paused)."""
+        if self._thread is None or self.paused:
+            return self.session.snapshot()
+        return self._snapshot
+
+    def stats(self) -> dict:
+        """Achieved control rate (Hz), median solve time over the last second (s), late periods."""
+        now = time.perf_counter()
+        recent = [s for t, s in list(self._solve_times) if now - t <= 1.0]
+        steps = sorted(self._step_times) if self._step_times else [0.0]
+        solves = sorted(recent) if recent else [0.0]
+        return {
+            "rate_hz": float(len(recent)),
+            "solve_time_median": solves[len(solves) // 2],
+            "step_time_median": steps[len(steps) // 2],
+            "late_periods": self.late_periods,
+            "periods": self.periods,
+            "failed_solves": self.session.failed_solves,
+            "paused": self.paused,
+        }
