@@ -78,7 +78,7 @@ def run_problem(robots, qs, qp: TeleopQP, steps: int, progress: Callable[[int], 
     return {"step_us": percentiles_us(step_s), "solve_us": percentiles_us(solve_s), "failed_solves": failed}
 
 
-def bench(steps: int = 5000, solver: str = "piqp", scene: str | None = None) -> dict:
+def bench(steps: int = 5000, solver: str = "daqp", scene: str | None = None) -> dict:
     """The benchmark's JSON object (see the README)."""
     if scene is not None:
         raise ValueError(f"unknown scene {scene!r}: scene files are not available yet")

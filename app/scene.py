@@ -96,7 +96,7 @@ class ControllerSpec(Strict):
     Lambda_R: NonNegative
     Lambda_F: NonNegative
     dt: Annotated[float, Field(gt=0.0, le=0.05, allow_inf_nan=False)] = 0.001
-    solver: str = "piqp"
+    solver: str = "daqp"
     joint_limit_gain: Positive = 10.0
     discretization: Literal["predictive", "plain"] = "predictive"
 

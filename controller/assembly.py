@@ -16,13 +16,16 @@ from .tasks import pose_objective, rotation_error_jacobian, switching_rotation_e
 
 
 @jit
-def robot_objective_into(H, f, off, J_t, t, t_d, J_r, r, r_d, Lambda, alpha, eta, weight):
-    """Write weight * F_i's (H, f) into rows/columns off.. of H and f; return (t_tilde, r_tilde)."""
+def robot_objective_into(H, f, off, J_t, t, t_d, J_r, r, r_d, Lambda, alpha, eta, weight, reg):
+    """Write weight * F_i's (H, f) into rows/columns off.. of H and f, plus ``reg`` on the
+    diagonal (so H is positive definite even for weight 0); return (t_tilde, r_tilde)."""
     t_tilde = t - t_d
     r_tilde = switching_rotation_error(r, r_d)
     N_r = rotation_error_jacobian(r_d, J_r)
     Hi, fi = pose_objective(J_t, t_tilde, N_r, r_tilde, Lambda, alpha, eta, weight)
     n = Hi.shape[0]
+    for i in range(n):
+        Hi[i, i] += reg
     H[off:off + n, off:off + n] = Hi
     f[off:off + n] = fi
     return t_tilde, r_tilde

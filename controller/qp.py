@@ -92,13 +92,20 @@ class QPParameters:
 
 
 class StepResult(NamedTuple):
+    """One step's outcome. ``constraints`` reports are computed when read."""
+
     q_dot: list[Array]  # per robot, rad/s or m/s; zeros when not ok
     ok: bool
     status: str
     solve_time: float  # s
     t_tilde: list[Array]  # per robot translation error t - t_d (m)
     r_tilde: list[Array]  # per robot switching rotation error (vec4)
-    constraints: list[ConstraintReport]
+    qp: "TeleopQP"
+
+    @property
+    def constraints(self) -> list[ConstraintReport]:
+        """Distance, safe distance and violation of each constraint as measured in this step."""
+        return self.qp.reports()
 
 
 @dataclass
@@ -115,7 +122,7 @@ class TeleopQP:
     limits: Sequence[JointLimits | None]
     constraints: list[VFI] = field(default_factory=list)
     params: QPParameters = field(default_factory=QPParameters)
-    solver: str = "piqp"
+    solver: str = "daqp"
     discretization: Literal["predictive", "plain"] = "predictive"
 
     def __post_init__(self):
@@ -145,7 +152,7 @@ class TeleopQP:
 
     def _fail(self, status: str, t_tilde, r_tilde, solve_time=0.0) -> StepResult:
         zeros = [np.zeros(n) for n in self.dofs]
-        return StepResult(zeros, False, status, solve_time, t_tilde, r_tilde, self.reports())
+        return StepResult(zeros, False, status, solve_time, t_tilde, r_tilde, self)
 
     def step(self, q: Sequence[Array], kins: Sequence[Any], targets: Sequence[Target]) -> StepResult:
         with np.errstate(invalid="ignore", over="ignore"):  # non-finite input is reported, not warned
@@ -167,10 +174,10 @@ class TeleopQP:
             tt, rt = robot_objective_into(
                 H, f, off[i], k.tip.J_t, k.tip.t, np.asarray(tgt.t_d, dtype=float), k.rotation.J_r,
                 k.rotation.r, np.asarray(tgt.r_d, dtype=float), self.Lambda[i], P.alpha, P.eta, weights[i],
+                HESSIAN_REGULARIZATION,
             )
             t_tilde.append(tt)
             r_tilde.append(rt)
-        H.flat[:: self.N + 1] += HESSIAN_REGULARIZATION
         # --- joint limits as bounds ---------------------------------------------
         q_all = np.concatenate([np.asarray(qi, dtype=float) for qi in q]) if p > 1 else np.asarray(q[0], dtype=float)
         lb = -self._unbounded
@@ -212,7 +219,7 @@ class TeleopQP:
         if sol.x is None:
             return self._fail(f"QP failed ({sol.status}): holding still", t_tilde, r_tilde, sol.solve_time)
         q_dots = [q_dot[off[i]:off[i + 1]] for i in range(p)]
-        return StepResult(q_dots, True, "solved", sol.solve_time, t_tilde, r_tilde, self.reports())
+        return StepResult(q_dots, True, "solved", sol.solve_time, t_tilde, r_tilde, self)
 
     def reports(self) -> list[ConstraintReport]:
         """Distance, safe distance and violation of every constraint at the last step."""

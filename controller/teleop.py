@@ -25,8 +25,38 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ._jit import jit
 from .dq import Array, qmul, rotate
-from .tasks import conj4
+from .tasks import _qmul, conj4
+
+
+@jit
+def _rotate(r: Array, v: Array) -> Array:
+    """vec3 of r v r* (unit r)."""
+    w, x, y, z = r[0], r[1], r[2], r[3]
+    # v + 2 w (u x v) + 2 u x (u x v), u = (x, y, z)
+    c0 = y * v[2] - z * v[1]
+    c1 = z * v[0] - x * v[2]
+    c2 = x * v[1] - y * v[0]
+    out = np.empty(3)
+    out[0] = v[0] + 2.0 * (w * c0 + y * c2 - z * c1)
+    out[1] = v[1] + 2.0 * (w * c1 + z * c0 - x * c2)
+    out[2] = v[2] + 2.0 * (w * c2 + x * c1 - y * c0)
+    return out
+
+
+@jit
+def _follow(t_s0, s, r_reg, t_m, t_m0, r_m, r_off):
+    """t_d = t_s0 + s R_reg (t_m - t_m0);  r_d = r_reg r_m r_off."""
+    return t_s0 + s * _rotate(r_reg, t_m - t_m0), _qmul(_qmul(r_reg, r_m), r_off)
+
+
+@jit
+def _impedance(r_reg, s, t_d, t, t_dot_master, eta_f, eta_V):
+    """Gamma = -eta_f R_reg^T (t_d - t) / s - eta_V t_dot_master."""
+    rc = r_reg.copy()
+    rc[1:] = -rc[1:]
+    return -eta_f * _rotate(rc, t_d - t) / s - eta_V * t_dot_master
 
 
 def normalize_quaternion(r: Array) -> Array:
@@ -79,18 +109,17 @@ class MasterSlaveMapping:
             self.engage(t_m, r_m, *self._held)
 
     def desired(self, t_m: Array, r_m: Array) -> tuple[Array, Array]:
-        """Desired slave pose (t_d, r_d) for the master pose (t_m, r_m)."""
+        """Desired slave pose (t_d, r_d) for the master pose (t_m, r_m); r_m must be unit
+        (``normalize_quaternion`` it first when it comes from outside)."""
         if self._anchor is None:
             raise RuntimeError("mapping not engaged: call engage() with the starting poses first")
-        t_m, r_m = np.asarray(t_m, float), normalize_quaternion(r_m)
         self._master = (t_m, r_m)
         if self.clutched:
             return self._held
         t_m0, t_s0, r_off = self._anchor
-        t_d = t_s0 + self.motion_scale * rotate(self.r_reg, t_m - t_m0)
-        r_d = qmul(qmul(self.r_reg, r_m), r_off)
-        self._held = (t_d, r_d)
-        return t_d, r_d
+        self._held = _follow(t_s0, self.motion_scale, self.r_reg, np.asarray(t_m, dtype=float), t_m0,
+                             np.asarray(r_m, dtype=float), r_off)
+        return self._held
 
     def to_master(self, v_slave: Array) -> Array:
         """A slave-side translation seen from the master: R_reg^T v / s."""
@@ -109,4 +138,6 @@ class CartesianImpedance(NamedTuple):
 
     def master_force(self, mapping: MasterSlaveMapping, t: Array, t_d: Array, t_dot_master: Array) -> Array:
         """Gamma for slave tip t and desired t_d (m, slave frame), master velocity (m/s)."""
-        return self.force(mapping.to_master(np.asarray(t_d) - np.asarray(t)), t_dot_master)
+        return _impedance(mapping.r_reg, mapping.motion_scale, np.asarray(t_d, dtype=float),
+                          np.asarray(t, dtype=float), np.asarray(t_dot_master, dtype=float),
+                          float(self.eta_f), float(self.eta_V))
