@@ -213,6 +213,8 @@ class Session:
                 self.qp.set_solver(sc.controller.solver)
             self.qp.reset()
             self.kins = [r.kinematics(q) for r, q in zip(self.robots, self.q)]
+            for c in self.constraints:  # measure once so the first snapshot has distances
+                c.block(self.kins)
             self.masters: dict[str, Master] = {}
             for ms in sc.masters:
                 i = sc.robot_index(ms.robot)
