@@ -12,7 +12,17 @@ import sys
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    StrictBool,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -22,13 +32,21 @@ else:  # pragma: no cover - Python 3.10
 SCENES_DIR = Path(__file__).resolve().parent.parent / "scenes"
 DEFAULT_SCENE = "dvrk_peg_transfer"
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
+def _number(v: Any) -> Any:
+    if isinstance(v, bool):  # TOML true/false is not a number
+        raise ValueError("expected a number, got a boolean")
+    if isinstance(v, float) and not math.isfinite(v):
+        raise ValueError("Input should be a finite number (no NaN or infinity)")
+    return v
+
+
+Finite = Annotated[float, BeforeValidator(_number), Field(allow_inf_nan=False)]
 Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
 Vec2 = Annotated[list[Finite], Field(min_length=2, max_length=2)]
 Quat = Annotated[list[Finite], Field(min_length=4, max_length=4)]
-Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
-NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
-Unit = Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
+Positive = Annotated[float, BeforeValidator(_number), Field(gt=0.0, allow_inf_nan=False)]
+NonNegative = Annotated[float, BeforeValidator(_number), Field(ge=0.0, allow_inf_nan=False)]
+Unit = Annotated[float, BeforeValidator(_number), Field(ge=0.0, le=1.0, allow_inf_nan=False)]
 Name = Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_\-]*$", max_length=64)]
 
 
@@ -89,16 +107,25 @@ class MasterSpec(Strict):
 class ControllerSpec(Strict):
     """Problem (6) parameters; gains in 1/s with an explicit control period dt (s)."""
 
+    dt: Annotated[float, BeforeValidator(_number), Field(gt=0.0, le=0.05, allow_inf_nan=False)] = 0.001
     alpha: Unit
     beta: Unit
     eta: Positive
     eta_d: Positive
     Lambda_R: NonNegative
     Lambda_F: NonNegative
-    dt: Annotated[float, Field(gt=0.0, le=0.05, allow_inf_nan=False)] = 0.001
     solver: str = "daqp"
     joint_limit_gain: Positive = 10.0
     discretization: Literal["predictive", "plain"] = "predictive"
+
+    @field_validator("eta_d", "joint_limit_gain")
+    @classmethod
+    def _discrete_stable(cls, v: float, info: ValidationInfo) -> float:
+        dt = info.data.get("dt", 0.001)
+        if v * dt > (1.0 if info.field_name == "joint_limit_gain" else 0.999999):
+            raise ValueError(f"must satisfy {info.field_name} * dt < 1 (discrete-time stability); "
+                             f"with dt = {dt} s that is < {1.0 / dt:g} 1/s")
+        return v
 
     @field_validator("solver")
     @classmethod
@@ -108,12 +135,6 @@ class ControllerSpec(Strict):
         if v not in available_solvers():
             raise ValueError(f"unknown QP solver {v!r}; allowed: {', '.join(available_solvers())}")
         return v
-
-    @model_validator(mode="after")
-    def _stable(self):
-        if self.eta_d * self.dt >= 1.0 or self.joint_limit_gain * self.dt > 1.0:
-            raise ValueError("eta_d * dt must be < 1 and joint_limit_gain * dt <= 1 (discrete-time stability)")
-        return self
 
 
 class ImpedanceSpec(Strict):
@@ -207,7 +228,7 @@ class ConstraintSpec(Strict):
     plane: Name | None = None
     entry_point: Name | None = None
     box: Name | None = None
-    enabled: bool = True
+    enabled: StrictBool = True
 
 
 class Scene(Strict):
@@ -277,6 +298,8 @@ def _format(exc: ValidationError, source: str) -> str:
         where = f"{loc}: " if loc else ""
         if err["type"] == "extra_forbidden":
             msg = "unknown key (not part of the scene schema)"
+        elif err["type"] == "missing":
+            msg = "required key is missing"
         got = f" (got {err['input']!r})" if loc and err["type"] not in ("missing",) else ""
         lines.append(f"{source}: {where}{msg}{got}")
     return "\n".join(lines)
@@ -298,7 +321,27 @@ def load_scene_file(path: str | Path) -> Scene:
         raise SceneError(f"{path}: no such scene file") from None
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{path}: not valid TOML: {exc}") from None
-    return parse_scene(data, str(path))
+    scene = parse_scene(data, str(path))
+    check_home_configurations(scene, str(path))
+    return scene
+
+
+def check_home_configurations(scene: Scene, source: str) -> None:
+    """q_home of each robot: one value per QP joint, within the model's limits."""
+    from robots import MODELS
+
+    for i, spec in enumerate(scene.robots):
+        if spec.q_home is None:
+            continue
+        robot = MODELS[spec.model](name=spec.name)
+        q = spec.q_home
+        if len(q) != robot.n:
+            raise SceneError(f"{source}: robots[{i}].q_home: expected {robot.n} values, one per joint "
+                             f"({', '.join(robot.joint_names)}), got {len(q)}")
+        for j, v in enumerate(q):
+            if not robot.q_min[j] <= v <= robot.q_max[j]:
+                raise SceneError(f"{source}: robots[{i}].q_home[{j}] ({robot.joint_names[j]}) = {v} is outside "
+                                 f"its limits [{robot.q_min[j]}, {robot.q_max[j]}]")
 
 
 def scene_ids() -> list[str]:

@@ -213,8 +213,6 @@ class Session:
                 self.qp.set_solver(sc.controller.solver)
             self.qp.reset()
             self.kins = [r.kinematics(q) for r, q in zip(self.robots, self.q)]
-            for c in self.constraints:  # measure once so the first snapshot has distances
-                c.block(self.kins)
             self.masters: dict[str, Master] = {}
             for ms in sc.masters:
                 i = sc.robot_index(ms.robot)
@@ -238,9 +236,11 @@ class Session:
         with self.lock:
             m = self._master(name)
             p = _vec(position, 3, "position")
-            r = _quat(wxyz, "wxyz")
+            raw = _vec(wxyz, 4, "wxyz")
+            r = _quat(raw, "wxyz")
             m.position, m.wxyz = p, r
-            self._record({"op": "pose", "name": name, "position": p.tolist(), "wxyz": r.tolist()})
+            # the raw input: replay normalises it the same way, bit for bit
+            self._record({"op": "pose", "name": name, "position": p.tolist(), "wxyz": raw.tolist()})
 
     def set_clutch(self, name: str, engaged: bool) -> None:
         """Press (True) or release (False) the clutch of a master."""
@@ -355,6 +355,8 @@ class Session:
                     "force": m.force.tolist(), "force_n": float(np.linalg.norm(m.force)),
                 })
             constraints = []
+            for c in self.constraints:  # measured at this state, enabled or not
+                c.block(self.kins)
             reports = {c.id: c.report() for c in self.constraints}
             for cid, kind in self.constraint_kinds.items():
                 if cid in reports:
@@ -387,28 +389,82 @@ class Session:
 
     # ------------------------------------------------------------------ recording
     def _record(self, event: dict) -> None:
-        if self._recording is not None:
+        if self._recording is None:
+            return
+        last = self._recording[-1] if self._recording else None
+        if event["op"] == "step" and last is not None and last["op"] == "step":
+            last["n"] += event["n"]  # consecutive steps: one event
+        else:
             self._recording.append({"step": self.steps, **event})
 
     def start_recording(self) -> None:
+        """Record from now on: a checkpoint of the current state, then every input."""
         with self.lock:
             self._recording = []
+            self._checkpoint = self._state()
+
+    def _state(self) -> dict:
+        """Everything step() depends on, as JSON-exact data (floats round-trip through repr)."""
+        qp = self.qp
+        return {
+            "t": self.t, "steps": self.steps, "failed_solves": self.failed_solves,
+            "q": [q.tolist() for q in self.q],
+            "targets": [[list(map(float, tg.t_d)), list(map(float, tg.r_d))] for tg in self.targets],
+            "params": {k: getattr(self.params, k) for k in ("alpha", "beta", "eta", "eta_d")},
+            "impedance": [self.impedance.eta_f, self.impedance.eta_V],
+            "solver": qp.solver, "enabled": dict(self._enabled),
+            "prediction": None if qp._layout is None else
+            [[list(x) for x in qp._layout], qp._pred.tolist(), qp._bound.tolist()],
+            "masters": {
+                n: {"position": m.position.tolist(), "wxyz": m.wxyz.tolist(), "velocity": m.velocity.tolist(),
+                    "prev_position": m.prev_position.tolist(), "force": m.force.tolist(),
+                    "mapping": m.mapping.state()}
+                for n, m in self.masters.items()
+            },
+        }
+
+    def _restore(self, st: dict) -> None:
+        self.t, self.steps, self.failed_solves = st["t"], st["steps"], st["failed_solves"]
+        self.q = [np.array(q) for q in st["q"]]
+        self.kins = [r.kinematics(q) for r, q in zip(self.robots, self.q)]
+        self.targets = [Target(np.array(a), np.array(b)) for a, b in st["targets"]]
+        for k, v in st["params"].items():
+            setattr(self.params, k, v)
+        self.impedance = CartesianImpedance(*st["impedance"])
+        if st["solver"] != self.qp.solver:
+            self.qp.set_solver(st["solver"])
+        for cid, on in st["enabled"].items():
+            self.set_constraint_enabled(cid, on)
+        if st["prediction"] is not None:
+            layout, pred, bound = st["prediction"]
+            self.qp._layout = tuple((cid, k) for cid, k in layout)
+            self.qp._pred, self.qp._bound = np.array(pred), np.array(bound)
+        for n, ms in st["masters"].items():
+            m = self.masters[n]
+            m.position, m.wxyz = np.array(ms["position"]), np.array(ms["wxyz"])
+            m.velocity, m.prev_position = np.array(ms["velocity"]), np.array(ms["prev_position"])
+            m.force = np.array(ms["force"])
+            m.mapping.set_state(ms["mapping"])
 
     def save_recording(self, path: str | Path) -> None:
         """Write the scene id, every input since start_recording and the final state (JSON)."""
         with self.lock:
             if self._recording is None:
                 raise InputError("not recording: call start_recording() first")
-            data = {"scene": self.scene.model_dump(), "events": self._recording, "final": self.snapshot()}
+            data = {"scene": self.scene.model_dump(), "start": self._checkpoint,
+                    "events": self._recording, "final": self.snapshot()}
         Path(path).write_text(json.dumps(data))
 
     @staticmethod
     def replay(path: str | Path) -> Session:
-        """A fresh session with the recorded inputs applied in order; its state equals the recorded one."""
+        """A fresh session at the recording's checkpoint with the recorded inputs applied in
+        order: its q equals the recorded session's bit for bit (with a stateless QP backend:
+        daqp, the default, or quadprog; PIQP keeps solver state between steps)."""
         from .scene import parse_scene
 
         data = json.loads(Path(path).read_text())
         s = Session(parse_scene(data["scene"], str(path)))
+        s._restore(data["start"])
         for ev in data["events"]:
             op = ev["op"]
             if op == "reset":

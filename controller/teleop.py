@@ -121,6 +121,18 @@ class MasterSlaveMapping:
                              np.asarray(r_m, dtype=float), r_off)
         return self._held
 
+    def state(self) -> dict:
+        """The mapping's state as plain lists (for checkpoints)."""
+        lst = lambda xs: None if xs is None else [list(map(float, x)) for x in xs]  # noqa: E731
+        return {"clutched": self.clutched, "motion_scale": self.motion_scale, "r_reg": self.r_reg.tolist(),
+                "anchor": lst(self._anchor), "held": lst(self._held), "master": lst(self._master)}
+
+    def set_state(self, st: dict) -> None:
+        arr = lambda xs: None if xs is None else tuple(np.array(x) for x in xs)  # noqa: E731
+        self.clutched, self.motion_scale = st["clutched"], st["motion_scale"]
+        self.r_reg = np.array(st["r_reg"])
+        self._anchor, self._held, self._master = arr(st["anchor"]), arr(st["held"]), arr(st["master"])
+
     def to_master(self, v_slave: Array) -> Array:
         """A slave-side translation seen from the master: R_reg^T v / s."""
         return rotate(conj4(self.r_reg), v_slave) / self.motion_scale
