@@ -88,33 +88,59 @@ def _master_for_slave_target(session: Session, master: str, t_slave: np.ndarray)
     return m.position + m.mapping.to_master(np.asarray(t_slave) - t_d)
 
 
-def drive(session: Session, master: str, waypoints: list[np.ndarray], speed: float, hold: float,
+def drive(session: Session, waypoints: dict[str, list[np.ndarray]], speed: float, hold: float,
           sample: Callable[[], None], progress: Callable[[], None] | None = None,
           sample_every: int = 10) -> list[int]:
-    """Move a master so its slave target goes through ``waypoints`` (m, slave frame)
-    at ``speed`` (m/s, slave side) and holds ``hold`` s at each; returns the step
-    index at the end of each hold."""
+    """Move masters so their slaves' targets go through ``waypoints[master]`` (m, slave
+    frame) together, at ``speed`` (m/s, slave side, the longest move sets the pace),
+    holding ``hold`` s at each; returns the step index at the end of each hold."""
     dt = session.params.dt
-    m = session.masters[master]
+    names = list(waypoints)
+    starts = {n: session.masters[n].mapping.desired(session.masters[n].position, session.masters[n].wxyz)[0]
+              for n in names}
     ends = []
-    start = m.mapping.desired(m.position, m.wxyz)[0]
-    for wp in waypoints:
-        wp = np.asarray(wp, float)
-        n_move = max(1, int(math.ceil(np.linalg.norm(wp - start) / speed / dt)))
-        n_hold = int(round(hold / dt))
-        for i in range(n_move + n_hold):
-            s = min(1.0, (i + 1) / n_move)
-            s = 0.5 - 0.5 * math.cos(math.pi * s)  # smooth start and stop
-            target = start + s * (wp - start)
-            session.set_master_pose(master, _master_for_slave_target(session, master, target), m.wxyz)
+    for k in range(len(waypoints[names[0]])):
+        goals = {n: np.asarray(waypoints[n][k], float) for n in names}
+        length = max(float(np.linalg.norm(goals[n] - starts[n])) for n in names)
+        n_move = max(1, int(math.ceil(length / speed / dt)))
+        for i in range(n_move + int(round(hold / dt))):
+            a = min(1.0, (i + 1) / n_move)
+            a = 0.5 - 0.5 * math.cos(math.pi * a)  # smooth start and stop
+            for n in names:
+                target = starts[n] + a * (goals[n] - starts[n])
+                session.set_master_pose(n, _master_for_slave_target(session, n, target), session.masters[n].wxyz)
             session.step(1)
             if session.steps % sample_every == 0:
                 sample()
             if progress is not None:
                 progress()
         ends.append(session.steps)
-        start = wp
+        starts = goals
     return ends
+
+
+def path_steps(session: Session, waypoints: dict[str, list[np.ndarray]], speed: float, hold: float) -> int:
+    """How many steps ``drive`` will take (for the progress bar)."""
+    dt = session.params.dt
+    names = list(waypoints)
+    prev = {n: session.kins[session.masters[n].robot].tip.t for n in names}
+    total = 0
+    for k in range(len(waypoints[names[0]])):
+        length = max(float(np.linalg.norm(np.asarray(waypoints[n][k]) - prev[n])) for n in names)
+        total += max(1, int(math.ceil(length / speed / dt))) + int(round(hold / dt))
+        prev = {n: np.asarray(waypoints[n][k]) for n in names}
+    return total
+
+
+def _ticker(bar: Progress) -> Callable[[], None]:
+    count = [0]
+
+    def tick():
+        count[0] += 1
+        if count[0] % 200 == 0:
+            bar.update(count[0])
+
+    return tick
 
 
 # ---------------------------------------------------------------------- dvrk-beta
@@ -189,18 +215,8 @@ def run_dvrk_beta(betas=(0.5, 0.99, 0.01), out: Path | None = None, speed: float
             d = math.sqrt(segment_to_segment_pair(s.kins[0].shaft, s.kins[1].shaft).D)
             trace.add([s.t, *sn_left, *sn_right, e_l, e_r, float(np.linalg.norm(s.masters["left"].force)), d])
 
-        bar = Progress(1, f"dvrk-beta beta={b}")
-        steps_est = sum(int(np.linalg.norm(path[i] - (path[i - 1] if i else s.kins[0].tip.t)) / speed / s.params.dt)
-                        for i in range(len(path))) + int(len(path) * hold / s.params.dt)
-        bar.total = max(steps_est, 1)
-        count = [0]
-
-        def tick(bar=bar, count=count):
-            count[0] += 1
-            if count[0] % 200 == 0:
-                bar.update(count[0])
-
-        ends = drive(s, "left", path, speed, hold, sample, tick)
+        bar = Progress(path_steps(s, {"left": path}, speed, hold), f"dvrk-beta beta={b}")
+        ends = drive(s, {"left": path}, speed, hold, sample, _ticker(bar))
         bar.close()
         total += s.steps
         # the hold ends at each target (every third waypoint after the first)
@@ -234,4 +250,94 @@ def run_dvrk_beta(betas=(0.5, 0.99, 0.01), out: Path | None = None, speed: float
         plot_dvrk_beta(result, targets, out)
         for r in runs:
             r.pop("_trace", None)
+    return result
+
+
+# ---------------------------------------------------------------------- infant
+
+INFANT_HOLD_HEIGHT = 0.140  # m: 5 mm above the 15 mm pegs on the board at z = 0.12
+INFANT_LIFT_HEIGHT = 0.160
+
+
+def infant_waypoints(scene) -> dict[str, list[np.ndarray]]:
+    """Bimanual transfer across the board, then each tip pressed 15 mm past three cuboid
+    walls (side, top, front) while its shaft pivots against the entry sphere."""
+    box = scene.world.boxes["workspace"]
+    c, h = np.array(box.center), np.array(box.half_extents)
+    board = scene.world.board
+    pegs = [np.array([board.center[0] + x, board.center[1] + y]) for x, y in board.pegs]
+    over = 0.015  # m past a wall
+
+    def at(xy, z):
+        return np.array([xy[0], xy[1], z])
+
+    left_from, left_to = pegs[0], pegs[3]  # (-18, -12) -> (18, 12) mm
+    right_from, right_to = pegs[3], pegs[0]
+    out = {}
+    for name, a, b, side in (("left", left_from, left_to, -1.0), ("right", right_from, right_to, 1.0)):
+        out[name] = [
+            at(a, INFANT_HOLD_HEIGHT), at(a, INFANT_LIFT_HEIGHT),
+            at(b + [0.0, -side * 0.012], INFANT_LIFT_HEIGHT),  # pass beside the other tool
+            at(b, INFANT_LIFT_HEIGHT), at(b, INFANT_HOLD_HEIGHT),
+            c + [side * (h[0] + over), 0.0, 0.0],  # own side wall
+            c + [0.0, 0.0, h[2] + over],  # top wall
+            c + [0.0, side * (h[1] + over), 0.0],  # front / back wall
+            c + [side * 0.01, side * 0.01, 0.0],
+        ]
+    return out
+
+
+def run_infant(out: Path | None = None, speed: float = 0.03, hold: float = 0.8) -> dict:
+    """Sec. V-B in simulation; JSON-ready results."""
+    scene = load_scene(INFANT_SCENE)
+    s = Session(scene)
+    waypoints = infant_waypoints(scene)
+    spheres = {c.id: c for c in s.constraints if c.id.endswith("entry_sphere")}
+    cuboids = {c.id: c for c in s.constraints if c.id.endswith("cuboid")}
+    names = [r.name for r in s.robots]
+    traces = {n: Trace(["t", "entry_distance"] + [f"wall {w}" for w in ("+x", "-x", "+y", "-y", "+z", "-z")])
+              for n in names}
+    worst_sphere = {n: (0.0, 0.0) for n in names}  # (max distance, max violation)
+    worst_plane = (-math.inf, "")
+    margin = math.inf
+
+    def sample():
+        nonlocal worst_plane, margin
+        for c in list(spheres.values()) + list(cuboids.values()):
+            c.block(s.kins)
+        for i, n in enumerate(names):
+            sph = next(c for c in spheres.values() if c.robots[0] == i)
+            d = sph.distance_of(sph.last_D[0])
+            worst_sphere[n] = (max(worst_sphere[n][0], d), max(worst_sphere[n][1], d - sph.d_safe))
+            cub = next(c for c in cuboids.values() if c.robots[0] == i)
+            walls = [cub.distance_of(D) for D in cub.last_D]
+            for w, dw in zip(cub.LABELS, walls):
+                if -dw > worst_plane[0]:
+                    worst_plane = (-dw, f"{cub.id} {w}")
+            traces[n].add([s.t, d] + walls)
+            margin = min(margin, float(np.min(np.minimum(s.q[i] - s.robots[i].q_min, s.robots[i].q_max - s.q[i]))))
+
+    bar = Progress(path_steps(s, waypoints, speed, hold), "infant")
+    drive(s, waypoints, speed, hold, sample, _ticker(bar), sample_every=1)
+    bar.close()
+    result = {
+        "experiment": "infant",
+        "steps": s.steps,
+        "entry_sphere": [
+            {"robot": n, "radius_mm": 1e3 * next(c.d_safe for c in spheres.values() if c.robots[0] == i),
+             "max_distance_mm": 1e3 * worst_sphere[n][0], "max_violation_mm": 1e3 * max(worst_sphere[n][1], 0.0)}
+            for i, n in enumerate(names)
+        ],
+        "planes": {"max_violation_mm": 1e3 * max(worst_plane[0], 0.0), "worst": worst_plane[1],
+                   "closest_mm": -1e3 * worst_plane[0]},
+        "joint_limit_margin_min": margin,
+        "failed_solves": s.failed_solves,
+    }
+    if out is not None:
+        from .plots import plot_infant
+
+        for n, tr in traces.items():
+            tr.write_csv(out / f"infant_{n}.csv")
+        plot_infant(traces, {n: next(c.d_safe for c in spheres.values() if c.robots[0] == i)
+                             for i, n in enumerate(names)}, out)
     return result
