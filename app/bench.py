@@ -78,10 +78,36 @@ def run_problem(robots, qs, qp: TeleopQP, steps: int, progress: Callable[[int], 
     return {"step_us": percentiles_us(step_s), "solve_us": percentiles_us(solve_s), "failed_solves": failed}
 
 
+def run_scene(scene_id: str, steps: int, solver: str) -> dict:
+    """A scene's full Session.step (mapping, kinematics, QP, integration, impedance) while
+    every master circles 20 mm (master side) at 0.5 Hz."""
+    from .session import Session
+
+    s = Session.from_id(scene_id)
+    s.set_params(solver=solver)
+    starts = {n: m.position.copy() for n, m in s.masters.items()}
+    step_s, solve_s = [], []
+    for i in range(steps):
+        phase = 2 * np.pi * 0.5 * i * s.params.dt
+        for n, p0 in starts.items():
+            s.set_master_pose(n, p0 + 0.02 * np.array([np.cos(phase) - 1.0, np.sin(phase), 0.0]), s.masters[n].wxyz)
+        t0 = time.perf_counter()
+        s.step(1)
+        step_s.append(time.perf_counter() - t0)
+        solve_s.append(s.last.solve_time)
+    return {"step_us": percentiles_us(step_s), "solve_us": percentiles_us(solve_s), "failed_solves": s.failed_solves}
+
+
 def bench(steps: int = 5000, solver: str = "daqp", scene: str | None = None) -> dict:
     """The benchmark's JSON object (see the README)."""
     if scene is not None:
-        raise ValueError(f"unknown scene {scene!r}: scene files are not available yet")
+        from .scene import load_scene
+
+        load_scene(scene)  # a clear SceneError for an unknown id
+        run_scene(scene, min(200, steps), solver)  # warm-up
+        out = {"scene": scene, "steps": steps, "solver": solver}
+        out.update(run_scene(scene, steps, solver))
+        return out
     robots, qs, qp = dvrk_problem(solver)
     run_problem(robots, qs, qp, min(200, steps))  # warm-up: imports, solver set-up
     robots, qs, qp = dvrk_problem(solver)

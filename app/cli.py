@@ -31,7 +31,58 @@ def build_parser() -> argparse.ArgumentParser:
                    "a comma-separated list runs an A/B comparison")
     b.add_argument("--scene", default=None, help="run a scene's full step instead of the built-in problem")
     b.add_argument("--json", action="store_true", help="print one JSON object per solver")
+    s = sub.add_parser("serve", help="run the console, the HTTP API (/docs) and the landing page")
+    s.add_argument("--scene", default=None, help="scene of the start-up session (default dvrk_peg_transfer; "
+                   "see `vfi-teleop scenes`)")
+    s.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1, this machine only)")
+    s.add_argument("--port", type=_port, default=8080, help="port of the API and landing page (default 8080); "
+                   "each console gets a free port of its own")
+    sub.add_parser("scenes", help="list the scenes: id, title, description")
+    e = sub.add_parser("experiment", help="reproduce the paper's experiments in simulation (Sec. V)")
+    e.add_argument("name", choices=["dvrk-beta", "infant"], help="dvrk-beta: Sec. V-A; infant: Sec. V-B")
+    e.add_argument("--json", action="store_true", help="print the results as one JSON object")
+    e.add_argument("--out", default=None, help="write CSV time series and PNG plots into this folder")
     return p
+
+
+def _port(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a port number, got {text!r}") from None
+    if not 0 <= v <= 65535:
+        raise argparse.ArgumentTypeError(f"must be in [0, 65535], got {v}")
+    return v
+
+
+def _serve(args) -> int:
+    from .scene import DEFAULT_SCENE
+    from .server import ServeError, serve
+
+    try:
+        return serve(args.scene or DEFAULT_SCENE, host=args.host, port=args.port)
+    except ServeError as exc:
+        print(f"vfi-teleop serve: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 0
+
+
+def _scenes(args) -> int:
+    from .scene import load_scene, scene_ids
+
+    for sid in scene_ids():
+        sc = load_scene(sid)
+        words = " ".join(sc.description.split())
+        first = words.split(". ")[0].rstrip(".") + "." if words else ""
+        print(f"{sid:<24} {sc.title}\n{'':<24} {first}")
+    return 0
+
+
+def _experiment(args) -> int:
+    from .cli_experiment import run
+
+    return run(args.name, args.json, args.out)
 
 
 def _bench(args) -> int:
@@ -64,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     try:
-        return {"bench": _bench}[args.command](args)
+        return {"bench": _bench, "serve": _serve, "scenes": _scenes, "experiment": _experiment}[args.command](args)
     except (ValueError, OSError) as exc:
         print(f"vfi-teleop {args.command}: {exc}", file=sys.stderr)
         return 2
