@@ -26,12 +26,12 @@ insertion 0.15 m/s, roll and wrist 3.0 rad/s, jaw 2.0 rad/s.
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from .urdf_writer import (
+    write_main,
     Visual,
     box_at,
     cylinder_between,
@@ -170,10 +170,7 @@ def psm_urdf() -> str:
 
 def main(argv: list[str] | None = None) -> None:
     """Write the URDF to argv[0] or to robots/psm.urdf."""
-    argv = sys.argv[1:] if argv is None else argv
-    out = Path(argv[0]) if argv else URDF_PATH
-    out.write_text(psm_urdf())
-    print(f"wrote {out}")
+    write_main(psm_urdf, URDF_PATH, argv)
 
 
 if __name__ == "__main__":

@@ -24,12 +24,12 @@ each link frame (VS050 links), or given directly in the flange frame (forceps).
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from .urdf_writer import (
+    write_main,
     Visual,
     box_at,
     cylinder_between,
@@ -190,10 +190,7 @@ def smartarm_urdf() -> str:
 
 def main(argv: list[str] | None = None) -> None:
     """Write the URDF to argv[0] or to robots/smartarm.urdf."""
-    argv = sys.argv[1:] if argv is None else argv
-    out = Path(argv[0]) if argv else URDF_PATH
-    out.write_text(smartarm_urdf())
-    print(f"wrote {out}")
+    write_main(smartarm_urdf, URDF_PATH, argv)
 
 
 if __name__ == "__main__":

@@ -173,21 +173,8 @@ class Robot:
         self._check_shaft_direction(path)
 
     @classmethod
-    def from_urdf(
-        cls,
-        path: str | Path,
-        tip_frame: str,
-        shaft_frame: str,
-        shaft_axis: str | Sequence[float],
-        shaft_ends: tuple[float, float],
-        q_home: Sequence[float] | None = None,
-        forceps_joints: Sequence[str] = (),
-        display_joints: Sequence[str] = (),
-        frames: Sequence[FrameSpec] = (),
-        name: str | None = None,
-        base: tuple[Sequence[float], Sequence[float]] | None = None,
-    ) -> Robot:
-        """Declare any URDF as a Robot.
+    def from_urdf(cls, path: str | Path, *args, **kwargs) -> Robot:
+        """Declare any URDF as a Robot (the arguments of ``Robot``).
 
         tip_frame: link or frame of the tool tip. shaft_frame: link whose local
         ``shaft_axis`` ('x', '-z', or a 3-vector) is the shaft direction; the shaft
@@ -197,8 +184,7 @@ class Robot:
         joints mimicking them follow. frames: extra frames to report per step.
         base: (position m, wxyz) of the model origin in the world.
         """
-        return cls(path, tip_frame, shaft_frame, shaft_axis, shaft_ends, q_home, forceps_joints,
-                   display_joints, frames, name, base)
+        return cls(path, *args, **kwargs)
 
     @staticmethod
     def _columns(model: pin.Model, joint: int) -> Array:

@@ -194,3 +194,14 @@ def robot_xml(name: str, comment: str, materials: dict[str, tuple[float, float, 
         f"<!-- {comment} -->\n"
         f'<robot name="{name}">\n{materials_xml(materials)}\n{body}\n</robot>\n'
     )
+
+
+def write_main(urdf_text, default_path, argv: list[str] | None = None) -> None:
+    """A generator's command line: write ``urdf_text()`` to argv[0] or to ``default_path``."""
+    import sys
+    from pathlib import Path
+
+    argv = sys.argv[1:] if argv is None else argv
+    out = Path(argv[0]) if argv else default_path
+    out.write_text(urdf_text())
+    print(f"wrote {out}")
