@@ -315,7 +315,7 @@ def create_app(registry: Registry) -> FastAPI:
 
     from .api_links import router as links_router
 
-    app = FastAPI(title="vfi-teleop", default_response_class=FiniteJSONResponse,
+    app = FastAPI(title="vfi-teleop", default_response_class=FiniteJSONResponse, docs_url=None,
                   description="Teleoperation of surgical robots in constrained workspaces (vector field "
                   "inequalities). JSON in SI units (m, rad, N, s). " + TOKEN_HELP.capitalize() + " is needed to "
                   "change a session.")
@@ -325,4 +325,23 @@ def create_app(registry: Registry) -> FastAPI:
     app.include_router(links_router)
     if STATIC_DIR.is_dir():
         app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
+    _offline_docs(app)
     return app
+
+
+def _offline_docs(app: FastAPI) -> None:
+    """Swagger UI at /docs from the files the swagger-ui-bundle package ships (no CDN:
+    the console must work without the internet)."""
+    from fastapi.openapi.docs import get_swagger_ui_html
+    from fastapi.staticfiles import StaticFiles
+    from swagger_ui_bundle import swagger_ui_path
+
+    app.mount("/docs-assets", StaticFiles(directory=swagger_ui_path), name="docs-assets")
+
+    @app.get("/docs", include_in_schema=False)
+    def docs():
+        return get_swagger_ui_html(openapi_url=app.openapi_url, title="vfi-teleop API",
+                                   swagger_js_url="/docs-assets/swagger-ui-bundle.js",
+                                   swagger_css_url="/docs-assets/swagger-ui.css",
+                                   swagger_favicon_url="/static/favicon.svg" if (STATIC_DIR / "favicon.svg").exists()
+                                   else "/docs-assets/favicon-32x32.png")

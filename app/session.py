@@ -47,7 +47,7 @@ MASTER_VELOCITY_TIME_CONSTANT = 0.02
 """s: low-pass filter on the master velocity used by the viscosity term of eq. (7)
 (the browser sends poses at <= 20 Hz; a raw difference would spike)."""
 
-MAX_STEPS_PER_CALL = 100_000
+MAX_STEPS_PER_CALL = 20_000  # ~6 s of compute at ~0.3 ms a step
 
 
 class InputError(ValueError):
@@ -341,6 +341,7 @@ class Session:
                 robots.append({
                     "name": r.name, "q": self.q[i].tolist(),
                     "tip": {"position": k.tip.t.tolist(), "wxyz": k.rotation.r.tolist()},
+                    "shaft": {"a": k.shaft.a.t.tolist(), "b": k.shaft.b.t.tolist()},  # b: tool-tip side
                     "desired": {"position": list(map(float, tgt.t_d)), "wxyz": list(map(float, tgt.r_d))},
                     "tracking_error": err.tolist(), "tracking_error_m": e, "tracking_error_mm": 1e3 * e,
                     "rotation_error_rad": ang,

@@ -458,7 +458,13 @@ def test_non_finite_values_in_a_state_become_null(client, session, registry):
 
 
 def test_docs_and_openapi_are_served(client):
-    assert client.get("/docs").status_code == 200
+    page = client.get("/docs")
+    assert page.status_code == 200
+    # Swagger UI comes from this server, not from a CDN (no internet here)
+    assert "cdn" not in page.text.lower() and "/docs-assets/swagger-ui-bundle.js" in page.text
+    js = client.get("/docs-assets/swagger-ui-bundle.js")
+    assert js.status_code == 200 and len(js.content) > 100_000
+    assert client.get("/docs-assets/swagger-ui.css").status_code == 200
     spec = client.get("/openapi.json").json()
     for p in ("/api/scenes", "/api/sessions", "/api/sessions/{id}/state", "/api/sessions/{id}/masters/{name}/pose",
               "/api/sessions/{id}/params", "/api/sessions/{id}/step", "/api/sessions/{id}/stream"):

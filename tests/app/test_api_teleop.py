@@ -18,20 +18,13 @@ from app.api import create_app
 from app.registry import Registry
 
 SCENE = "dvrk_peg_transfer"
-WRIST_M = 0.019
-"""m: PSM tool tip to the tool end of the shaft along the shaft (Large Needle Driver at the
-home wrist angles); used only when the state does not carry the shaft's end points."""
 PAST_M = 0.010  # how far past the right shaft's axis the left shaft is asked to go
 STEPS = 1500  # 1.5 s at dt = 1 ms: several tracking time constants (1 / eta = 20 ms)
 
 
 def shaft(robot: dict, rcm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The tool shaft a -> b (b at the tip side) from the state (or from the RCM and the tip)."""
-    if "shaft" in robot:
-        return np.asarray(robot["shaft"]["a"], float), np.asarray(robot["shaft"]["b"], float)
-    tip = np.asarray(robot["tip"]["position"], float)
-    d = (tip - rcm) / np.linalg.norm(tip - rcm)  # a PSM shaft passes through its remote centre of motion
-    return rcm, tip - WRIST_M * d
+    """The tool shaft a -> b (b at the tip side) from the state."""
+    return np.asarray(robot["shaft"]["a"], float), np.asarray(robot["shaft"]["b"], float)
 
 
 def constraint(state: dict, cid: str) -> dict:
