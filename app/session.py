@@ -400,55 +400,14 @@ class Session:
 
     def start_recording(self) -> None:
         """Record from now on: a checkpoint of the current state, then every input."""
+        from .recording import checkpoint
+
         with self.lock:
             self._recording = []
-            self._checkpoint = self._state()
-
-    def _state(self) -> dict:
-        """Everything step() depends on, as JSON-exact data (floats round-trip through repr)."""
-        qp = self.qp
-        return {
-            "t": self.t, "steps": self.steps, "failed_solves": self.failed_solves,
-            "q": [q.tolist() for q in self.q],
-            "targets": [[list(map(float, tg.t_d)), list(map(float, tg.r_d))] for tg in self.targets],
-            "params": {k: getattr(self.params, k) for k in ("alpha", "beta", "eta", "eta_d")},
-            "impedance": [self.impedance.eta_f, self.impedance.eta_V],
-            "solver": qp.solver, "enabled": dict(self._enabled),
-            "prediction": None if qp._layout is None else
-            [[list(x) for x in qp._layout], qp._pred.tolist(), qp._bound.tolist()],
-            "masters": {
-                n: {"position": m.position.tolist(), "wxyz": m.wxyz.tolist(), "velocity": m.velocity.tolist(),
-                    "prev_position": m.prev_position.tolist(), "force": m.force.tolist(),
-                    "mapping": m.mapping.state()}
-                for n, m in self.masters.items()
-            },
-        }
-
-    def _restore(self, st: dict) -> None:
-        self.t, self.steps, self.failed_solves = st["t"], st["steps"], st["failed_solves"]
-        self.q = [np.array(q) for q in st["q"]]
-        self.kins = [r.kinematics(q) for r, q in zip(self.robots, self.q)]
-        self.targets = [Target(np.array(a), np.array(b)) for a, b in st["targets"]]
-        for k, v in st["params"].items():
-            setattr(self.params, k, v)
-        self.impedance = CartesianImpedance(*st["impedance"])
-        if st["solver"] != self.qp.solver:
-            self.qp.set_solver(st["solver"])
-        for cid, on in st["enabled"].items():
-            self.set_constraint_enabled(cid, on)
-        if st["prediction"] is not None:
-            layout, pred, bound = st["prediction"]
-            self.qp._layout = tuple((cid, k) for cid, k in layout)
-            self.qp._pred, self.qp._bound = np.array(pred), np.array(bound)
-        for n, ms in st["masters"].items():
-            m = self.masters[n]
-            m.position, m.wxyz = np.array(ms["position"]), np.array(ms["wxyz"])
-            m.velocity, m.prev_position = np.array(ms["velocity"]), np.array(ms["prev_position"])
-            m.force = np.array(ms["force"])
-            m.mapping.set_state(ms["mapping"])
+            self._checkpoint = checkpoint(self)
 
     def save_recording(self, path: str | Path) -> None:
-        """Write the scene id, every input since start_recording and the final state (JSON)."""
+        """Write the scene, the checkpoint, every input since start_recording and the final state (JSON)."""
         with self.lock:
             if self._recording is None:
                 raise InputError("not recording: call start_recording() first")
@@ -461,23 +420,6 @@ class Session:
         """A fresh session at the recording's checkpoint with the recorded inputs applied in
         order: its q equals the recorded session's bit for bit (with a stateless QP backend:
         daqp, the default, or quadprog; PIQP keeps solver state between steps)."""
-        from .scene import parse_scene
+        from .recording import replay
 
-        data = json.loads(Path(path).read_text())
-        s = Session(parse_scene(data["scene"], str(path)))
-        s._restore(data["start"])
-        for ev in data["events"]:
-            op = ev["op"]
-            if op == "reset":
-                s.reset()
-            elif op == "pose":
-                s.set_master_pose(ev["name"], ev["position"], ev["wxyz"])
-            elif op == "clutch":
-                s.set_clutch(ev["name"], ev["engaged"])
-            elif op == "params":
-                s.set_params(**ev["values"])
-            elif op == "constraint":
-                s.set_constraint_enabled(ev["id"], ev["enabled"])
-            elif op == "step":
-                s.step(ev["n"])
-        return s
+        return replay(path)

@@ -22,7 +22,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ._jit import jit
-from .dq import Array, cross
+from .dq import Array
 from .primitives import Line, Plane, Point, Segment
 
 PARALLEL_TOLERANCE = 1e-12

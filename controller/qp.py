@@ -27,14 +27,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Literal, NamedTuple, Sequence
 
-import math
-
 import numpy as np
 
+from .assembly import all_finite, predictions, robot_objective_into, vfi_inequalities
 from .constraints import VFI, ConstraintReport, JointLimits
 from .dq import Array
 from .solvers import INF, Backend, make_backend
-from .assembly import all_finite, predictions, robot_objective_into, vfi_inequalities
 
 HESSIAN_REGULARIZATION = 1e-9
 """Added to the Hessian diagonal so it is positive definite even for a weight of 0."""

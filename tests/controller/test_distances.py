@@ -25,7 +25,7 @@ from controller.constraints import (
     TipToTip,
 )
 from controller.dq import rotation_matrix
-from controller.primitives import Point, Segment, plane_from_frame, point_jacobian, segment_from_points
+from controller.primitives import Point, plane_from_frame, point_jacobian, segment_from_points
 
 from .chain import RandomChain, finite_difference
 
