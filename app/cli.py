@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 
@@ -31,6 +32,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "a comma-separated list runs an A/B comparison")
     b.add_argument("--scene", default=None, help="run a scene's full step instead of the built-in problem")
     b.add_argument("--json", action="store_true", help="print one JSON object per solver")
+    b.add_argument("--serve", action="store_true",
+                   help="measure the served console instead: control periods on time, render rate and "
+                   "gizmo-to-robot latency with 4 websocket clients (--scene, default the dVRK scene)")
+    b.add_argument("--seconds", type=_positive_int, default=10, help="with --serve: how long to measure (s)")
     s = sub.add_parser("serve", help="run the console, the HTTP API (/docs) and the landing page")
     s.add_argument("--scene", default=None, help="scene of the start-up session (default dvrk_peg_transfer; "
                    "see `vfi-teleop scenes`)")
@@ -89,6 +94,16 @@ def _bench(args) -> int:
     from controller.solvers import available_solvers
 
     from .bench import bench
+
+    if args.serve:
+        from .bench_serve import bench_serve
+        from .scene import DEFAULT_SCENE, load_scene
+
+        load_scene(args.scene or DEFAULT_SCENE)  # a clear error for an unknown id
+        with contextlib.redirect_stdout(sys.stderr):  # viser's start-up banner: stdout stays JSON
+            out = bench_serve(args.scene or DEFAULT_SCENE, seconds=args.seconds, clients=4)
+        print(json.dumps(out))
+        return 0
 
     solvers = [s.strip() for s in args.solver.split(",") if s.strip()]
     for s in solvers:

@@ -20,7 +20,7 @@ import math
 import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -95,6 +95,21 @@ PARAM_RANGES = {
     "eta_f": (0.0, 1e4, "in [0, 10000] N/m"),
     "eta_V": (0.0, 1e3, "in [0, 1000] N s/m"),
 }
+
+
+class Capture(NamedTuple):
+    t: float
+    steps: int
+    q: list
+    kins: list
+    targets: list
+    last: Any
+    failed_solves: int
+    masters: tuple  # (name, robot index, position, wxyz, clutched, motion scale, force)
+    enabled: dict
+    solver: str
+    params: tuple  # alpha, beta, eta, eta_d, dt
+    impedance: CartesianImpedance
 
 
 class Session:
@@ -328,65 +343,23 @@ class Session:
         self.steps += 1
 
     # ------------------------------------------------------------------ output
+    def capture(self) -> Capture:
+        """References to the current state, cheap enough for every control period: the
+        arrays it holds are never changed in place, so ``snapshot_of`` may build the JSON
+        from it later in another thread without the lock."""
+        with self.lock:
+            return Capture(
+                self.t, self.steps, self.q, self.kins, list(self.targets), self.last, self.failed_solves,
+                tuple((m.name, m.robot, m.position, m.wxyz, m.mapping.clutched, m.mapping.motion_scale, m.force)
+                      for m in self.masters.values()),
+                dict(self._enabled), self.qp.solver,
+                (self.params.alpha, self.params.beta, self.params.eta, self.params.eta_d, self.params.dt),
+                self.impedance,
+            )
+
     def snapshot(self) -> dict:
         """The state as plain JSON-ready data (SI units; *_mm fields for people)."""
-        with self.lock:
-            res = self.last
-            robots = []
-            for i, (r, k) in enumerate(zip(self.robots, self.kins)):
-                tgt = self.targets[i]
-                err = k.tip.t - tgt.t_d
-                e = float(np.linalg.norm(err))
-                ang = 2.0 * math.acos(min(1.0, abs(float(k.rotation.r @ tgt.r_d))))
-                robots.append({
-                    "name": r.name, "q": self.q[i].tolist(),
-                    "tip": {"position": k.tip.t.tolist(), "wxyz": k.rotation.r.tolist()},
-                    "shaft": {"a": k.shaft.a.t.tolist(), "b": k.shaft.b.t.tolist()},  # b: tool-tip side
-                    "desired": {"position": list(map(float, tgt.t_d)), "wxyz": list(map(float, tgt.r_d))},
-                    "tracking_error": err.tolist(), "tracking_error_m": e, "tracking_error_mm": 1e3 * e,
-                    "rotation_error_rad": ang,
-                    "joint_limit_margin": float(np.min(np.minimum(self.q[i] - r.q_min, r.q_max - self.q[i]))),
-                })
-            masters = []
-            for m in self.masters.values():
-                masters.append({
-                    "name": m.name, "robot": self.robots[m.robot].name,
-                    "position": m.position.tolist(), "wxyz": m.wxyz.tolist(),
-                    "clutch": m.mapping.clutched, "motion_scale": m.mapping.motion_scale,
-                    "force": m.force.tolist(), "force_n": float(np.linalg.norm(m.force)),
-                })
-            constraints = []
-            for c in self.constraints:  # measured at this state, enabled or not
-                c.block(self.kins)
-            reports = {c.id: c.report() for c in self.constraints}
-            for cid, kind in self.constraint_kinds.items():
-                if cid in reports:
-                    rep = reports[cid]
-                    d, ds, v, detail = rep.distance, rep.safe_distance, rep.violation, rep.detail
-                else:  # joint limits: distance = smallest margin to a limit
-                    i, lim = self.joint_limits[cid]
-                    d, ds, v, detail = lim.margin(self.q[i]), 0.0, max(0.0, -lim.margin(self.q[i])), "joint"
-                finite = math.isfinite(d)
-                constraints.append({
-                    "id": cid, "kind": kind, "enabled": self._enabled[cid],
-                    "distance": d if finite else None, "safe_distance": ds, "violation": v,
-                    "distance_mm": 1e3 * d if finite else None, "safe_distance_mm": 1e3 * ds,
-                    "violation_mm": 1e3 * v, "detail": detail,
-                })
-            return {
-                "scene": self.scene.id, "time": self.t, "steps": self.steps,
-                "robots": robots, "masters": masters, "constraints": constraints,
-                "solver": {
-                    "name": self.qp.solver, "ok": res.ok if res else True,
-                    "status": res.status if res else "not stepped yet",
-                    "solve_time": res.solve_time if res else 0.0, "failed_solves": self.failed_solves,
-                },
-                "params": {
-                    "alpha": self.params.alpha, "beta": self.params.beta, "eta": self.params.eta,
-                    "eta_d": self.params.eta_d, "dt": self.params.dt,
-                    "eta_f": self.impedance.eta_f, "eta_V": self.impedance.eta_V,
-                },
-            }
+        return snapshot_of(self, self.capture())
 
     # ------------------------------------------------------------------ recording
     def _record(self, event: dict) -> None:
@@ -423,3 +396,57 @@ class Session:
         from .recording import replay
 
         return replay(path)
+
+
+def snapshot_of(session: Session, cap: Capture) -> dict:
+    """The JSON-ready state of a capture; reads only what never changes after building
+    (robots' limits, constraint geometry), so it needs no lock."""
+    res = cap.last
+    robots = []
+    for i, (r, k) in enumerate(zip(session.robots, cap.kins)):
+        tgt, q = cap.targets[i], cap.q[i]
+        err = k.tip.t - tgt.t_d
+        e = math.sqrt(float(err @ err))
+        ang = 2.0 * math.acos(min(1.0, abs(float(k.rotation.r @ tgt.r_d))))
+        robots.append({
+            "name": r.name, "q": q.tolist(),
+            "tip": {"position": k.tip.t.tolist(), "wxyz": k.rotation.r.tolist()},
+            "shaft": {"a": k.shaft.a.t.tolist(), "b": k.shaft.b.t.tolist()},  # b: tool-tip side
+            "desired": {"position": list(map(float, tgt.t_d)), "wxyz": list(map(float, tgt.r_d))},
+            "tracking_error": err.tolist(), "tracking_error_m": e, "tracking_error_mm": 1e3 * e,
+            "rotation_error_rad": ang,
+            "joint_limit_margin": float(np.min(np.minimum(q - r.q_min, r.q_max - q))),
+        })
+    masters = [{
+        "name": name, "robot": session.robots[i].name, "position": p.tolist(), "wxyz": r.tolist(),
+        "clutch": clutched, "motion_scale": scale, "force": f.tolist(), "force_n": math.sqrt(float(f @ f)),
+    } for name, i, p, r, clutched, scale, f in cap.masters]
+    reports = {c.id: c.measure_report(cap.kins) for c in session.constraints}  # this state, enabled or not
+    constraints = []
+    for cid, kind in session.constraint_kinds.items():
+        if cid in reports:
+            rep = reports[cid]
+            d, ds, v, detail = rep.distance, rep.safe_distance, rep.violation, rep.detail
+        else:  # joint limits: distance = smallest margin to a limit
+            i, lim = session.joint_limits[cid]
+            margin = lim.margin(cap.q[i])
+            d, ds, v, detail = margin, 0.0, max(0.0, -margin), "joint"
+        finite = math.isfinite(d)
+        constraints.append({
+            "id": cid, "kind": kind, "enabled": cap.enabled[cid],
+            "distance": d if finite else None, "safe_distance": ds, "violation": v,
+            "distance_mm": 1e3 * d if finite else None, "safe_distance_mm": 1e3 * ds,
+            "violation_mm": 1e3 * v, "detail": detail,
+        })
+    alpha, beta, eta, eta_d, dt = cap.params
+    return {
+        "scene": session.scene.id, "time": cap.t, "steps": cap.steps,
+        "robots": robots, "masters": masters, "constraints": constraints,
+        "solver": {
+            "name": cap.solver, "ok": res.ok if res else True,
+            "status": res.status if res else "not stepped yet",
+            "solve_time": res.solve_time if res else 0.0, "failed_solves": cap.failed_solves,
+        },
+        "params": {"alpha": alpha, "beta": beta, "eta": eta, "eta_d": eta_d, "dt": dt,
+                   "eta_f": cap.impedance.eta_f, "eta_V": cap.impedance.eta_V},
+    }

@@ -130,17 +130,25 @@ class VFI:
 
     def report(self) -> ConstraintReport:
         """Current distance, safe distance and violation (m) of the worst row."""
-        if not self.last_D:
-            return ConstraintReport(self.id, self.enabled, float("nan"), self.d_safe, 0.0)
+        return self.report_of(self.last_D, self.last_detail, self.enabled)
+
+    def measure_report(self, kins: Sequence[Any]) -> ConstraintReport:
+        """The report at ``kins`` without changing this constraint's state (any thread)."""
+        b, labels = self._block(kins)
+        return self.report_of(b.D.tolist(), labels, self.enabled)
+
+    def report_of(self, D_rows: Sequence[float], labels: Sequence[str], enabled: bool) -> ConstraintReport:
+        if not D_rows:
+            return ConstraintReport(self.id, enabled, float("nan"), self.d_safe, 0.0)
         sign = -self.sign
         worst = None
-        for D, label in zip(self.last_D, self.last_detail):
+        for D, label in zip(D_rows, labels):
             d = self.distance_of(D)
             v = sign * (self.d_safe - d)
             if worst is None or v > worst[1]:
                 worst = (d, v, label)
         d, v, label = worst
-        return ConstraintReport(self.id, self.enabled, d, self.d_safe, max(v, 0.0), label)
+        return ConstraintReport(self.id, enabled, d, self.d_safe, max(v, 0.0), label)
 
 
 class PointToPlane(VFI):

@@ -1,0 +1,257 @@
+"""Benchmark of the served console: control loop, render loop and gizmo latency with clients.
+
+``bench_serve(scene, seconds, clients)`` starts a RealtimeSession and a Console,
+connects ``clients`` websocket clients that speak viser's protocol like a browser
+(subprotocol ``viser-v<version>``; they read and decode everything the server
+sends), and from the first one drags a master gizmo with
+``TransformControlsUpdateMessage`` at 20 Hz (the browser's rate). It reports:
+
+* control periods on time: 100 (1 - late / periods) % over the measured window,
+  and the achieved control rate (periods / s);
+* the render loop's rate (frames / s) and Python time per frame;
+* gizmo-to-robot latency: from sending an update with a new target to the first
+  published snapshot whose desired tool position reflects it (median, p99, ms);
+* bytes and messages each client received.
+
+The clients run in a child process (as browsers would), so their decoding does not
+take the server's GIL; send and observation times are both ``time.monotonic``.
+
+Not a test: the numbers depend on the machine. ``ViserWsClient`` is also what the
+tests use to drive the console over the wire.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import msgspec
+import numpy as np
+import viser
+import websockets
+import zstandard
+
+
+def decode_frame(raw: bytes) -> list[dict]:
+    """Messages of one server -> client websocket frame (viser's zstd + msgpack framing)."""
+    n_inner = int.from_bytes(raw[0:8], "little")
+    n_comp = int.from_bytes(raw[8:16], "little")
+    inner = zstandard.ZstdDecompressor().decompress(raw[16:16 + n_comp], max_output_size=n_inner)
+    return list(msgspec.msgpack.decode(inner)["messages"])
+
+
+class ViserWsClient:
+    """A websocket client behaving like a viser browser tab; runs its own asyncio loop thread.
+
+    ``send(type, **fields)`` sends one client -> server message (plain msgpack of the
+    message's fields plus ``type``); everything received is decoded and counted, and
+    ``on_message`` (if given) sees each decoded message in the client's thread.
+    """
+
+    def __init__(self, url: str, decode: bool = True, on_message=None):
+        self.url = url.replace("http://", "ws://").rstrip("/")
+        self.decode = decode
+        self.on_message = on_message
+        self.frames = 0
+        self.bytes = 0
+        self.messages = 0
+        self.types: dict[str, int] = {}
+        self.last: dict[str, dict] = {}  # message type -> last decoded message
+        self._loop = asyncio.new_event_loop()
+        self._ws = None
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, daemon=True, name="viser-ws-client")
+        self._thread.start()
+        if not self._ready.wait(10.0) or self._error is not None:
+            raise ConnectionError(f"could not connect to {self.url}: {self._error!r}")
+
+    def _run(self) -> None:
+        asyncio.set_event_loop(self._loop)
+        self._loop.run_until_complete(self._main())
+
+    async def _main(self) -> None:
+        try:
+            self._ws = await websockets.connect(self.url, subprotocols=[f"viser-v{viser.__version__}"],
+                                                max_size=None, compression=None, close_timeout=0.5)
+        except BaseException as exc:  # noqa: BLE001 - reported by __init__
+            self._error = exc
+            self._ready.set()
+            return
+        self._ready.set()
+        try:
+            async for raw in self._ws:
+                self.frames += 1
+                self.bytes += len(raw)
+                if not self.decode or not isinstance(raw, bytes):
+                    continue
+                for m in decode_frame(raw):
+                    t = m.get("type", "?")
+                    self.types[t] = self.types.get(t, 0) + 1
+                    self.last[t] = m
+                    self.messages += 1
+                    if self.on_message is not None:
+                        self.on_message(m)
+        except websockets.exceptions.ConnectionClosed:
+            pass
+
+    def send(self, type: str, **fields: Any) -> None:
+        payload = msgspec.msgpack.encode({"type": type, **fields})
+        asyncio.run_coroutine_threadsafe(self._ws.send(payload), self._loop).result(5.0)
+
+    def drag(self, name: str, position, wxyz=(1.0, 0.0, 0.0, 0.0), phase: str = "update") -> None:
+        """One gizmo message: phase 'start', 'update' or 'end' (owner '' = the server's scene)."""
+        if phase == "start":
+            self.send("TransformControlsDragStartMessage", name=name, owner="")
+        elif phase == "end":
+            self.send("TransformControlsDragEndMessage", name=name, owner="")
+        else:
+            self.send("TransformControlsUpdateMessage", name=name, owner="",
+                      wxyz=[float(x) for x in wxyz], position=[float(x) for x in position])
+
+    def close(self) -> None:
+        """Close the connection; the client's thread ends when the server has acknowledged it."""
+        if self._ws is not None and self._thread.is_alive():
+            asyncio.run_coroutine_threadsafe(self._ws.close(), self._loop)  # its loop ends with the connection
+        self._thread.join(5.0)
+
+
+def _percentile(values: list[float], q: float) -> float | None:
+    return float(np.percentile(values, q)) if values else None
+
+
+def _clients_worker(url: str, clients: int, seconds: float, gizmo: str, p0: list[float], wxyz: list[float],
+                    amplitude: float) -> dict:
+    """In a separate process (like browsers): connect, drag from the first client, drain all."""
+    conns = [ViserWsClient(url, decode=(i == 0)) for i in range(clients)]
+    print("connected", flush=True)
+    sys.stdin.readline()  # the parent's "go" after its warm-up
+    p0a = np.asarray(p0, float)
+    sent: list[tuple[float, list[float]]] = []
+    driver = conns[0] if conns else None
+    if driver is not None:
+        driver.drag(gizmo, p0a, wxyz, phase="start")
+    t0 = time.monotonic()
+    k = 0
+    while time.monotonic() - t0 < seconds:
+        if driver is not None:
+            ang = 2.0 * np.pi * 0.25 * k * 0.05  # a 20 mm circle at 0.25 Hz, a new target every update
+            # (+1 um of height per update: every target differs, so each can be recognised)
+            target = (p0a + amplitude * np.array([np.cos(ang) - 1.0, np.sin(ang), 0.0]) + [0.0, 0.0, 1e-6 * k]).tolist()
+            sent.append((time.monotonic(), target))
+            driver.drag(gizmo, target, wxyz)
+        k += 1
+        time.sleep(max(0.0, t0 + 0.05 * k - time.monotonic()))  # 20 Hz, the browser's rate
+    if driver is not None:
+        driver.drag(gizmo, p0a, wxyz, phase="end")
+    time.sleep(0.3)
+    out = {"sent": sent, "received": [{"frames": c.frames, "bytes": c.bytes, "messages": c.messages} for c in conns]}
+    for c in conns:
+        c.close()
+    return out
+
+
+def bench_serve(scene: str = "dvrk_peg_transfer", seconds: float = 10.0, clients: int = 4,
+                warmup: float = 1.5, amplitude: float = 0.02) -> dict:
+    """Serve ``scene``, connect ``clients`` (in a child process), drag the first master at 20 Hz
+    for ``seconds``; see the module docstring."""
+    from .console import Console
+    from .realtime import RealtimeSession
+    from .session import Session
+
+    rt = RealtimeSession(Session.from_id(scene)).start()
+    console = Console(rt, port=0)
+    proc = None
+    try:
+        snap = rt.snapshot()
+        if not snap["masters"]:
+            raise ValueError(f"scene {scene!r} has no master to drive")
+        m = snap["masters"][0]
+        name, p0, wxyz = m["name"], list(m["position"]), list(m["wxyz"])
+        robot = next(i for i, r in enumerate(snap["robots"]) if r["name"] == m["robot"])
+        mapping = rt.session.masters[name].mapping
+        args = json.dumps([console.url, clients, seconds, console.gizmos[name].name, p0, wxyz, amplitude])
+        proc = subprocess.Popen([sys.executable, "-m", "app.bench_serve", "--worker", args], stdin=subprocess.PIPE,
+                                stdout=subprocess.PIPE, text=True, cwd=str(Path(__file__).resolve().parent.parent))
+        if proc.stdout.readline().strip() != "connected":
+            raise RuntimeError("the websocket clients did not connect")
+        time.sleep(warmup)  # initial scene transfer, JIT warm-up
+
+        late0, periods0, frames0 = rt.late_periods, rt.periods, console.frames
+        t_start = time.perf_counter()
+        proc.stdin.write("go\n")
+        proc.stdin.flush()
+        seen: list[tuple[float, tuple]] = []  # (monotonic time, desired position) of each new snapshot
+        last = None
+        while proc.poll() is None and time.perf_counter() - t_start < seconds + 0.2:
+            s = rt.snapshot()
+            if s is not last:
+                last = s
+                seen.append((time.monotonic(), tuple(s["robots"][robot]["desired"]["position"])))
+            time.sleep(0.001)
+        elapsed = time.perf_counter() - t_start
+        periods, late = rt.periods - periods0, rt.late_periods - late0
+        frames = console.frames - frames0
+        rs, stats = console.render_stats(), rt.stats()
+        out, _ = proc.communicate(timeout=30)
+        worker = json.loads(out.strip().splitlines()[-1])
+        # latency: first snapshot showing this target or a later one
+        index = {}
+        for j, (_, target) in enumerate(worker["sent"]):
+            t_d, _ = mapping.desired(np.asarray(target, float), np.asarray(wxyz, float))
+            index[tuple(map(float, t_d))] = j
+        lat_ms, j_seen = [], -1
+        pending = list(range(len(worker["sent"])))
+        for t_obs, des in seen:
+            j_seen = max(j_seen, index.get(des, -1))
+            while pending and pending[0] <= j_seen and t_obs >= worker["sent"][pending[0]][0]:
+                j = pending.pop(0)
+                lat_ms.append(1e3 * (t_obs - worker["sent"][j][0]))
+        return {
+            "scene": scene, "seconds": round(elapsed, 3), "clients": clients,
+            "control": {
+                "dt_ms": 1e3 * rt.session.params.dt,
+                "periods": periods, "late_periods": late,
+                "on_time_pct": 100.0 * (1.0 - late / periods) if periods else None,
+                "rate_hz": periods / elapsed,
+                "step_ms_median": 1e3 * stats["step_time_median"],
+                "solve_us_median": 1e6 * stats["solve_time_median"],
+                "failed_solves": stats["failed_solves"],
+            },
+            "render": {
+                "frames": frames, "rate_hz": frames / elapsed,
+                "frame_ms_median": rs["frame_ms_median"], "frame_ms_max": rs["frame_ms_max"],
+            },
+            "gizmo_latency_ms": {
+                "updates_sent": len(worker["sent"]), "measured": len(lat_ms),
+                "median": _percentile(lat_ms, 50), "p99": _percentile(lat_ms, 99),
+                "max": max(lat_ms) if lat_ms else None,
+            },
+            "clients_received": worker["received"],
+        }
+    finally:
+        if proc is not None and proc.poll() is None:
+            proc.kill()
+        console.stop()
+        rt.stop()
+
+
+def main(argv: list[str] | None = None) -> None:
+    """python -m app.bench_serve [SECONDS] [CLIENTS]  (prints the JSON)."""
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--worker"]:
+        print(json.dumps(_clients_worker(*json.loads(argv[1]))), flush=True)
+        return
+    secs = float(argv[0]) if argv else 10.0
+    n = int(argv[1]) if len(argv) > 1 else 4
+    print(json.dumps(bench_serve(seconds=secs, clients=n), indent=2))
+
+
+if __name__ == "__main__":
+    main()

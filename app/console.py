@@ -1,0 +1,354 @@
+"""The browser console: a viser server showing one RealtimeSession, with master gizmos.
+
+    c = Console(realtime, host="127.0.0.1", port=0)   # serves http://127.0.0.1:<port>/
+    c.drive_master("left", position, wxyz)            # what a gizmo drag calls
+
+Threads: the control loop (``RealtimeSession``) steps the session at dt and
+publishes snapshots; this module's render thread reads ``realtime.snapshot()``
+at ``RENDER_HZ`` and sends only what changed, inside ``server.atomic()``; viser's
+thread pool runs the callbacks (gizmo drags store the latest master pose with
+``session.set_master_pose``, GUI widgets call the session's setters). Nothing
+here waits for the control loop except the session lock that every setter takes
+for microseconds. Every viser client sees the same scene and panel.
+
+Shown per frame (see ``console_scene`` for geometry and colours): both robots,
+the force Gamma of eq. (7) as an arrow at each master gizmo (``ARROW_M_PER_N``)
+with a label in N, the tracking error as a line tool tip -> desired position with
+a label in mm, a faint ghost of the desired tool pose.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import viser
+
+from .console_gui import Panel
+from .console_plots import Plots
+from .console_scene import ConstraintVisuals, WorldVisual
+from .console_urdf import RobotVisual, set_pose
+from .realtime import RealtimeSession
+from .scene import scene_ids
+from .session import InputError, Session
+
+RENDER_HZ = 30.0
+ROBOT_HZ = 20.0  # robot meshes: ~20 pose messages per arm and update, the bulk of a frame's cost
+STATUS_HZ = 2.0
+ARROW_M_PER_N = 0.01  # force arrow length: 1 cm per newton
+ARROW_MIN_N = 0.01  # smaller forces hide the arrow
+ERROR_MIN_MM = 0.3  # smaller tracking errors hide their line and label
+DRIVE_HOLD_S = 0.5  # a gizmo driven less than this ago is not moved to the snapshot's master pose
+GIZMO_SCALE = 0.04
+FORCE_COLOR = (230, 90, 20)
+ERROR_COLOR = (200, 30, 160)
+GHOST_COLOR = (120, 200, 120)
+
+
+class Console:
+    """A viser server showing ``realtime``; see the module docstring."""
+
+    def __init__(self, realtime: RealtimeSession, host: str = "127.0.0.1", port: int = 0, read_only: bool = False,
+                 scene_choices: list[str] | None = None,
+                 on_switch_scene: Callable[[str], RealtimeSession] | None = None):
+        self.read_only = read_only
+        self.scene_choices = list(scene_choices) if scene_choices is not None else scene_ids()
+        self.on_switch_scene = on_switch_scene
+        self.server = viser.ViserServer(host=host, port=port, label="vfi-teleop", verbose=False)
+        self.server.scene.set_up_direction("+z")
+        self.server.scene.configure_default_lights(True, cast_shadow=False)  # shadows: slow, and no help here
+        self.server.gui.configure_theme(control_width="large", show_share_button=False)
+        self.host, self.port = host, self.server.get_port()
+        self.realtime = realtime
+        self.frames = 0  # render loop iterations that read a snapshot
+        self.frame_times: deque[float] = deque(maxlen=300)  # s of Python per frame
+        self._frame_stamps: deque[float] = deque(maxlen=120)
+        self._lock = threading.RLock()  # render frame vs attach
+        self._gen = 0
+        self._owned: RealtimeSession | None = None  # a session started by switch_scene without a callback
+        self._built = False
+        self._driven: dict[str, float] = {}  # master -> last drive_master time (monotonic)
+        self.attach(realtime)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._render_loop, name="console-render", daemon=True)
+        self._thread.start()
+
+    # ------------------------------------------------------------------ public
+    @property
+    def url(self) -> str:
+        return f"http://{self.host}:{self.port}/"
+
+    def stop(self) -> None:
+        """Stop the render thread and the viser server (not the session)."""
+        self._stop.set()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(2.0)
+        self.server.stop()
+        if self._owned is not None:
+            self._owned.stop()
+
+    def drive_master(self, name: str, position, wxyz) -> None:
+        """Store a master handle's pose (what the gizmo's on_update calls); ignored in a watch view."""
+        if self.read_only:
+            return
+        self._driven[name] = time.monotonic()
+        try:
+            self.realtime.session.set_master_pose(name, np.asarray(position, float), np.asarray(wxyz, float))
+        except InputError as exc:
+            self.panel.error(str(exc))
+
+    def attach(self, realtime: RealtimeSession) -> None:
+        """Show ``realtime`` (after a scene switch or a reset): rebuild robots, primitives, GUI."""
+        with self._lock:
+            if self._built:
+                self._teardown()
+            self.realtime = realtime
+            self._gen += 1
+            root = f"/s{self._gen}"
+            self._root = root
+            session = realtime.session
+            snap = realtime.snapshot()
+            scene = self.server.scene
+            with self.server.atomic():
+                self._camera(session, snap)
+                self._root_frame = scene.add_frame(root, show_axes=False)
+                self.robots = [RobotVisual(scene, r, f"{root}/robots/{r.name}") for r in session.robots]
+                for rv, r in zip(self.robots, snap["robots"]):
+                    rv.update(r["q"])
+                WorldVisual(scene, session.scene, f"{root}/world")
+                self.cons = ConstraintVisuals(scene, session, f"{root}/constraints")
+                self.cons.update_poses(self.robots, [r["tip"]["position"] for r in snap["robots"]],
+                                       [True] * len(self.robots))
+                self.panel = Panel(self, snap)
+                with self.panel.plots_folder:
+                    self.plots = Plots(self.server.gui, snap, RENDER_HZ)
+                self.plots.zone = dict(self.cons.zone)
+                self._add_masters(scene, snap, root)
+                self._add_tool_marks(scene, snap, root)
+            self._driven: dict[str, float] = {}
+            self._last_snap: dict | None = None
+            self._last_status = 0.0
+            self._last_robots = 0.0
+            self._robots_behind = False
+            self._built = True
+
+    def switch_scene(self, scene_id: str) -> None:
+        """What the scene selector calls: on_switch_scene(id) then attach; without a callback,
+        start a new session here (and stop the one this console started before)."""
+        if scene_id == self.realtime.session.scene.id:
+            return
+        if self.on_switch_scene is not None:
+            new = self.on_switch_scene(scene_id)
+        else:
+            new = RealtimeSession(Session.from_id(scene_id)).start()
+            if self._owned is not None:
+                self._owned.stop()
+            self._owned = new
+        self.attach(new)
+
+    def reset(self) -> None:
+        """Back to the scene's start; plots start over."""
+        self.realtime.session.reset()
+        self._driven.clear()
+        with self._lock:
+            for r in self.plots.rings.values():
+                r.clear()
+
+    def notify(self, title: str, body: str, client: Any = None) -> None:
+        """A notification on one client (the one that acted) or on all."""
+        clients = [client] if client is not None else list(self.server.get_clients().values())
+        for cl in clients:
+            try:
+                cl.add_notification(title, body, auto_close_seconds=6.0, color="red")
+            except Exception:  # noqa: BLE001 - a client that just left
+                pass
+
+    def render_stats(self) -> dict:
+        """Frames rendered, achieved render rate (Hz) and Python time per frame (ms, median / max)."""
+        st = list(self._frame_stamps)
+        rate = (len(st) - 1) / (st[-1] - st[0]) if len(st) > 1 and st[-1] > st[0] else 0.0
+        ft = sorted(self.frame_times) or [0.0]
+        return {"frames": self.frames, "render_hz": rate, "frame_ms_median": 1e3 * ft[len(ft) // 2],
+                "frame_ms_max": 1e3 * ft[-1]}
+
+    # ------------------------------------------------------------------ building
+    def _camera(self, session: Session, snap: dict) -> None:
+        """Initial view: from the front and above, on the tools' workspace and the master handles."""
+        w = session.scene.world
+        work = [np.asarray(r["tip"]["position"]) for r in snap["robots"]]
+        if w.board is not None:
+            work.append(np.asarray(w.board.center))
+        work += [np.asarray(b.center) for b in w.bodies.values()] + [np.asarray(b.center) for b in w.boxes.values()]
+        pts = work + [np.asarray(m["position"]) for m in snap["masters"]]
+        c = np.mean(work, axis=0)
+        span = float(np.max(np.ptp(np.array(pts), axis=0))) if len(pts) > 1 else 0.2
+        dist = max(0.2, 1.35 * span)
+        view = np.array([0.12, -1.0, 0.62])
+        cam = self.server.initial_camera
+        c = c + [0.3 * dist, 0.0, 0.0]  # the GUI panel covers the right of the view: look a bit right
+        cam.look_at = tuple(c)
+        cam.position = tuple(c + dist * view / np.linalg.norm(view))
+        cam.up = (0.0, 0.0, 1.0)
+        cam.near = 0.005
+
+    def _add_masters(self, scene, snap: dict, root: str) -> None:
+        self.gizmos: dict[str, Any] = {}
+        self.arrows: dict[str, Any] = {}
+        self.force_labels: dict[str, Any] = {}
+        self._arrow_sent: dict[str, tuple] = {}
+        for m in snap["masters"]:
+            name, p, r = m["name"], np.asarray(m["position"]), np.asarray(m["wxyz"])
+            if self.read_only:
+                g = scene.add_frame(f"{root}/masters/{name}", axes_length=0.02, axes_radius=0.001,
+                                    position=tuple(p), wxyz=tuple(r))
+            else:
+                g = scene.add_transform_controls(f"{root}/masters/{name}", scale=GIZMO_SCALE, position=tuple(p),
+                                                 wxyz=tuple(r), depth_test=False, line_width=3.0)
+                g.on_update(self._gizmo_cb(name))
+            scene.add_label(f"{root}/masters/{name}/name", f"master {name}", position=(0.0, 0.0, -0.012),
+                            font_screen_scale=0.8, anchor="top-center")
+            self.gizmos[name] = g
+            self.arrows[name] = scene.add_arrows(f"{root}/force/{name}", np.zeros((1, 2, 3), np.float32), FORCE_COLOR,
+                                                 shaft_radius=0.0012, head_radius=0.003, head_length=0.006,
+                                                 visible=False)
+            self.force_labels[name] = scene.add_label(f"{root}/force/{name}_label", "0.00 N", position=tuple(p),
+                                                      font_screen_scale=0.9, anchor="bottom-left", visible=False)
+
+    def _gizmo_cb(self, name: str) -> Callable[[Any], None]:
+        def cb(event) -> None:
+            g = event.target
+            self.drive_master(name, g.position, g.wxyz)
+        return cb
+
+    def _add_tool_marks(self, scene, snap: dict, root: str) -> None:
+        driven = {m["robot"] for m in snap["masters"]}
+        self.marks: dict[str, dict] = {}
+        for r in snap["robots"]:
+            if r["name"] not in driven:
+                continue
+            tip, des = np.asarray(r["tip"]["position"]), np.asarray(r["desired"]["position"])
+            n = r["name"]
+            self.marks[n] = {
+                "line": scene.add_line_segments(f"{root}/error/{n}", np.array([[tip, des]], np.float32), ERROR_COLOR,
+                                                thickness=3.0, thickness_units="screen", visible=False),
+                "label": scene.add_label(f"{root}/error/{n}_label", "0.0 mm", position=tuple(des),
+                                         font_screen_scale=0.8, anchor="top-left", visible=False),
+                "ghost": scene.add_frame(f"{root}/ghost/{n}", axes_length=0.008, axes_radius=0.0004,
+                                         origin_radius=0.0008, position=tuple(des), wxyz=tuple(r["desired"]["wxyz"])),
+                "sent": None,
+            }
+            scene.add_icosphere(f"{root}/ghost/{n}/ball", radius=0.0025, color=GHOST_COLOR, opacity=0.3)
+
+    def _teardown(self) -> None:
+        self.panel.remove()  # with the plots folder
+        for g in self.gizmos.values():
+            g.remove()
+        self._root_frame.remove()
+
+    # ------------------------------------------------------------------ rendering
+    def _render_loop(self) -> None:
+        period = 1.0 / RENDER_HZ
+        next_t = time.perf_counter()
+        while not self._stop.is_set():
+            t0 = time.perf_counter()
+            try:
+                with self._lock:
+                    self._frame()
+            except Exception as exc:  # noqa: BLE001 - keep rendering; show what broke
+                import traceback
+
+                traceback.print_exc()
+                self.panel._error = (f"render: {type(exc).__name__}: {exc}", time.monotonic())
+            t1 = time.perf_counter()
+            self.frame_times.append(t1 - t0)
+            self._frame_stamps.append(t1)
+            next_t += period
+            if next_t < t1:
+                next_t = t1
+            self._stop.wait(next_t - t1)
+
+    def _frame(self) -> None:
+        rt = self.realtime
+        snap = rt.snapshot()
+        now = time.monotonic()
+        self.frames += 1
+        with self.server.atomic():
+            self.panel.release_holds(now)
+            new = snap is not self._last_snap
+            self._last_snap = snap
+            if new or self._robots_behind:
+                self._robots_behind = now - self._last_robots < 0.95 / ROBOT_HZ
+                if not self._robots_behind:
+                    self._last_robots = now
+                    self._draw_robots(snap)
+            if new:
+                self._draw(snap, now)
+            self.plots.send(now)
+            if now - self._last_status >= 1.0 / STATUS_HZ:
+                self._last_status = now
+                self.panel.sync(snap, rt.stats(), self.render_stats()["render_hz"])
+
+    def _draw_robots(self, snap: dict) -> None:
+        """Robot meshes and the volumes that move with them (at ROBOT_HZ)."""
+        robots = snap["robots"]
+        moved = [rv.update(r["q"]) for rv, r in zip(self.robots, robots)]
+        tips = [np.asarray(r["tip"]["position"]) for r in robots]
+        self.cons.update_poses(self.robots, tips, moved)
+
+    def _draw(self, snap: dict, now: float) -> None:
+        """Constraint colours, plots, tracking errors, ghosts, forces (at RENDER_HZ)."""
+        robots = snap["robots"]
+        self.cons.update_states(snap["constraints"])
+        self.plots.sample(snap)
+        for r in robots:
+            mk = self.marks.get(r["name"])
+            if mk is None:
+                continue
+            key = (tuple(r["tip"]["position"]), tuple(r["desired"]["position"]), tuple(r["desired"]["wxyz"]))
+            if key == mk["sent"]:
+                continue
+            mk["sent"] = key
+            tip, des = np.asarray(key[0]), np.asarray(key[1])
+            show = r["tracking_error_mm"] >= ERROR_MIN_MM
+            if show:
+                mk["line"].points = np.array([[tip, des]], np.float32)
+                set_pose(mk["label"], 0.5 * (tip + des))
+                text = f"{r['tracking_error_mm']:.1f} mm"
+                if mk["label"].text != text:
+                    mk["label"].text = text
+            if mk["line"].visible != show:
+                mk["line"].visible = show
+                mk["label"].visible = show
+            set_pose(mk["ghost"], des, key[2])
+        for m in snap["masters"]:
+            self._draw_master(m, now)
+
+    def _draw_master(self, m: dict, now: float) -> None:
+        name = m["name"]
+        p, F = np.asarray(m["position"]), np.asarray(m["force"])
+        g = self.gizmos[name]
+        dragging = now - self._driven.get(name, -1e9) < DRIVE_HOLD_S
+        if not dragging and (np.abs(np.asarray(g.position) - p).max() > 1e-6
+                             or np.abs(np.asarray(g.wxyz) - np.asarray(m["wxyz"])).max() > 1e-6):
+            set_pose(g, p, m["wxyz"])  # moved by the API, a reset or another view
+        key = (tuple(m["position"]), tuple(m["force"]))
+        if key == self._arrow_sent.get(name):
+            return
+        self._arrow_sent[name] = key
+        arrow, label = self.arrows[name], self.force_labels[name]
+        fn = float(m["force_n"])
+        show = fn >= ARROW_MIN_N
+        if show:
+            end = p + ARROW_M_PER_N * F
+            arrow.points = np.array([[p, end]], np.float32)
+            set_pose(label, end)
+            text = f"{fn:.2f} N"
+            if label.text != text:
+                label.text = text
+        if arrow.visible != show:
+            arrow.visible = show
+            label.visible = show

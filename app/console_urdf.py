@@ -1,0 +1,263 @@
+"""A robot's URDF visuals in viser, posed by a small forward-kinematics pass of its own.
+
+``viser.extras.ViserUrdf.update_cfg`` costs 1.5-2.4 ms per arm (yourdfpy's scene
+graph); every millisecond the render thread spends in Python is taken from the
+1 kHz control loop (the GIL). Here each link is one flat scene node
+``<root>/<link>`` holding its meshes; a frame is
+
+    T_world_link = T_world_base  prod_j  origin_j  motion_j(q_j)
+
+(revolute: rotation about the joint axis; prismatic: translation along it; mimic
+joints: multiplier * q + offset), about 50 us per arm, and a node is sent only when
+its pose moved by more than ``POSITION_TOL`` / ``ROTATION_TOL``. The same pass
+gives the world pose of any link, e.g. the tool shaft for its safety capsule.
+When the robot's pinocchio model (QP joints, display joints locked at 0) can pose
+every shown link, a private pinocchio Data does it instead (~20 us); ``forward``
+is the general path and the reference the tests hold the fast one against.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import trimesh
+import viser
+import yourdfpy
+from viser import _messages as _viser_messages
+
+
+POSITION_TOL = 1e-5  # m: smaller moves of a link are not sent
+ROTATION_TOL = 1e-4  # max |delta R| entry (~0.006 deg)
+
+
+def set_pose(handle, position=None, wxyz=None) -> None:
+    """Set a scene node's pose without viser's per-call ``np.allclose`` (~0.1 ms each).
+
+    The caller has already decided that the pose changed. Uses the handle's queue
+    (viser 1.1 internals) and falls back to the public setters if they are absent.
+    """
+    impl = getattr(handle, "_impl", None)
+    queue = getattr(getattr(impl, "api", None), "_queue_scene_message", None)
+    if queue is None or getattr(impl, "removed", False) or not hasattr(_viser_messages, "SetPositionMessage"):
+        if position is not None:
+            handle.position = position
+        if wxyz is not None:
+            handle.wxyz = wxyz
+        return
+    if position is not None:
+        p = tuple(float(x) for x in position)
+        impl.position[:] = p
+        queue(_viser_messages.SetPositionMessage(impl.name, p))
+    if wxyz is not None:
+        r = tuple(float(x) for x in wxyz)
+        impl.wxyz[:] = r
+        queue(_viser_messages.SetOrientationMessage(impl.name, r))
+
+
+def quaternion_from_matrix(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion wxyz (w >= 0) of a rotation matrix (Shepperd's method, scalar math: ~3 us)."""
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    tr = a + e + i
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        w, x, y, z = 0.25 * s, (h - f) / s, (c - g) / s, (d - b) / s
+    elif a > e and a > i:
+        s = 2.0 * math.sqrt(1.0 + a - e - i)
+        w, x, y, z = (h - f) / s, 0.25 * s, (b + d) / s, (c + g) / s
+    elif e > i:
+        s = 2.0 * math.sqrt(1.0 + e - a - i)
+        w, x, y, z = (c - g) / s, (b + d) / s, 0.25 * s, (f + h) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + i - a - e)
+        w, x, y, z = (d - b) / s, (c + g) / s, (f + h) / s, 0.25 * s
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    return np.array([w, x, y, z])
+
+
+def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+    x, y, z = axis
+    c, s = math.cos(angle), math.sin(angle)
+    C = 1.0 - c
+    return np.array([
+        [c + x * x * C, x * y * C - z * s, x * z * C + y * s],
+        [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
+        [z * x * C - y * s, z * y * C + x * s, c + z * z * C],
+    ])
+
+
+class RobotVisual:
+    """The visual model of one Robot under ``root`` (e.g. ``/robots/psm_left``)."""
+
+    def __init__(self, scene: viser.SceneApi, robot, root: str, color: tuple[int, int, int] | None = None):
+        self.robot = robot
+        self.root = root
+        urdf: yourdfpy.URDF = robot.urdf
+        self._base = robot.base_T.copy()
+        # joints in topological order (parents first), with mimic resolved later
+        joints = list(urdf.joint_map.values())
+        children = {j.child for j in joints}
+        roots = [name for name in urdf.link_map if name not in children]
+        self.root_link = roots[0] if roots else urdf.base_link
+        order, known = [], {self.root_link}
+        pending = joints[:]
+        while pending:
+            progressed = False
+            for j in list(pending):
+                if j.parent in known:
+                    order.append(j)
+                    known.add(j.child)
+                    pending.remove(j)
+                    progressed = True
+            if not progressed:  # disconnected joints: append as they are
+                order.extend(pending)
+                break
+        self._joints = [
+            (j.name, j.parent, j.child, j.type,
+             np.asarray(j.origin if j.origin is not None else np.eye(4), float),
+             np.asarray(j.axis if j.axis is not None else [1.0, 0.0, 0.0], float),
+             (j.mimic.joint, float(j.mimic.multiplier or 1.0), float(j.mimic.offset or 0.0)) if j.mimic else None)
+            for j in order
+        ]
+        self.links = [self.root_link] + [j[2] for j in self._joints]
+        self.handles: dict[str, viser.FrameHandle] = {}
+        self._sent: dict[str, np.ndarray] = {}  # last sent world pose per link
+        self._last_q: np.ndarray | None = None
+        self.world: dict[str, np.ndarray] = {}
+        self._add_nodes(scene, urdf, color)
+        self._names = list(self.handles)
+        self._handle_list = [self.handles[n] for n in self._names]
+        self._sent_stack = np.stack([self._sent[n] for n in self._names]) if self._names else np.zeros((0, 4, 4))
+        self._pin = self._pinocchio_frames()
+
+    def _add_nodes(self, scene, urdf: yourdfpy.URDF, color) -> None:
+        sg = urdf.scene
+        meshes: dict[str, list[trimesh.Trimesh]] = {}
+        if sg is not None:
+            for gname, mesh in sg.geometry.items():
+                link = sg.graph.transforms.parents.get(gname)
+                if link is None:
+                    continue
+                T, _ = sg.graph.get(frame_to=gname, frame_from=link)
+                m = mesh.copy()
+                m.apply_transform(T)
+                meshes.setdefault(link, []).append(m)
+        world = self.forward(self.robot.display_vector(self.robot.q_home_scene
+                                                       if hasattr(self.robot, "q_home_scene") else self.robot.q_home))
+        # a link hung on a fixed or display-only joint (jaws at their shown value) moves with its
+        # parent: its meshes join the parent's node (one pose message less per frame)
+        rigid = set(self.robot.display_joints) | {"fixed"}
+        parent_of = {}
+        for name, parent, child, jtype, _, _, mimic in self._joints:
+            if jtype in rigid or name in rigid or (mimic is not None and mimic[0] in rigid):
+                parent_of[child] = parent
+        for link in list(meshes):
+            node = link
+            while node in parent_of:
+                node = parent_of[node]
+            if node != link:
+                T_node_link = np.linalg.inv(world[node]) @ world[link]
+                for m in meshes.pop(link):
+                    m.apply_transform(T_node_link)
+                    meshes.setdefault(node, []).append(m)
+        for link in self.links:
+            if not meshes.get(link):
+                continue  # nothing to show: no node, nothing to send
+            T = world[link]
+            pos, wxyz = T[:3, 3].copy(), quaternion_from_matrix(T[:3, :3])
+            self.handles[link] = scene.add_frame(f"{self.root}/{link}", show_axes=False, position=pos, wxyz=wxyz)
+            self._sent[link] = T
+            for k, m in enumerate(meshes.get(link, [])):
+                rgb = color
+                if rgb is None:
+                    try:
+                        rgb = tuple(int(c) for c in m.visual.main_color[:3])
+                    except Exception:  # noqa: BLE001 - a mesh without colour
+                        rgb = (180, 180, 190)
+                scene.add_mesh_simple(f"{self.root}/{link}/g{k}", np.asarray(m.vertices, np.float32),
+                                      np.asarray(m.faces, np.uint32), color=rgb)
+
+    def _pinocchio_frames(self):
+        """(data, [(link, frame id)]) to pose the links with the robot's own pinocchio model
+        (about 10 x faster than ``forward``), or None when that model cannot show them:
+        a link missing from it, or display joints whose shown value is not the 0 at which
+        the QP model locks them."""
+        robot, model = self.robot, getattr(self.robot, "model", None)
+        if model is None:
+            return None
+        links = list(dict.fromkeys(self._names + [robot.shaft_frame, robot.tip_frame]))
+        if not all(model.existFrame(link) for link in links):
+            return None
+        cfg = robot.display_cfg(robot.q_home)
+        if any(abs(cfg.get(j, 0.0)) > 0.0 for j in robot.display_joints):
+            return None
+        if any(m is not None and m[2] != 0.0 for *_, m in self._joints):
+            return None
+        return model.createData(), [(link, model.getFrameId(link)) for link in links]
+
+    def _poses(self, q: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """World poses (stack in node order, and by link) at QP joints q."""
+        if self._pin is not None:
+            data, fids = self._pin
+            pin.framesForwardKinematics(self.robot.model, data, q)  # own Data: safe beside the control loop
+            world = {link: data.oMf[fid].homogeneous for link, fid in fids}
+            self.world = world
+        else:
+            world = self.forward(self.robot.display_vector(q))
+        W = np.stack([world[link] for link in self._names]) if self._names else np.zeros((0, 4, 4))
+        return W, world
+
+    def forward(self, cfg: np.ndarray) -> dict[str, np.ndarray]:
+        """World 4 x 4 pose of every link for a visual configuration (yourdfpy actuated order)."""
+        values = dict(zip(self.robot.visual_joint_names, np.asarray(cfg, float).tolist()))
+        out = {self.root_link: self._base}
+        for name, parent, child, jtype, origin, axis, mimic in self._joints:
+            if mimic is not None:
+                q = mimic[1] * values.get(mimic[0], 0.0) + mimic[2]
+            else:
+                q = values.get(name, 0.0)
+            T = origin
+            if jtype in ("revolute", "continuous") and q != 0.0:
+                M = np.eye(4)
+                M[:3, :3] = _axis_angle(axis, q)
+                T = origin @ M
+            elif jtype == "prismatic" and q != 0.0:
+                M = np.eye(4)
+                M[:3, 3] = axis * q
+                T = origin @ M
+            out[child] = out.get(parent, self._base) @ T
+        self.world = out
+        return out
+
+    def update(self, q) -> bool:
+        """Pose the links for QP joints q; send only what moved. True when anything was sent."""
+        q = np.asarray(q, float)
+        if self._last_q is not None and np.array_equal(q, self._last_q):
+            return False
+        self._last_q = q
+        W, _ = self._poses(q)
+        S = self._sent_stack
+        moved = (np.abs(W[:, :3, 3] - S[:, :3, 3]).max(axis=1) > POSITION_TOL) | (
+            np.abs(W[:, :3, :3] - S[:, :3, :3]).max(axis=(1, 2)) > ROTATION_TOL)
+        for k in np.flatnonzero(moved).tolist():
+            set_pose(self._handle_list[k], W[k, :3, 3], quaternion_from_matrix(W[k, :3, :3]))
+            S[k] = W[k]
+        return True
+
+    def shaft(self) -> tuple[np.ndarray, np.ndarray]:
+        """World ends (a, b) of the tool shaft at the last posed configuration (m)."""
+        T = self.world[self.robot.shaft_frame]
+        ax = self.robot.shaft_axis
+        s_a, s_b = self.robot.shaft_ends
+        sign = math.copysign(1.0, s_b - s_a)  # shaft_axis already carries the a -> b sign
+        a_local = ax * sign * s_a
+        b_local = ax * sign * s_b
+        R, t = T[:3, :3], T[:3, 3]
+        return R @ a_local + t, R @ b_local + t
+
+    def remove(self) -> None:
+        for h in self.handles.values():
+            h.remove()
+        self.handles.clear()

@@ -1,0 +1,327 @@
+"""The console in-process (no browser): gizmo driving, force arrow, plots, GUI callbacks.
+
+One Console on a free port serves a RealtimeSession of the dVRK peg-transfer scene;
+each test starts from ``reset()``. Waits poll snapshots with generous limits; no
+assertion is about timing.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from app.console import ARROW_M_PER_N, Console
+from app.realtime import RealtimeSession
+from app.session import Session
+
+SCENE = "dvrk_peg_transfer"
+
+
+def wait_for(pred, timeout=5.0, period=0.02):
+    """Poll ``pred`` until it returns a truthy value; return the last value."""
+    end = time.monotonic() + timeout
+    value = pred()
+    while not value and time.monotonic() < end:
+        time.sleep(period)
+        value = pred()
+    return value
+
+
+@pytest.fixture(scope="module")
+def served():
+    rt = RealtimeSession(Session.from_id(SCENE)).start()
+    c = Console(rt, port=0)
+    yield c, rt
+    c.stop()
+    rt.stop()
+
+
+@pytest.fixture
+def console(served):
+    c, rt = served
+    if rt.paused:
+        rt.resume()
+    c.reset()
+    wait_for(lambda: rt.snapshot()["time"] > 0.05)
+    yield c, rt
+
+
+def robot(snap, name):
+    return next(r for r in snap["robots"] if r["name"] == name)
+
+
+def master(snap, name):
+    return next(m for m in snap["masters"] if m["name"] == name)
+
+
+def drive(c, name, position, wxyz=(1.0, 0.0, 0.0, 0.0), seconds=0.3):
+    """Send the pose like a browser gizmo does: repeatedly at 20 Hz."""
+    end = time.monotonic() + seconds
+    while True:
+        c.drive_master(name, position, wxyz)
+        if time.monotonic() >= end:
+            break
+        time.sleep(0.05)
+
+
+def test_console_serves_on_a_free_port_and_names_its_url(console):
+    c, _ = console
+    assert c.port > 0
+    assert c.url == f"http://127.0.0.1:{c.port}/"
+
+
+def test_drive_master_moves_the_tool_toward_the_target_scaled_by_motion_scale(console):
+    c, rt = console
+    s0 = rt.snapshot()
+    tip0 = np.array(robot(s0, "psm_left")["tip"]["position"])
+    p0 = np.array(master(s0, "left")["position"])
+    step = np.array([-0.02, 0.0, 0.0])  # away from the other arm
+    errors = []
+    end = time.monotonic() + 2.0
+    while time.monotonic() < end:
+        c.drive_master("left", p0 + step, [1.0, 0.0, 0.0, 0.0])
+        errors.append(robot(rt.snapshot(), "psm_left")["tracking_error_mm"])
+        time.sleep(0.02)
+    final = wait_for(lambda: robot(rt.snapshot(), "psm_left")["tracking_error_mm"] < 0.5, timeout=3.0)
+    assert final, "the tool never reached its target"
+    tip1 = np.array(robot(rt.snapshot(), "psm_left")["tip"]["position"])
+    moved = tip1 - tip0
+    assert max(errors) > 2.0  # the target jumped by 10 mm ...
+    assert errors[-1] < max(errors)  # ... and the error fell while the tool followed
+    np.testing.assert_allclose(moved, 0.5 * step, atol=1e-3)  # motion scale 0.5
+    # the desired pose shown as the ghost is the commanded one
+    des = np.array(robot(rt.snapshot(), "psm_left")["desired"]["position"])
+    np.testing.assert_allclose(des, tip0 + 0.5 * step, atol=1e-6)
+
+
+def test_pushing_into_the_board_shows_a_force_arrow_and_the_constraint_as_active(console):
+    c, rt = console
+    p0 = np.array(master(rt.snapshot(), "left")["position"])
+    target = p0 + [0.0, 0.0, -0.12]  # the tool (0.5x) would go 60 mm down, 25 mm through the board
+    drive(c, "left", target, seconds=1.5)
+    snap = rt.snapshot()
+    tip = robot(snap, "psm_left")["tip"]["position"]
+    assert tip[2] > -0.0005  # the board plane held the tip
+    force = master(snap, "left")["force_n"]
+    assert force > 1.0
+    # the render thread drew the arrow: from the master handle, 1 cm per N, labelled in N
+    arrow = c.arrows["left"]
+    assert wait_for(lambda: arrow.visible)
+    assert wait_for(lambda: np.linalg.norm(np.diff(arrow.points[0], axis=0)) > 0.005)
+    pts = np.asarray(arrow.points[0], float)
+    length = float(np.linalg.norm(pts[1] - pts[0]))
+    f_now = master(rt.snapshot(), "left")["force_n"]
+    assert length == pytest.approx(ARROW_M_PER_N * f_now, rel=0.3)
+    assert c.force_labels["left"].text.endswith(" N")
+    assert wait_for(lambda: c.cons.state["left_tip_board"] in ("active", "violated"))
+    # the tracking-error line and label show the gap to the target below the board
+    assert wait_for(lambda: float(c.marks["psm_left"]["label"].text.split()[0]) > 10.0)
+
+
+def test_plots_receive_new_samples_and_data(console):
+    c, rt = console
+    n0, sends0 = c.plots.samples, c.plots.sends
+    p0 = np.array(master(rt.snapshot(), "left")["position"])
+    drive(c, "left", p0 + [0.0, 0.0, 0.01], seconds=0.6)
+    assert wait_for(lambda: c.plots.samples > n0 + 5)
+    assert wait_for(lambda: c.plots.sends > sends0)
+    for key in ("error", "force", "distance"):
+        data = c.plots.handles[key].data
+        assert len(data) == 1 + {"error": 2, "force": 2, "distance": 5}[key]
+        assert len(data[0]) > 5
+        assert np.all(np.diff(data[0]) >= 0.0)  # time runs forward
+    assert max(c.plots.handles["error"].data[1]) > 0.1  # the left tool's error moved
+
+
+def test_disabling_the_board_constraint_from_the_gui_lets_the_tool_through(console):
+    c, rt = console
+    box = c.panel.constraints["left_tip_board"]
+    p0 = np.array(master(rt.snapshot(), "left")["position"])
+    try:
+        box.value = False  # fires on_update synchronously, like a click
+        assert rt.session.snapshot()["constraints"][1]["enabled"] is False
+        assert wait_for(lambda: c.cons.state["left_tip_board"] == "disabled")
+        drive(c, "left", p0 + [0.0, 0.0, -0.12], seconds=1.5)
+        assert robot(rt.snapshot(), "psm_left")["tip"]["position"][2] < -0.005
+    finally:
+        box.value = True
+    assert next(x for x in rt.session.snapshot()["constraints"] if x["id"] == "left_tip_board")["enabled"]
+
+
+def test_beta_slider_and_parameter_inputs_change_the_next_steps(console):
+    c, rt = console
+    c.panel.beta.value = 0.9
+    assert rt.session.params.beta == pytest.approx(0.9)
+    assert wait_for(lambda: rt.snapshot()["params"]["beta"] == pytest.approx(0.9))
+    c.panel.alpha.value = 0.5
+    c.panel.eta.value = 20.0
+    c.panel.scale.value = 0.25
+    assert rt.session.params.alpha == pytest.approx(0.5)
+    assert rt.session.params.eta == pytest.approx(20.0)
+    assert wait_for(lambda: master(rt.snapshot(), "left")["motion_scale"] == pytest.approx(0.25))
+    c.panel.solver.value = "daqp" if "daqp" in c.panel.solver.options else c.panel.solver.options[-1]
+    assert rt.session.qp.solver == c.panel.solver.value
+
+
+def test_a_rejected_value_shows_an_error_and_leaves_the_session_as_it_was(console):
+    c, rt = console
+    eta_d = rt.session.params.eta_d
+    c.panel.eta_d.value = 5000.0  # eta_d * dt >= 1: InputError inside the callback
+    assert rt.session.params.eta_d == eta_d
+    assert c.panel.eta_d.value == pytest.approx(eta_d)  # the widget shows the value in force
+    assert c.panel._error is not None and "eta_d" in c.panel._error[0]
+    assert wait_for(lambda: "eta_d" in c.panel.status.content)
+    c.drive_master("left", [float("nan"), 0.0, 0.0], [1.0, 0.0, 0.0, 0.0])  # also no exception
+    assert "finite" in c.panel._error[0]
+
+
+def test_clutch_hold_button_and_toggle(console):
+    c, rt = console
+    hold = c.panel._hold_cb("left")
+    hold(None)  # the browser's first hold callback
+    assert master(rt.session.snapshot(), "left")["clutch"] is True
+    p0 = np.array(master(rt.snapshot(), "left")["position"])
+    tip0 = np.array(robot(rt.snapshot(), "psm_left")["tip"]["position"])
+    for _ in range(8):  # keep holding while the handle moves: the tool stays
+        hold(None)
+        c.drive_master("left", p0 + [0.0, 0.0, 0.02], [1.0, 0.0, 0.0, 0.0])
+        time.sleep(0.05)
+    tip1 = np.array(robot(rt.snapshot(), "psm_left")["tip"]["position"])
+    assert np.linalg.norm(tip1 - tip0) < 1e-4
+    # released: the render loop sees the hold stop and unclutches
+    assert wait_for(lambda: master(rt.session.snapshot(), "left")["clutch"] is False, timeout=3.0)
+    c.panel.clutch_toggles["right"].value = True
+    assert master(rt.session.snapshot(), "right")["clutch"] is True
+    c.panel.clutch_toggles["right"].value = False
+    assert master(rt.session.snapshot(), "right")["clutch"] is False
+
+
+def test_pause_and_resume(console):
+    c, rt = console
+    c.panel.toggle_pause()
+    assert rt.paused
+    time.sleep(0.05)  # a step under way when pausing completes
+    t = rt.snapshot()["time"]
+    time.sleep(0.1)
+    assert rt.snapshot()["time"] == t
+    assert wait_for(lambda: c.panel.pause.label == "Resume")
+    c.panel.toggle_pause()
+    assert not rt.paused
+    assert wait_for(lambda: rt.snapshot()["time"] > t)
+
+
+def test_gizmo_follows_a_master_pose_set_through_the_session(console):
+    c, rt = console
+    p = np.array(master(rt.snapshot(), "right")["position"]) + [0.0, 0.01, 0.0]
+    rt.session.set_master_pose("right", p, [1.0, 0.0, 0.0, 0.0])  # e.g. the HTTP API
+    assert wait_for(lambda: np.allclose(c.gizmos["right"].position, p, atol=1e-9))
+
+
+def test_attach_shows_another_session_and_read_only_view_ignores_drives():
+    rt1 = RealtimeSession(Session.from_id(SCENE)).start()
+    rt2 = RealtimeSession(Session.from_id(SCENE)).start()
+    switched = []
+
+    def on_switch(scene_id):
+        switched.append(scene_id)
+        return rt2
+
+    c = Console(rt1, scene_choices=[SCENE, "another"], on_switch_scene=on_switch)
+    watch = Console(rt1, read_only=True)
+    try:
+        assert watch.port != c.port
+        p0 = np.array(master(rt1.snapshot(), "left")["position"])
+        watch.drive_master("left", p0 + [0.0, 0.0, 0.03], [1.0, 0.0, 0.0, 0.0])
+        assert np.allclose(rt1.session.masters["left"].position, p0)
+        watch.panel.beta.value = 0.1  # disabled widget in a watch view: no effect
+        assert rt1.session.params.beta == pytest.approx(0.5)
+        assert all(h.disabled for h in watch.panel.constraints.values())
+        c.panel.scene.value = "another"  # the scene selector
+        assert switched == ["another"]
+        assert c.realtime is rt2
+        p2 = np.array(master(rt2.snapshot(), "left")["position"])
+        drive(c, "left", p2 + [0.0, 0.0, 0.01], seconds=0.3)
+        assert np.allclose(rt2.session.masters["left"].position, p2 + [0.0, 0.0, 0.01])
+        assert np.allclose(rt1.session.masters["left"].position, p0)
+        assert wait_for(lambda: c.frames > 3)
+    finally:
+        c.stop()
+        watch.stop()
+        rt1.stop()
+        rt2.stop()
+
+
+def test_constraint_colour_states_follow_distance_zone_and_enabled():
+    from app.console_scene import constraint_state
+
+    c = {"kind": "tip-plane", "enabled": True, "distance": 0.050, "safe_distance": 0.001, "violation": 0.0}
+    assert constraint_state(c, "restricted") == "inactive"
+    assert constraint_state({**c, "distance": 0.003}, "restricted") == "active"  # within the active band
+    assert constraint_state({**c, "distance": 0.0005, "violation": 0.0005}, "restricted") == "violated"
+    assert constraint_state({**c, "enabled": False, "distance": 0.0}, "restricted") == "disabled"
+    sphere = {"kind": "entry-sphere", "enabled": True, "distance": 0.0005, "safe_distance": 0.002, "violation": 0.0}
+    assert constraint_state(sphere, "safe") == "active"  # 0.5 mm from the entry point, 1.5 mm of margin
+    assert constraint_state({**sphere, "distance": 0.003, "violation": 0.001}, "safe") == "violated"
+    assert constraint_state({**c, "distance": None}, "restricted") == "inactive"  # not measured yet
+
+
+def test_infant_scene_shows_its_body_entry_spheres_and_cuboids():
+    rt = RealtimeSession(Session.from_id("infant_peg_transfer")).start()
+    c = Console(rt)
+    try:
+        ids = {cs.id for cs in rt.session.scene.constraints}
+        assert set(c.cons.tinted) == ids
+        assert len(c.cons.tinted["left_entry_sphere"]) == 1 and len(c.cons.tinted["left_cuboid"]) == 1
+        assert c.cons.zone["left_entry_sphere"] == "safe"
+        assert wait_for(lambda: c.frames > 5)
+        states = set(c.cons.state.values())
+        assert states <= {"inactive", "active", "violated", "disabled"}
+        c.panel.constraints["left_cuboid"].value = False
+        assert wait_for(lambda: c.cons.state["left_cuboid"] == "disabled")
+        edges = c.cons.tinted["left_cuboid"][0]
+        assert tuple(np.asarray(edges.colors).reshape(-1, 3)[0]) == (150, 150, 150)
+        assert set(c.plots.tools) == {"arm_left", "arm_right"}
+    finally:
+        c.stop()
+        rt.stop()
+
+
+class _NullScene:
+    """Just enough of viser's SceneApi for RobotVisual without a server."""
+
+    class _Handle:
+        def __init__(self, **kw):
+            self.position, self.wxyz = kw.get("position"), kw.get("wxyz")
+
+    def add_frame(self, name, **kw):
+        return self._Handle(**kw)
+
+    def add_mesh_simple(self, name, vertices, faces, **kw):
+        return self._Handle(**kw)
+
+
+@pytest.mark.parametrize("scene_id", [SCENE, "infant_peg_transfer"])
+def test_robot_visual_poses_links_like_yourdfpy_and_the_shaft_like_the_controller(scene_id):
+    from app.console_urdf import RobotVisual
+
+    s = Session.from_id(scene_id)
+    rng = np.random.default_rng(0)
+    for r in s.robots:
+        v = RobotVisual(_NullScene(), r, "/r")
+        assert v._pin is not None  # the fast path is used for the shipped robots
+        for _ in range(5):
+            q = r.q_min + rng.random(r.n) * (r.q_max - r.q_min)
+            _, fast = v._poses(q)
+            slow = v.forward(r.display_vector(q))
+            r.urdf.update_cfg(r.display_vector(q))
+            for link in v._names:
+                np.testing.assert_allclose(fast[link], slow[link], atol=1e-9)
+                np.testing.assert_allclose(slow[link], r.base_T @ r.urdf.get_transform(link, r.urdf.base_link),
+                                           atol=1e-9)
+            v.world = fast
+            a, b = v.shaft()
+            k = r.kinematics(q)
+            np.testing.assert_allclose(a, k.shaft.a.t, atol=1e-9)
+            np.testing.assert_allclose(b, k.shaft.b.t, atol=1e-9)

@@ -1,0 +1,109 @@
+"""The console over viser's websocket protocol, with clients that behave like browser tabs.
+
+A client connects with subprotocol ``viser-v<viser.__version__>``, reads and decodes
+everything the server sends (zstd + msgpack frames), and drags a master gizmo with
+the messages a browser sends: TransformControlsDragStartMessage, ...UpdateMessage
+(name, wxyz, position) at 20 Hz, ...DragEndMessage.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from app.bench_serve import ViserWsClient
+from app.console import Console
+from app.realtime import RealtimeSession
+from app.session import Session
+
+
+def wait_for(pred, timeout=5.0, period=0.02):
+    end = time.monotonic() + timeout
+    value = pred()
+    while not value and time.monotonic() < end:
+        time.sleep(period)
+        value = pred()
+    return value
+
+
+@pytest.fixture(scope="module")
+def served():
+    rt = RealtimeSession(Session.from_id("dvrk_peg_transfer")).start()
+    c = Console(rt, port=0)
+    yield c, rt
+    c.stop()
+    rt.stop()
+
+
+class Recorder:
+    """Collects the SetPosition messages a client receives, by node name."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.positions: dict[str, list] = {}
+        self.types: set[str] = set()
+
+    def __call__(self, m: dict) -> None:
+        with self.lock:
+            self.types.add(m["type"])
+            if m["type"] == "SetPositionMessage":
+                self.positions.setdefault(m["name"], []).append(m["position"])
+
+
+def test_gizmo_drag_messages_from_a_websocket_client_move_the_robot_and_every_tab_sees_it(served):
+    c, rt = served
+    c.reset()
+    rec_a, rec_b = Recorder(), Recorder()
+    a = ViserWsClient(c.url, on_message=rec_a)
+    b = ViserWsClient(c.url, on_message=rec_b)  # a second tab, watching
+    try:
+        assert wait_for(lambda: "TransformControlsMessage" in a.types and "TransformControlsMessage" in b.types)
+        gizmo = c.gizmos["right"].name
+        snap = rt.snapshot()
+        m0 = next(m for m in snap["masters"] if m["name"] == "right")
+        r0 = next(r for r in snap["robots"] if r["name"] == "psm_right")
+        p0, tip0 = np.array(m0["position"]), np.array(r0["tip"]["position"])
+        target = p0 + [0.02, 0.0, 0.01]  # away from the other arm and up
+        a.drag(gizmo, p0, phase="start")
+        for k in range(1, 11):  # 0.5 s of drag at the browser's 20 Hz
+            a.drag(gizmo, p0 + (target - p0) * k / 10)
+            time.sleep(0.05)
+        a.drag(gizmo, target, phase="end")
+
+        def tip():
+            return np.array(next(r for r in rt.snapshot()["robots"] if r["name"] == "psm_right")["tip"]["position"])
+
+        assert wait_for(lambda: np.linalg.norm(tip() - (tip0 + 0.5 * (target - p0))) < 1e-3, timeout=5.0)
+        np.testing.assert_allclose(rt.session.masters["right"].position, target)
+        np.testing.assert_allclose(c.gizmos["right"].position, target, atol=1e-12)
+        # both tabs received the robot's links moving (the right arm's nodes)
+        link_prefix = f"{c._root}/robots/psm_right/"
+        for rec in (rec_a, rec_b):
+            assert wait_for(lambda rec=rec: any(n.startswith(link_prefix) for n in list(rec.positions)))
+        # the watching tab also saw the gizmo pose the dragging tab set (viser syncs it)
+        assert wait_for(lambda: gizmo in rec_b.positions
+                        and np.allclose(rec_b.positions[gizmo][-1], target, atol=1e-9))
+    finally:
+        a.close()
+        b.close()
+
+
+def test_a_client_that_sends_a_non_finite_pose_does_not_break_the_console(served):
+    c, rt = served
+    c.reset()
+    a = ViserWsClient(c.url)
+    try:
+        gizmo = c.gizmos["left"].name
+        p0 = np.array(rt.snapshot()["masters"][0]["position"])
+        a.drag(gizmo, p0, phase="start")
+        a.drag(gizmo, [float("nan"), 0.0, 0.0])
+        a.drag(gizmo, p0, phase="end")
+        assert wait_for(lambda: c.panel._error is not None and "finite" in c.panel._error[0])
+        assert np.all(np.isfinite(rt.session.masters["left"].position))
+        t = rt.snapshot()["time"]
+        assert wait_for(lambda: rt.snapshot()["time"] > t)  # still stepping
+    finally:
+        a.close()

@@ -1,0 +1,194 @@
+"""The API against a real uvicorn server on a free port (started and stopped here), the
+real console behind the operator and watch links, and the `vfi-teleop serve` and
+`vfi-teleop scenes` commands (including their one-line errors, exit code 2).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+from app.registry import Registry
+from app.server import ServeError, bind_socket, running
+
+from .test_api_teleop import teleop_flow
+
+ROOT = Path(__file__).resolve().parents[2]
+CLI = [sys.executable, "-m", "app.cli"]
+
+
+def wait_for(pred, timeout=10.0, period=0.02):
+    end = time.monotonic() + timeout
+    value = pred()
+    while not value and time.monotonic() < end:
+        time.sleep(period)
+        value = pred()
+    return value
+
+
+@pytest.fixture(scope="module")
+def server():
+    reg = Registry(console_factory=None)
+    with running(reg, "127.0.0.1", 0) as srv:
+        with httpx.Client(base_url=f"http://127.0.0.1:{srv.port}", timeout=30.0) as client:
+            yield reg, srv, client
+    reg.close()
+
+
+def test_server_binds_to_localhost_on_a_free_port(server):
+    _, srv, client = server
+    assert srv.sock.getsockname()[0] == "127.0.0.1" and srv.port > 0
+    assert client.get("/api/scenes").status_code == 200
+    assert client.get("/").status_code == 200 and client.get("/docs").status_code == 200
+
+
+def test_full_headless_teleoperation_over_real_http(server):
+    _, _, client = server
+    teleop_flow(client)
+
+
+def test_event_stream_over_real_http_stops_when_the_client_goes_away(server):
+    reg, _, client = server
+    body = client.post("/api/sessions", json={"realtime": True}).json()
+    try:
+        t0 = time.monotonic()
+        with client.stream("GET", f"/api/sessions/{body['id']}/stream", params={"rate": 20}) as r:
+            assert r.headers["content-type"].startswith("text/event-stream")
+            events = []
+            for line in r.iter_lines():
+                if line.startswith("data:"):
+                    events.append(json.loads(line[5:]))
+                if len(events) == 4:
+                    break
+            assert reg.streams == 1
+        elapsed = time.monotonic() - t0
+        assert elapsed >= 3 / 20 * 0.8  # the rate is respected (4 events at 20 Hz: >= 150 ms)
+        assert events[-1]["time"] > events[0]["time"]  # a live session: time moves
+        assert wait_for(lambda: reg.streams == 0, timeout=5.0), "the stream kept running after the client left"
+    finally:
+        client.delete(f"/api/sessions/{body['id']}", headers={"X-Operator-Token": body["token"]})
+
+
+def test_bad_input_over_real_http_is_a_4xx_json_body(server):
+    _, _, client = server
+    body = client.post("/api/sessions", json={"realtime": False}).json()
+    h = {"X-Operator-Token": body["token"], "Content-Type": "application/json"}
+    r = client.put(f"/api/sessions/{body['id']}/masters/left/pose", headers=h,
+                   content='{"position": [NaN, 0, 0], "wxyz": [1, 0, 0, 0]}')
+    assert r.status_code == 422 and r.json()["field"].startswith("position")
+    r = client.patch(f"/api/sessions/{body['id']}/params", headers=h, content='{"beta": 3}')
+    assert r.status_code == 422 and r.json()["field"] == "beta"
+    client.delete(f"/api/sessions/{body['id']}", headers=h)
+
+
+def test_bind_socket_reports_a_port_in_use():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        with pytest.raises(ServeError, match="already in use"):
+            bind_socket("127.0.0.1", s.getsockname()[1])
+
+
+# ------------------------------------------------------------------ the real console
+def test_operator_and_watch_links_open_real_consoles():
+    from app.console import Console
+
+    reg = Registry(console_factory=Console)
+    try:
+        with running(reg, "127.0.0.1", 0) as srv, httpx.Client(base_url=f"http://127.0.0.1:{srv.port}",
+                                                               timeout=30.0) as client:
+            body = client.post("/api/sessions", json={"realtime": True}).json()
+            live = reg.peek(body["id"])
+            op = live.console
+            assert isinstance(op, Console) and not op.read_only and op.port != srv.port
+            r = client.get(body["console_url"].removeprefix(f"http://127.0.0.1:{srv.port}"))
+            assert r.status_code == 307 and r.headers["location"] == f"http://127.0.0.1:{op.port}/"
+            page = httpx.get(r.headers["location"], timeout=10.0)
+            assert page.status_code == 200 and "<html" in page.text.lower()
+            r = client.get(f"/watch/{body['id']}")
+            watch = live.watch_console
+            assert r.status_code == 307 and isinstance(watch, Console) and watch.read_only
+            assert r.headers["location"] == f"http://127.0.0.1:{watch.port}/" and body["token"] not in r.text
+            assert httpx.get(r.headers["location"], timeout=10.0).status_code == 200
+            # a watcher's gizmo drive is ignored: the master does not move
+            before = live.session.snapshot()["masters"][0]["position"]
+            watch.drive_master("left", [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0])
+            assert live.session.snapshot()["masters"][0]["position"] == before
+            client.delete(f"/api/sessions/{body['id']}", headers={"X-Operator-Token": body["token"]})
+            with pytest.raises(httpx.TransportError):
+                httpx.get(f"http://127.0.0.1:{op.port}/", timeout=2.0)
+    finally:
+        reg.close()
+
+
+# ------------------------------------------------------------------ the commands
+def run_cli(*args, timeout=60):
+    return subprocess.run([*CLI, *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+
+
+def test_scenes_command_prints_id_title_and_a_line_of_description():
+    from app.scene import load_scene, scene_ids
+
+    r = run_cli("scenes")
+    assert r.returncode == 0, r.stderr
+    for sid in scene_ids():
+        assert sid in r.stdout and load_scene(sid).title in r.stdout
+
+
+def test_serve_with_an_unknown_scene_exits_2_with_one_line():
+    r = run_cli("serve", "--scene", "nope", "--port", "0")
+    assert r.returncode == 2
+    assert r.stderr.strip().count("\n") == 0 and "unknown scene 'nope'" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_serve_on_a_port_in_use_exits_2_with_one_line():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        r = run_cli("serve", "--port", str(s.getsockname()[1]))
+    assert r.returncode == 2
+    assert r.stderr.strip().count("\n") == 0 and "already in use" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_serve_runs_the_default_session_with_its_console_and_stops_on_ctrl_c():
+    proc = subprocess.Popen([*CLI, "serve", "--port", "0"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    try:
+        lines = {}
+        deadline = time.monotonic() + 60
+        while "landing" not in lines and time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            key, _, value = line.partition(":")
+            lines[key.strip()] = value.strip()
+        assert "landing" in lines, (lines, proc.stderr.read() if proc.poll() is not None else "")
+        base = lines["landing"].split()[0].rstrip("/")
+        assert base.startswith("http://127.0.0.1:")
+        sessions = httpx.get(f"{base}/api/sessions", timeout=10).json()
+        assert [s["id"] for s in sessions] == ["default"] and sessions[0]["realtime"]
+        assert sessions[0]["has_console"] and sessions[0]["scene"] == "dvrk_peg_transfer"
+        operator = lines["operator"]
+        assert "token=" in operator and operator.split("token=")[1] not in json.dumps(sessions)
+        r = httpx.get(operator, timeout=10, follow_redirects=True)  # to the console
+        assert r.status_code == 200 and r.url.port == int(lines["console"].split(":")[2].split("/")[0])
+        assert httpx.get(f"{base}/watch/default", timeout=10, follow_redirects=True).status_code == 200
+        state = httpx.get(f"{base}/api/sessions/default/state", timeout=10).json()
+        assert state["time"] > 0.0  # the control loop runs from start-up
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:  # pragma: no cover - a hang is a failure
+            proc.kill()
+            raise
+    assert proc.returncode == 0, proc.stderr.read()
