@@ -104,6 +104,23 @@ def _display_host(host: str) -> str:
     return f"[{host}]" if ":" in host else host
 
 
+def warm_up(scenes: list[str]) -> None:
+    """Step each scene once so numba compiles the control kernels before any control loop
+    runs (the first run on a machine takes ~20 s; later runs load the on-disk cache)."""
+    import threading
+
+    from .session import Session
+
+    note = threading.Timer(1.0, lambda: print("compiling the control kernels (first run on this machine "
+                                              "only, about 20 s) ...", file=sys.stderr, flush=True))
+    note.start()
+    try:
+        for sid in scenes:
+            Session.from_id(sid).step(2)
+    finally:
+        note.cancel()
+
+
 def serve(scene_id: str = DEFAULT_SCENE, host: str = "127.0.0.1", port: int = 8080,
           factory: Callable[..., Any] | None | str = "auto") -> int:
     """Run the server until interrupted. Raises ServeError for an unknown scene or a busy port."""
@@ -114,6 +131,7 @@ def serve(scene_id: str = DEFAULT_SCENE, host: str = "127.0.0.1", port: int = 80
     if scene_id not in scene_ids():
         raise ServeError(f"unknown scene {scene_id!r}; allowed: {', '.join(scene_ids())}")
     sock = bind_socket(host, port)  # before anything slow, so a busy port fails at once
+    warm_up(scene_ids())
     registry = Registry(console_factory=console_factory() if factory == "auto" else factory, host=host)
     try:
         try:
