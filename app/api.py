@@ -288,6 +288,7 @@ async def stream(request: Request, id: str,
 
     async def events():
         reg.streams += 1
+        reg.streams_opened += 1
         try:
             loop = asyncio.get_running_loop()
             next_t, n = loop.time(), 0

@@ -124,6 +124,7 @@ class Registry:
         self._pending = 0
         self._links: OrderedDict[str, dict] = OrderedDict()
         self.streams = 0  # open state streams (for tests and stats)
+        self.streams_opened = 0  # state streams ever opened
 
     # ------------------------------------------------------------------ sessions
     def create(self, scene_id: str, overrides: dict[str, Any] | None = None, realtime: bool = True,

@@ -59,6 +59,7 @@ def test_full_headless_teleoperation_over_real_http(server):
 def test_event_stream_over_real_http_stops_when_the_client_goes_away(server):
     reg, _, client = server
     body = client.post("/api/sessions", json={"realtime": True}).json()
+    opened = reg.streams_opened
     try:
         t0 = time.monotonic()
         with client.stream("GET", f"/api/sessions/{body['id']}/stream", params={"rate": 20}) as r:
@@ -69,7 +70,8 @@ def test_event_stream_over_real_http_stops_when_the_client_goes_away(server):
                     events.append(json.loads(line[5:]))
                 if len(events) == 4:
                     break
-            assert reg.streams == 1
+            assert reg.streams_opened == opened + 1, "the request did not open a stream"
+            assert all("time" in e for e in events), f"the stream ended early: {events[-1]}"
         elapsed = time.monotonic() - t0
         assert elapsed >= 3 / 20 * 0.8  # the rate is respected (4 events at 20 Hz: >= 150 ms)
         assert events[-1]["time"] > events[0]["time"]  # a live session: time moves
