@@ -15,18 +15,11 @@ import pytest
 from app.console import ARROW_M_PER_N, Console
 from app.realtime import RealtimeSession
 from app.session import Session
+from tests.polling import wait_for
 
 SCENE = "dvrk_peg_transfer"
 
 
-def wait_for(pred, timeout=5.0, period=0.02):
-    """Poll ``pred`` until it returns a truthy value; return the last value."""
-    end = time.monotonic() + timeout
-    value = pred()
-    while not value and time.monotonic() < end:
-        time.sleep(period)
-        value = pred()
-    return value
 
 
 @pytest.fixture(scope="module")

@@ -18,15 +18,7 @@ from app.bench_serve import ViserWsClient
 from app.console import Console
 from app.realtime import RealtimeSession
 from app.session import Session
-
-
-def wait_for(pred, timeout=5.0, period=0.02):
-    end = time.monotonic() + timeout
-    value = pred()
-    while not value and time.monotonic() < end:
-        time.sleep(period)
-        value = pred()
-    return value
+from tests.polling import wait_for
 
 
 @pytest.fixture(scope="module")

@@ -19,6 +19,7 @@ import pytest
 
 from app.registry import Registry
 from app.server import ServeError, bind_socket, running
+from tests.polling import wait_for
 
 from .test_api_teleop import teleop_flow
 
@@ -26,13 +27,6 @@ ROOT = Path(__file__).resolve().parents[2]
 CLI = [sys.executable, "-m", "app.cli"]
 
 
-def wait_for(pred, timeout=10.0, period=0.02):
-    end = time.monotonic() + timeout
-    value = pred()
-    while not value and time.monotonic() < end:
-        time.sleep(period)
-        value = pred()
-    return value
 
 
 @pytest.fixture(scope="module")

@@ -16,17 +16,11 @@ import pytest
 from app.console import GIZMO_SCALE, Console
 from app.realtime import RealtimeSession
 from app.session import Session
+from tests.polling import wait_for
 
 VIEWPORT = {"width": 1200, "height": 760}
 
 
-def wait_for(pred, timeout=10.0, period=0.05):
-    end = time.monotonic() + timeout
-    value = pred()
-    while not value and time.monotonic() < end:
-        time.sleep(period)
-        value = pred()
-    return value
 
 
 @pytest.fixture(scope="module")
