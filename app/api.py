@@ -338,6 +338,8 @@ def _offline_docs(app: FastAPI) -> None:
     from swagger_ui_bundle import swagger_ui_path
 
     app.mount("/docs-assets", StaticFiles(directory=swagger_ui_path), name="docs-assets")
+    # the bundled Swagger UI (4.x) renders OpenAPI 3.0 documents, not 3.1 ones
+    app.openapi_version = "3.0.3"
 
     @app.get("/docs", include_in_schema=False)
     def docs():

@@ -111,7 +111,7 @@ def warm_up(scenes: list[str]) -> None:
 
     from .session import Session
 
-    note = threading.Timer(1.0, lambda: print("compiling the control kernels (first run on this machine "
+    note = threading.Timer(6.0, lambda: print("compiling the control kernels (first run on this machine "
                                               "only, about 20 s) ...", file=sys.stderr, flush=True))
     note.start()
     try:

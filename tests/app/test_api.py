@@ -465,6 +465,7 @@ def test_docs_and_openapi_are_served(client):
     js = client.get("/docs-assets/swagger-ui-bundle.js")
     assert js.status_code == 200 and len(js.content) > 100_000
     assert client.get("/docs-assets/swagger-ui.css").status_code == 200
+    assert client.get("/openapi.json").json()["openapi"].startswith("3.0")  # what that Swagger UI renders
     spec = client.get("/openapi.json").json()
     for p in ("/api/scenes", "/api/sessions", "/api/sessions/{id}/state", "/api/sessions/{id}/masters/{name}/pose",
               "/api/sessions/{id}/params", "/api/sessions/{id}/step", "/api/sessions/{id}/stream"):
