@@ -13,9 +13,10 @@ second-order error of the step. With ``discretization="predictive"`` each row
 remembers its prediction D + dt (J q_dot + zeta) and adds the error e measured
 at the next step to its bound as e / dt (a one-step disturbance observer), so
 the discrete closed loop obeys D_tilde+ >= (1 - eta_d dt) D_tilde to second
-order. An e larger than the largest first-order change the step could make,
-dt (||J|| ||q_dot|| + |zeta|), cannot be a discretization error (the
-workspace or q jumped): it is ignored.
+order. The feedback is used only when the robots executed the commanded step
+(q = q_prev + dt q_dot_prev to 10 % of the step) and e is smaller than the
+largest first-order change the step could make, dt (||J|| ||q_dot|| + |zeta|);
+otherwise (a held robot, a jump of q or of the workspace) the row is plain.
 ``discretization="plain"`` is the paper's row as written.
 
 A failed solve, or non-finite input, returns q_dot = 0 and a status; it never
@@ -24,6 +25,7 @@ raises and never returns NaN.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Literal, NamedTuple, Sequence
 
@@ -134,6 +136,7 @@ class TeleopQP:
         self._backend: Backend = make_backend(self.solver)
         self._layout: tuple | None = None  # (constraint id, rows) of the last step's VFI rows
         self._pred = self._bound = np.zeros(0)
+        self._q_next: tuple[Array, float] | None = None  # the q the last step commanded, and its size
         self._unbounded = np.full(self.N, INF)  # robots without limits
 
     def set_solver(self, name: str) -> None:
@@ -143,6 +146,17 @@ class TeleopQP:
     def reset(self) -> None:
         """Forget the discretization predictions (after a reset or a jump of q)."""
         self._layout = None
+        self._q_next = None
+
+    def _executed(self, q: Array) -> bool:
+        """Did the robots execute the last step, q = q_prev + dt q_dot_prev (to 10 % of the step)?
+        Only then is a prediction error a discretization error: a robot that was held, saturated
+        or not integrated would otherwise look like one and the bounds would wind up."""
+        if self._q_next is None:
+            return False
+        q_next, step = self._q_next
+        e = q - q_next
+        return math.sqrt(float(e @ e)) <= 0.1 * step + 1e-12
 
     @staticmethod
     def _no_prediction(m: int) -> Array:
@@ -201,7 +215,8 @@ class TeleopQP:
             r0 += k
         D = np.concatenate([b.D for _, b in blocks]) if m else np.zeros(0)
         zeta = np.concatenate([b.zeta for _, b in blocks]) if m else np.zeros(0)
-        predictive = self.discretization == "predictive" and layout == self._layout
+        predictive = (self.discretization == "predictive" and layout == self._layout
+                      and self._executed(q_all))
         pred, bound = (self._pred, self._bound) if predictive else (self._no_prediction(m), self._no_prediction(m))
         W, w, norms = vfi_inequalities(J, D, zeta, np.array(per_row[0]), np.array(per_row[1]),
                                        np.array(per_row[2]), pred, bound, P.eta_d, dt)
@@ -214,6 +229,7 @@ class TeleopQP:
         self._layout = layout
         if self.discretization == "predictive":
             self._pred, self._bound = predictions(J, D, zeta, q_dot, norms, dt)
+            self._q_next = (q_all + dt * q_dot, dt * math.sqrt(float(q_dot @ q_dot)))
         if sol.x is None:
             return self._fail(f"QP failed ({sol.status}): holding still", t_tilde, r_tilde, sol.solve_time)
         q_dots = [q_dot[off[i]:off[i + 1]] for i in range(p)]

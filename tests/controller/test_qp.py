@@ -219,3 +219,24 @@ def test_disabled_constraint_does_not_act_and_reports_disabled():
     res = qp.step([q], [k], [Target(k.tip.t - [0, 0, 0.02], k.rotation.r)])
     v = k.tip.J_t @ res.q_dot[0]
     assert v[2] >= -10.0 * 0.001 - 1e-9  # eta_d * distance to the plane
+
+
+def test_a_robot_that_does_not_move_does_not_wind_up_the_discretization_feedback():
+    """If the commanded step is not executed (a held or saturated robot), the measured
+    prediction error is first order, not a discretization error: the rows stay plain,
+    so repeated steps at the same q keep the same bounds and never become infeasible."""
+    arm = Arm7()
+    q = arm.q_home.copy()
+    k = arm.kinematics(q)
+    plane = PointToPlane("board", 0, [0, 0, 1], k.tip.t[2] - 0.01, 0.0)
+    lim = JointLimits(arm.q_min, arm.q_max, arm.qd_max)
+    qp = TeleopQP([7], [np.full(7, 0.01)], [lim], [plane], QPParameters(eta=50.0, eta_d=10.0))
+    target = Target(k.tip.t - [0.0, 0.0, 0.05], k.rotation.r)
+    first = qp.step([q], [k], [target])
+    for _ in range(200):
+        res = qp.step([q], [k], [target])  # q is never integrated
+        assert res.ok, res.status
+    # the same q, the same QP: the same answer as the first step
+    np.testing.assert_allclose(res.q_dot[0], first.q_dot[0], atol=1e-9)
+    v = k.tip.J_t @ res.q_dot[0]
+    assert v[2] >= -10.0 * 0.01 - 1e-9  # still eta_d times the distance to the plane
