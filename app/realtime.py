@@ -9,6 +9,7 @@ Real time is a loop around ``Session.step``, never inside it.
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
 import time
@@ -18,6 +19,23 @@ from .session import Session
 
 
 SWITCH_INTERVAL = 0.0002  # s: GIL hand-over period of the process while a control loop runs
+RT_PRIORITY = 10
+"""SCHED_FIFO priority of the control thread where the OS allows it (Linux, root or
+CAP_SYS_NICE); ``VFI_TELEOP_RT_PRIORITY=0`` turns it off. With the console and 4
+clients, measured 97.9-99.0 % of 1 ms periods on time with it, 93-95.7 % without: the
+woken control thread wins the GIL hand-over from the render and viser threads."""
+
+
+def _raise_priority() -> bool:
+    """Give the calling thread real-time priority if allowed; True when it got it."""
+    prio = int(os.environ.get("VFI_TELEOP_RT_PRIORITY", RT_PRIORITY))
+    if prio <= 0 or not hasattr(os, "sched_setscheduler"):
+        return False
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))  # 0: this thread (Linux)
+    except (PermissionError, OSError):
+        return False
+    return True
 
 
 class RealtimeSession:
@@ -32,6 +50,7 @@ class RealtimeSession:
         self._running.set()
         self._thread: threading.Thread | None = None
         self.late_periods = 0
+        self.realtime_priority = False  # set by the control thread: did it get SCHED_FIFO?
         self.periods = 0
         self._step_times: deque[float] = deque(maxlen=2000)  # s, for the status line
         self._solve_times: deque[tuple[float, float]] = deque(maxlen=4000)  # (wall time, solve s)
@@ -64,6 +83,7 @@ class RealtimeSession:
         return not self._running.is_set()
 
     def _loop(self) -> None:
+        self.realtime_priority = _raise_priority()
         dt = self.session.params.dt
         next_deadline = time.perf_counter()
         last_publish = 0.0
@@ -114,4 +134,5 @@ class RealtimeSession:
             "periods": self.periods,
             "failed_solves": self.session.failed_solves,
             "paused": self.paused,
+            "realtime_priority": self.realtime_priority,
         }
