@@ -19,9 +19,9 @@ import numpy as np
 import trimesh
 import viser
 
-from controller.dq import rotation_matrix
+from controller.dq import quaternion_from_matrix, rotation_matrix
 
-from .console_urdf import quaternion_from_matrix, set_pose
+from .console_urdf import set_pose
 
 ACTIVE_BAND = 0.005  # m: a constraint closer than this to its limit is "active" even if d_safe is tiny
 COLORS = {

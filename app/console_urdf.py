@@ -27,6 +27,7 @@ import viser
 import yourdfpy
 from viser import _messages as _viser_messages
 
+from controller.dq import quaternion_from_matrix
 
 POSITION_TOL = 1e-5  # m: smaller moves of a link are not sent
 ROTATION_TOL = 1e-4  # max |delta R| entry (~0.006 deg)
@@ -54,27 +55,6 @@ def set_pose(handle, position=None, wxyz=None) -> None:
         r = tuple(float(x) for x in wxyz)
         impl.wxyz[:] = r
         queue(_viser_messages.SetOrientationMessage(impl.name, r))
-
-
-def quaternion_from_matrix(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion wxyz (w >= 0) of a rotation matrix (Shepperd's method, scalar math: ~3 us)."""
-    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
-    tr = a + e + i
-    if tr > 0.0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        w, x, y, z = 0.25 * s, (h - f) / s, (c - g) / s, (d - b) / s
-    elif a > e and a > i:
-        s = 2.0 * math.sqrt(1.0 + a - e - i)
-        w, x, y, z = (h - f) / s, 0.25 * s, (b + d) / s, (c + g) / s
-    elif e > i:
-        s = 2.0 * math.sqrt(1.0 + e - a - i)
-        w, x, y, z = (c - g) / s, (b + d) / s, 0.25 * s, (f + h) / s
-    else:
-        s = 2.0 * math.sqrt(1.0 + i - a - e)
-        w, x, y, z = (d - b) / s, (c + g) / s, (f + h) / s, 0.25 * s
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
-    return np.array([w, x, y, z])
 
 
 def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:

@@ -16,6 +16,8 @@ callers never loop over elements in Python.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -185,24 +187,23 @@ def rotation_matrix(r: ArrayLike) -> Array:
 
 
 def quaternion_from_matrix(R: ArrayLike) -> Array:
-    """Unit quaternion (w >= 0) of a rotation matrix (Shepperd's method, one matrix)."""
-    R = np.asarray(R, dtype=float)
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    """Unit quaternion (w >= 0) of one rotation matrix (Shepperd's method, scalar math)."""
+    (a, b, c), (d, e, f), (g, h, i) = np.asarray(R, dtype=float).tolist()
+    tr = a + e + i
     if tr > 0.0:
-        s = 2.0 * np.sqrt(1.0 + tr)
-        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q = [(R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s]
-    elif R[1, 1] > R[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        q = [(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s]
+        s = 2.0 * math.sqrt(tr + 1.0)
+        w, x, y, z = 0.25 * s, (h - f) / s, (c - g) / s, (d - b) / s
+    elif a > e and a > i:
+        s = 2.0 * math.sqrt(1.0 + a - e - i)
+        w, x, y, z = (h - f) / s, 0.25 * s, (b + d) / s, (c + g) / s
+    elif e > i:
+        s = 2.0 * math.sqrt(1.0 + e - a - i)
+        w, x, y, z = (c - g) / s, (b + d) / s, 0.25 * s, (f + h) / s
     else:
-        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        q = [(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s]
-    q = np.asarray(q)
-    q /= np.linalg.norm(q)
-    return q if q[0] >= 0.0 else -q
+        s = 2.0 * math.sqrt(1.0 + i - a - e)
+        w, x, y, z = (d - b) / s, (c + g) / s, (f + h) / s, 0.25 * s
+    k = (1.0 if w >= 0.0 else -1.0) / math.sqrt(w * w + x * x + y * y + z * z)
+    return np.array([k * w, k * x, k * y, k * z])
 
 
 def pose(r: ArrayLike, t: ArrayLike) -> Array:
