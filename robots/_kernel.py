@@ -1,13 +1,39 @@
-"""Compiled per-step kernel of ``Robot.kinematics``: tip and shaft primitives from
-the pinocchio WORLD Jacobian and two frame placements.
+"""Compiled per-step kernel of ``Robot.kinematics``: forward kinematics of the joint
+tree, the WORLD joint Jacobian, and the tip and shaft primitives, in one call.
 
 Numba-compiled (``cache=True``: the first run on a machine compiles, later runs load
 the machine code). ``VFI_TELEOP_NO_JIT=1`` (as for ``controller``) or a missing numba
-runs the same function as plain Python: correct but slow.
+runs the same functions as plain Python: correct but slow.
 
-Math (world frame; [v_O; w] = JW[:, j] q_dot_j the WORLD joint Jacobian, v_O the
-velocity of the body point at the world origin, m/s, and w the angular velocity,
-rad/s):
+``robot_kinematics(q, T, W)`` is the per-step entry point (one numba dispatch): the
+joint tree and the tool parameters are one constant table T taken from the pinocchio
+model at construction and at ``set_base`` (``Robot._fk_table``), and the result, the
+flat block of ``controller.layout``, is written into W, which the caller allocates
+(boxing an array that numba allocated costs about 1 us more than ``np.empty``). About
+1.8 us per call on a 2-core development machine, 0.7 us of it the dispatch;
+``tool_kinematics`` (the same tool primitives from a given Jacobian and two poses) is
+what the pinocchio fallback path of ``Robot.kinematics`` calls.
+
+Forward kinematics (world frame, poses as [R | p]): for the joints j = 1 .. nj-1 in
+pinocchio order (parents before children), with P_j the joint placement in its
+parent (``model.jointPlacements[j]``, the base pose folded into the root joints),
+u_j the joint axis in the joint frame and x = q[idx_q[j]],
+
+* revolute:  oM_j = oM_parent(j) P_j [Rod(u_j, x) | 0],
+  Rod(u, x) = cos x I + sin x S(u) + (1 - cos x) u u^T  (Rodrigues);
+* prismatic: oM_j = oM_parent(j) P_j [I | u_j x];
+
+with oM_0 = I (the universe). A frame f on joint k has the pose oM_k F_f
+(``model.frames[f].placement``).
+
+WORLD joint Jacobian (pinocchio's ``data.J`` after ``computeJointJacobians``), column
+idx_v[j], with R_j, p_j the rotation and origin of oM_j:
+
+* revolute:  w = R_j u_j, v_O = p_j x w;
+* prismatic: w = 0, v_O = R_j u_j.
+
+Primitives from [v_O; w] = JW[:, j] q_dot_j (v_O the velocity of the body point at
+the world origin, m/s, and w the angular velocity, rad/s; ``tool_kinematics``):
 
 * point p on the body: p_dot = v_O + w x p  (= ``point_jacobian``);
 * rotation r (wxyz): r_dot = (1/2) (0, w) r, i.e. J_r = (1/2) H-4(r)[:, 1:] J_w
@@ -25,6 +51,8 @@ import os
 
 import numpy as np
 
+from controller.layout import ROWS, VALUES
+
 try:  # pragma: no cover - exercised by whichever mode the suite runs in
     if os.environ.get("VFI_TELEOP_NO_JIT"):
         raise ImportError
@@ -39,28 +67,30 @@ except ImportError:  # pragma: no cover
         return fn
 
 
-ROWS = 22
-"""Rows of the Jacobian block: J_t (0:3), J_w (3:6), J_r (6:10), J_ta (10:13),
-J_tb (13:16), J_l (16:19), J_m (19:22)."""
-
-VALUES = 28
-"""Entries of the value vector: t (0:3), r (3:7), a (7:10), b (10:13), l (13:16),
-m (16:19), vec(R) row-major (19:28)."""
+REVOLUTE, PRISMATIC = 0, 1
+"""Joint kinds in ``robot_kinematics``'s tree table (column KIND)."""
 
 
 @_jit
 def tool_kinematics(JW, Ht, Ha, params):  # pragma: no cover - compiled
     """Values and Jacobians of the tool tip and shaft, in one array W.
 
-    JW (6 x n): WORLD Jacobian of all joints (pinocchio ``data.J``); Ht, Ha (4 x 4):
-    world poses of the tip frame and of the shaft end a; params: u (3,) the shaft
-    direction a -> b in frame a, L the shaft length (m), then per velocity column j
-    moves_tip[j] and moves_shaft[j] (1.0 if joint j carries the tip / shaft link,
-    else 0.0). Returns W (28 + 22 n): the values laid out as ``VALUES``, then the
-    22 x n Jacobian block laid out as ``ROWS`` (row-major).
+    JW (6 x n): WORLD Jacobian of all joints (pinocchio ``data.J``); Ht, Ha (4 x 4, or
+    their top 3 x 4): world poses of the tip frame and of the shaft end a; params: u
+    (3,) the shaft direction a -> b in frame a, L the shaft length (m), then per
+    velocity column j moves_tip[j] and moves_shaft[j] (1.0 if joint j carries the tip /
+    shaft link, else 0.0). Returns W (28 + 22 n): the values laid out as ``VALUES``,
+    then the 22 x n Jacobian block laid out as ``ROWS`` (row-major; ``controller.layout``).
     """
+    W = np.empty(VALUES + ROWS * JW.shape[1])
+    tool_kinematics_into(JW, Ht, Ha, params, W)
+    return W
+
+
+@_jit
+def tool_kinematics_into(JW, Ht, Ha, params, W):  # pragma: no cover - compiled
+    """``tool_kinematics`` written into W (28 + 22 n, C-contiguous)."""
     n = JW.shape[1]
-    W = np.empty(VALUES + ROWS * n)
     V = W[:VALUES]
     J = W[VALUES:].reshape(ROWS, n)
     u0, u1, u2, L = params[0], params[1], params[2], params[3]
@@ -134,4 +164,82 @@ def tool_kinematics(JW, Ht, Ha, params):  # pragma: no cover - compiled
         J[19, j] = vy * lz - vz * ly + wy * mz - wz * my  # m_dot = v_O x l + w x m
         J[20, j] = vz * lx - vx * lz + wz * mx - wx * mz
         J[21, j] = vx * ly - vy * lx + wx * my - wy * mx
-    return W
+
+
+TREE_WIDTH = 20
+"""Minimum row width of the tree table of ``robot_kinematics``."""
+# columns of a joint / frame row of the tree table
+PLACEMENT, AXIS, PARENT, KIND, IDX_Q, IDX_V = 0, 12, 15, 16, 17, 18
+
+
+@_jit
+def _pose_times(O, i, F, j, C, k):  # pragma: no cover - compiled
+    """C[k, :12] = O[i, :12] F[j, :12] for rigid poses stored as 3 x 4 [R | p] row-major."""
+    for r in range(3):
+        o0, o1, o2 = O[i, 4 * r], O[i, 4 * r + 1], O[i, 4 * r + 2]
+        for c in range(3):
+            C[k, 4 * r + c] = o0 * F[j, c] + o1 * F[j, 4 + c] + o2 * F[j, 8 + c]
+        C[k, 4 * r + 3] = o0 * F[j, 3] + o1 * F[j, 7] + o2 * F[j, 11] + O[i, 4 * r + 3]
+
+
+@_jit
+def robot_kinematics(q, T, W):  # pragma: no cover - compiled
+    """Forward kinematics, WORLD Jacobian and ``tool_kinematics`` in one compiled call.
+
+    q (n,): joint positions (rad or m). T (nj + 2, >= max(TREE_WIDTH, 4 + 2 n)): the
+    constant tree table (``Robot._fk_table``): row 0 the ``tool_kinematics`` params
+    (4 + 2 n); rows j = 1 .. nj-1 the joints, in pinocchio order (parents first):
+    T[j, PLACEMENT:PLACEMENT + 12] the joint placement P_j (3 x 4 row-major),
+    T[j, AXIS:AXIS + 3] the axis u_j, and as floats T[j, PARENT] the parent joint,
+    T[j, KIND] REVOLUTE / PRISMATIC, T[j, IDX_Q] and T[j, IDX_V] the q and velocity
+    index; rows nj and nj + 1 the tip frame and the shaft end a (placement in their
+    joint, PARENT their joint). W (28 + 22 n): the output block (``controller.layout``).
+    """
+    nj = T.shape[0] - 2
+    n = q.shape[0]
+    O = np.empty((nj + 3, 12))  # world poses oM_j (3 x 4 row-major), the two frames, scratch
+    s = nj + 2  # scratch row: P_j times the joint motion
+    for c in range(12):
+        O[0, c] = 0.0
+    O[0, 0], O[0, 5], O[0, 10] = 1.0, 1.0, 1.0
+    JW = np.zeros((6, n))
+    for j in range(1, nj):
+        x = q[int(T[j, IDX_Q])]
+        ux, uy, uz = T[j, AXIS], T[j, AXIS + 1], T[j, AXIS + 2]
+        revolute = T[j, KIND] == REVOLUTE
+        if revolute:
+            sn, cs = math.sin(x), math.cos(x)
+            t = 1.0 - cs
+            # Rod(u, x) = cos x I + sin x S(u) + (1 - cos x) u u^T, as pinocchio's toRotationMatrix
+            m00, m11, m22 = t * ux * ux + cs, t * uy * uy + cs, t * uz * uz + cs
+            m01, m10 = t * ux * uy - sn * uz, t * ux * uy + sn * uz
+            m02, m20 = t * ux * uz + sn * uy, t * ux * uz - sn * uy
+            m12, m21 = t * uy * uz - sn * ux, t * uy * uz + sn * ux
+            for r in range(3):
+                a0, a1, a2 = T[j, 4 * r], T[j, 4 * r + 1], T[j, 4 * r + 2]
+                O[s, 4 * r] = a0 * m00 + a1 * m10 + a2 * m20
+                O[s, 4 * r + 1] = a0 * m01 + a1 * m11 + a2 * m21
+                O[s, 4 * r + 2] = a0 * m02 + a1 * m12 + a2 * m22
+                O[s, 4 * r + 3] = T[j, 4 * r + 3]
+        else:  # prismatic: [I | u x]
+            for r in range(3):
+                a0, a1, a2 = T[j, 4 * r], T[j, 4 * r + 1], T[j, 4 * r + 2]
+                O[s, 4 * r], O[s, 4 * r + 1], O[s, 4 * r + 2] = a0, a1, a2
+                O[s, 4 * r + 3] = (a0 * ux + a1 * uy + a2 * uz) * x + T[j, 4 * r + 3]
+        _pose_times(O, int(T[j, PARENT]), O, s, O, j)  # oM_j = oM_parent (P_j M_j(x))
+        # column idx_v[j]: w = R_j u (revolute, with v_O = p_j x w) or v_O = R_j u (prismatic)
+        wx = O[j, 0] * ux + O[j, 1] * uy + O[j, 2] * uz
+        wy = O[j, 4] * ux + O[j, 5] * uy + O[j, 6] * uz
+        wz = O[j, 8] * ux + O[j, 9] * uy + O[j, 10] * uz
+        col = int(T[j, IDX_V])
+        if revolute:
+            px, py, pz = O[j, 3], O[j, 7], O[j, 11]
+            JW[0, col] = py * wz - pz * wy
+            JW[1, col] = pz * wx - px * wz
+            JW[2, col] = px * wy - py * wx
+            JW[3, col], JW[4, col], JW[5, col] = wx, wy, wz
+        else:
+            JW[0, col], JW[1, col], JW[2, col] = wx, wy, wz
+    for f in range(nj, nj + 2):  # oM_f = oM_joint F_f (tip, shaft end a)
+        _pose_times(O, int(T[f, PARENT]), T, f, O, f)
+    tool_kinematics_into(JW, O[nj].reshape(3, 4), O[nj + 1].reshape(3, 4), T[0, : 4 + 2 * n], W)

@@ -1,4 +1,4 @@
-"""The Robot type: pinocchio kinematics of one arm and its tool, per control step.
+"""The Robot type: compiled kinematics of one arm and its tool, per control step.
 
 A Robot wraps two views of one URDF file: a pinocchio model of the QP joints
 (kinematics) and a yourdfpy URDF (visuals, including display-only joints such as a
@@ -10,13 +10,25 @@ the primitives the controller needs, in world coordinates (SI units):
   frame Jacobian J6 (rows 0:3 linear velocity m/s, rows 3:6 angular velocity rad/s);
 * tool shaft: a ``Segment`` a -> b (b at the tool-tip side) with the Pluecker line
   l + eps m (m = a x l) through it and J_l, J_m (3 x n each);
-* extra named frames: (t, R, J6).
+* extra named frames: (t, R, J6);
+* ``block``: all of the above but the extra frames as one flat array, laid out as
+  ``controller.layout`` (what the compiled QP assembly reads).
 
 The formulas are those of ``controller.primitives`` (the tests check this module
-against them and against finite differences). Because this runs every control
-period, they are evaluated in one compiled kernel (``robots._kernel``) from the
-WORLD Jacobian [J_vO; J_w] of all joints (J_vO: velocity of the body point at the
-world origin), keeping for each frame the columns of the joints that carry it:
+against them, against pinocchio and against finite differences). Because this runs
+every control period, it is one compiled call (``robots._kernel.robot_kinematics``):
+forward kinematics of the pinocchio model's joint tree from arrays taken out of the
+model once (joint placements P_j, axes u_j, parents; refreshed by ``set_base``),
+
+  oM_j = oM_parent(j) P_j [Rod(u_j, q_j) | 0]  (revolute),
+  oM_j = oM_parent(j) P_j [I | u_j q_j]        (prismatic),
+
+the WORLD Jacobian [J_vO; J_w] of all joints as pinocchio's ``computeJointJacobians``
+builds it (J_vO: velocity of the body point at the world origin; column of joint j:
+w = R_j u_j, v_O = p_j x w for a revolute joint, w = 0, v_O = R_j u_j for a prismatic
+one), the world poses oM_k F of the tip frame and of the shaft end a, and then the
+tool primitives from the Jacobian, keeping for each frame the columns of the joints
+that carry it:
 
 * point p on a link: J_p = J_vO - S(p) J_w (``point_jacobian``);
 * J_r = (1/2) H-4(r)[:, 1:] J_w (``rotation_jacobian``);
@@ -25,30 +37,51 @@ world origin), keeping for each frame the columns of the joints that carry it:
   ``segment_from_points`` for the rigid shaft);
 
 so the shaft rows have zero columns for the joints between the shaft link and the tip.
+Per call about 11-13 us median on a 2-core development machine (``python -m
+robots.bench``; the pinocchio path it replaced: 16-19 us on the same machine, same
+runs): about 3 us for the copy of q and the compiled call, the rest for the result
+objects (16 numpy views of the block and 7 named tuples, about 0.25 us each). A model
+with a joint type the kernel does not know (anything but pinocchio's RX/RY/RZ, PX/PY/PZ, RevoluteUnaligned,
+PrismaticUnaligned) falls back to pinocchio (``computeJointJacobians`` and two frame
+placements) followed by the same tool kernel (``Robot.compiled`` is False).
 
 The base pose is folded into the model (the placement of the joints and frames
-attached to the universe), so it costs nothing per step.
+attached to the universe) and into the kernel's arrays, so it costs nothing per step.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from operator import itemgetter
 from pathlib import Path
 from types import MappingProxyType
-from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
 import yourdfpy
 
+from controller import layout as lay
 from controller.dq import Array, quaternion_from_matrix, rotation_matrix
+from controller.layout import ROWS, VALUES
 from controller.primitives import Line, Point, Rotation, Segment
 
-from ._kernel import ROWS, VALUES, tool_kinematics
+from ._kernel import (
+    AXIS,
+    IDX_Q,
+    IDX_V,
+    KIND,
+    PARENT,
+    PLACEMENT,
+    PRISMATIC,
+    REVOLUTE,
+    TREE_WIDTH,
+    robot_kinematics,
+    tool_kinematics,
+)
 from .loading import RobotModelError, check_home, frame_id, load_models, unit_axis
 
-__all__ = ["Robot", "RobotKinematics", "RobotModelError", "FrameSpec"]
+__all__ = ["FrameSpec", "Robot", "RobotKinematics", "RobotModelError"]
 
 FrameSpec = str | tuple[str, str, Sequence[float]]
 """An extra frame: an existing frame name, or (name, parent frame, offset xyz in m)."""
@@ -56,25 +89,72 @@ FrameSpec = str | tuple[str, str, Sequence[float]]
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _EMPTY: Mapping[str, tuple[Array, Array, Array]] = MappingProxyType({})
 _new = tuple.__new__  # NamedTuple construction without the keyword-argument wrapper
+_empty = np.empty
+_value_views = itemgetter(*(slice(o, o + k) for o, k in ((lay.T, 3), (lay.R, 4), (lay.A, 3), (lay.B, 3), (lay.L, 3),
+                                                         (lay.M, 3), (lay.RMAT, 9))))
+"""Block -> t, r, a, b, l, m, vec(R)."""
+_row_views = itemgetter(*(slice(o, o + k) for o, k in ((lay.J_T, 3), (lay.J_R, 4), (lay.J_A, 3), (lay.J_B, 3),
+                                                       (lay.J_L, 3), (lay.J_M, 3), (lay.J_T, 6))))
+"""Jacobian rows (ROWS x n) -> J_t, J_r, J_a, J_b, J_l, J_m, J6 = [J_t; J_w]."""
+_ROWS_PART = slice(VALUES, None)
+_E = np.eye(3)
+_JOINT_AXES = {  # pinocchio joint type -> (kind, axis in the joint frame or None: its .axis)
+    "JointModelRX": (REVOLUTE, _E[0]), "JointModelRY": (REVOLUTE, _E[1]), "JointModelRZ": (REVOLUTE, _E[2]),
+    "JointModelPX": (PRISMATIC, _E[0]), "JointModelPY": (PRISMATIC, _E[1]), "JointModelPZ": (PRISMATIC, _E[2]),
+    "JointModelRevoluteUnaligned": (REVOLUTE, None), "JointModelPrismaticUnaligned": (PRISMATIC, None),
+}
 
 
-class RobotKinematics(NamedTuple):
-    """Everything the controller needs from one robot at one configuration (world, SI)."""
+class RobotKinematics:
+    """Everything the controller needs from one robot at one configuration (world, SI).
 
-    q: Array
-    """Joint positions (n,), rad or m (a copy)."""
-    tip: Point
-    """Tool-tip position t (3,) m and J_t (3 x n)."""
-    rotation: Rotation
-    """Tool-tip rotation r (4,) wxyz (w >= 0) and J_r (4 x n): vec4 r_dot = J_r q_dot."""
-    tip_R: Array
-    """Tool-tip rotation matrix (3 x 3)."""
-    J6_tip: Array
-    """LOCAL_WORLD_ALIGNED Jacobian of the tool tip (6 x n): [v; w] = J6 q_dot."""
-    shaft: Segment
-    """Tool shaft a -> b (b at the tip side) and its line directed a -> b."""
-    frames: Mapping[str, tuple[Array, Array, Array]]
-    """Extra named frames: name -> (t (3,), R (3 x 3), J6 (6 x n))."""
+    ``block`` holds the values and Jacobians as one flat array (``controller.layout``),
+    which is all the compiled QP assembly reads; the named primitives are views of it,
+    made on first access (a control step that only solves pays nothing for them).
+    Read-only: a new configuration is a new RobotKinematics.
+
+    q: joint positions (n,), rad or m (a copy). tip: tool-tip position t (3,) m and
+    J_t (3 x n). rotation: tool-tip rotation r (4,) wxyz (w >= 0) and J_r (4 x n),
+    vec4 r_dot = J_r q_dot. tip_R: tool-tip rotation matrix (3 x 3). J6_tip:
+    LOCAL_WORLD_ALIGNED Jacobian of the tool tip (6 x n), [v; w] = J6 q_dot. shaft:
+    tool shaft a -> b (b at the tip side) and its line directed a -> b. frames: extra
+    named frames, name -> (t (3,), R (3 x 3), J6 (6 x n)).
+    """
+
+    __slots__ = ("q", "block", "frames", "_views")
+
+    def __init__(self, q: Array, block: Array, frames: Mapping[str, tuple[Array, Array, Array]] = _EMPTY):
+        self.q, self.block, self.frames = q, block, frames
+        self._views: tuple | None = None
+
+    def _made(self) -> tuple:
+        W, n = self.block, self.q.shape[0]
+        t, r, a, b, l, m, R = _value_views(W)
+        J_t, J_r, J_a, J_b, J_l, J_m, J6 = _row_views(W[_ROWS_PART].reshape(ROWS, n))
+        R.shape = (3, 3)
+        shaft = _new(Segment, (_new(Line, (l, m, J_l, J_m)), _new(Point, (a, J_a)), _new(Point, (b, J_b))))
+        self._views = (_new(Point, (t, J_t)), _new(Rotation, (r, J_r)), R, J6, shaft)
+        return self._views
+
+    @property
+    def tip(self) -> Point:
+        return (self._views or self._made())[0]
+
+    @property
+    def rotation(self) -> Rotation:
+        return (self._views or self._made())[1]
+
+    @property
+    def tip_R(self) -> Array:
+        return (self._views or self._made())[2]
+
+    @property
+    def J6_tip(self) -> Array:
+        return (self._views or self._made())[3]
+
+    @property
+    def shaft(self) -> Segment:
+        return (self._views or self._made())[4]
 
 
 class Robot:
@@ -86,10 +166,13 @@ class Robot:
     ``q_min`` / ``q_max`` (rad or m), ``qd_max`` (rad/s or m/s), ``q_home``,
     ``forceps_mask`` (bool, n), ``display_joints``, ``tip_frame``, ``shaft_frame``,
     ``shaft_axis`` (unit, shaft-frame coordinates, a -> b), ``shaft_ends`` (m along
-    ``shaft_axis`` as declared), ``frame_names``.
+    ``shaft_axis`` as declared), ``frame_names``, ``compiled`` (True when
+    ``kinematics`` runs the compiled forward kinematics; set it to False to use the
+    pinocchio path, which is what a model with other joint types gets).
 
-    Not thread-safe: ``kinematics`` and ``frame_pose`` share one pinocchio Data, so
-    call them from one thread (the control loop); ``display_cfg`` is safe anywhere.
+    Not thread-safe: ``kinematics`` (with extra frames or on the pinocchio path) and
+    ``frame_pose`` share one pinocchio Data, so call them from one thread (the control
+    loop); ``display_cfg`` is safe anywhere.
     """
 
     def __init__(
@@ -168,6 +251,9 @@ class Robot:
         self._root_frames = [(i, pin.SE3(f.placement)) for i, f in enumerate(model.frames) if f.parentJoint == 0]
         self.base_position = np.zeros(3)
         self.base_wxyz = np.array([1.0, 0.0, 0.0, 0.0])
+        self._block_size = VALUES + ROWS * self.n
+        self._fk = self._fk_table()
+        self.compiled = self._fk is not None
         if base is not None:
             self.set_base(*base)
         self._check_shaft_direction(path)
@@ -194,6 +280,34 @@ class Robot:
             if j != 0:
                 cols[model.idx_vs[j]] = 1.0
         return cols
+
+    def _fk_table(self) -> Array | None:
+        """The constant tree table T of ``robots._kernel.robot_kinematics``, or None when a
+        joint is of a type the kernel does not know (then ``kinematics`` uses pinocchio).
+
+        Row 0: the tool parameters ``_params``; rows j = 1 .. nj-1: joint placement
+        (3 x 4 row-major), axis, parent, kind, idx_q, idx_v; rows nj, nj + 1: the tip
+        frame and the shaft end a (placement in their joint, parent joint).
+        """
+        model = self.model
+        nj = model.njoints
+        T = np.zeros((nj + 2, max(TREE_WIDTH, len(self._params))))
+        T[0, : len(self._params)] = self._params
+        for j in range(1, nj):
+            jm = model.joints[j]
+            kind_axis = _JOINT_AXES.get(jm.shortname())
+            if kind_axis is None or jm.nq != 1 or jm.nv != 1:
+                return None
+            kind, axis = kind_axis
+            T[j, PLACEMENT:PLACEMENT + 12] = model.jointPlacements[j].homogeneous[:3].reshape(12)
+            T[j, AXIS:AXIS + 3] = jm.extract().axis if axis is None else axis
+            T[j, [PARENT, KIND, IDX_Q, IDX_V]] = (model.parents[j], kind, model.idx_qs[j], model.idx_vs[j])
+        for row, fid in ((nj, self._fid_tip), (nj + 1, self._fid_a)):
+            f = model.frames[fid]
+            T[row, PLACEMENT:PLACEMENT + 12] = f.placement.homogeneous[:3].reshape(12)
+            T[row, PARENT] = f.parentJoint
+        T.flags.writeable = False
+        return T
 
     @staticmethod
     def _add_frame(model: pin.Model, name: str, parent: int, offset: np.ndarray) -> int:
@@ -228,6 +342,9 @@ class Robot:
             f.placement = base * M
             self.model.frames[i] = f
         self.base_position, self.base_wxyz = p, r
+        if self._fk is not None:  # the compiled path reads the placements from its table
+            self._fk = self._fk_table()
+            self.compiled = self.compiled and self._fk is not None
 
     @property
     def base_T(self) -> Array:
@@ -241,29 +358,34 @@ class Robot:
     def kinematics(self, q: Array) -> RobotKinematics:
         """One FK pass at q (n,) -> tip, rotation, shaft and extra frames with Jacobians.
 
-        Cost: one pinocchio ``computeJointJacobians`` (FK and the WORLD Jacobian of
-        all joints), two frame placements (tip, shaft end a) and one compiled kernel
-        (see the module docstring); about 17 us. Outputs are fresh arrays (views of
-        one array owned by the result, and a copy of q).
+        Cost: one compiled call (FK of the joint tree, WORLD Jacobian, tool primitives;
+        see the module docstring); about 5 us, and about 6 us more on the first access to
+        the named primitives (views of the block, made then). Extra frames
+        add a pinocchio ``computeJointJacobians`` and their frame Jacobians. Outputs are
+        fresh arrays (views of one array owned by the result, ``block``, and a copy of q).
         """
         q = np.array(q, dtype=float)  # our own copy: it is also the result's q
         if q.shape != self._q_shape:
             raise ValueError(f"q for {self.name!r} has shape {q.shape}; expected ({self.n},) in order {list(self.joint_names)}")
+        if self.compiled:
+            W = _empty(self._block_size)
+            robot_kinematics(q, self._fk, W)
+            if self._extra:
+                pin.computeJointJacobians(self.model, self.data, q)  # for _frames
+        else:
+            W = self._pinocchio_block(q)
+        return RobotKinematics(q, W, self._frames() if self._extra else _EMPTY)
+
+    def _pinocchio_block(self, q: Array) -> Array:
+        """The block by pinocchio: ``computeJointJacobians``, two frame placements and the
+        tool kernel (the path of models the compiled FK does not cover)."""
         model, data = self.model, self.data
-        W = tool_kinematics(
+        return tool_kinematics(
             pin.computeJointJacobians(model, data, q),  # FK + WORLD Jacobian of all joints (a copy)
             pin.updateFramePlacement(model, data, self._fid_tip).homogeneous,
             pin.updateFramePlacement(model, data, self._fid_a).homogeneous,
             self._params,
         )
-        V, J = W, W[VALUES:].reshape(ROWS, self.n)  # value offsets of VALUES index W directly
-        tip = _new(Point, (V[0:3], J[0:3]))
-        rotation = _new(Rotation, (V[3:7], J[6:10]))
-        a = _new(Point, (V[7:10], J[10:13]))
-        b = _new(Point, (V[10:13], J[13:16]))
-        shaft = _new(Segment, (_new(Line, (V[13:16], V[16:19], J[16:19], J[19:22])), a, b))
-        frames = self._frames() if self._extra else _EMPTY
-        return _new(RobotKinematics, (q, tip, rotation, V[19:28].reshape(3, 3), J[0:6], shaft, frames))
 
     def _frames(self) -> Mapping[str, tuple[Array, Array, Array]]:
         model, data = self.model, self.data
