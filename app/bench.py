@@ -69,7 +69,7 @@ def run_problem(robots, qs, qp: TeleopQP, steps: int, progress: Callable[[int], 
         t0 = time.perf_counter()
         kins = [r.kinematics(q) for r, q in zip(robots, qs)]
         res = qp.step(qs, kins, targets)
-        qs = [q + dt * qd for q, qd in zip(qs, res.q_dot)]
+        qs = res.q_next
         step_s.append(time.perf_counter() - t0)
         solve_s.append(res.solve_time)
         failed += not res.ok
@@ -98,7 +98,7 @@ def run_scene(scene_id: str, steps: int, solver: str) -> dict:
     return {"step_us": percentiles_us(step_s), "solve_us": percentiles_us(solve_s), "failed_solves": s.failed_solves}
 
 
-def bench(steps: int = 5000, solver: str = "daqp", scene: str | None = None) -> dict:
+def bench(steps: int = 5000, solver: str = "gi", scene: str | None = None) -> dict:
     """The benchmark's JSON object (see the README)."""
     if scene is not None:
         from .scene import load_scene

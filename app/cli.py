@@ -27,8 +27,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     b = sub.add_parser("bench", help="time full control steps (median / p90 / p99 in us)")
     b.add_argument("--steps", type=_positive_int, default=5000, help="control steps to time (default 5000)")
-    b.add_argument("--solver", default="daqp",
-                   help="QP backend: daqp (default), piqp, or any qpsolvers solver; "
+    b.add_argument("--solver", default="gi",
+                   help="QP backend: gi (default, compiled), daqp, piqp, or any qpsolvers solver; "
                    "a comma-separated list runs an A/B comparison")
     b.add_argument("--scene", default=None, help="run a scene's full step instead of the built-in problem")
     b.add_argument("--json", action="store_true", help="print one JSON object per solver")

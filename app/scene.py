@@ -114,7 +114,7 @@ class ControllerSpec(Strict):
     eta_d: Positive
     Lambda_R: NonNegative
     Lambda_F: NonNegative
-    solver: str = "daqp"
+    solver: str = "gi"
     joint_limit_gain: Positive = 10.0
     discretization: Literal["predictive", "plain"] = "predictive"
 

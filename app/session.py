@@ -329,7 +329,7 @@ class Session:
         res = self.qp.step(self.q, self.kins, self.targets)
         if not res.ok:
             self.failed_solves += 1
-        self.q = [q + dt * qd for q, qd in zip(self.q, res.q_dot)]
+        self.q = res.q_next  # q + dt q_dot (q when the step failed)
         self.kins = [r.kinematics(q) for r, q in zip(self.robots, self.q)]
         a = dt / (MASTER_VELOCITY_TIME_CONSTANT + dt)
         for m in self.masters.values():
@@ -392,7 +392,7 @@ class Session:
     def replay(path: str | Path) -> Session:
         """A fresh session at the recording's checkpoint with the recorded inputs applied in
         order: its q equals the recorded session's bit for bit (with a stateless QP backend:
-        daqp, the default, or quadprog; PIQP keeps solver state between steps)."""
+        gi, the default, daqp or quadprog; PIQP keeps solver state between steps)."""
         from .recording import replay
 
         return replay(path)

@@ -19,15 +19,18 @@ from .tasks import pose_objective, rotation_error_jacobian, switching_rotation_e
 def robot_objective_into(H, f, off, J_t, t, t_d, J_r, r, r_d, Lambda, alpha, eta, weight, reg):
     """Write weight * F_i's (H, f) into rows/columns off.. of H and f, plus ``reg`` on the
     diagonal (so H is positive definite even for weight 0); return (t_tilde, r_tilde)."""
-    t_tilde = t - t_d
+    t_tilde = np.empty(3)
+    for k in range(3):
+        t_tilde[k] = t[k] - t_d[k]
     r_tilde = switching_rotation_error(r, r_d)
     N_r = rotation_error_jacobian(r_d, J_r)
     Hi, fi = pose_objective(J_t, t_tilde, N_r, r_tilde, Lambda, alpha, eta, weight)
     n = Hi.shape[0]
     for i in range(n):
-        Hi[i, i] += reg
-    H[off:off + n, off:off + n] = Hi
-    f[off:off + n] = fi
+        for j in range(n):
+            H[off + i, off + j] = Hi[i, j]
+        H[off + i, off + i] += reg
+        f[off + i] = fi[i]
     return t_tilde, r_tilde
 
 
@@ -44,19 +47,16 @@ def joint_bounds_into(lb, ub, off, q, q_min, q_max, qd_max, k):
 
 
 @jit
-def vfi_inequalities(J, D, zeta, D_safe, D_safe_dot, sign, pred, bound, eta_d, dt):
+def vfi_inequalities_into(W, w, norms, J, D, zeta, D_safe, D_safe_dot, sign, pred, bound, eta_d, dt):
     """Rows sign J q_dot <= -sign [eta_d (D - D_safe) + zeta - D_safe_dot + e/dt], row-normalised.
 
     sign = -1: restricted zone, eq. (4); sign = +1: safe zone, eq. (5).
     e = D - pred is each row's one-step prediction error, used when
     |e| <= bound (pred = NaN: no prediction, e = 0; see ``qp``).
-    Returns (W, w, norms) with every row of W scaled to unit norm (the same
+    Writes W, w and norms: every row of W scaled to unit norm (the same
     feasible set, better conditioned); norms are the rows' norms before scaling.
     """
     m, N = J.shape
-    W = np.empty((m, N))
-    w = np.empty(m)
-    norms = np.empty(m)
     for i in range(m):
         s2 = 0.0
         for j in range(N):
@@ -70,20 +70,36 @@ def vfi_inequalities(J, D, zeta, D_safe, D_safe_dot, sign, pred, bound, eta_d, d
         if not abs(e) <= bound[i]:  # also false for NaN
             e = 0.0
         w[i] = -sign[i] * (eta_d * (D[i] - D_safe[i]) + zeta[i] - D_safe_dot[i] + e / dt) * scale
+
+
+@jit
+def vfi_inequalities(J, D, zeta, D_safe, D_safe_dot, sign, pred, bound, eta_d, dt):
+    """(W, w, norms) of ``vfi_inequalities_into`` in new arrays."""
+    m, N = J.shape
+    W, w, norms = np.empty((m, N)), np.empty(m), np.empty(m)
+    vfi_inequalities_into(W, w, norms, J, D, zeta, D_safe, D_safe_dot, sign, pred, bound, eta_d, dt)
     return W, w, norms
 
 
 @jit
-def predictions(J, D, zeta, q_dot, norms, dt):
+def predictions_into(pred, bound, J, D, zeta, q_dot, norms, dt):
     """Each row's prediction D + dt (J q_dot + zeta) for the next step, and the bound
     dt (||J|| ||q_dot|| + |zeta|) beyond which a prediction error is not a discretization error."""
-    m = J.shape[0]
-    pred = np.empty(m)
-    bound = np.empty(m)
     speed = np.sqrt(q_dot @ q_dot)
-    for i in range(m):
-        pred[i] = D[i] + dt * (J[i] @ q_dot + zeta[i])
+    for i in range(J.shape[0]):
+        s = 0.0
+        for j in range(J.shape[1]):
+            s += J[i, j] * q_dot[j]
+        pred[i] = D[i] + dt * (s + zeta[i])
         bound[i] = dt * (norms[i] * speed + abs(zeta[i])) + 1e-15
+
+
+@jit
+def predictions(J, D, zeta, q_dot, norms, dt):
+    """(pred, bound) of ``predictions_into`` in new arrays."""
+    m = J.shape[0]
+    pred, bound = np.empty(m), np.empty(m)
+    predictions_into(pred, bound, J, D, zeta, q_dot, norms, dt)
     return pred, bound
 
 

@@ -20,14 +20,24 @@ robots' columns of the centralized q_dot (eq. 1).
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Any, Literal, NamedTuple, Sequence
 
 import numpy as np
 
+from . import compiled
 from . import distances as dist
 from .assembly import joint_bounds_into, point_plane_rows
 from .dq import Array
+
+_versions = itertools.count(1)
+_generation = [0]
+
+
+def constraint_generation() -> int:
+    """Changes whenever any VFI is created or changed (see ``VFI.version``)."""
+    return _generation[0]
 
 Zone = Literal["restricted", "safe"]
 
@@ -62,11 +72,66 @@ class ConstraintReport(NamedTuple):
     detail: str = ""
 
 
+class ProgramRows(NamedTuple):
+    """A constraint's rows for ``compiled.assemble``: kind, params (k x 8), labels (None:
+    the closest feature of each row)."""
+
+    kind: int
+    params: Array
+    labels: list[str] | None
+
+
 class VFI:
-    """Base class: one or more VFI rows between primitives (eqs. 4 and 5)."""
+    """Base class: one or more VFI rows between primitives (eqs. 4 and 5).
+
+    Every change of a public attribute (enabled, d_safe, a primitive, its velocity)
+    gives the constraint a new ``version``, so a QP knows when to rebuild its
+    compiled program; the primitive arrays are read-only (assign a new array).
+    """
 
     squared: bool = True
     robots: tuple[int, ...] = ()
+    version: int = 0
+    _last: tuple[list[float], list[str]] = ([], [])
+    _source: tuple | None = None  # (holder, first row, rows, labels) of the last compiled step
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if isinstance(value, np.ndarray) and not name.startswith("_"):
+            value = np.array(value, dtype=float)
+            value.flags.writeable = False
+        object.__setattr__(self, name, value)
+        if not name.startswith("_") and name != "version":
+            object.__setattr__(self, "version", next(_versions))
+            _generation[0] = self.version
+
+    def program_rows(self) -> ProgramRows | None:
+        """The rows for the compiled assembly, or None when this constraint has none
+        (the QP then uses the reference assembly)."""
+        return None
+
+    @property
+    def last_D(self) -> list[float]:
+        """D of each row at the last step this constraint took part in."""
+        if self._source is None:
+            return self._last[0]
+        holder, r0, k, _ = self._source
+        return holder.D[r0:r0 + k].tolist()
+
+    @property
+    def last_detail(self) -> list[str]:
+        """Label of each row (closest feature, cuboid wall) at the last step."""
+        if self._source is None:
+            return self._last[1]
+        holder, r0, k, labels = self._source
+        if labels is not None:
+            return labels
+        return [dist.FEATURES[int(x)] for x in holder.feature[r0:r0 + k]]
+
+    def _freeze(self) -> None:
+        """Keep the last compiled step's rows (when leaving a compiled program)."""
+        if self._source is not None:
+            self._last = (self.last_D, self.last_detail)
+            self._source = None
 
     def __init__(self, id: str, d_safe: float, zone: Zone, enabled: bool = True):
         if not np.isfinite(d_safe) or d_safe < 0.0:
@@ -78,8 +143,6 @@ class VFI:
         self.d_safe_dot = 0.0
         self.zone: Zone = zone
         self.enabled = enabled
-        self.last_D: list[float] = []
-        self.last_detail: list[str] = []
 
     @property
     def sign(self) -> float:
@@ -110,8 +173,9 @@ class VFI:
 
     def block(self, kins: Sequence[Any]) -> VFIBlock:
         """Measure the distances at the current kinematics: D, zeta and J per robot (stacked rows)."""
-        b, self.last_detail = self._block(kins)
-        self.last_D = b.D.tolist()
+        b, labels = self._block(kins)
+        self._source = None
+        self._last = (b.D.tolist(), labels)
         return b
 
     def rows(self, kins: Sequence[Any]) -> list[VFIRow]:
@@ -178,6 +242,10 @@ class PointToPlane(VFI):
                                       self.n_dot[None], np.array([self.d_pi_dot]))
         return VFIBlock(D, zeta, (J,)), [""]
 
+    def program_rows(self):
+        row = np.concatenate([self.n, [self.d_pi], self.n_dot, [self.d_pi_dot]])
+        return ProgramRows(compiled.PLANE, row[None], [""])
+
 
 class Cuboid(VFI):
     """Tip inside a box: six restricted point-plane rows with inward normals.
@@ -212,6 +280,11 @@ class Cuboid(VFI):
         D, zeta, J = point_plane_rows(tip.t, tip.J_t, self.normals, self.offsets, self._zero6x3, self._zero6)
         return VFIBlock(D, zeta, (J,)), self.LABELS
 
+    def program_rows(self):
+        rows = np.zeros((6, compiled.PARAMS))
+        rows[:, 0:3], rows[:, 3] = self.normals, self.offsets
+        return ProgramRows(compiled.PLANE, rows, self.LABELS)
+
 
 class PointToPoint(VFI):
     """Robot tip against a workspace point p: D = ||t - p||^2 (a sphere of radius d_safe)."""
@@ -225,6 +298,9 @@ class PointToPoint(VFI):
 
     def measure(self, kins):
         return [(dist.point_to_point(kins[self.robots[0]].tip, self.p, self.p_dot), "")]
+
+    def program_rows(self):
+        return ProgramRows(compiled.POINT, np.concatenate([self.p, self.p_dot, [0.0, 0.0]])[None], [""])
 
 
 class LineToPoint(VFI):
@@ -244,6 +320,9 @@ class LineToPoint(VFI):
     def measure(self, kins):
         return [(dist.line_to_point(kins[self.robots[0]].shaft.line, self.p, self.p_dot), "")]
 
+    def program_rows(self):
+        return ProgramRows(compiled.LINE_POINT, np.concatenate([self.p, self.p_dot, [0.0, 0.0]])[None], [""])
+
 
 class TipToTip(VFI):
     """Tips of two robots apart: D = ||t1 - t2||^2, restricted zone (couples both robots)."""
@@ -255,6 +334,9 @@ class TipToTip(VFI):
     def measure(self, kins):
         a, b = self.robots
         return [(dist.point_to_point_pair(kins[a].tip, kins[b].tip), "point-point")]
+
+    def program_rows(self):
+        return ProgramRows(compiled.TIP_TIP, np.zeros((1, compiled.PARAMS)), ["point-point"])
 
 
 class ShaftToShaft(VFI):
@@ -276,8 +358,11 @@ class ShaftToShaft(VFI):
     def _block(self, kins):
         a, b = self.robots
         D, J1, J2, k = dist.segment_pair_kernel(
-            *dist._segment_args(kins[a].shaft), *dist._segment_args(kins[b].shaft), 1e-9)
+            *dist._segment_args(kins[a].shaft), *dist._segment_args(kins[b].shaft), compiled.SEGMENT_END_TOLERANCE)
         return VFIBlock(np.array((D,)), np.zeros(1), (J1[None], J2[None])), [dist.FEATURES[k]]
+
+    def program_rows(self):
+        return ProgramRows(compiled.SHAFT_SHAFT, np.zeros((1, compiled.PARAMS)), None)
 
 
 class JointLimits:

@@ -19,6 +19,12 @@ largest first-order change the step could make, dt (||J|| ||q_dot|| + |zeta|);
 otherwise (a held robot, a jump of q or of the workspace) the row is plain.
 ``discretization="plain"`` is the paper's row as written.
 
+Assembly. By default the whole problem is built by one compiled call
+(``compiled.assemble``) from the robots' flat kinematics blocks and a program of
+the enabled rows, rebuilt only when a constraint or the limits change;
+``assembly="reference"`` builds it from the constraint objects' ``block``
+instead (the readable form; a test checks both give the same problem).
+
 A failed solve, or non-finite input, returns q_dot = 0 and a status; it never
 raises and never returns NaN.
 """
@@ -26,14 +32,17 @@ raises and never returns NaN.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Any, Literal, NamedTuple, Sequence
 
 import numpy as np
 
+from . import compiled, gi
 from .assembly import all_finite, predictions, robot_objective_into, vfi_inequalities
-from .constraints import VFI, ConstraintReport, JointLimits
+from .constraints import VFI, ConstraintReport, JointLimits, constraint_generation
 from .dq import Array
+from .layout import block_size, pack
 from .solvers import INF, Backend, make_backend
 
 HESSIAN_REGULARIZATION = 1e-9
@@ -98,8 +107,9 @@ class StepResult(NamedTuple):
     ok: bool
     status: str
     solve_time: float  # s
-    t_tilde: list[Array]  # per robot translation error t - t_d (m)
-    r_tilde: list[Array]  # per robot switching rotation error (vec4)
+    t_tilde: Sequence[Array]  # per robot translation error t - t_d (m)
+    r_tilde: Sequence[Array]  # per robot switching rotation error (vec4)
+    q_next: Sequence[Array]  # per robot q + dt q_dot: the commanded joint positions (q when not ok)
     qp: "TeleopQP"
 
     @property
@@ -122,8 +132,9 @@ class TeleopQP:
     limits: Sequence[JointLimits | None]
     constraints: list[VFI] = field(default_factory=list)
     params: QPParameters = field(default_factory=QPParameters)
-    solver: str = "daqp"
+    solver: str = "gi"
     discretization: Literal["predictive", "plain"] = "predictive"
+    assembly: Literal["compiled", "reference"] = "compiled"
 
     def __post_init__(self):
         self.Lambda = [np.ascontiguousarray(L, dtype=float) for L in self.Lambda]
@@ -138,6 +149,19 @@ class TeleopQP:
         self._pred = self._bound = np.zeros(0)
         self._q_next: tuple[Array, float] | None = None  # the q the last step commanded, and its size
         self._unbounded = np.full(self.N, INF)  # robots without limits
+        if self.assembly not in ("compiled", "reference"):
+            raise ValueError(f"assembly must be 'compiled' or 'reference', got {self.assembly!r}")
+        sizes = [block_size(n) for n in self.dofs]
+        self._block_off = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+        self._blocks_len = int(sum(sizes))
+        self._dofs = np.asarray(self.dofs, dtype=np.int64)
+        self._col_off = self.offsets.astype(np.int64)
+        self._Lambda_all = np.concatenate(self.Lambda)
+        self._slices = [slice(int(a), int(b)) for a, b in zip(self.offsets[:-1], self.offsets[1:])]
+        self._weights: tuple[Any, Array] = (None, np.zeros(0))
+        self._program: _CompiledProgram | None = None
+        self._ws: compiled.Workspace | None = None
+        self._q_step = -1.0
 
     def set_solver(self, name: str) -> None:
         self._backend = make_backend(name)  # raises ValueError for an unknown name
@@ -147,6 +171,7 @@ class TeleopQP:
         """Forget the discretization predictions (after a reset or a jump of q)."""
         self._layout = None
         self._q_next = None
+        self._q_step = -1.0  # compiled assembly: no commanded step to compare with
 
     def _executed(self, q: Array) -> bool:
         """Did the robots execute the last step, q = q_prev + dt q_dot_prev (to 10 % of the step)?
@@ -162,15 +187,107 @@ class TeleopQP:
     def _no_prediction(m: int) -> Array:
         return np.full(m, np.nan)
 
-    def _fail(self, status: str, t_tilde, r_tilde, solve_time=0.0) -> StepResult:
+    def _fail(self, status: str, q_all: Array, t_tilde, r_tilde, solve_time=0.0) -> StepResult:
         zeros = [np.zeros(n) for n in self.dofs]
-        return StepResult(zeros, False, status, solve_time, t_tilde, r_tilde, self)
+        q_held = [np.array(q_all[s]) for s in self._slices]
+        return StepResult(zeros, False, status, solve_time, t_tilde, r_tilde, q_held, self)
 
     def step(self, q: Sequence[Array], kins: Sequence[Any], targets: Sequence[Target]) -> StepResult:
+        """One step of Problem (6) at joint positions q, kinematics kins (per robot: ``tip``,
+        ``rotation``, ``shaft``, or a flat ``block``) and targets."""
+        program = self._compiled_program() if self.assembly == "compiled" else None
+        if program is not None:
+            return self._step_compiled(q, kins, targets, program)
         with np.errstate(invalid="ignore", over="ignore"):  # non-finite input is reported, not warned
-            return self._step(q, kins, targets)
+            return self._step_reference(q, kins, targets)
 
-    def _step(self, q: Sequence[Array], kins: Sequence[Any], targets: Sequence[Target]) -> StepResult:
+    # ------------------------------------------------------------------ compiled assembly
+    def _compiled_program(self) -> _CompiledProgram | None:
+        """The enabled rows as a ``compiled.Program`` (cached until a constraint, the
+        limits or dt change); None when a constraint has no compiled form."""
+        key = (constraint_generation(), tuple(self.constraints), tuple(self.limits), self.params.dt)
+        cached = self._program
+        if cached is None or cached.key != key:
+            cached = self._program = _CompiledProgram.build(self, key)
+        return cached if cached.program is not None else None
+
+    def _weights_array(self) -> Array:
+        P = self.params
+        key = (P.beta, None if P.weights is None else tuple(P.weights))
+        if self._weights[0] != key:
+            self._weights = (key, np.array(P.robot_weights(len(self.dofs)), dtype=float))
+        return self._weights[1]
+
+    def _step_compiled(self, q, kins, targets, prog: _CompiledProgram) -> StepResult:
+        p, N = len(self.dofs), self.N
+        P = self.params
+        try:
+            blocks = np.concatenate([k.block for k in kins])
+        except AttributeError:  # kinematics without a flat block
+            blocks = np.concatenate([pack(k) for k in kins])
+        if blocks.shape != (self._blocks_len,):
+            raise ValueError(f"kinematics blocks have {blocks.size} values; robots with {list(self.dofs)} joints need "
+                             f"{self._blocks_len}")
+        q_all = np.concatenate(q)
+        if q_all.dtype != np.float64:
+            q_all = q_all.astype(float)
+        tg = np.concatenate([a for t in targets for a in t])  # (7 p,): t_d, r_d per robot
+        pg = prog.program
+        ws = self._ws
+        if ws is None or ws.m != len(pg.kind):
+            ws = self._ws = compiled.Workspace(N, len(pg.kind), p)
+        remember = self.discretization == "predictive"
+        predict = remember and prog.layout == self._layout and self._q_step >= 0.0
+        self._layout = prog.layout
+        out = np.empty(2 * N + 7 * p)  # fresh every step: q_dot, q_next, t_tilde, r_tilde
+        args = (out, ws.buf, blocks, self._block_off, self._dofs, self._col_off, tg, self._Lambda_all,
+                self._weights_array(), P.alpha, P.eta, HESSIAN_REGULARIZATION,
+                q_all, prog.q_min, prog.q_max, prog.qd_max, prog.limit_gain,
+                pg.kind, pg.robot_a, pg.robot_b, pg.params, pg.D_safe, pg.D_safe_dot, pg.sign,
+                predict, self._q_step, P.eta_d, P.dt, INF, remember)
+        if self._backend.name == "gi":  # assembly and solve in one compiled call (timed together)
+            t0 = time.perf_counter()
+            status, _, q_step = compiled.assemble_and_solve(*args)
+            solve_time = time.perf_counter() - t0
+            status_text = "solved" if status == 0 else f"gi: {gi.STATUS[max(status, 0)]}"
+        else:
+            status = compiled.assemble_into(*args[:-1])  # 0, or -1 for non-finite data
+            status_text, q_step, solve_time = "solved", -1.0, 0.0
+            if status == 0:
+                x, status_text, solve_time = self._backend.solve_workspace(ws)
+                x = x if x is not None else np.zeros(N)
+                q_step = compiled.finish(out, ws.buf, len(pg.kind), p, q_all, x, P.dt, remember)
+        prog.rows.D, prog.rows.feature = ws.D, ws.feature
+        t_tilde = out[2 * N:2 * N + 3 * p].reshape(p, 3)
+        r_tilde = out[2 * N + 3 * p:].reshape(p, 4)
+        if status < 0:
+            self.reset()
+            return self._fail("non-finite input (q, target or kinematics): holding still", q_all, t_tilde, r_tilde)
+        self._q_step = q_step
+        if status_text != "solved":
+            return self._fail(f"QP failed ({status_text}): holding still", q_all, t_tilde, r_tilde, solve_time)
+        sl = self._slices
+        return StepResult([out[s] for s in sl], True, "solved", solve_time, t_tilde, r_tilde,
+                          [out[N + s.start:N + s.stop] for s in sl], self)
+
+    def _solve(self, H, f, W, w, lb, ub, J, D, zeta, norms, q_all, layout, t_tilde, r_tilde) -> StepResult:
+        """Solve, remember each row's one-step prediction, split q_dot per robot."""
+        dt = self.params.dt
+        sol = self._backend.solve(H, f, W, w, lb, ub)
+        q_dot = sol.x if sol.x is not None else np.zeros(self.N)
+        self._layout = layout
+        if self.discretization == "predictive":
+            self._pred, self._bound = predictions(J, D, zeta, q_dot, norms, dt)
+            self._q_next = (q_all + dt * q_dot, dt * math.sqrt(float(q_dot @ q_dot)))
+        if sol.x is None:
+            return self._fail(f"QP failed ({sol.status}): holding still", q_all, t_tilde, r_tilde, sol.solve_time)
+        q_dots = [q_dot[s] for s in self._slices]
+        q_next = q_all + dt * q_dot
+        return StepResult(q_dots, True, "solved", sol.solve_time, t_tilde, r_tilde,
+                          [q_next[s] for s in self._slices], self)
+
+    # ------------------------------------------------------------------ reference assembly
+    def _step_reference(self, q: Sequence[Array], kins: Sequence[Any], targets: Sequence[Target]) -> StepResult:
         p = len(self.dofs)
         P = self.params
         dt = P.dt
@@ -222,19 +339,64 @@ class TeleopQP:
                                        np.array(per_row[2]), pred, bound, P.eta_d, dt)
         if not all_finite(H, f, W, w, q_all):
             self.reset()
-            return self._fail("non-finite input (q, target or kinematics): holding still", t_tilde, r_tilde)
-        sol = self._backend.solve(H, f, W, w, lb, ub)
-        q_dot = sol.x if sol.x is not None else np.zeros(self.N)
-        # --- remember each row's one-step prediction ------------------------------
-        self._layout = layout
-        if self.discretization == "predictive":
-            self._pred, self._bound = predictions(J, D, zeta, q_dot, norms, dt)
-            self._q_next = (q_all + dt * q_dot, dt * math.sqrt(float(q_dot @ q_dot)))
-        if sol.x is None:
-            return self._fail(f"QP failed ({sol.status}): holding still", t_tilde, r_tilde, sol.solve_time)
-        q_dots = [q_dot[off[i]:off[i + 1]] for i in range(p)]
-        return StepResult(q_dots, True, "solved", sol.solve_time, t_tilde, r_tilde, self)
+            return self._fail("non-finite input (q, target or kinematics): holding still", q_all, t_tilde, r_tilde)
+        return self._solve(H, f, W, w, lb, ub, J, D, zeta, norms, q_all, layout, t_tilde, r_tilde)
 
     def reports(self) -> list[ConstraintReport]:
         """Distance, safe distance and violation of every constraint at the last step."""
         return [c.report() for c in self.constraints]
+
+
+class _Rows:
+    """The last compiled step's D and closest features; constraints read their rows here."""
+
+    D: Array = np.zeros(0)
+    feature: Array = np.zeros(0, dtype=np.int64)
+
+
+class _CompiledProgram(NamedTuple):
+    key: tuple
+    program: compiled.Program | None  # None: a constraint has no compiled form
+    layout: tuple  # (constraint id, rows) per enabled constraint, as the reference assembly
+    rows: _Rows
+    q_min: Array
+    q_max: Array
+    qd_max: Array
+    limit_gain: Array  # (p,) damper gain, -1 for a robot without limits
+
+    @classmethod
+    def build(cls, qp: TeleopQP, key: tuple) -> _CompiledProgram:
+        N, off, dt = qp.N, qp.offsets, qp.params.dt
+        q_min, q_max, qd_max = np.zeros(N), np.zeros(N), np.ones(N)
+        gain = np.full(len(qp.dofs), -1.0)
+        for i, lim in enumerate(qp.limits):
+            if lim is not None:
+                s = slice(off[i], off[i + 1])
+                q_min[s], q_max[s], qd_max[s] = lim.q_min, lim.q_max, lim.qd_max
+                gain[i] = min(lim.k, 1.0 / dt)
+        rows = _Rows()
+        parts, layout, r0 = [], [], 0
+        for c in qp.constraints:
+            if not c.enabled:
+                continue
+            pr = c.program_rows()
+            if pr is None:
+                return cls(key, None, (), rows, q_min, q_max, qd_max, gain)
+            k = len(pr.params)
+            a = c.robots[0]
+            b = c.robots[1] if len(c.robots) > 1 else a
+            D_safe, D_safe_dot = c.D_safe()
+            parts.append((np.full(k, pr.kind), np.full(k, a), np.full(k, b), pr.params,
+                          np.full(k, D_safe), np.full(k, D_safe_dot), np.full(k, c.sign)))
+            c._source = (rows, r0, k, pr.labels)
+            layout.append((c.id, k))
+            r0 += k
+        if parts:
+            cols = [np.concatenate(x) for x in zip(*parts)]
+            kind, ra, rb = (x.astype(np.int64) for x in cols[:3])
+            program = compiled.Program(kind, ra, rb, np.ascontiguousarray(cols[3], dtype=float), *cols[4:])
+        else:
+            e = np.zeros(0)
+            ei = np.zeros(0, dtype=np.int64)
+            program = compiled.Program(ei, ei, ei, np.zeros((0, compiled.PARAMS)), e, e, e)
+        return cls(key, program, tuple(layout), rows, q_min, q_max, qd_max, gain)

@@ -33,18 +33,25 @@ class Backend:
     name = ""
 
     def solve(self, H: Array, f: Array, W: Array, w: Array, lb: Array, ub: Array) -> Solution:
+        return self._timed(self._solve, H, f, W, w, lb, ub)
+
+    def _timed(self, fn, *args) -> Solution:
         t0 = time.perf_counter()
         try:
-            x, status = self._solve(H, f, W, w, lb, ub)
+            x, status = fn(*args)
         except (ValueError, ArithmeticError, RuntimeError) as exc:  # solver refused the data
             x, status = None, f"{self.name} error: {exc}"
         dt = time.perf_counter() - t0
-        if x is not None and not math.isfinite(sum(x.tolist())):
+        if x is not None and not math.isfinite(x.sum()):
             x, status = None, f"{self.name} returned a non-finite solution"
         return Solution(x, status, dt)
 
     def _solve(self, H, f, W, w, lb, ub) -> tuple[Array | None, str]:
         raise NotImplementedError
+
+    def solve_workspace(self, ws) -> Solution:
+        """Solve the problem held in a ``compiled.Workspace`` (H, f, W, w, lb, ub)."""
+        return self.solve(ws.H, ws.f, ws.W, ws.w, ws.lb, ws.ub)
 
 
 class PIQPBackend(Backend):
@@ -93,6 +100,7 @@ class DAQPBackend(Backend):
         self._daqp = daqp
         self.primal_tol = primal_tol
         self._m = -1
+        self._sense = np.zeros(0, dtype=np.int32)
 
     def _solve(self, H, f, W, w, lb, ub):
         m = len(w)
@@ -102,10 +110,36 @@ class DAQPBackend(Backend):
             self._sense = np.zeros(len(lb) + m, dtype=np.int32)
         bu = np.concatenate((ub, w))
         bl = np.concatenate((lb, self._no_lower))
+        return self._call(H, f, W, bu, bl)
+
+    def _call(self, H, f, W, bu, bl):
         x, _, exitflag, _ = self._daqp.solve(H, f, W, bu, bl, self._sense, primal_tol=self.primal_tol)
         if exitflag < 1:
             return None, f"daqp: exit flag {exitflag}"
         return np.asarray(x, dtype=float), "solved"
+
+    def solve_workspace(self, ws) -> Solution:
+        """The workspace already holds DAQP's stacked bounds bu = [ub; w], bl = [lb; -inf]."""
+        if len(self._sense) != len(ws.bu):
+            self._sense = np.zeros(len(ws.bu), dtype=np.int32)
+            self._m = -1
+        return self._timed(self._call, ws.H, ws.f, ws.W, ws.bu, ws.bl)
+
+
+class GIBackend(Backend):
+    """Our compiled Goldfarb-Idnani dual active-set solver (``controller.gi``). With the
+    compiled assembly the QP runs it inside the same compiled call (no Python in between)."""
+
+    name = "gi"
+
+    def _solve(self, H, f, W, w, lb, ub):
+        from .gi import STATUS, solve_qp
+
+        x = np.empty(len(f))
+        status, _ = solve_qp(np.ascontiguousarray(H, dtype=float), np.asarray(f, dtype=float),
+                             np.ascontiguousarray(W, dtype=float), np.asarray(w, dtype=float),
+                             np.asarray(lb, dtype=float), np.asarray(ub, dtype=float), x)
+        return (x, "solved") if status == 0 else (None, f"gi: {STATUS[status]}")
 
 
 class QPSolversBackend(Backend):
@@ -116,7 +150,7 @@ class QPSolversBackend(Backend):
 
         if name not in qpsolvers.available_solvers:
             raise ValueError(
-                f"unknown QP solver {name!r}; available: {sorted(set(qpsolvers.available_solvers) | {'piqp', 'daqp'})}"
+                f"unknown QP solver {name!r}; available: {available_solvers()}"
             )
         self._qpsolvers = qpsolvers
         self.name = name
@@ -127,7 +161,9 @@ class QPSolversBackend(Backend):
 
 
 def make_backend(name: str) -> Backend:
-    """Backend by name: 'daqp' (the default: fastest measured here), 'piqp', or any qpsolvers solver."""
+    """Backend by name: 'gi' (ours, compiled), 'daqp', 'piqp', or any qpsolvers solver."""
+    if name == "gi":
+        return GIBackend()
     if name == "piqp":
         return PIQPBackend()
     if name == "daqp":
@@ -138,4 +174,4 @@ def make_backend(name: str) -> Backend:
 def available_solvers() -> list[str]:
     import qpsolvers
 
-    return sorted(set(qpsolvers.available_solvers) | {"piqp", "daqp"})
+    return sorted(set(qpsolvers.available_solvers) | {"gi", "piqp", "daqp"})

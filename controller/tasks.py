@@ -54,9 +54,16 @@ def switching_rotation_error(r: Array, r_d: Array) -> Array:
 def rotation_error_jacobian(r_d: Array, J_r: Array) -> Array:
     """N_r = H-4(r_d) C4 J_r, the Jacobian of r* r_d (and of r_tilde) for constant r_d."""
     w, x, y, z = r_d[0], r_d[1], r_d[2], r_d[3]
-    # H-4(r_d) C4: H-4(r_d) with its last three columns negated
-    M = np.array([[w, x, y, z], [x, -w, -z, y], [y, z, -w, -x], [z, -y, x, -w]])
-    return M @ np.ascontiguousarray(J_r)
+    # H-4(r_d) C4 = [[w, x, y, z], [x, -w, -z, y], [y, z, -w, -x], [z, -y, x, -w]]
+    n = J_r.shape[1]
+    N_r = np.empty((4, n))
+    for j in range(n):
+        a, b, c, d = J_r[0, j], J_r[1, j], J_r[2, j], J_r[3, j]
+        N_r[0, j] = w * a + x * b + y * c + z * d
+        N_r[1, j] = x * a - w * b - z * c + y * d
+        N_r[2, j] = y * a + z * b - w * c - x * d
+        N_r[3, j] = z * a - y * b + x * c - w * d
+    return N_r
 
 
 @jit
@@ -76,13 +83,21 @@ def pose_objective(
     Hessian): H = 2 w [alpha J_t^T J_t + (1 - alpha) N_r^T N_r + Lambda^T Lambda],
     f = 2 w eta [alpha J_t^T t_tilde + (1 - alpha) N_r^T r_tilde].
     ``Lambda`` is the diagonal of the damping matrix (one entry per joint).
+    Written as loops: at 3 x n and 4 x n a BLAS call costs more than the arithmetic.
     """
     a = 2.0 * weight * alpha
     b = 2.0 * weight * (1.0 - alpha)
-    Jt = np.ascontiguousarray(J_t)
-    Nr = np.ascontiguousarray(N_r)
-    H = a * (Jt.T @ Jt) + b * (Nr.T @ Nr)
-    for i in range(H.shape[0]):
+    n = J_t.shape[1]
+    H = np.empty((n, n))
+    f = np.empty(n)
+    for i in range(n):
+        for j in range(i, n):
+            st = J_t[0, i] * J_t[0, j] + J_t[1, i] * J_t[1, j] + J_t[2, i] * J_t[2, j]
+            sr = (N_r[0, i] * N_r[0, j] + N_r[1, i] * N_r[1, j] + N_r[2, i] * N_r[2, j]
+                  + N_r[3, i] * N_r[3, j])
+            H[i, j] = H[j, i] = a * st + b * sr
         H[i, i] += 2.0 * weight * Lambda[i] * Lambda[i]
-    f = eta * (a * (Jt.T @ t_tilde) + b * (Nr.T @ r_tilde))
+        ft = J_t[0, i] * t_tilde[0] + J_t[1, i] * t_tilde[1] + J_t[2, i] * t_tilde[2]
+        fr = N_r[0, i] * r_tilde[0] + N_r[1, i] * r_tilde[1] + N_r[2, i] * r_tilde[2] + N_r[3, i] * r_tilde[3]
+        f[i] = eta * (a * ft + b * fr)
     return H, f

@@ -67,7 +67,7 @@ def test_dvrk_scene_loads_with_the_declared_values():
     assert [m.motion_scale for m in sc.masters] == [0.5, 0.5]
     c = sc.controller
     assert (c.alpha, c.beta, c.eta, c.eta_d, c.Lambda_R, c.Lambda_F, c.dt, c.solver) == (
-        0.99, 0.5, 50.0, 10.0, 0.01, 0.01, 0.001, "daqp")
+        0.99, 0.5, 50.0, 10.0, 0.01, 0.01, 0.001, "gi")
     assert (sc.impedance.eta_f, sc.impedance.eta_V) == (350.0, 10.0)
     assert [(c.id, c.kind) for c in sc.constraints] == [
         ("shaft_shaft", "shaft-shaft"), ("left_tip_board", "tip-plane"), ("right_tip_board", "tip-plane"),

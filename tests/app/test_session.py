@@ -229,7 +229,7 @@ def test_snapshot_solver_and_time(dvrk):
         assert snap["steps"] == total
         assert snap["time"] == total * DT
     sol = snap["solver"]
-    assert sol["name"] == "daqp" and sol["ok"] is True and sol["status"] == "solved"
+    assert sol["name"] == "gi" and sol["ok"] is True and sol["status"] == "solved"
     assert 0.0 < sol["solve_time"] < 1.0
     assert sol["failed_solves"] == 0
     assert snap["params"] == {"alpha": 0.99, "beta": 0.5, "eta": 50.0, "eta_d": 10.0, "dt": 0.001,

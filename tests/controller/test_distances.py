@@ -617,7 +617,7 @@ def test_point_to_plane_row_restricted_zone(chain):
     d_pi = float(k.tip.t @ n) - 0.05  # tip 5 cm in front of the plane
     c = PointToPlane("floor", 0, n * 3.0, d_pi, d_safe=0.02)  # the normal is normalised
     c.n_dot = np.array([0.1, 0.2, -0.1])
-    c.n_dot -= (c.n_dot @ n) * n
+    c.n_dot = c.n_dot - (c.n_dot @ n) * n  # primitives are read-only: assign a new array
     c.d_pi_dot = 0.3
     (row,) = c.rows([k])
     assert row.sign == -1.0

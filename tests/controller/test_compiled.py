@@ -1,0 +1,198 @@
+"""The compiled assembly builds exactly the problem the reference assembly builds.
+
+Two TeleopQPs, one ``assembly="compiled"`` and one ``assembly="reference"`` (the
+per-constraint ``block`` path, written independently from the constraint
+objects), run in lockstep in closed loop with every constraint kind; the H, f,
+W, w, lb, ub they hand to the solver and the joint velocities must agree to
+rounding, also across the discretization feedback, constraint toggles, d_safe
+and primitive changes and the closest-feature switches of the shaft pair.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controller import (
+    Cuboid,
+    JointLimits,
+    LineToPoint,
+    PointToPlane,
+    PointToPoint,
+    QPParameters,
+    ShaftToShaft,
+    Target,
+    TeleopQP,
+    TipToTip,
+)
+from controller.layout import pack
+from controller.solvers import make_backend
+
+from .chain import Arm7, RandomChain
+
+
+class Spy:
+    """A backend that records the problem it is given and passes it on."""
+
+    def __init__(self, name: str):
+        self.inner = make_backend(name)
+        self.name = self.inner.name
+        self.seen: list[np.ndarray] | None = None
+
+    def solve(self, H, f, W, w, lb, ub):
+        self.seen = [np.array(a, dtype=float) for a in (H, f, W, w, lb, ub)]
+        return self.inner.solve(H, f, W, w, lb, ub)
+
+    def solve_workspace(self, ws):
+        self.seen = [np.array(a, dtype=float) for a in (ws.H, ws.f, ws.W, ws.w, ws.lb, ws.ub)]
+        return self.inner.solve_workspace(ws)
+
+
+def constraints(k0, k1):
+    """One of every kind, near enough to be active, some with moving primitives."""
+    mid = 0.5 * (k0.tip.t + k1.tip.t)
+    plane = PointToPlane("plane", 0, [0.1, 0.2, 1.0], float(k0.tip.t[2]) - 0.01, 0.004)
+    plane.n_dot = np.array([0.02, -0.01, 0.0])
+    plane.d_pi_dot = 0.01
+    box = Cuboid("box", 1, k1.tip.t + [0.004, -0.003, 0.002], [0.01, 0.02, 0.015], d_safe=0.001)
+    ball = PointToPoint("ball", 0, k0.tip.t + [0.0, 0.012, 0.0], 0.01)
+    ball.p_dot = np.array([0.0, -0.01, 0.005])
+    entry = LineToPoint("entry", 1, k1.shaft.a.t + 0.3 * (k1.shaft.b.t - k1.shaft.a.t) + [0.002, 0, 0], 0.004)
+    entry.p_dot = np.array([0.001, 0.0, -0.002])
+    entry.d_safe_dot = 0.001
+    tips = TipToTip("tips", 0, 1, float(np.linalg.norm(k0.tip.t - k1.tip.t)) - 0.002)
+    shafts = ShaftToShaft("shafts", 0, 1, 0.02)
+    del mid
+    return [plane, box, ball, entry, tips, shafts]
+
+
+def make_pair(assembly: str, arms, solver: str = "daqp"):
+    qs = [a.q_home.copy() for a in arms]
+    kins = [a.kinematics(q) for a, q in zip(arms, qs)]
+    qp = TeleopQP(
+        [a.n for a in arms],
+        [np.full(arms[0].n, 0.01), np.linspace(0.005, 0.02, arms[1].n)],
+        [JointLimits(arms[0].q_min, arms[0].q_max, arms[0].qd_max), None],  # robot 2 unbounded
+        constraints(*kins),
+        QPParameters(alpha=0.9, beta=0.3, eta=40.0, eta_d=8.0, dt=1e-3),
+        solver=solver,
+        assembly=assembly,
+    )
+    qp._backend = Spy(solver)
+    return qp, qs
+
+
+def close(a, b, tol=1e-10):
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.shape == b.shape
+    scale = 1.0 + np.max(np.abs(b), initial=0.0)
+    assert np.max(np.abs(a - b), initial=0.0) <= tol * scale, np.max(np.abs(a - b))
+
+
+def test_compiled_and_reference_assembly_build_the_same_problem_in_closed_loop():
+    left = Arm7(base=np.array([0.0, -0.06, 0.0]))
+    right = Arm7(base=np.array([0.0, 0.06, 0.0]))
+    right.qd_max = np.full(7, 1.5)
+    arms = [left, right]
+    fast, q_fast = make_pair("compiled", arms)
+    ref, q_ref = make_pair("reference", arms)
+    k0 = [a.kinematics(q) for a, q in zip(arms, q_fast)]
+    start = [k.tip.t.copy() for k in k0]
+    rots = [k.rotation.r.copy() for k in k0]
+    dt = fast.params.dt
+    features, predicted = set(), 0
+    for i in range(600):
+        # targets sweep the tools toward each other and across the constraints
+        phase = 2 * np.pi * i / 600
+        push = 0.03 * np.array([np.sin(phase), np.cos(phase) - 1.0, -0.5 * np.sin(2 * phase)])
+        targets = [Target(start[0] + push, rots[0]), Target(start[1] - push, rots[1])]
+        if i == 200:  # live changes: toggle, d_safe, a primitive, beta
+            for qp in (fast, ref):
+                qp.constraints[2].enabled = False
+                qp.constraints[5].d_safe = 0.025
+                qp.constraints[0].d_pi = qp.constraints[0].d_pi - 0.002
+                qp.params.beta = 0.8
+        if i == 400:
+            for qp in (fast, ref):
+                qp.constraints[2].enabled = True
+        kf = [a.kinematics(q) for a, q in zip(arms, q_fast)]
+        kr = [a.kinematics(q) for a, q in zip(arms, q_ref)]
+        predicted += ref._layout is not None and ref._executed(np.concatenate(q_ref))
+        rf = fast.step(q_fast, kf, targets)
+        rr = ref.step(q_ref, kr, targets)
+        assert rf.ok and rr.ok, (rf.status, rr.status)
+        for got, want in zip(fast._backend.seen, ref._backend.seen):
+            close(got, want)
+        close(np.concatenate(rf.q_dot), np.concatenate(rr.q_dot), 1e-8)
+        close(np.array(rf.t_tilde), np.array(rr.t_tilde))
+        close(np.array(rf.r_tilde), np.array(rr.r_tilde))
+        for cf, cr in zip(fast.constraints, ref.constraints):
+            assert cf.last_D == pytest.approx(cr.last_D, abs=1e-12)
+        assert [c.last_detail for c in fast.constraints] == [c.last_detail for c in ref.constraints]
+        features.add(fast.constraints[5].last_detail[0])
+        q_fast = rf.q_next
+        q_ref = [q + dt * qd for q, qd in zip(q_ref, rr.q_dot)]
+        close(np.concatenate(q_fast), np.concatenate(q_ref), 1e-9)
+    assert len(features) >= 2, features  # the shaft pair switched closest features
+    assert predicted > 500  # the discretization feedback was in use most of the time
+    active = [r.distance < 2 * r.safe_distance for r in fast.reports()]
+    assert sum(active) >= 2
+
+
+def test_compiled_assembly_accepts_kinematics_without_a_flat_block():
+    """Kinematics objects with tip/rotation/shaft only (a custom robot) are packed."""
+    chains = [RandomChain(7, seed=3, base=np.array([0.0, -0.2, 0.0])), RandomChain(6, seed=4)]
+    qs = [c.random_q() for c in chains]
+    kins = [c.kinematics(q) for c, q in zip(chains, qs)]
+    qps = [TeleopQP([7, 6], [np.full(7, 0.02), np.full(6, 0.02)], [None, None],
+                    [ShaftToShaft("s", 0, 1, 0.01), PointToPlane("p", 1, [0, 0, 1], -1.0)], assembly=a)
+           for a in ("compiled", "reference")]
+    for qp in qps:
+        qp._backend = Spy("daqp")
+    targets = [Target(k.tip.t + [0.01, 0.0, 0.0], k.rotation.r) for k in kins]
+    res = [qp.step(qs, kins, targets) for qp in qps]
+    assert all(r.ok for r in res)
+    for got, want in zip(qps[0]._backend.seen, qps[1]._backend.seen):
+        close(got, want)
+    assert pack(kins[0]).shape == (28 + 22 * 7,)
+
+
+def test_gi_in_the_compiled_call_gives_daqps_solution():
+    left = Arm7(base=np.array([0.0, -0.06, 0.0]))
+    right = Arm7(base=np.array([0.0, 0.06, 0.0]))
+    arms = [left, right]
+    runs = {}
+    for solver in ("gi", "daqp"):
+        qp, qs = make_pair("compiled", arms, solver)
+        qp._backend = make_backend(solver)
+        k0 = [a.kinematics(q) for a, q in zip(arms, qs)]
+        start = [k.tip.t.copy() for k in k0]
+        traj = []
+        for i in range(300):
+            push = 0.03 * np.array([np.sin(i / 50), np.cos(i / 50) - 1.0, 0.0])
+            targets = [Target(start[0] + push, k0[0].rotation.r), Target(start[1] - push, k0[1].rotation.r)]
+            res = qp.step(qs, [a.kinematics(q) for a, q in zip(arms, qs)], targets)
+            assert res.ok, res.status
+            qs = res.q_next
+            traj.append(np.concatenate(res.q_dot))
+        runs[solver] = np.array(traj)
+    assert np.max(np.abs(runs["gi"] - runs["daqp"])) < 1e-7
+
+
+def test_a_changed_primitive_reaches_the_next_compiled_step():
+    arm = Arm7()
+    q = arm.q_home.copy()
+    k = arm.kinematics(q)
+    plane = PointToPlane("floor", 0, [0, 0, 1], float(k.tip.t[2]) - 0.05)
+    qp = TeleopQP([7], [np.full(7, 0.01)], [None], [plane])
+    target = [Target(k.tip.t - [0, 0, 0.2], k.rotation.r)]  # pushes into the floor
+    first = qp.step([q], [k], target)
+    plane.d_pi = float(k.tip.t[2]) - 0.001  # floor raised to 1 mm below the tip
+    second = qp.step([q], [k], target)
+    v1 = (k.tip.J_t @ first.q_dot[0])[2]
+    v2 = (k.tip.J_t @ second.q_dot[0])[2]
+    # restricted zone: the tip's downward speed is at most eta_d * distance
+    assert v1 == pytest.approx(-qp.params.eta_d * 0.05, rel=1e-6)
+    assert v2 == pytest.approx(-qp.params.eta_d * 0.001, rel=1e-6)
+    with pytest.raises(ValueError):
+        plane.n[0] = 1.0  # primitives are read-only: assign a new array instead
