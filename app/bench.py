@@ -3,7 +3,8 @@
 A step is everything from reading q and the targets to the new q: both robots'
 kinematics, the objective and VFI rows, the solve and the integration. Reported
 as median / p90 / p99 in microseconds (the machine is noisy: medians and tails,
-never a mean).
+never a mean), with the per-robot kinematics call (``kinematics_us``) and the
+solve (``solve_us``; for ``gi`` the one compiled call of assembly and solve).
 """
 
 from __future__ import annotations
@@ -61,21 +62,25 @@ def run_problem(robots, qs, qp: TeleopQP, steps: int, progress: Callable[[int], 
     kins = [r.kinematics(q) for r, q in zip(robots, qs)]
     centres = [k.tip.t.copy() for k in kins]
     rots = [k.rotation.r.copy() for k in kins]
-    step_s, solve_s, failed = [], [], 0
+    step_s, solve_s, kin_s, failed = [], [], [], 0
+    clock = time.perf_counter
     for i in range(steps):
         phase = 2 * np.pi * 0.5 * i * dt
         offset = 0.02 * np.array([np.cos(phase) - 1.0, np.sin(phase), 0.0])
         targets = [Target(c + offset * s, r) for c, r, s in zip(centres, rots, (1.0, -1.0))]
-        t0 = time.perf_counter()
+        t0 = clock()
         kins = [r.kinematics(q) for r, q in zip(robots, qs)]
+        t1 = clock()
         res = qp.step(qs, kins, targets)
         qs = res.q_next
-        step_s.append(time.perf_counter() - t0)
+        step_s.append(clock() - t0)
+        kin_s.append((t1 - t0) / len(robots))
         solve_s.append(res.solve_time)
         failed += not res.ok
         if progress is not None:
             progress(i)
-    return {"step_us": percentiles_us(step_s), "solve_us": percentiles_us(solve_s), "failed_solves": failed}
+    return {"step_us": percentiles_us(step_s), "solve_us": percentiles_us(solve_s),
+            "kinematics_us": percentiles_us(kin_s), "failed_solves": failed}
 
 
 def run_scene(scene_id: str, steps: int, solver: str) -> dict:

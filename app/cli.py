@@ -117,8 +117,10 @@ def _bench(args) -> int:
             print(json.dumps(out))
         else:
             st, so = out["step_us"], out["solve_us"]
+            kin = out.get("kinematics_us")
+            kin_text = f"   | kinematics per robot median {kin['median']:5.1f} us" if kin else ""
             print(f"{s:>10}: step median {st['median']:8.1f} us  p90 {st['p90']:8.1f}  p99 {st['p99']:8.1f}"
-                  f"   | solve median {so['median']:7.1f} us  p99 {so['p99']:7.1f}"
+                  f"   | solve median {so['median']:7.1f} us  p99 {so['p99']:7.1f}{kin_text}"
                   f"   | failed {out['failed_solves']} of {out['steps']}")
     return 0
 

@@ -36,7 +36,7 @@ from .realtime import RealtimeSession
 from .scene import scene_ids
 from .session import InputError, Session
 
-RENDER_HZ = 30.0
+RENDER_HZ = 40.0
 ROBOT_HZ = 20.0  # robot meshes: ~20 pose messages per arm and update, the bulk of a frame's cost
 STATUS_HZ = 2.0
 ARROW_M_PER_N = 0.01  # force arrow length: 1 cm per newton
