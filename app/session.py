@@ -337,7 +337,8 @@ class Session:
             m.velocity = m.velocity + a * (raw - m.velocity)
             m.prev_position = m.position.copy()
             tgt = self.targets[m.robot]
-            m.force = self.impedance.master_force(m.mapping, self.kins[m.robot].tip.t, tgt.t_d, m.velocity)
+            t = self.kins[m.robot].block[:3]  # tip position (controller.layout): no views built per step
+            m.force = self.impedance.master_force(m.mapping, t, tgt.t_d, m.velocity)
         self.last = res
         self.t = (self.steps + 1) * dt
         self.steps += 1
