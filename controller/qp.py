@@ -270,22 +270,6 @@ class TeleopQP:
         return StepResult([out[s] for s in sl], True, "solved", solve_time, t_tilde, r_tilde,
                           [out[N + s.start:N + s.stop] for s in sl], self)
 
-    def _solve(self, H, f, W, w, lb, ub, J, D, zeta, norms, q_all, layout, t_tilde, r_tilde) -> StepResult:
-        """Solve, remember each row's one-step prediction, split q_dot per robot."""
-        dt = self.params.dt
-        sol = self._backend.solve(H, f, W, w, lb, ub)
-        q_dot = sol.x if sol.x is not None else np.zeros(self.N)
-        self._layout = layout
-        if self.discretization == "predictive":
-            self._pred, self._bound = predictions(J, D, zeta, q_dot, norms, dt)
-            self._q_next = (q_all + dt * q_dot, dt * math.sqrt(float(q_dot @ q_dot)))
-        if sol.x is None:
-            return self._fail(f"QP failed ({sol.status}): holding still", q_all, t_tilde, r_tilde, sol.solve_time)
-        q_dots = [q_dot[s] for s in self._slices]
-        q_next = q_all + dt * q_dot
-        return StepResult(q_dots, True, "solved", sol.solve_time, t_tilde, r_tilde,
-                          [q_next[s] for s in self._slices], self)
-
     # ------------------------------------------------------------------ reference assembly
     def _step_reference(self, q: Sequence[Array], kins: Sequence[Any], targets: Sequence[Target]) -> StepResult:
         p = len(self.dofs)
@@ -340,7 +324,22 @@ class TeleopQP:
         if not all_finite(H, f, W, w, q_all):
             self.reset()
             return self._fail("non-finite input (q, target or kinematics): holding still", q_all, t_tilde, r_tilde)
-        return self._solve(H, f, W, w, lb, ub, J, D, zeta, norms, q_all, layout, t_tilde, r_tilde)
+        return self._solve_reference(H, f, W, w, lb, ub, J, D, zeta, norms, q_all, layout, t_tilde, r_tilde)
+
+    def _solve_reference(self, H, f, W, w, lb, ub, J, D, zeta, norms, q_all, layout, t_tilde, r_tilde) -> StepResult:
+        """Solve, remember each row's one-step prediction, split q_dot per robot."""
+        dt = self.params.dt
+        sol = self._backend.solve(H, f, W, w, lb, ub)
+        q_dot = sol.x if sol.x is not None else np.zeros(self.N)
+        q_next = q_all + dt * q_dot
+        self._layout = layout
+        if self.discretization == "predictive":
+            self._pred, self._bound = predictions(J, D, zeta, q_dot, norms, dt)
+            self._q_next = (q_next, dt * math.sqrt(float(q_dot @ q_dot)))
+        if sol.x is None:
+            return self._fail(f"QP failed ({sol.status}): holding still", q_all, t_tilde, r_tilde, sol.solve_time)
+        return StepResult([q_dot[s] for s in self._slices], True, "solved", sol.solve_time, t_tilde, r_tilde,
+                          [q_next[s] for s in self._slices], self)
 
     def reports(self) -> list[ConstraintReport]:
         """Distance, safe distance and violation of every constraint at the last step."""
