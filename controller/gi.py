@@ -38,6 +38,14 @@ FEASIBILITY_TOLERANCE = 1e-10
 
 
 @jit
+def _dot(a, b):
+    s = 0.0
+    for i in range(a.shape[0]):
+        s += a[i] * b[i]
+    return s
+
+
+@jit
 def _cholesky_inverse_transpose(H, J):
     """J = L^{-T} with H = L L^T; False when H is not positive definite."""
     n = H.shape[0]
@@ -159,9 +167,12 @@ def solve_qp(H, f, A, b, lb, ub, x):
     if not _cholesky_inverse_transpose(H, J):
         return NOT_CONVEX, 0
     # unconstrained minimum x = -J J^T f
-    Jf = J.T @ f
+    Jf = np.zeros(N)
     for i in range(N):
-        x[i] = -(J[i, :] @ Jf)
+        for k in range(N):
+            Jf[i] += J[k, i] * f[k]
+    for i in range(N):
+        x[i] = -_dot(J[i], Jf)
     R = np.zeros((N, N))
     active = np.empty(N, dtype=np.int64)
     is_active = np.zeros(K, dtype=np.bool_)
@@ -194,7 +205,10 @@ def solve_qp(H, f, A, b, lb, ub, x):
                 return MAX_ITERATIONS, it
             n_p = Nc[p]
             for i in range(N):
-                d[i] = J[:, i] @ n_p
+                s = 0.0
+                for k in range(N):
+                    s += J[k, i] * n_p[k]
+                d[i] = s
             for i in range(N):
                 s = 0.0
                 for j in range(q, N):
@@ -209,8 +223,8 @@ def solve_qp(H, f, A, b, lb, ub, x):
             for i in range(q):
                 if r[i] > 0.0 and u[i] / r[i] < t1:
                     t1, l = u[i] / r[i], i
-            zn = z @ n_p
-            t2 = -s_p / zn if (z @ z) > 1e-24 and zn > 0.0 else np.inf
+            zn = _dot(z, n_p)
+            t2 = -s_p / zn if _dot(z, z) > 1e-24 and zn > 0.0 else np.inf
             t = min(t1, t2)
             if t == np.inf:
                 return INFEASIBLE, it

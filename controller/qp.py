@@ -232,6 +232,11 @@ class TeleopQP:
         if q_all.dtype != np.float64:
             q_all = q_all.astype(float)
         tg = np.concatenate([a for t in targets for a in t])  # (7 p,): t_d, r_d per robot
+        if tg.dtype != np.float64:
+            tg = tg.astype(float)
+        if q_all.shape != (N,) or tg.shape != (7 * p,):
+            raise ValueError(f"q must be {list(self.dofs)} joint values and each target t_d (3,), r_d (4,) "
+                             f"numbers, got {q_all.size} joint values and {tg.size} target values")
         pg = prog.program
         ws = self._ws
         if ws is None or ws.m != len(pg.kind):
@@ -384,6 +389,8 @@ class _CompiledProgram(NamedTuple):
             k = len(pr.params)
             a = c.robots[0]
             b = c.robots[1] if len(c.robots) > 1 else a
+            if not (0 <= a < len(qp.dofs) and 0 <= b < len(qp.dofs)):
+                raise ValueError(f"constraint {c.id!r} couples robots {c.robots}; the QP has robots 0..{len(qp.dofs) - 1}")
             D_safe, D_safe_dot = c.D_safe()
             parts.append((np.full(k, pr.kind), np.full(k, a), np.full(k, b), pr.params,
                           np.full(k, D_safe), np.full(k, D_safe_dot), np.full(k, c.sign)))

@@ -196,3 +196,18 @@ def test_a_changed_primitive_reaches_the_next_compiled_step():
     assert v2 == pytest.approx(-qp.params.eta_d * 0.001, rel=1e-6)
     with pytest.raises(ValueError):
         plane.n[0] = 1.0  # primitives are read-only: assign a new array instead
+
+
+def test_inconsistent_sizes_raise_a_clear_error_instead_of_reading_out_of_bounds():
+    arm = Arm7()
+    q = arm.q_home.copy()
+    k = arm.kinematics(q)
+    target = [Target(k.tip.t, k.rotation.r)]
+    qp = TeleopQP([7], [np.full(7, 0.01)], [None], [PointToPlane("floor", 0, [0, 0, 1], -1.0)])
+    with pytest.raises(ValueError, match="joint values"):
+        qp.step([q[:6]], [k], target)
+    with pytest.raises(ValueError, match="target"):
+        qp.step([q], [k], [Target(k.tip.t[:2], k.rotation.r)])
+    qp.constraints.append(TipToTip("tips", 0, 1, 0.01))  # robot 1 does not exist
+    with pytest.raises(ValueError, match="'tips' couples robots"):
+        qp.step([q], [k], target)

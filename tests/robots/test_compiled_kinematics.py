@@ -14,7 +14,6 @@ from types import SimpleNamespace
 
 import numpy as np
 import pinocchio as pin
-import pytest
 
 import robots
 import robots.robot as robot_module
@@ -114,16 +113,6 @@ def assert_equals_pinocchio(robot: Robot, count: int = 50, seed: int = 0) -> Non
         # the named fields are views of the block
         assert k.tip.J_t.shape == (3, robot.n) and k.tip_R.shape == (3, 3)
         assert np.shares_memory(k.tip.J_t, W) and np.shares_memory(k.shaft.line.m, W)
-
-
-@pytest.fixture(scope="module")
-def psm() -> Robot:
-    return robots.psm()
-
-
-@pytest.fixture(scope="module")
-def smartarm() -> Robot:
-    return robots.smartarm()
 
 
 def test_tree_urdf_meets_every_joint_type_the_kernel_handles(tmp_path):
