@@ -22,8 +22,11 @@ SWITCH_INTERVAL = 0.0002  # s: GIL hand-over period of the process while a contr
 RT_PRIORITY = 10
 """SCHED_FIFO priority of the control thread where the OS allows it (Linux, root or
 CAP_SYS_NICE); ``VFI_TELEOP_RT_PRIORITY=0`` turns it off. With the console and 4
-clients, measured 97.9-99.0 % of 1 ms periods on time with it, 93-95.7 % without: the
-woken control thread wins the GIL hand-over from the render and viser threads."""
+clients (``vfi-teleop bench --serve``, 0.15 ms steps), measured 99.25-99.81 % of 1 ms
+periods on time with it, 94.8-96.4 % without: the woken control thread wins the GIL
+hand-over from the render and viser threads. (A separate process doing the same work
+at 1 kHz next to that load, without priority, is 99.9 % on time: the remaining cost is
+the GIL, which a control process of its own would remove.)"""
 
 
 def _raise_priority() -> bool:

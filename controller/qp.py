@@ -106,7 +106,7 @@ class StepResult(NamedTuple):
     q_dot: list[Array]  # per robot, rad/s or m/s; zeros when not ok
     ok: bool
     status: str
-    solve_time: float  # s
+    solve_time: float  # s: the solver call (gi: the one compiled call that assembles and solves)
     t_tilde: Sequence[Array]  # per robot translation error t - t_d (m)
     r_tilde: Sequence[Array]  # per robot switching rotation error (vec4)
     q_next: Sequence[Array]  # per robot q + dt q_dot: the commanded joint positions (q when not ok)
