@@ -22,9 +22,7 @@ def checkpoint(session: Session) -> dict:
         "params": {k: getattr(session.params, k) for k in ("alpha", "beta", "eta", "eta_d")},
         "impedance": [session.impedance.eta_f, session.impedance.eta_V],
         "solver": qp.solver, "enabled": dict(session._enabled),
-        "prediction": None if qp._layout is None else
-        [[list(x) for x in qp._layout], qp._pred.tolist(), qp._bound.tolist(),
-         None if qp._q_next is None else [qp._q_next[0].tolist(), qp._q_next[1]]],
+        "prediction": qp.prediction_state(),
         "masters": {
             n: {"position": m.position.tolist(), "wxyz": m.wxyz.tolist(), "velocity": m.velocity.tolist(),
                 "prev_position": m.prev_position.tolist(), "force": m.force.tolist(),
@@ -46,11 +44,7 @@ def restore(session: Session, st: dict) -> None:
         session.qp.set_solver(st["solver"])
     for cid, on in st["enabled"].items():
         session.set_constraint_enabled(cid, on)
-    if st["prediction"] is not None:
-        layout, pred, bound, q_next = st["prediction"]
-        session.qp._layout = tuple((cid, k) for cid, k in layout)
-        session.qp._pred, session.qp._bound = np.array(pred), np.array(bound)
-        session.qp._q_next = None if q_next is None else (np.array(q_next[0]), q_next[1])
+    session.qp.set_prediction_state(st["prediction"])
     for n, ms in st["masters"].items():
         m = session.masters[n]
         m.position, m.wxyz = np.array(ms["position"]), np.array(ms["wxyz"])

@@ -173,6 +173,37 @@ class TeleopQP:
         self._q_next = None
         self._q_step = -1.0  # compiled assembly: no commanded step to compare with
 
+    def prediction_state(self) -> dict | None:
+        """The discretization feedback carried to the next step (rows' predictions and the
+        commanded q), as plain data; None when there is none. See ``set_prediction_state``."""
+        if self._layout is None:
+            return None
+        if self.assembly == "compiled" and self._ws is not None:
+            ws = self._ws
+            pred, bound = ws.pred.tolist(), ws.bound.tolist()
+            q_next = [ws.q_next.tolist(), self._q_step] if self._q_step >= 0.0 else None
+        else:
+            pred, bound = self._pred.tolist(), self._bound.tolist()
+            q_next = None if self._q_next is None else [self._q_next[0].tolist(), self._q_next[1]]
+        return {"layout": [list(x) for x in self._layout], "pred": pred, "bound": bound, "q_next": q_next}
+
+    def set_prediction_state(self, st: dict | None) -> None:
+        """Restore ``prediction_state`` (on a QP over the same robots and constraints)."""
+        self.reset()
+        if st is None:
+            return
+        self._layout = tuple((cid, k) for cid, k in st["layout"])
+        pred, bound = np.array(st["pred"], dtype=float), np.array(st["bound"], dtype=float)
+        self._pred, self._bound = pred, bound
+        q_next = st["q_next"]
+        if q_next is not None:
+            self._q_next = (np.array(q_next[0], dtype=float), float(q_next[1]))
+            self._q_step = float(q_next[1])
+        ws = self._ws = compiled.Workspace(self.N, len(pred), len(self.dofs))
+        ws.pred[:], ws.bound[:] = pred, bound
+        if q_next is not None:
+            ws.q_next[:] = q_next[0]
+
     def _executed(self, q: Array) -> bool:
         """Did the robots execute the last step, q = q_prev + dt q_dot_prev (to 10 % of the step)?
         Only then is a prediction error a discretization error: a robot that was held, saturated

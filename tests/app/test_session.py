@@ -660,6 +660,26 @@ def test_replay_of_a_recording_started_mid_session(dvrk, tmp_path):
     assert all(np.array_equal(a, b) for a, b in zip(s.q, r.q))
 
 
+def test_replay_from_a_checkpoint_taken_while_a_constraint_is_active(dvrk, tmp_path):
+    """The checkpoint carries the discretization feedback: with the left tip pressed onto the
+    board (its row active and predicted), the replay still equals the recording bit for bit."""
+    s = Session(dvrk)
+    for k in range(40):  # press the left master 80 mm down (40 mm at the slave): onto the board
+        s.set_master_pose("left", L0 + [0.0, 0.0, -0.002 * k], IDENTITY)
+        s.step(30)
+    board = next(c for c in s.snapshot()["constraints"] if c["id"] == "left_tip_board")
+    assert board["distance"] < 2 * board["safe_distance"] + 1e-3  # active: near its safe distance
+    assert s.qp.prediction_state() is not None
+    s.start_recording()
+    for k in range(20):
+        s.set_master_pose("left", L0 + [0.002 * k, 0.0, -0.08], IDENTITY)
+        s.step(10)
+    path = tmp_path / "rec.json"
+    s.save_recording(path)
+    r = Session.replay(path)
+    assert all(np.array_equal(a, b) for a, b in zip(s.q, r.q))
+
+
 def test_save_recording_without_start_is_an_input_error(dvrk, tmp_path):
     s = Session(dvrk)
     with pytest.raises(InputError, match="start_recording"):
