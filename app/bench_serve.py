@@ -1,6 +1,7 @@
 """Benchmark of the served console: control loop, render loop and gizmo latency with clients.
 
-``bench_serve(scene, seconds, clients)`` starts a RealtimeSession and a Console,
+``bench_serve(scene, seconds, clients)`` starts the session's control loop as ``vfi-teleop
+serve`` does (a process of its own; ``VFI_TELEOP_CONTROL_PROCESS=0``: a thread) and a Console,
 connects ``clients`` websocket clients that speak viser's protocol like a browser
 (subprotocol ``viser-v<version>``; they read and decode everything the server
 sends), and from the first one drags a master gizmo with
@@ -162,10 +163,12 @@ def bench_serve(scene: str = "dvrk_peg_transfer", seconds: float = 10.0, clients
     """Serve ``scene``, connect ``clients`` (in a child process), drag the first master at 20 Hz
     for ``seconds``; see the module docstring."""
     from .console import Console
-    from .realtime import RealtimeSession
+    from .control_process import start_control, wait_until_running
+    from .server import control_process_wanted
     from .session import Session
 
-    rt = RealtimeSession(Session.from_id(scene)).start()
+    rt = start_control(Session.from_id(scene), control_process_wanted())  # as `vfi-teleop serve` runs it
+    wait_until_running(rt)
     console = Console(rt, port=0)
     proc = None
     try:
@@ -217,6 +220,7 @@ def bench_serve(scene: str = "dvrk_peg_transfer", seconds: float = 10.0, clients
             "scene": scene, "seconds": round(elapsed, 3), "clients": clients,
             "control": {
                 "dt_ms": 1e3 * rt.session.params.dt,
+                "process": type(rt).__name__ == "ControlProcess", "realtime_priority": stats["realtime_priority"],
                 "periods": periods, "late_periods": late,
                 "on_time_pct": 100.0 * (1.0 - late / periods) if periods else None,
                 "rate_hz": periods / elapsed,

@@ -32,6 +32,7 @@ from .console_gui import Panel
 from .console_plots import Plots
 from .console_scene import ConstraintVisuals, WorldVisual
 from .console_urdf import RobotVisual, set_pose
+from .control_process import in_process_like, start_control
 from .realtime import RealtimeSession
 from .scene import scene_ids
 from .session import InputError, Session
@@ -144,7 +145,7 @@ class Console:
         if self.on_switch_scene is not None:
             new = self.on_switch_scene(scene_id)
         else:
-            new = RealtimeSession(Session.from_id(scene_id)).start()
+            new = start_control(Session.from_id(scene_id), in_process_like(self.realtime))
             if self._owned is not None:
                 self._owned.stop()
             self._owned = new

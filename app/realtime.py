@@ -91,7 +91,9 @@ class RealtimeSession:
         next_deadline = time.perf_counter()
         last_publish = 0.0
         while not self._stop.is_set():
-            if not self._running.wait(0.05):
+            self._serve()
+            if not self._running.is_set():
+                self._idle()
                 next_deadline = time.perf_counter()
                 continue
             t0 = time.perf_counter()
@@ -104,7 +106,7 @@ class RealtimeSession:
             if t1 - last_publish >= self.snapshot_period:
                 # built here, in the period's slack: measured 94.5 % of periods on time with the
                 # console and 4 clients, against 92 % when the render thread built it (GIL contention)
-                self._snapshot = self.session.snapshot()
+                self._publish()
                 last_publish = t1
             self.periods += 1
             next_deadline += dt
@@ -115,6 +117,16 @@ class RealtimeSession:
                     next_deadline = now
                 continue
             time.sleep(next_deadline - now)  # releases the GIL for the render and API threads
+
+    def _serve(self) -> None:
+        """Once per period, before the step: nothing here (the control process serves its pipe)."""
+
+    def _idle(self) -> None:
+        """While paused."""
+        self._running.wait(0.05)
+
+    def _publish(self) -> None:
+        self._snapshot = self.session.snapshot()
 
     # ------------------------------------------------------------------ reading
     def snapshot(self) -> dict:

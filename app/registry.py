@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .api_config import check_overrides, current_overrides, scene_with_overrides
+from .control_process import start_control
 from .realtime import RealtimeSession
 from .scene import Scene, load_scene, scene_ids
 from .session import InputError, Session
@@ -114,8 +115,9 @@ class Registry:
     """The live sessions of one server."""
 
     def __init__(self, console_factory: ConsoleFactory | None = None, max_sessions: int = MAX_SESSIONS,
-                 host: str = "127.0.0.1", evict_idle_after: float = EVICT_IDLE_AFTER):
+                 host: str = "127.0.0.1", evict_idle_after: float = EVICT_IDLE_AFTER, control_process: bool = False):
         self.console_factory = console_factory
+        self.control_process = control_process  # realtime loops in processes of their own (control_process.py)
         self.max_sessions = max_sessions
         self.host = host
         self.evict_idle_after = evict_idle_after
@@ -145,7 +147,7 @@ class Registry:
             sid = session_id or secrets.token_hex(4)
             live = LiveSession(sid, base, session, None, secrets.token_urlsafe(16), overrides, origin, pinned)
             if realtime:
-                rt = live.realtime = RealtimeSession(session).start()
+                rt = live.realtime = start_control(session, self.control_process)
                 if self.console_factory is not None:
                     live.console = self.console_factory(
                         rt, host=self.host, port=0, read_only=False, scene_choices=scene_ids(),
@@ -249,7 +251,7 @@ class Registry:
         if live.realtime is None:
             raise InputError(f"session {sid!r} is not realtime; it has no console to switch")
         base = load_scene(scene_id)
-        rt = RealtimeSession(Session(base)).start()
+        rt = start_control(Session(base), self.control_process)
         old = live.realtime
         with self._lock:
             live.base, live.session, live.realtime, live.overrides = base, rt.session, rt, {}

@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import os
 import socket
 import sys
 import threading
 from collections.abc import Callable, Iterator
 from typing import Any
 
+from .control_process import wait_until_running
 from .registry import Registry
 from .scene import DEFAULT_SCENE, SceneError, scene_ids
 
@@ -121,6 +123,12 @@ def warm_up(scenes: list[str]) -> None:
         note.cancel()
 
 
+def control_process_wanted() -> bool:
+    """Served sessions run their control loop in a process of their own unless
+    ``VFI_TELEOP_CONTROL_PROCESS=0`` (then in a thread of the server, as in the tests)."""
+    return os.environ.get("VFI_TELEOP_CONTROL_PROCESS", "1") != "0"
+
+
 def serve(scene_id: str = DEFAULT_SCENE, host: str = "127.0.0.1", port: int = 8080,
           factory: Callable[..., Any] | None | str = "auto") -> int:
     """Run the server until interrupted. Raises ServeError for an unknown scene or a busy port."""
@@ -132,13 +140,15 @@ def serve(scene_id: str = DEFAULT_SCENE, host: str = "127.0.0.1", port: int = 80
         raise ServeError(f"unknown scene {scene_id!r}; allowed: {', '.join(scene_ids())}")
     sock = bind_socket(host, port)  # before anything slow, so a busy port fails at once
     warm_up(scene_ids())
-    registry = Registry(console_factory=console_factory() if factory == "auto" else factory, host=host)
+    registry = Registry(console_factory=console_factory() if factory == "auto" else factory, host=host,
+                        control_process=control_process_wanted())
     try:
         try:
             live = registry.create(scene_id, realtime=True, pinned=True, origin="startup",
                                    session_id=STARTUP_SESSION_ID)
         except SceneError as exc:
             raise ServeError(str(exc).splitlines()[0]) from None
+        wait_until_running(live.realtime)
         base = f"http://{_display_host(host)}:{sock.getsockname()[1]}"
         if live.console is not None:
             print(f"console:  http://{_display_host(host)}:{live.console.port}/   (scene {scene_id})")
