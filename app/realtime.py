@@ -22,11 +22,11 @@ SWITCH_INTERVAL = 0.0002  # s: GIL hand-over period of the process while a contr
 RT_PRIORITY = 10
 """SCHED_FIFO priority of the control thread where the OS allows it (Linux, root or
 CAP_SYS_NICE); ``VFI_TELEOP_RT_PRIORITY=0`` turns it off. With the console and 4
-clients (``vfi-teleop bench --serve``, 0.15 ms steps), measured 99.25-99.81 % of 1 ms
-periods on time with it, 94.8-96.4 % without: the woken control thread wins the GIL
-hand-over from the render and viser threads. (A separate process doing the same work
-at 1 kHz next to that load, without priority, is 99.9 % on time: the remaining cost is
-the GIL, which a control process of its own would remove.)"""
+clients (``vfi-teleop bench --serve``, 0.15 ms steps) this thread was on time for
+99.25-99.81 % of 1 ms periods with it and 94.8-96.4 % without (the GIL hand-over from the
+render and viser threads); ``control_process.ControlProcess``, which runs this loop in a
+process of its own and is what ``vfi-teleop serve`` uses, measured 99.78-99.79 % and
+96.9-97.6 % (without priority the OS's wake-up latency on 2 busy cores remains)."""
 
 
 def _raise_priority() -> bool:

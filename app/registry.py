@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .api_config import check_overrides, current_overrides, scene_with_overrides
-from .control_process import start_control
+from .control_process import ControlProcess, start_control
 from .realtime import RealtimeSession
 from .scene import Scene, load_scene, scene_ids
 from .session import InputError, Session
@@ -60,7 +60,7 @@ class LiveSession:
     id: str
     base: Scene  # the scene file, without overrides
     session: Session
-    realtime: RealtimeSession | None
+    realtime: RealtimeSession | ControlProcess | None
     token: str
     overrides: dict[str, Any]
     origin: str = "api"
@@ -245,7 +245,7 @@ class Registry:
                                                           scene_choices=None, on_switch_scene=None)
             return live.watch_console
 
-    def switch_scene(self, sid: str, scene_id: str) -> RealtimeSession:
+    def switch_scene(self, sid: str, scene_id: str) -> RealtimeSession | ControlProcess:
         """Move a realtime session to another scene (the console's scene selector)."""
         live = self.get(sid)
         if live.realtime is None:
