@@ -13,8 +13,9 @@ interface as ``RealtimeSession``:
   them between two control periods; the caller waits for the answer (about a
   period), gets the child's InputError if any, and finds the mirror in the child's
   state (``recording.checkpoint``) afterwards.
-* ``snapshot()`` is the child's latest published snapshot (60 Hz); the mirror is
-  brought to the child's state with it whenever nobody holds its lock.
+* ``snapshot()`` is the child's latest snapshot: published at 60 Hz and sent fresh
+  with the answer to every command but the gizmo pose. The mirror is brought to the
+  child's state with every answer and at 10 Hz (when nobody holds its lock).
 
 Commands and snapshots travel over one ``multiprocessing`` pipe (spawned child:
 the parent has threads, so no fork).
@@ -30,6 +31,7 @@ import time
 from typing import Any
 
 from .realtime import RealtimeSession
+from .recording import checkpoint, restore
 from .session import InputError, Session
 
 FORWARDED = ("set_master_pose", "set_clutch", "set_params", "set_constraint_enabled", "reset", "step",
@@ -78,9 +80,9 @@ class _ChildLoop(RealtimeSession):
                     getattr(self.session, op)(*args, **kwargs)
             except InputError as exc:
                 error = str(exc)
+            except Exception as exc:  # noqa: BLE001 - e.g. an unwritable recording path: say it, keep running
+                error = f"{op} failed: {type(exc).__name__}: {exc}"
             if op in LIGHT_ANSWERS:  # the 20 Hz gizmo path: the checkpoint only (0.05 ms, not 0.5)
-                from .recording import checkpoint
-
                 self.conn.send(("answer", rid, error, (None, None, checkpoint(self.session))))
             else:
                 self.conn.send(("answer", rid, error, self._state(True, True)))
@@ -103,8 +105,6 @@ class _ChildLoop(RealtimeSession):
 
     def _state(self, fresh: bool, with_checkpoint: bool) -> tuple:
         """(snapshot, stats, checkpoint or None); fresh: a snapshot of now (after a command)."""
-        from .recording import checkpoint
-
         with self.session.lock:
             snap = self.session.snapshot() if fresh else self._snapshot
             return snap, self.stats(), checkpoint(self.session) if with_checkpoint else None
@@ -114,7 +114,6 @@ def _child_main(conn, scene: dict, start: dict, snapshot_period: float) -> None:
     """The child: Ctrl-C in the terminal reaches the whole process group; the parent stops
     the child (or the child ends when the pipe closes), so the child ignores it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from .recording import restore
     from .scene import parse_scene
 
     session = Session(parse_scene(scene, "control process"))
@@ -164,8 +163,6 @@ class ControlProcess:
 
     def start(self) -> ControlProcess:
         if self._proc is None:
-            from .recording import checkpoint
-
             ctx = mp.get_context("spawn")
             self._conn, child = ctx.Pipe()
             self._proc = ctx.Process(target=_child_main, name=f"control-{self.session.scene.id}", daemon=True,
@@ -258,8 +255,6 @@ class ControlProcess:
                     self.session.lock.release()
 
     def _take(self, state: tuple) -> None:
-        from .recording import restore
-
         snapshot, stats, cp = state
         if cp is not None:
             self._local.restoring = True

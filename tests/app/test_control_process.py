@@ -93,6 +93,10 @@ def test_recording_is_written_by_the_child(cp, tmp_path):
     data = json.loads(path.read_text())
     ops = [e["op"] for e in data["events"]]
     assert "pose" in ops and "step" in ops
+    s0 = cp.snapshot()["steps"]
+    with pytest.raises(InputError, match="save_recording failed: FileNotFoundError"):
+        cp.session.save_recording(tmp_path / "no" / "such" / "dir" / "rec.json")
+    assert wait_for(lambda: cp.snapshot()["steps"] > s0 + 50, timeout=5.0)  # and the loop goes on
 
 
 def test_stop_ends_the_process_and_inputs_then_run_here():
