@@ -25,8 +25,8 @@ CAP_SYS_NICE); ``VFI_TELEOP_RT_PRIORITY=0`` turns it off. With the console and 4
 clients (``vfi-teleop bench --serve``, 0.15 ms steps) this thread was on time for
 99.25-99.81 % of 1 ms periods with it and 94.8-96.4 % without (the GIL hand-over from the
 render and viser threads); ``control_process.ControlProcess``, which runs this loop in a
-process of its own and is what ``vfi-teleop serve`` uses, measured 99.78-99.79 % and
-96.9-97.6 % (without priority the OS's wake-up latency on 2 busy cores remains)."""
+process of its own and is what ``vfi-teleop serve`` uses, measured 99.78-99.91 % and
+96.9-99.1 % (without priority the OS's wake-up latency on 2 busy cores remains)."""
 
 
 def _raise_priority() -> bool:
