@@ -15,6 +15,11 @@ from the constraint objects (a test checks them equal), by calling the same
 compiled pieces: ``tasks`` for F_i, ``distances`` for D, J and zeta (eq. 3),
 ``assembly`` for the dampers and rows (4), (5). Nothing here allocates Python
 objects per row, so a two-robot step costs a few microseconds.
+
+Entry points (all write into a reused ``Workspace`` array and a fresh ``out``):
+``assemble_and_solve`` (assembly, ``gi.solve_qp`` and ``finish`` in one call: the
+default), ``assemble_into`` + an outside solver + ``finish`` (DAQP, PIQP, qpsolvers).
+``finish`` stores each row's one-step prediction for the discretization feedback.
 """
 
 from __future__ import annotations
