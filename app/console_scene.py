@@ -137,12 +137,14 @@ class ConstraintVisuals:
             col = COLORS["inactive"] if cs.enabled else COLORS["disabled"]
             base = f"{root}/{cid}"
             if kind == "shaft-shaft":
-                for i in idx:
-                    L = session.robots[i].shaft_length
+                for i, seg in zip(idx, cs.segments or ("shaft", "shaft")):
+                    r = session.robots[i]
+                    # the wrist's length changes with the wrist joints: its capsule is sized at home
+                    L = r.shaft_length if seg == "shaft" else r.wrist_length(r.q_home_scene)
                     m = trimesh.creation.capsule(height=L, radius=max(0.5 * cs.d_safe, 1e-4), count=[16, 16])
                     h = _mesh(scene, f"{base}/r{i}", m, col, opacity=0.35)
                     handles.append(h)
-                    self.movers.append(("shaft", h, i, None))
+                    self.movers.append((seg, h, i, None))
             elif kind == "tip-tip":
                 for i in idx:
                     h = scene.add_icosphere(f"{base}/r{i}", radius=max(0.5 * cs.d_safe, 1e-4), color=col, opacity=0.3)
@@ -208,6 +210,10 @@ class ConstraintVisuals:
             if kind == "shaft":
                 a, b = visuals[i].shaft()
                 set_pose(h, 0.5 * (a + b), quaternion_from_matrix(_frame_from_z(b - a)))
+            elif kind == "wrist":  # shaft end b -> tip
+                _, b = visuals[i].shaft()
+                t = np.asarray(tips[i], float)
+                set_pose(h, 0.5 * (b + t), quaternion_from_matrix(_frame_from_z(t - b)))
             elif kind == "tip":
                 set_pose(h, tips[i])
             elif kind == "plane":

@@ -228,6 +228,7 @@ class ConstraintSpec(Strict):
     plane: Name | None = None
     entry_point: Name | None = None
     box: Name | None = None
+    segments: list[Literal["shaft", "wrist"]] | None = None  # shaft-shaft: which segment of each robot
     enabled: StrictBool = True
 
 
@@ -272,6 +273,9 @@ class Scene(Strict):
                                      f"allowed: {', '.join(known) or '(none declared in [world])'}")
                 if value not in known:
                     raise _ref_error(f"constraints[{i}].{key}", value, key.replace("_", " "), known)
+            if c.segments is not None and (c.kind != "shaft-shaft" or len(c.segments) != 2):
+                raise ValueError(f"constraints[{i}].segments: only for kind 'shaft-shaft', two of 'shaft', "
+                                 f"'wrist' (one per robot), got {c.segments} for kind {c.kind!r}")
             if c.kind == "entry-sphere" and c.d_safe <= 0.0:
                 raise ValueError(f"constraints[{i}].d_safe: an entry sphere needs a radius > 0 m, got {c.d_safe}")
         return self

@@ -187,7 +187,13 @@ class Session:
         sc, w = self.scene, self.scene.world
         idx = [sc.robot_index(r) for r in cs.robots]
         if cs.kind == "shaft-shaft":
-            return ShaftToShaft(cs.id, idx[0], idx[1], cs.d_safe, enabled=cs.enabled)
+            segments = tuple(cs.segments or ("shaft", "shaft"))
+            for i, seg in zip(idx, segments):
+                r = self.robots[i]
+                if seg == "wrist" and r.wrist_length(r.q_home_scene) < 1e-3:
+                    raise SceneError(f"{sc.id}: constraint {cs.id!r}: robot {r.name!r} has no wrist beyond its shaft "
+                                     f"(its shaft ends at the tool tip); use segments 'shaft' for it")
+            return ShaftToShaft(cs.id, idx[0], idx[1], cs.d_safe, enabled=cs.enabled, segments=segments)
         if cs.kind == "tip-tip":
             return TipToTip(cs.id, idx[0], idx[1], cs.d_safe, enabled=cs.enabled)
         if cs.kind == "tip-plane":

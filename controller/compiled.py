@@ -8,7 +8,7 @@ constraint *program*, one row per VFI inequality:
     POINT    tip of a - workspace point p        p (3), p_dot (3)             squared, m^2
     LINE_POINT shaft line of a - point p         p (3), p_dot (3)             squared (entry sphere)
     TIP_TIP  tip of a - tip of b                 -                            squared
-    SHAFT_SHAFT shaft segment of a - of b        -                            squared, closest feature
+    SHAFT_SHAFT segment of a - segment of b     which segments (2): 0 shaft, 1 wrist   squared, closest feature
 
 and writes the same H, f, W, w, lb, ub the reference assembly in ``qp`` builds
 from the constraint objects (a test checks them equal), by calling the same
@@ -31,7 +31,7 @@ import numpy as np
 from ._jit import jit
 from .assembly import (all_finite, joint_bounds_into, point_plane_rows, predictions_into, robot_objective_into,
                        vfi_inequalities_into)
-from .distances import point_line_gradient, point_point_gradient, segment_pair_kernel
+from .distances import line_from_points, point_line_gradient, point_point_gradient, segment_pair_kernel
 from .dq import Array
 from .gi import solve_qp
 from .layout import ROWS, VALUES
@@ -129,6 +129,16 @@ def _fill2(a, v):
 
 
 @jit
+def _segment(V, J, which):
+    """(a, J_a, b, J_b, l, m, J_l, J_m) of a robot's shaft (which = 0: the block's a -> b)
+    or wrist (1: the shaft end b -> the tip t, its line by ``line_from_points``)."""
+    if which == 0.0:
+        return V[7:10], J[10:13], V[10:13], J[13:16], V[13:16], V[16:19], J[16:19], J[19:22]
+    l, m, Jl, Jm = line_from_points(V[10:13], J[13:16], V[0:3], J[0:3])
+    return V[10:13], J[13:16], V[0:3], J[0:3], l, m, Jl, Jm
+
+
+@jit
 def _row_into(J, c0, g, Jp):
     """J[c0:c0+n] += g^T Jp for a 3-vector g and a 3 x n Jacobian Jp."""
     for j in range(Jp.shape[1]):
@@ -207,11 +217,11 @@ def assemble(buf, blocks, block_off, dofs, col_off, targets, Lambda, weights, al
                 D[r] = Dr
                 _row_into(J[r], ca, g1, Ja[0:3])
                 _row_into(J[r], cb, g2, Jb[0:3])
-            else:  # SHAFT_SHAFT
-                Dr, J1, J2, fk = segment_pair_kernel(
-                    Va[7:10], Ja[10:13], Va[10:13], Ja[13:16], Va[13:16], Va[16:19], Ja[16:19], Ja[19:22],
-                    Vb[7:10], Jb[10:13], Vb[10:13], Jb[13:16], Vb[13:16], Vb[16:19], Jb[16:19], Jb[19:22],
-                    SEGMENT_END_TOLERANCE)
+            else:  # SHAFT_SHAFT: P[0], P[1] = 0 shaft a -> b, 1 wrist b -> tip, of robots a, b
+                a1, Ja1, b1, Jb1, l1, m1, Jl1, Jm1 = _segment(Va, Ja, P[0])
+                a2, Ja2, b2, Jb2, l2, m2, Jl2, Jm2 = _segment(Vb, Jb, P[1])
+                Dr, J1, J2, fk = segment_pair_kernel(a1, Ja1, b1, Jb1, l1, m1, Jl1, Jm1,
+                                                     a2, Ja2, b2, Jb2, l2, m2, Jl2, Jm2, SEGMENT_END_TOLERANCE)
                 D[r] = Dr
                 feature[r] = fk
                 for j in range(na):

@@ -30,6 +30,7 @@ from . import compiled
 from . import distances as dist
 from .assembly import joint_bounds_into, point_plane_rows
 from .dq import Array
+from .primitives import segment_from_points
 
 _versions = itertools.count(1)
 _generation = [0]
@@ -339,30 +340,46 @@ class TipToTip(VFI):
         return ProgramRows(compiled.TIP_TIP, np.zeros((1, compiled.PARAMS)), ["point-point"])
 
 
+SEGMENTS = ("shaft", "wrist")
+"""A tool's segments for ``ShaftToShaft``: the shaft a -> b, and the wrist b -> tip (the
+wrist and jaws beyond the shaft's end, as the straight line from the shaft end to the tip)."""
+
+
 class ShaftToShaft(VFI):
-    """Two tool shafts apart: segment-segment squared distance, restricted zone.
+    """Two tool segments apart: segment-segment squared distance, restricted zone.
 
     Couples both robots: each row has robot 1's and robot 2's Jacobians side by side.
-    d_safe is typically the sum of the shaft radii plus a margin.
+    ``segments`` names which segment of each robot (``SEGMENTS``; default both shafts);
+    d_safe is typically the sum of the radii plus a margin.
     """
 
-    def __init__(self, id: str, robot1: int, robot2: int, d_safe: float, enabled: bool = True):
+    def __init__(self, id: str, robot1: int, robot2: int, d_safe: float, enabled: bool = True,
+                 segments: tuple[str, str] = ("shaft", "shaft")):
         super().__init__(id, d_safe, "restricted", enabled)
         self.robots = (robot1, robot2)
+        if len(segments) != 2 or any(x not in SEGMENTS for x in segments):
+            raise ValueError(f"constraint {id!r}: segments must be two of {list(SEGMENTS)}, got {list(segments)!r}")
+        self.segments = tuple(segments)
+
+    def segment(self, kins: Sequence[Any], which: int):
+        """Robot ``robots[which]``'s segment (``primitives.Segment``) at the kinematics kins."""
+        k = kins[self.robots[which]]
+        return k.shaft if self.segments[which] == "shaft" else segment_from_points(k.shaft.b, k.tip)
 
     def measure(self, kins):
-        a, b = self.robots
-        m = dist.segment_to_segment_pair(kins[a].shaft, kins[b].shaft)
+        m = dist.segment_to_segment_pair(self.segment(kins, 0), self.segment(kins, 1))
         return [(m, m.feature)]
 
     def _block(self, kins):
-        a, b = self.robots
         D, J1, J2, k = dist.segment_pair_kernel(
-            *dist._segment_args(kins[a].shaft), *dist._segment_args(kins[b].shaft), compiled.SEGMENT_END_TOLERANCE)
+            *dist._segment_args(self.segment(kins, 0)), *dist._segment_args(self.segment(kins, 1)),
+            compiled.SEGMENT_END_TOLERANCE)
         return VFIBlock(np.array((D,)), np.zeros(1), (J1[None], J2[None])), [dist.FEATURES[k]]
 
     def program_rows(self):
-        return ProgramRows(compiled.SHAFT_SHAFT, np.zeros((1, compiled.PARAMS)), None)
+        row = np.zeros((1, compiled.PARAMS))
+        row[0, :2] = [SEGMENTS.index(x) for x in self.segments]
+        return ProgramRows(compiled.SHAFT_SHAFT, row, None)
 
 
 class JointLimits:

@@ -287,6 +287,33 @@ def segment_pair_kernel(a1, Ja1, b1, Jb1, l1, m1, Jl1, Jm1, a2, Ja2, b2, Jb2, l2
     return D, _vecmat(gl, Jl1) + _vecmat(gm, Jm1), _vecmat(gt, Jp2), 2
 
 
+@jit
+def line_from_points(a, Ja, b, Jb):
+    """Pluecker line l + eps m through a -> b and its Jacobians, for two moving points
+    (``primitives.segment_from_points``, compiled): with d = b - a, L = ||d||,
+    l = d / L, m = a x l, J_l = (I - l l^T)(J_b - J_a) / L, J_m = -S(l) J_a + S(a) J_l.
+    A zero-length segment gives l = 0 (its distances are then point distances)."""
+    n = Ja.shape[1]
+    d0, d1, d2 = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    L = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    k = 1.0 / L if L > 0.0 else 0.0
+    l = np.array([d0 * k, d1 * k, d2 * k])
+    m = np.array([a[1] * l[2] - a[2] * l[1], a[2] * l[0] - a[0] * l[2], a[0] * l[1] - a[1] * l[0]])
+    Jl = np.empty((3, n))
+    Jm = np.empty((3, n))
+    for j in range(n):
+        e0, e1, e2 = Jb[0, j] - Ja[0, j], Jb[1, j] - Ja[1, j], Jb[2, j] - Ja[2, j]
+        le = l[0] * e0 + l[1] * e1 + l[2] * e2
+        x0, x1, x2 = (e0 - l[0] * le) * k, (e1 - l[1] * le) * k, (e2 - l[2] * le) * k
+        Jl[0, j], Jl[1, j], Jl[2, j] = x0, x1, x2
+        y0, y1, y2 = Ja[0, j], Ja[1, j], Ja[2, j]
+        # -l x J_a + a x J_l
+        Jm[0, j] = -(l[1] * y2 - l[2] * y1) + (a[1] * x2 - a[2] * x1)
+        Jm[1, j] = -(l[2] * y0 - l[0] * y2) + (a[2] * x0 - a[0] * x2)
+        Jm[2, j] = -(l[0] * y1 - l[1] * y0) + (a[0] * x1 - a[1] * x0)
+    return l, m, Jl, Jm
+
+
 def _segment_args(seg: Segment) -> tuple:
     c = np.ascontiguousarray
     return (seg.a.t, c(seg.a.J_t), seg.b.t, c(seg.b.J_t), seg.line.l, seg.line.m, c(seg.line.J_l), c(seg.line.J_m))

@@ -403,6 +403,12 @@ class Robot:
         H = pin.updateFramePlacement(self.model, self.data, fid).homogeneous
         return H[:3, 3], H[:3, :3]
 
+    def wrist_length(self, q: Array) -> float:
+        """Distance (m) from the shaft's tool-side end b to the tool tip at q: the length of
+        the wrist segment (``controller.constraints.SEGMENTS``)."""
+        k = self.kinematics(q)
+        return float(np.linalg.norm(k.tip.t - k.shaft.b.t))
+
     def tip_pose(self, q: Array) -> tuple[Array, Array]:
         """Tool-tip position (m) and rotation r (wxyz, w >= 0) at q."""
         t, R = self.frame_pose(q, self.model.frames[self._fid_tip].name)

@@ -122,7 +122,7 @@ def test_plots_receive_new_samples_and_data(console):
     assert wait_for(lambda: c.plots.sends > sends0)
     for key in ("error", "force", "distance"):
         data = c.plots.handles[key].data
-        assert len(data) == 1 + {"error": 2, "force": 2, "distance": 5}[key]
+        assert len(data) == 1 + {"error": 2, "force": 2, "distance": len(rt.snapshot()["constraints"])}[key]
         assert len(data[0]) > 5
         assert np.all(np.diff(data[0]) >= 0.0)  # time runs forward
     assert max(c.plots.handles["error"].data[1]) > 0.1  # the left tool's error moved

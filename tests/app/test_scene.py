@@ -71,10 +71,12 @@ def test_dvrk_scene_loads_with_the_declared_values():
     assert (sc.impedance.eta_f, sc.impedance.eta_V) == (350.0, 10.0)
     assert [(c.id, c.kind) for c in sc.constraints] == [
         ("shaft_shaft", "shaft-shaft"), ("left_tip_board", "tip-plane"), ("right_tip_board", "tip-plane"),
-        ("left_joint_limits", "joint-limits"), ("right_joint_limits", "joint-limits")]
+        ("left_joint_limits", "joint-limits"), ("right_joint_limits", "joint-limits"),
+        ("left_wrist_right_shaft", "shaft-shaft"), ("right_wrist_left_shaft", "shaft-shaft")]
     assert sc.constraints[0].robots == ["psm_left", "psm_right"]
-    assert sc.constraints[0].d_safe == 0.010
-    assert all(c.enabled for c in sc.constraints)
+    assert sc.constraints[0].d_safe == 0.010 and sc.constraints[0].segments is None  # both shafts
+    assert [c.segments for c in sc.constraints[5:]] == [["wrist", "shaft"], ["shaft", "wrist"]]
+    assert [c.enabled for c in sc.constraints] == [True] * 5 + [False] * 2  # the wrists: off, as in the paper
     assert len(sc.world.board.pegs) == 12
 
 
@@ -199,6 +201,15 @@ def test_shaft_constraint_between_a_robot_and_itself(dvrk_dict):
 def test_tip_plane_without_a_plane_lists_the_planes(dvrk_dict):
     line = _one_error(_error(dvrk_dict, lambda d: d["constraints"][1].pop("plane")))
     assert "constraints[1].plane" in line and "required" in line and "allowed: board" in line
+
+
+def test_segments_only_for_shaft_shaft_and_two_known_ones(dvrk_dict):
+    line = _one_error(_error(dvrk_dict, lambda d: d["constraints"][1].__setitem__("segments", ["wrist", "shaft"])))
+    assert "constraints[1].segments" in line and "only for kind 'shaft-shaft'" in line and "tip-plane" in line
+    line = _one_error(_error(dvrk_dict, lambda d: d["constraints"][0].__setitem__("segments", ["wrist"])))
+    assert "constraints[0].segments" in line and "two of" in line
+    line = _one_error(_error(dvrk_dict, lambda d: d["constraints"][0].__setitem__("segments", ["jaw", "shaft"])))
+    assert "constraints[0].segments" in line and "'shaft'" in line and "'wrist'" in line
 
 
 def test_negative_d_safe(dvrk_dict):

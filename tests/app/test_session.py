@@ -195,7 +195,7 @@ def test_snapshot_constraint_fields_and_units(dvrk):
     assert [c["id"] for c in snap["constraints"]] == list(by_id)
     for c in snap["constraints"]:
         assert c["kind"] == by_id[c["id"]].kind
-        assert c["enabled"] is True
+        assert c["enabled"] is by_id[c["id"]].enabled
         assert c["safe_distance"] == by_id[c["id"]].d_safe
         assert c["safe_distance_mm"] == pytest.approx(1000.0 * c["safe_distance"], rel=1e-12)
         assert c["distance_mm"] == pytest.approx(1000.0 * c["distance"], rel=1e-12)
@@ -205,6 +205,33 @@ def test_snapshot_constraint_fields_and_units(dvrk):
     ss = _constraint(snap, "shaft_shaft")
     assert ss["distance"] < 0.0105  # the push reached the shaft constraint
     assert ss["violation"] <= 1e-6
+
+
+def test_wrist_constraints_report_the_wrist_to_shaft_distance(dvrk):
+    """The dVRK scene's wrist constraints (off by default) measure from the shaft's end b to
+    the tip against the other shaft: checked by dense sampling of both segments."""
+    s = Session(dvrk)
+    for cid in ("left_wrist_right_shaft", "right_wrist_left_shaft"):
+        s.set_constraint_enabled(cid, True)
+    _push_left_into_right(s, steps=600)
+    snap = s.snapshot()
+    left, right = snap["robots"]
+    u = np.linspace(0.0, 1.0, 2001)[:, None]
+
+    def sampled(p, q, a, b):  # brute-force distance between segments p -> q and a -> b
+        P, A = np.asarray(p) + u * (np.asarray(q) - p), np.asarray(a) + u * (np.asarray(b) - a)
+        return float(np.min(np.linalg.norm(P[:, None, :] - A[None, ::4, :], axis=2)))
+
+    want = {
+        "left_wrist_right_shaft": sampled(left["shaft"]["b"], left["tip"]["position"], right["shaft"]["a"], right["shaft"]["b"]),
+        "right_wrist_left_shaft": sampled(left["shaft"]["a"], left["shaft"]["b"], right["shaft"]["b"], right["tip"]["position"]),
+    }
+    for cid, d in want.items():
+        c = _constraint(snap, cid)
+        assert c["enabled"] is True
+        assert c["distance"] == pytest.approx(d, abs=2e-4)
+        assert c["distance"] >= c["safe_distance"] - 1e-6
+    assert snap["solver"]["ok"] and snap["solver"]["failed_solves"] == 0
 
 
 def test_snapshot_constraint_distance_matches_the_snapshot_state(dvrk):
@@ -577,7 +604,8 @@ def test_reset_returns_to_the_scene_start(dvrk):
     assert snap["time"] == 0.0 and snap["steps"] == 0
     assert snap["params"] == {"alpha": 0.99, "beta": 0.5, "eta": 50.0, "eta_d": 10.0, "dt": 0.001,
                               "eta_f": 350.0, "eta_V": 10.0}
-    assert [c["enabled"] for c in snap["constraints"]] == [True] * 5
+    assert [c["enabled"] for c in snap["constraints"]] == [c.enabled for c in dvrk.constraints]
+    assert sum(c["enabled"] for c in snap["constraints"]) == 5
     assert [(m["position"], m["clutch"], m["motion_scale"]) for m in snap["masters"]] == [
         (L0.tolist(), False, 0.5), (R0.tolist(), False, 0.5)]
     assert snap == Session(dvrk).snapshot()

@@ -211,3 +211,69 @@ def test_inconsistent_sizes_raise_a_clear_error_instead_of_reading_out_of_bounds
     qp.constraints.append(TipToTip("tips", 0, 1, 0.01))  # robot 1 does not exist
     with pytest.raises(ValueError, match="'tips' couples robots"):
         qp.step([q], [k], target)
+
+
+def psm_pair():
+    from robots import psm
+
+    left, right = psm("psm_left"), psm("psm_right")
+    left.set_base([-0.03, 0.0, 0.12], [1.0, 0.0, 0.0, 0.0])
+    right.set_base([0.03, 0.0, 0.12], [1.0, 0.0, 0.0, 0.0])
+    return [left, right]
+
+
+@pytest.mark.parametrize("segments", [("wrist", "shaft"), ("shaft", "wrist"), ("wrist", "wrist")])
+def test_wrist_segments_compiled_equal_reference_and_finite_differences(segments):
+    """The wrist (shaft end b -> tip) as a segment: compiled rows equal the reference ones
+    (primitives.segment_from_points), and D's Jacobian equals central differences."""
+    arms = psm_pair()
+    rng = np.random.default_rng(7)
+    c = ShaftToShaft("pair", 0, 1, 0.01, segments=segments)
+    for _ in range(20):
+        qs = [rng.uniform(a.q_min, a.q_max) * [0.3, 0.3, 1.0, 1.0, 0.8, 0.8] for a in arms]
+        qs = [np.clip(q, a.q_min, a.q_max) for q, a in zip(qs, arms)]
+        kins = [a.kinematics(q) for a, q in zip(arms, qs)]
+        ref = c._block(kins)[0]
+        qps = [TeleopQP([6, 6], [np.full(6, 0.01)] * 2, [None, None], [c], assembly=asm) for asm in ("compiled", "reference")]
+        for qp in qps:
+            qp._backend = Spy("daqp")
+            qp.step(qs, kins, [Target(k.tip.t, k.rotation.r) for k in kins])
+        for got, want in zip(qps[0]._backend.seen, qps[1]._backend.seen):
+            close(got, want)
+        h = 1e-6
+        J = np.concatenate(ref.J, axis=1)[0]
+        for col in range(12):
+            dq = [np.zeros(6), np.zeros(6)]
+            dq[col // 6][col % 6] = h
+            Dp = c._block([a.kinematics(q + d) for a, q, d in zip(arms, qs, dq)])[0].D[0]
+            Dm = c._block([a.kinematics(q - d) for a, q, d in zip(arms, qs, dq)])[0].D[0]
+            assert (Dp - Dm) / (2 * h) == pytest.approx(J[col], abs=1e-7)
+
+
+@pytest.mark.parametrize("protect_wrist", [True, False])
+def test_wrist_segment_keeps_a_jaw_off_the_other_shaft_in_closed_loop(protect_wrist):
+    """The left tip's target 4 mm beside a point of the right shaft. With the wrist-shaft
+    constraint the left wrist stays d_safe away (pressed against it); with the shafts'
+    constraint alone it comes much closer: the shaft segments end at the wrist."""
+    arms = psm_pair()
+    qs = [a.q_home.copy() for a in arms]
+    k = [a.kinematics(q) for a, q in zip(arms, qs)]
+    d_safe = 0.006
+    wrist = ShaftToShaft("wrist_shaft", 0, 1, d_safe, segments=("wrist", "shaft"), enabled=protect_wrist)
+    shafts = ShaftToShaft("shafts", 0, 1, d_safe)
+    qp = TeleopQP([6, 6], [np.full(6, 0.01)] * 2, [JointLimits(a.q_min, a.q_max, a.qd_max) for a in arms],
+                  [wrist, shafts])
+    on_shaft = k[1].shaft.a.t + 0.7 * (k[1].shaft.b.t - k[1].shaft.a.t)  # a point on the right shaft
+    targets = [Target(on_shaft + [0.004, 0.0, 0.0], k[0].rotation.r), Target(k[1].tip.t, k[1].rotation.r)]
+    worst = np.inf
+    for _ in range(3000):
+        kins = [a.kinematics(q) for a, q in zip(arms, qs)]
+        res = qp.step(qs, kins, targets)
+        assert res.ok, res.status
+        qs = res.q_next
+        worst = min(worst, wrist.measure_report(kins).distance)
+    if protect_wrist:
+        assert worst >= d_safe - 1e-6
+        assert worst == pytest.approx(d_safe, abs=2e-4)  # pressed against it
+    else:
+        assert worst < d_safe - 0.002
