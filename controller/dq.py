@@ -21,6 +21,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._jit import jit
+
 Array = NDArray[np.float64]
 
 C4 = np.diag([1.0, -1.0, -1.0, -1.0])
@@ -186,9 +188,11 @@ def rotation_matrix(r: ArrayLike) -> Array:
     )
 
 
-def quaternion_from_matrix(R: ArrayLike) -> Array:
-    """Unit quaternion (w >= 0) of one rotation matrix (Shepperd's method, scalar math)."""
-    (a, b, c), (d, e, f), (g, h, i) = np.asarray(R, dtype=float).tolist()
+@jit
+def shepperd(a, b, c, d, e, f, g, h, i):
+    """(w, x, y, z), w >= 0, of the rotation matrix [[a, b, c], [d, e, f], [g, h, i]]
+    (Shepperd's method: the largest of the four squares picks the branch; scalar math,
+    callable from compiled kernels)."""
     tr = a + e + i
     if tr > 0.0:
         s = 2.0 * math.sqrt(tr + 1.0)
@@ -203,7 +207,13 @@ def quaternion_from_matrix(R: ArrayLike) -> Array:
         s = 2.0 * math.sqrt(1.0 + i - a - e)
         w, x, y, z = (d - b) / s, (c + g) / s, (f + h) / s, 0.25 * s
     k = (1.0 if w >= 0.0 else -1.0) / math.sqrt(w * w + x * x + y * y + z * z)
-    return np.array([k * w, k * x, k * y, k * z])
+    return k * w, k * x, k * y, k * z
+
+
+def quaternion_from_matrix(R: ArrayLike) -> Array:
+    """Unit quaternion (w >= 0) of one rotation matrix (``shepperd``)."""
+    (a, b, c), (d, e, f), (g, h, i) = np.asarray(R, dtype=float).tolist()
+    return np.array(shepperd(a, b, c, d, e, f, g, h, i))
 
 
 def pose(r: ArrayLike, t: ArrayLike) -> Array:

@@ -51,6 +51,7 @@ import os
 
 import numpy as np
 
+from controller.dq import shepperd
 from controller.layout import ROWS, VALUES
 
 try:  # pragma: no cover - exercised by whichever mode the suite runs in
@@ -98,24 +99,7 @@ def tool_kinematics_into(JW, Ht, Ha, params, W):  # pragma: no cover - compiled
     r00, r01, r02 = Ht[0, 0], Ht[0, 1], Ht[0, 2]
     r10, r11, r12 = Ht[1, 0], Ht[1, 1], Ht[1, 2]
     r20, r21, r22 = Ht[2, 0], Ht[2, 1], Ht[2, 2]
-    # quaternion of the tip rotation, w >= 0 (Shepperd, as controller.dq.quaternion_from_matrix)
-    tr = r00 + r11 + r22
-    if tr > 0.0:
-        s = 2.0 * math.sqrt(1.0 + tr)
-        qw, qx, qy, qz = 0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s
-    elif r00 > r11 and r00 > r22:
-        s = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)
-        qw, qx, qy, qz = (r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s
-    elif r11 > r22:
-        s = 2.0 * math.sqrt(1.0 + r11 - r00 - r22)
-        qw, qx, qy, qz = (r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s
-    else:
-        s = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)
-        qw, qx, qy, qz = (r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s
-    k = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    if qw < 0.0:
-        k = -k
-    qw, qx, qy, qz = qw * k, qx * k, qy * k, qz * k
+    qw, qx, qy, qz = shepperd(r00, r01, r02, r10, r11, r12, r20, r21, r22)  # tip rotation, w >= 0
     # shaft: a, l = R_a u, b = a + L l, m = a x l
     ax, ay, az = Ha[0, 3], Ha[1, 3], Ha[2, 3]
     lx = Ha[0, 0] * u0 + Ha[0, 1] * u1 + Ha[0, 2] * u2
