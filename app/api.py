@@ -251,20 +251,24 @@ def reset(live: Operator, request: Request) -> dict:
     return live.session.snapshot()
 
 
-@router.post("/sessions/{id}/pause", summary="Pause a realtime session's control loop (operator)")
-def pause(live: Operator) -> dict:
+def _realtime_of(live):
     if live.realtime is None:
         raise ApiError(409, f"session {live.id!r} is not realtime", "realtime", [True])
-    live.realtime.pause()
-    return live.realtime.stats()
+    return live.realtime
+
+
+@router.post("/sessions/{id}/pause", summary="Pause a realtime session's control loop (operator)")
+def pause(live: Operator) -> dict:
+    rt = _realtime_of(live)
+    rt.pause()
+    return rt.stats()
 
 
 @router.post("/sessions/{id}/resume", summary="Resume a realtime session's control loop (operator)")
 def resume(live: Operator) -> dict:
-    if live.realtime is None:
-        raise ApiError(409, f"session {live.id!r} is not realtime", "realtime", [True])
-    live.realtime.resume()
-    return live.realtime.stats()
+    rt = _realtime_of(live)
+    rt.resume()
+    return rt.stats()
 
 
 @router.post("/sessions/{id}/share", summary="A share link for the session's current configuration")

@@ -23,3 +23,17 @@ def compiled_kernels():
         s.step(3)
         s.snapshot()
     yield
+
+
+@pytest.fixture(scope="module")
+def served():
+    """The dVRK scene's console, in-process, on a free port: (Console, RealtimeSession)."""
+    from app.console import Console
+    from app.realtime import RealtimeSession
+    from app.session import Session
+
+    rt = RealtimeSession(Session.from_id("dvrk_peg_transfer")).start()
+    c = Console(rt, port=0)
+    yield c, rt
+    c.stop()
+    rt.stop()

@@ -12,22 +12,9 @@ import threading
 import time
 
 import numpy as np
-import pytest
 
 from app.bench_serve import ViserWsClient
-from app.console import Console
-from app.realtime import RealtimeSession
-from app.session import Session
 from tests.polling import wait_for
-
-
-@pytest.fixture(scope="module")
-def served():
-    rt = RealtimeSession(Session.from_id("dvrk_peg_transfer")).start()
-    c = Console(rt, port=0)
-    yield c, rt
-    c.stop()
-    rt.stop()
 
 
 class Recorder:

@@ -13,23 +13,10 @@ import time
 import numpy as np
 import pytest
 
-from app.console import GIZMO_SCALE, Console
-from app.realtime import RealtimeSession
-from app.session import Session
+from app.console import GIZMO_SCALE
 from tests.polling import wait_for
 
 VIEWPORT = {"width": 1200, "height": 760}
-
-
-
-
-@pytest.fixture(scope="module")
-def served():
-    rt = RealtimeSession(Session.from_id("dvrk_peg_transfer")).start()
-    c = Console(rt, port=0)
-    yield c, rt
-    c.stop()
-    rt.stop()
 
 
 @pytest.fixture(scope="module")

@@ -38,6 +38,7 @@ from controller.primitives import (
 )
 
 from .chain import RandomChain, finite_difference
+from .test_distances import canonical_segments
 
 TOL = 1e-9
 AXES = {"i": (i_, np.array([1.0, 0.0, 0.0])), "j": (j_, np.array([0.0, 1.0, 0.0])), "k": (k_, np.array([0.0, 0.0, 1.0]))}
@@ -325,24 +326,6 @@ def random_rotation(rng):
     return dq.rotation_matrix(r / np.linalg.norm(r))
 
 
-def unit(v):
-    return v / np.linalg.norm(v)
-
-
-def canonical(case):
-    dz = unit(np.array([0.3, 0.2, 1.0]))
-    if case == "line-line":
-        return (np.array([-0.1, 0.0, 0.0]), np.array([0.12, 0.01, 0.0]),
-                np.array([0.01, -0.1, 0.05]), np.array([0.02, 0.11, 0.06]))
-    if case == "point-line":
-        a1 = np.array([0.01, 0.02, 0.05])
-        return a1, a1 + 0.2 * dz, np.array([-0.1, 0.0, 0.0]), np.array([0.1, 0.01, 0.0])
-    if case == "line-point":
-        a2 = np.array([0.01, 0.02, 0.05])
-        return np.array([-0.1, 0.0, 0.0]), np.array([0.1, 0.01, 0.0]), a2 + 0.2 * dz, a2
-    a1, a2 = np.array([0.0, 0.0, 0.05]), np.array([0.01, 0.0, 0.0])
-    return a1 + 0.2 * dz, a1, a2, a2 + 0.2 * unit(np.array([0.2, -0.4, -1.0]))
-
 
 @pytest.mark.parametrize("case", ["line-line", "point-line", "line-point", "point-point"])
 def test_segment_to_segment_matches_dqrobotics_in_each_closest_feature_case(case):
@@ -350,7 +333,7 @@ def test_segment_to_segment_matches_dqrobotics_in_each_closest_feature_case(case
     for k in range(3):
         f1, f2 = pair_frames(k)
         R, c = random_rotation(rng), rng.uniform(-0.3, 0.3, 3)
-        a1, b1, a2, b2 = (c + R @ p for p in canonical(case))
+        a1, b1, a2, b2 = (c + R @ p for p in canonical_segments(case))
         s1 = attached_segment(f1, f1.R.T @ (a1 - f1.t), f1.R.T @ (b1 - f1.t))
         s2 = attached_segment(f2, f2.R.T @ (a2 - f2.t), f2.R.T @ (b2 - f2.t))
         assert check_segments_against_dqrobotics(s1, s2).feature == case
