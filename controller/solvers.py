@@ -99,20 +99,17 @@ class DAQPBackend(Backend):
 
         self._daqp = daqp
         self.primal_tol = primal_tol
-        self._m = -1
-        self._sense = np.zeros(0, dtype=np.int32)
+        self._no_lower = np.zeros(0)  # -inf lower bounds of the rows, kept per number of rows
+        self._sense = np.zeros(0, dtype=np.int32)  # all constraints plain inequalities
 
     def _solve(self, H, f, W, w, lb, ub):
-        m = len(w)
-        if self._m != m:  # constant parts, cached per number of rows
-            self._m = m
-            self._no_lower = np.full(m, -INF)
-            self._sense = np.zeros(len(lb) + m, dtype=np.int32)
-        bu = np.concatenate((ub, w))
-        bl = np.concatenate((lb, self._no_lower))
-        return self._call(H, f, W, bu, bl)
+        if len(self._no_lower) != len(w):
+            self._no_lower = np.full(len(w), -INF)
+        return self._call(H, f, W, np.concatenate((ub, w)), np.concatenate((lb, self._no_lower)))
 
     def _call(self, H, f, W, bu, bl):
+        if len(self._sense) != len(bu):
+            self._sense = np.zeros(len(bu), dtype=np.int32)
         x, _, exitflag, _ = self._daqp.solve(H, f, W, bu, bl, self._sense, primal_tol=self.primal_tol)
         if exitflag < 1:
             return None, f"daqp: exit flag {exitflag}"
@@ -120,9 +117,6 @@ class DAQPBackend(Backend):
 
     def solve_workspace(self, ws) -> Solution:
         """The workspace already holds DAQP's stacked bounds bu = [ub; w], bl = [lb; -inf]."""
-        if len(self._sense) != len(ws.bu):
-            self._sense = np.zeros(len(ws.bu), dtype=np.int32)
-            self._m = -1
         return self._timed(self._call, ws.H, ws.f, ws.W, ws.bu, ws.bl)
 
 
