@@ -146,8 +146,6 @@ class TeleopQP:
         self.params.validate(len(self.dofs))
         self._backend: Backend = make_backend(self.solver)
         self._layout: tuple | None = None  # (constraint id, rows) of the last step's VFI rows
-        self._pred = self._bound = np.zeros(0)
-        self._q_next: tuple[Array, float] | None = None  # the q the last step commanded, and its size
         self._unbounded = np.full(self.N, INF)  # robots without limits
         if self.assembly not in ("compiled", "reference"):
             raise ValueError(f"assembly must be 'compiled' or 'reference', got {self.assembly!r}")
@@ -160,6 +158,8 @@ class TeleopQP:
         self._slices = [slice(int(a), int(b)) for a, b in zip(self.offsets[:-1], self.offsets[1:])]
         self._weights: tuple[Any, Array] = (None, np.zeros(0))
         self._program: _CompiledProgram | None = None
+        # the discretization feedback of both assemblies: each row's prediction and the q the last
+        # step commanded (ws.pred, ws.bound, ws.q_next) and that step's size dt ||q_dot|| (-1: none)
         self._ws: compiled.Workspace | None = None
         self._q_step = -1.0
 
@@ -170,22 +170,17 @@ class TeleopQP:
     def reset(self) -> None:
         """Forget the discretization predictions (after a reset or a jump of q)."""
         self._layout = None
-        self._q_next = None
-        self._q_step = -1.0  # compiled assembly: no commanded step to compare with
+        self._q_step = -1.0  # no commanded step to compare with
 
     def prediction_state(self) -> dict | None:
         """The discretization feedback carried to the next step (rows' predictions and the
         commanded q), as plain data; None when there is none. See ``set_prediction_state``."""
-        if self._layout is None:
+        ws = self._ws
+        if self._layout is None or ws is None:
             return None
-        if self.assembly == "compiled" and self._ws is not None:
-            ws = self._ws
-            pred, bound = ws.pred.tolist(), ws.bound.tolist()
-            q_next = [ws.q_next.tolist(), self._q_step] if self._q_step >= 0.0 else None
-        else:
-            pred, bound = self._pred.tolist(), self._bound.tolist()
-            q_next = None if self._q_next is None else [self._q_next[0].tolist(), self._q_next[1]]
-        return {"layout": [list(x) for x in self._layout], "pred": pred, "bound": bound, "q_next": q_next}
+        q_next = [ws.q_next.tolist(), self._q_step] if self._q_step >= 0.0 else None
+        return {"layout": [list(x) for x in self._layout], "pred": ws.pred.tolist(), "bound": ws.bound.tolist(),
+                "q_next": q_next}
 
     def set_prediction_state(self, st: dict | None) -> None:
         """Restore ``prediction_state`` (on a QP over the same robots and constraints)."""
@@ -193,30 +188,26 @@ class TeleopQP:
         if st is None:
             return
         self._layout = tuple((cid, k) for cid, k in st["layout"])
-        pred, bound = np.array(st["pred"], dtype=float), np.array(st["bound"], dtype=float)
-        self._pred, self._bound = pred, bound
-        q_next = st["q_next"]
-        if q_next is not None:
-            self._q_next = (np.array(q_next[0], dtype=float), float(q_next[1]))
-            self._q_step = float(q_next[1])
-        ws = self._ws = compiled.Workspace(self.N, len(pred), len(self.dofs))
-        ws.pred[:], ws.bound[:] = pred, bound
-        if q_next is not None:
-            ws.q_next[:] = q_next[0]
+        ws = self._workspace(len(st["pred"]))
+        ws.pred[:], ws.bound[:] = st["pred"], st["bound"]
+        if st["q_next"] is not None:
+            ws.q_next[:] = st["q_next"][0]
+            self._q_step = float(st["q_next"][1])
+
+    def _workspace(self, m: int) -> compiled.Workspace:
+        """The step's buffers for m VFI rows (kept while m stays the same)."""
+        if self._ws is None or self._ws.m != m:
+            self._ws = compiled.Workspace(self.N, m, len(self.dofs))
+        return self._ws
 
     def _executed(self, q: Array) -> bool:
         """Did the robots execute the last step, q = q_prev + dt q_dot_prev (to 10 % of the step)?
         Only then is a prediction error a discretization error: a robot that was held, saturated
         or not integrated would otherwise look like one and the bounds would wind up."""
-        if self._q_next is None:
+        if self._q_step < 0.0 or self._ws is None:
             return False
-        q_next, step = self._q_next
-        e = q - q_next
-        return math.sqrt(float(e @ e)) <= 0.1 * step + 1e-12
-
-    @staticmethod
-    def _no_prediction(m: int) -> Array:
-        return np.full(m, np.nan)
+        e = q - self._ws.q_next
+        return math.sqrt(float(e @ e)) <= 0.1 * self._q_step + 1e-12
 
     def _fail(self, status: str, q_all: Array, t_tilde, r_tilde, solve_time=0.0) -> StepResult:
         zeros = [np.zeros(n) for n in self.dofs]
@@ -269,9 +260,7 @@ class TeleopQP:
             raise ValueError(f"q must be {list(self.dofs)} joint values and each target t_d (3,), r_d (4,) "
                              f"numbers, got {q_all.size} joint values and {tg.size} target values")
         pg = prog.program
-        ws = self._ws
-        if ws is None or ws.m != len(pg.kind):
-            ws = self._ws = compiled.Workspace(N, len(pg.kind), p)
+        ws = self._workspace(len(pg.kind))
         remember = self.discretization == "predictive"
         predict = remember and prog.layout == self._layout and self._q_step >= 0.0
         self._layout = prog.layout
@@ -354,7 +343,8 @@ class TeleopQP:
         zeta = np.concatenate([b.zeta for _, b in blocks]) if m else np.zeros(0)
         predictive = (self.discretization == "predictive" and layout == self._layout
                       and self._executed(q_all))
-        pred, bound = (self._pred, self._bound) if predictive else (self._no_prediction(m), self._no_prediction(m))
+        ws = self._workspace(m)
+        pred, bound = (ws.pred, ws.bound) if predictive else (np.full(m, np.nan), np.full(m, np.nan))
         W, w, norms = vfi_inequalities(J, D, zeta, np.array(per_row[0]), np.array(per_row[1]),
                                        np.array(per_row[2]), pred, bound, P.eta_d, dt)
         if not all_finite(H, f, W, w, q_all):
@@ -370,8 +360,10 @@ class TeleopQP:
         q_next = q_all + dt * q_dot
         self._layout = layout
         if self.discretization == "predictive":
-            self._pred, self._bound = predictions(J, D, zeta, q_dot, norms, dt)
-            self._q_next = (q_next, dt * math.sqrt(float(q_dot @ q_dot)))
+            ws = self._workspace(len(D))
+            ws.pred[:], ws.bound[:] = predictions(J, D, zeta, q_dot, norms, dt)
+            ws.q_next[:] = q_next
+            self._q_step = dt * math.sqrt(float(q_dot @ q_dot))
         if sol.x is None:
             return self._fail(f"QP failed ({sol.status}): holding still", q_all, t_tilde, r_tilde, sol.solve_time)
         return StepResult([q_dot[s] for s in self._slices], True, "solved", sol.solve_time, t_tilde, r_tilde,
