@@ -128,12 +128,6 @@ class VFI:
             return labels
         return [dist.FEATURES[int(x)] for x in holder.feature[r0:r0 + k]]
 
-    def _freeze(self) -> None:
-        """Keep the last compiled step's rows (when leaving a compiled program)."""
-        if self._source is not None:
-            self._last = (self.last_D, self.last_detail)
-            self._source = None
-
     def __init__(self, id: str, d_safe: float, zone: Zone, enabled: bool = True):
         if not np.isfinite(d_safe) or d_safe < 0.0:
             raise ValueError(f"constraint {id!r}: d_safe must be finite and >= 0 m, got {d_safe!r}")

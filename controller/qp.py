@@ -243,10 +243,7 @@ class TeleopQP:
     def _step_compiled(self, q, kins, targets, prog: _CompiledProgram) -> StepResult:
         p, N = len(self.dofs), self.N
         P = self.params
-        try:
-            blocks = np.concatenate([k.block for k in kins])
-        except AttributeError:  # kinematics without a flat block
-            blocks = np.concatenate([pack(k) for k in kins])
+        blocks = np.concatenate([pack(k) for k in kins])  # a robot's own block, or packed from its fields
         if blocks.shape != (self._blocks_len,):
             raise ValueError(f"kinematics blocks have {blocks.size} values; robots with {list(self.dofs)} joints need "
                              f"{self._blocks_len}")
