@@ -13,13 +13,13 @@ import pytest
 
 @pytest.fixture(scope="session", autouse=True)
 def compiled_kernels():
-    from app.scene import scene_ids
-    from app.session import Session
+    from app.sim.scene import scene_ids
+    from app.sim.session import Session
 
     for sid in scene_ids():
         s = Session.from_id(sid)
-        for name, m in s.masters.items():
-            s.set_master_pose(name, m.position + 0.01, m.wxyz)
+        for m in s.scene.masters:
+            s.set_master_pose(m.name, [x + 0.01 for x in m.start.position], m.start.wxyz)
         s.step(3)
         s.snapshot()
     yield
@@ -27,13 +27,13 @@ def compiled_kernels():
 
 @pytest.fixture(scope="module")
 def served():
-    """The dVRK scene's console, in-process, on a free port: (Console, RealtimeSession)."""
+    """The dVRK scene's console, in-process, on a free port: (Console, ThreadLoop)."""
     from app.console import Console
-    from app.realtime import RealtimeSession
-    from app.session import Session
+    from app.runtime import ThreadLoop
+    from app.sim.session import Session
 
-    rt = RealtimeSession(Session.from_id("dvrk_peg_transfer")).start()
-    c = Console(rt, port=0)
-    yield c, rt
+    loop = ThreadLoop(Session.from_id("dvrk_peg_transfer")).start()
+    c = Console(loop, port=0)
+    yield c, loop
     c.stop()
-    rt.stop()
+    loop.stop()

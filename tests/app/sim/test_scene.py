@@ -9,8 +9,9 @@ import sys
 
 import pytest
 
-from app.scene import SCENES_DIR, Scene, SceneError, load_scene, load_scene_file, parse_scene, scene_ids
-from app.session import Session
+from app.sim.errors import SceneError
+from app.sim.scene import SCENES_DIR, Scene, load_scene, load_scene_file, parse_scene, scene_ids
+from app.sim.session import Session
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -67,14 +68,14 @@ def test_dvrk_scene_loads_with_the_declared_values():
     assert [m.motion_scale for m in sc.masters] == [0.5, 0.5]
     c = sc.controller
     assert (c.alpha, c.beta, c.eta, c.eta_d, c.Lambda_R, c.Lambda_F, c.dt, c.solver) == (
-        0.99, 0.5, 50.0, 10.0, 0.01, 0.01, 0.001, "gi")
+        0.99, 0.5, 50.0, 10.0, 0.01, 0.01, 0.001, "daqp")
     assert (sc.impedance.eta_f, sc.impedance.eta_V) == (350.0, 10.0)
     assert [(c.id, c.kind) for c in sc.constraints] == [
         ("shaft_shaft", "shaft-shaft"), ("left_tip_board", "tip-plane"), ("right_tip_board", "tip-plane"),
         ("left_joint_limits", "joint-limits"), ("right_joint_limits", "joint-limits"),
         ("left_wrist_right_shaft", "shaft-shaft"), ("right_wrist_left_shaft", "shaft-shaft")]
     assert sc.constraints[0].robots == ["psm_left", "psm_right"]
-    assert sc.constraints[0].d_safe == 0.010 and sc.constraints[0].segments is None  # both shafts
+    assert sc.constraints[0].d_safe == 0.010 and sc.constraints[0].segments == ["shaft", "shaft"]
     assert [c.segments for c in sc.constraints[5:]] == [["wrist", "shaft"], ["shaft", "wrist"]]
     assert [c.enabled for c in sc.constraints] == [True] * 5 + [False] * 2  # the wrists: off, as in the paper
     assert len(sc.world.board.pegs) == 12
@@ -108,9 +109,9 @@ def test_both_shipped_scenes_build_sessions():
     for sid in ("dvrk_peg_transfer", "infant_peg_transfer"):
         s = Session.from_id(sid)
         snap = s.snapshot()
-        assert snap["scene"] == sid
-        assert len(snap["robots"]) == 2 and len(snap["masters"]) == 2
-        assert [c["id"] for c in snap["constraints"]] == [c.id for c in s.scene.constraints]
+        assert snap.scene == sid
+        assert len(snap.robots) == 2 and len(snap.masters) == 2
+        assert [c.id for c in snap.constraints] == [c.id for c in s.scene.constraints]
 
 
 def test_unknown_scene_id_lists_the_allowed_ids():
@@ -195,7 +196,7 @@ def test_constraint_with_the_wrong_number_of_robots(dvrk_dict):
 
 def test_shaft_constraint_between_a_robot_and_itself(dvrk_dict):
     line = _one_error(_error(dvrk_dict, lambda d: d["constraints"][0].__setitem__("robots", ["psm_left"] * 2)))
-    assert "constraints[0].robots" in line and "two different robots" in line
+    assert "constraints[0].robots" in line and "needs 2 different robots" in line
 
 
 def test_tip_plane_without_a_plane_lists_the_planes(dvrk_dict):

@@ -11,8 +11,11 @@ import sys
 import numpy as np
 import pytest
 
-from app.scene import SCENES_DIR, load_scene, parse_scene
-from app.session import MAX_STEPS_PER_CALL, InputError, Session
+from app.sim.commands import MAX_STEPS_PER_CALL
+from app.sim.errors import InputError
+from app.sim.recording import replay, save_recording, start_recording
+from app.sim.scene import SCENES_DIR, load_scene, parse_scene
+from app.sim.session import Session
 from controller import distances as dist
 
 if sys.version_info >= (3, 11):
@@ -110,7 +113,7 @@ def test_same_inputs_give_bit_identical_q_and_snapshots(dvrk):
     assert a.steps == b.steps == 1000
     for qa, qb in zip(a.q, b.q):
         assert np.array_equal(qa, qb)
-    sa, sb = a.snapshot(), b.snapshot()
+    sa, sb = a.snapshot().to_json(), b.snapshot().to_json()
     assert _no_timing(sa) == _no_timing(sb)
     # the script moved the robots: the comparison is not between two idle sessions
     home = [np.asarray(r.q_home) for r in dvrk.robots]
@@ -138,9 +141,9 @@ def test_a_different_input_changes_q(dvrk):
 # ---------------------------------------------------------------------------- snapshot content
 def test_snapshot_is_json_ready_after_the_first_step(dvrk):
     s = Session(dvrk)
-    json.dumps(s.snapshot(), allow_nan=False)
+    json.dumps(s.snapshot().to_json(), allow_nan=False)  # before any step
     _script(s, chunks=4)
-    snap = s.snapshot()
+    snap = s.snapshot().to_json()
     text = json.dumps(snap, allow_nan=False)
     assert json.loads(text) == snap
 
@@ -148,7 +151,7 @@ def test_snapshot_is_json_ready_after_the_first_step(dvrk):
 def test_snapshot_robot_fields_are_consistent(dvrk):
     s = Session(dvrk)
     _script(s, chunks=6)
-    snap = s.snapshot()
+    snap = s.snapshot().to_json()
     assert [r["name"] for r in snap["robots"]] == ["psm_left", "psm_right"]
     for i, r in enumerate(snap["robots"]):
         assert np.array_equal(np.array(r["q"]), s.q[i])
@@ -166,10 +169,10 @@ def test_snapshot_robot_fields_are_consistent(dvrk):
 
 def test_snapshot_desired_pose_follows_the_master_scaled(dvrk):
     s = Session(dvrk)
-    tip0 = np.array(_robot(s.snapshot(), "psm_left")["tip"]["position"])
+    tip0 = np.array(_robot(s.snapshot().to_json(), "psm_left")["tip"]["position"])
     s.set_master_pose("left", L0 + [0.02, -0.01, 0.004], IDENTITY)
     s.step(1)
-    desired = np.array(_robot(s.snapshot(), "psm_left")["desired"]["position"])
+    desired = np.array(_robot(s.snapshot().to_json(), "psm_left")["desired"]["position"])
     assert np.allclose(desired - tip0, 0.5 * np.array([0.02, -0.01, 0.004]), rtol=0, atol=1e-15)
 
 
@@ -177,7 +180,7 @@ def test_snapshot_master_fields(dvrk):
     s = Session(dvrk)
     s.set_master_pose("right", R0 + [0.0, 0.01, 0.0], _quat([0, 1, 0], 0.1))
     s.step(10)
-    m = _master(s.snapshot(), "right")
+    m = _master(s.snapshot().to_json(), "right")
     assert m["robot"] == "psm_right"
     assert m["position"] == (R0 + [0.0, 0.01, 0.0]).tolist()
     assert np.allclose(m["wxyz"], _quat([0, 1, 0], 0.1), rtol=0, atol=1e-15)
@@ -190,7 +193,7 @@ def test_snapshot_master_fields(dvrk):
 def test_snapshot_constraint_fields_and_units(dvrk):
     s = Session(dvrk)
     _push_left_into_right(s, steps=1000)
-    snap = s.snapshot()
+    snap = s.snapshot().to_json()
     by_id = {c.id: c for c in dvrk.constraints}
     assert [c["id"] for c in snap["constraints"]] == list(by_id)
     for c in snap["constraints"]:
@@ -214,7 +217,7 @@ def test_wrist_constraints_report_the_wrist_to_shaft_distance(dvrk):
     for cid in ("left_wrist_right_shaft", "right_wrist_left_shaft"):
         s.set_constraint_enabled(cid, True)
     _push_left_into_right(s, steps=600)
-    snap = s.snapshot()
+    snap = s.snapshot().to_json()
     left, right = snap["robots"]
     u = np.linspace(0.0, 1.0, 2001)[:, None]
 
@@ -239,24 +242,24 @@ def test_snapshot_constraint_distance_matches_the_snapshot_state(dvrk):
     s = Session(dvrk)
     s.set_master_pose("left", L0 + [0.0, 0.0, -0.04], IDENTITY)  # the tip moves down while we look
     s.step(20)
-    snap = s.snapshot()
+    snap = s.snapshot().to_json()
     tip_z = _robot(snap, "psm_left")["tip"]["position"][2]
     assert _constraint(snap, "left_tip_board")["distance"] == pytest.approx(tip_z, abs=1e-12)
 
 
 def test_snapshot_solver_and_time(dvrk):
     s = Session(dvrk)
-    first = s.snapshot()
+    first = s.snapshot().to_json()
     assert first["time"] == 0.0 and first["steps"] == 0
     total = 0
     for n in (1, 6, 250):
         s.step(n)
         total += n
-        snap = s.snapshot()
+        snap = s.snapshot().to_json()
         assert snap["steps"] == total
         assert snap["time"] == total * DT
     sol = snap["solver"]
-    assert sol["name"] == "gi" and sol["ok"] is True and sol["status"] == "solved"
+    assert sol["name"] == "daqp" and sol["ok"] is True and sol["status"] == "solved"
     assert 0.0 < sol["solve_time"] < 1.0
     assert sol["failed_solves"] == 0
     assert snap["params"] == {"alpha": 0.99, "beta": 0.5, "eta": 50.0, "eta_d": 10.0, "dt": 0.001,
@@ -267,7 +270,7 @@ def test_snapshot_solver_and_time(dvrk):
 def test_force_is_zero_at_rest_with_no_error(dvrk):
     s = Session(dvrk)
     s.step(300)
-    snap = s.snapshot()
+    snap = s.snapshot().to_json()
     for m in snap["masters"]:
         assert m["force_n"] < 1e-9
     for r in snap["robots"]:
@@ -293,7 +296,7 @@ def test_force_of_a_lagging_slave_matches_eq7_with_registration(dvrk_dict):
     R = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # 90 deg about z, master -> slave
     s.set_master_pose("left", L0 + [0.02, 0.0, 0.0], IDENTITY)
     s.step(5)
-    snap = s.snapshot()
+    snap = s.snapshot().to_json()
     r = _robot(snap, "psm_left")
     t, t_d = np.array(r["tip"]["position"]), np.array(r["desired"]["position"])
     v = s.masters["left"].velocity
@@ -306,7 +309,7 @@ def test_force_of_a_lagging_slave_matches_eq7_with_registration(dvrk_dict):
     # viscosity off: the force is the stiffness term alone, pointing back at the master's offset
     s.set_params(eta_V=0.0)
     s.step(1)
-    snap = s.snapshot()
+    snap = s.snapshot().to_json()
     r = _robot(snap, "psm_left")
     e = np.array(r["desired"]["position"]) - np.array(r["tip"]["position"])
     force = np.array(_master(snap, "left")["force"])
@@ -319,7 +322,7 @@ def test_force_of_a_slave_blocked_by_the_board_pushes_the_hand_back_up(dvrk):
     s = Session(dvrk)
     s.set_master_pose("left", L0 + [0.0, 0.0, -0.10], IDENTITY)  # desired 15 mm below the board top
     s.step(1000)
-    snap = s.snapshot()
+    snap = s.snapshot().to_json()
     r = _robot(snap, "psm_left")
     t, t_d = np.array(r["tip"]["position"]), np.array(r["desired"]["position"])
     assert t_d[2] == pytest.approx(0.035020 - 0.05, abs=1e-5)
@@ -339,14 +342,14 @@ def test_beta_change_takes_effect_at_the_next_step(dvrk):
     b.set_params(beta=0.99)
     c.set_params(beta=0.01)
     assert all(np.array_equal(qa, qb) for qa, qb in zip(a.q, b.q))  # nothing moves before the step
-    assert b.snapshot()["params"]["beta"] == 0.99
+    assert b.snapshot().to_json()["params"]["beta"] == 0.99
     for s in (a, b, c):
         s.step(1)
     assert not np.array_equal(a.q[1], b.q[1]) and not np.array_equal(a.q[1], c.q[1])
     for s in (b, c):
         _push_left_into_right(s, steps=400)
-    eb = [r["tracking_error_mm"] for r in b.snapshot()["robots"]]
-    ec = [r["tracking_error_mm"] for r in c.snapshot()["robots"]]
+    eb = [r["tracking_error_mm"] for r in b.snapshot().to_json()["robots"]]
+    ec = [r["tracking_error_mm"] for r in c.snapshot().to_json()["robots"]]
     assert eb[1] > 10.0 * eb[0]  # beta 0.99: the right tool yields
     assert ec[0] > 10.0 * ec[1]  # beta 0.01: the left tool yields
 
@@ -356,29 +359,29 @@ def test_eta_change_takes_effect_at_the_next_step(dvrk):
     for s in (a, b):
         s.set_master_pose("left", L0 + [0.02, 0.0, 0.0], IDENTITY)
     b.set_params(eta=5.0)
-    tip0 = np.array(_robot(a.snapshot(), "psm_left")["tip"]["position"])
+    tip0 = np.array(_robot(a.snapshot().to_json(), "psm_left")["tip"]["position"])
     a.step(1)
     b.step(1)
-    da = np.linalg.norm(np.array(_robot(a.snapshot(), "psm_left")["tip"]["position"]) - tip0)
-    db = np.linalg.norm(np.array(_robot(b.snapshot(), "psm_left")["tip"]["position"]) - tip0)
-    assert b.snapshot()["params"]["eta"] == 5.0
+    da = np.linalg.norm(np.array(_robot(a.snapshot().to_json(), "psm_left")["tip"]["position"]) - tip0)
+    db = np.linalg.norm(np.array(_robot(b.snapshot().to_json(), "psm_left")["tip"]["position"]) - tip0)
+    assert b.snapshot().to_json()["params"]["eta"] == 5.0
     assert da > 2.0 * db > 0.0
 
 
 def test_motion_scale_change_takes_effect_at_the_next_step_without_a_jump(dvrk):
     s = Session(dvrk)
-    tip0 = np.array(_robot(s.snapshot(), "psm_left")["tip"]["position"])
+    tip0 = np.array(_robot(s.snapshot().to_json(), "psm_left")["tip"]["position"])
     s.set_master_pose("left", L0 + [0.01, 0.0, 0.0], IDENTITY)
     s.step(1)
-    d1 = np.array(_robot(s.snapshot(), "psm_left")["desired"]["position"])
+    d1 = np.array(_robot(s.snapshot().to_json(), "psm_left")["desired"]["position"])
     assert np.allclose(d1 - tip0, [0.005, 0.0, 0.0], rtol=0, atol=1e-15)
     s.set_params(motion_scale=1.0)
     s.step(1)  # master unchanged: the desired pose holds
-    assert np.allclose(_robot(s.snapshot(), "psm_left")["desired"]["position"], d1, rtol=0, atol=1e-15)
-    assert _master(s.snapshot(), "left")["motion_scale"] == 1.0
+    assert np.allclose(_robot(s.snapshot().to_json(), "psm_left")["desired"]["position"], d1, rtol=0, atol=1e-15)
+    assert _master(s.snapshot().to_json(), "left")["motion_scale"] == 1.0
     s.set_master_pose("left", L0 + [0.01, 0.004, 0.0], IDENTITY)
     s.step(1)
-    d2 = np.array(_robot(s.snapshot(), "psm_left")["desired"]["position"])
+    d2 = np.array(_robot(s.snapshot().to_json(), "psm_left")["desired"]["position"])
     assert np.allclose(d2 - d1, [0.0, 0.004, 0.0], rtol=0, atol=1e-15)
 
 
@@ -389,14 +392,14 @@ def test_eta_f_change_takes_effect_at_the_next_step(dvrk):
         s.set_master_pose("left", L0 + [0.02, 0.0, 0.0], IDENTITY)
         s.step(5)
     b.set_params(eta_f=700.0)
-    assert _master(b.snapshot(), "left")["force"] == _master(a.snapshot(), "left")["force"]
+    assert _master(b.snapshot().to_json(), "left")["force"] == _master(a.snapshot().to_json(), "left")["force"]
     a.step(1)
     b.step(1)
-    fa = np.array(_master(a.snapshot(), "left")["force"])
-    fb = np.array(_master(b.snapshot(), "left")["force"])
+    fa = np.array(_master(a.snapshot().to_json(), "left")["force"])
+    fb = np.array(_master(b.snapshot().to_json(), "left")["force"])
     assert np.linalg.norm(fa) > 1.0
     assert np.allclose(fb, 2.0 * fa, rtol=1e-12, atol=0)
-    assert b.snapshot()["params"]["eta_f"] == 700.0
+    assert b.snapshot().to_json()["params"]["eta_f"] == 700.0
 
 
 def test_disabled_shaft_constraint_lets_the_shafts_come_closer_than_d_safe(dvrk):
@@ -405,7 +408,7 @@ def test_disabled_shaft_constraint_lets_the_shafts_come_closer_than_d_safe(dvrk)
     _push_left_into_right(s)
     d = _true_shaft_distance(s)
     assert d < 0.010 - 0.001
-    snap = s.snapshot()
+    snap = s.snapshot().to_json()
     assert _constraint(snap, "shaft_shaft")["enabled"] is False
     # nothing held the left tool back and nothing pushed the right one
     assert _robot(snap, "psm_left")["tracking_error_mm"] < 0.01
@@ -417,7 +420,7 @@ def test_snapshot_reports_the_distance_of_a_disabled_constraint(dvrk):
     s = Session(dvrk)
     s.set_constraint_enabled("shaft_shaft", False)
     _push_left_into_right(s)
-    c = _constraint(s.snapshot(), "shaft_shaft")
+    c = _constraint(s.snapshot().to_json(), "shaft_shaft")
     d = _true_shaft_distance(s)
     assert d < 0.009
     assert c["distance"] == pytest.approx(d, abs=1e-6)
@@ -429,7 +432,7 @@ def test_enabled_shaft_constraint_is_never_violated(dvrk):
     worst = {"violation": 0.0, "true_min": 1.0}
 
     def check(sess):
-        worst["violation"] = max(worst["violation"], _constraint(sess.snapshot(), "shaft_shaft")["violation"])
+        worst["violation"] = max(worst["violation"], _constraint(sess.snapshot().to_json(), "shaft_shaft")["violation"])
         worst["true_min"] = min(worst["true_min"], _true_shaft_distance(sess))
 
     _push_left_into_right(s, each=check)
@@ -437,7 +440,7 @@ def test_enabled_shaft_constraint_is_never_violated(dvrk):
     assert worst["true_min"] >= 0.010 - 1e-6
     assert worst["true_min"] < 0.0101  # the constraint was reached
     # the left tool was held back: its desired pose is beyond the right tool
-    assert _robot(s.snapshot(), "psm_left")["tracking_error_mm"] > 0.5
+    assert _robot(s.snapshot().to_json(), "psm_left")["tracking_error_mm"] > 0.5
 
 
 def test_constraint_toggle_takes_effect_at_the_next_step(dvrk):
@@ -445,13 +448,13 @@ def test_constraint_toggle_takes_effect_at_the_next_step(dvrk):
     for s in (a, b):
         _push_left_into_right(s, steps=800)
     b.set_constraint_enabled("shaft_shaft", False)
-    assert _constraint(b.snapshot(), "shaft_shaft")["enabled"] is False
+    assert _constraint(b.snapshot().to_json(), "shaft_shaft")["enabled"] is False
     assert all(np.array_equal(qa, qb) for qa, qb in zip(a.q, b.q))
     a.step(1)
     b.step(1)
     assert not np.array_equal(a.q[0], b.q[0])
     b.set_constraint_enabled("shaft_shaft", True)
-    assert _constraint(b.snapshot(), "shaft_shaft")["enabled"] is True
+    assert _constraint(b.snapshot().to_json(), "shaft_shaft")["enabled"] is True
 
 
 # ---------------------------------------------------------------------------- set_params atomicity
@@ -468,11 +471,11 @@ def test_set_params_is_all_or_nothing(dvrk, batch, field):
     s = Session(dvrk)
     s.set_master_pose("left", L0 + [0.01, 0.0, 0.0], IDENTITY)
     s.step(3)
-    before = s.snapshot()
+    before = s.snapshot().to_json()
     with pytest.raises(InputError) as info:
         s.set_params(**batch)
     assert str(info.value).startswith(f"{field}:")
-    assert s.snapshot() == before
+    assert s.snapshot().to_json() == before
     assert s.params.beta == 0.5 and s.impedance.eta_f == 350.0
     assert all(m.mapping.motion_scale == 0.5 for m in s.masters.values())
     # and the next step is that of an untouched session
@@ -485,17 +488,17 @@ def test_set_params_is_all_or_nothing(dvrk, batch, field):
 
 def test_set_params_unknown_parameter_names_it(dvrk):
     s = Session(dvrk)
-    before = s.snapshot()
+    before = s.snapshot().to_json()
     with pytest.raises(InputError) as info:
         s.set_params(beta=0.2, gamma=1.0)
     assert "gamma" in str(info.value) and "allowed" in str(info.value) and "beta" in str(info.value)
-    assert s.snapshot() == before
+    assert s.snapshot().to_json() == before
 
 
 def test_set_params_valid_batch_changes_everything(dvrk):
     s = Session(dvrk)
     s.set_params(alpha=0.5, beta=0.2, eta=20, eta_d=5.0, eta_f=100.0, eta_V=1.0, motion_scale=0.25)
-    snap = s.snapshot()
+    snap = s.snapshot().to_json()
     assert snap["params"] == {"alpha": 0.5, "beta": 0.2, "eta": 20.0, "eta_d": 5.0, "dt": 0.001,
                               "eta_f": 100.0, "eta_V": 1.0}
     assert [m["motion_scale"] for m in snap["masters"]] == [0.25, 0.25]
@@ -526,12 +529,12 @@ def test_bad_input_raises_input_error_naming_the_field_and_changes_nothing(dvrk,
     s = Session(dvrk)
     s.set_master_pose("left", L0 + [0.01, 0.0, 0.0], IDENTITY)
     s.step(3)
-    before = s.snapshot()
+    before = s.snapshot().to_json()
     q_before = [q.copy() for q in s.q]
     with pytest.raises(InputError) as info:
         call(s)
     assert str(info.value).startswith(field)
-    assert s.snapshot() == before
+    assert s.snapshot().to_json() == before
     assert all(np.array_equal(a, b) for a, b in zip(q_before, s.q))
     assert s.steps == 3
 
@@ -545,12 +548,12 @@ def test_unknown_master_message_lists_the_masters(dvrk):
 def test_non_unit_quaternion_is_normalised(dvrk):
     s = Session(dvrk)
     s.set_master_pose("left", L0.tolist(), [2.0, 0.0, 0.0, 0.0])
-    assert _master(s.snapshot(), "left")["wxyz"] == [1.0, 0.0, 0.0, 0.0]
+    assert _master(s.snapshot().to_json(), "left")["wxyz"] == [1.0, 0.0, 0.0, 0.0]
     s.step(20)  # the same rotation as the start one: nothing moves
-    assert _robot(s.snapshot(), "psm_left")["tracking_error_m"] < 1e-12
-    assert _robot(s.snapshot(), "psm_left")["rotation_error_rad"] < 1e-9
+    assert _robot(s.snapshot().to_json(), "psm_left")["tracking_error_m"] < 1e-12
+    assert _robot(s.snapshot().to_json(), "psm_left")["rotation_error_rad"] < 1e-9
     s.set_master_pose("right", R0.tolist(), [0.0, 0.0, 3.0, 4.0])
-    assert np.allclose(_master(s.snapshot(), "right")["wxyz"], [0.0, 0.0, 0.6, 0.8], rtol=0, atol=1e-15)
+    assert np.allclose(_master(s.snapshot().to_json(), "right")["wxyz"], [0.0, 0.0, 0.6, 0.8], rtol=0, atol=1e-15)
 
 
 # ---------------------------------------------------------------------------- clutch
@@ -558,34 +561,34 @@ def test_clutch_holds_the_desired_pose_and_release_does_not_jump(dvrk):
     s = Session(dvrk)
     s.set_master_pose("left", L0 + [0.01, 0.0, 0.0], IDENTITY)
     s.step(50)
-    held = _robot(s.snapshot(), "psm_left")["desired"]
+    held = _robot(s.snapshot().to_json(), "psm_left")["desired"]
     s.set_clutch("left", True)
-    assert _master(s.snapshot(), "left")["clutch"] is True
+    assert _master(s.snapshot().to_json(), "left")["clutch"] is True
     for k in range(1, 6):  # the hand wanders while clutched
         s.set_master_pose("left", L0 + [0.01 + 0.01 * k, -0.005 * k, 0.003 * k], _quat([0, 0, 1], 0.1 * k))
         s.step(20)
-        assert _robot(s.snapshot(), "psm_left")["desired"] == held
+        assert _robot(s.snapshot().to_json(), "psm_left")["desired"] == held
     s.set_clutch("left", False)
-    assert _master(s.snapshot(), "left")["clutch"] is False
+    assert _master(s.snapshot().to_json(), "left")["clutch"] is False
     s.step(1)
-    after = _robot(s.snapshot(), "psm_left")["desired"]
+    after = _robot(s.snapshot().to_json(), "psm_left")["desired"]
     assert np.allclose(after["position"], held["position"], rtol=0, atol=1e-15)
     assert np.allclose(after["wxyz"], held["wxyz"], rtol=0, atol=1e-12)
     # from the release on, the desired pose follows the master's motion from where it is now
     p_release = L0 + [0.06, -0.025, 0.015]
     s.set_master_pose("left", p_release + [0.0, 0.004, 0.0], _quat([0, 0, 1], 0.5))
     s.step(1)
-    moved = np.array(_robot(s.snapshot(), "psm_left")["desired"]["position"]) - np.array(held["position"])
+    moved = np.array(_robot(s.snapshot().to_json(), "psm_left")["desired"]["position"]) - np.array(held["position"])
     assert np.allclose(moved, [0.0, 0.002, 0.0], rtol=0, atol=1e-15)
 
 
 def test_clutch_of_one_master_leaves_the_other_following(dvrk):
     s = Session(dvrk)
-    right0 = np.array(_robot(s.snapshot(), "psm_right")["desired"]["position"])
+    right0 = np.array(_robot(s.snapshot().to_json(), "psm_right")["desired"]["position"])
     s.set_clutch("left", True)
     s.set_master_pose("right", R0 + [0.0, 0.0, 0.01], IDENTITY)
     s.step(1)
-    right = np.array(_robot(s.snapshot(), "psm_right")["desired"]["position"])
+    right = np.array(_robot(s.snapshot().to_json(), "psm_right")["desired"]["position"])
     assert np.allclose(right - right0, [0.0, 0.0, 0.005], rtol=0, atol=1e-15)
 
 
@@ -598,7 +601,7 @@ def test_reset_returns_to_the_scene_start(dvrk):
     s.set_clutch("right", True)
     s.step(10)
     s.reset()
-    snap = s.snapshot()
+    snap = s.snapshot().to_json()
     for r, spec in zip(snap["robots"], dvrk.robots):
         assert r["q"] == spec.q_home
     assert snap["time"] == 0.0 and snap["steps"] == 0
@@ -608,7 +611,7 @@ def test_reset_returns_to_the_scene_start(dvrk):
     assert sum(c["enabled"] for c in snap["constraints"]) == 5
     assert [(m["position"], m["clutch"], m["motion_scale"]) for m in snap["masters"]] == [
         (L0.tolist(), False, 0.5), (R0.tolist(), False, 0.5)]
-    assert snap == Session(dvrk).snapshot()
+    assert snap == Session(dvrk).snapshot().to_json()
 
 
 def test_after_reset_the_session_steps_like_a_fresh_one(dvrk):
@@ -620,17 +623,17 @@ def test_after_reset_the_session_steps_like_a_fresh_one(dvrk):
     _script(s, chunks=12)
     _script(fresh, chunks=12)
     assert all(np.array_equal(a, b) for a, b in zip(s.q, fresh.q))
-    assert _no_timing(s.snapshot()) == _no_timing(fresh.snapshot())
+    assert _no_timing(s.snapshot().to_json()) == _no_timing(fresh.snapshot().to_json())
 
 
 # ---------------------------------------------------------------------------- record and replay
 def _recorded(dvrk, tmp_path, drive) -> tuple[Session, Session]:
     s = Session(dvrk)
-    s.start_recording()
+    start = start_recording(s)
     drive(s)
     path = tmp_path / "rec.json"
-    s.save_recording(path)
-    return s, Session.replay(path)
+    save_recording(s, start, path)
+    return s, replay(path)
 
 
 def test_replay_gives_bit_identical_state(dvrk, tmp_path):
@@ -644,23 +647,23 @@ def test_replay_gives_bit_identical_state(dvrk, tmp_path):
     s, r = _recorded(dvrk, tmp_path, drive)
     assert r.steps == s.steps
     assert all(np.array_equal(a, b) for a, b in zip(s.q, r.q))
-    assert _no_timing(r.snapshot()) == _no_timing(s.snapshot())
+    assert _no_timing(r.snapshot().to_json()) == _no_timing(s.snapshot().to_json())
 
 
 def test_recording_file_holds_the_scene_events_and_final_state(dvrk, tmp_path):
     s = Session(dvrk)
-    s.start_recording()
+    start = start_recording(s)
     s.set_master_pose("left", L0 + [0.01, 0.0, 0.0], IDENTITY)
     s.step(7)
     s.set_clutch("left", True)
     path = tmp_path / "rec.json"
-    s.save_recording(path)
+    save_recording(s, start, path)
     data = json.loads(path.read_text())
     assert parse_scene(data["scene"], str(path)) == dvrk
     assert [e["op"] for e in data["events"]] == ["pose", "step", "clutch"]
     assert data["events"][1] == {"step": 0, "op": "step", "n": 7}
     assert data["events"][2]["step"] == 7
-    assert _no_timing(data["final"]) == _no_timing(json.loads(json.dumps(s.snapshot())))
+    assert _no_timing(data["final"]) == _no_timing(json.loads(json.dumps(s.snapshot().to_json())))
 
 
 def test_replay_of_non_unit_quaternion_inputs_is_bit_identical(dvrk, tmp_path):
@@ -672,19 +675,19 @@ def test_replay_of_non_unit_quaternion_inputs_is_bit_identical(dvrk, tmp_path):
 
     s, r = _recorded(dvrk, tmp_path, drive)
     assert all(np.array_equal(a, b) for a, b in zip(s.q, r.q))
-    assert _no_timing(r.snapshot()) == _no_timing(s.snapshot())
+    assert _no_timing(r.snapshot().to_json()) == _no_timing(s.snapshot().to_json())
 
 
 def test_replay_of_a_recording_started_mid_session(dvrk, tmp_path):
     """start_recording after the session has run: the replayed state must still equal the recorded one."""
     s = Session(dvrk)
     _script(s, chunks=8)
-    s.start_recording()
+    start = start_recording(s)
     _script(s, chunks=8)
     path = tmp_path / "rec.json"
-    s.save_recording(path)
-    r = Session.replay(path)
-    assert r.snapshot()["steps"] == s.snapshot()["steps"]
+    save_recording(s, start, path)
+    r = replay(path)
+    assert r.snapshot().to_json()["steps"] == s.snapshot().to_json()["steps"]
     assert all(np.array_equal(a, b) for a, b in zip(s.q, r.q))
 
 
@@ -695,23 +698,23 @@ def test_replay_from_a_checkpoint_taken_while_a_constraint_is_active(dvrk, tmp_p
     for k in range(40):  # press the left master 80 mm down (40 mm at the slave): onto the board
         s.set_master_pose("left", L0 + [0.0, 0.0, -0.002 * k], IDENTITY)
         s.step(30)
-    board = next(c for c in s.snapshot()["constraints"] if c["id"] == "left_tip_board")
+    board = next(c for c in s.snapshot().to_json()["constraints"] if c["id"] == "left_tip_board")
     assert board["distance"] < 2 * board["safe_distance"] + 1e-3  # active: near its safe distance
     assert s.qp.prediction_state() is not None
-    s.start_recording()
+    start = start_recording(s)
     for k in range(20):
         s.set_master_pose("left", L0 + [0.002 * k, 0.0, -0.08], IDENTITY)
         s.step(10)
     path = tmp_path / "rec.json"
-    s.save_recording(path)
-    r = Session.replay(path)
+    save_recording(s, start, path)
+    r = replay(path)
     assert all(np.array_equal(a, b) for a, b in zip(s.q, r.q))
 
 
 def test_save_recording_without_start_is_an_input_error(dvrk, tmp_path):
     s = Session(dvrk)
     with pytest.raises(InputError, match="start_recording"):
-        s.save_recording(tmp_path / "rec.json")
+        save_recording(s, s.checkpoint(), tmp_path / "rec.json")
     assert not (tmp_path / "rec.json").exists()
 
 
@@ -729,7 +732,7 @@ def test_infant_constraints_hold_when_pushed(infant):
         s.set_master_pose("left", L + f * np.array([-0.12, 0.0, -0.12]), _quat([1, 0, 0], 0.6 * f))
         s.set_master_pose("right", R + f * np.array([0.12, 0.12, 0.0]), _quat([0, 1, 0], -0.6 * f))
         s.step(1)
-        snap = s.snapshot()
+        snap = s.snapshot().to_json()
         for c in snap["constraints"]:
             worst[c["id"]] = max(worst.get(c["id"], 0.0), c["violation"])
             if c["kind"] == "entry-sphere":
@@ -744,7 +747,7 @@ def test_infant_constraints_hold_when_pushed(infant):
     # the pushes reached the boundaries: the constraints were active, not idle
     assert extreme["left_entry_sphere"] > 0.0019 and extreme["right_entry_sphere"] > 0.0019
     assert extreme["left_cuboid"] < 0.0005 and extreme["right_cuboid"] < 0.0005
-    snap = s.snapshot()
+    snap = s.snapshot().to_json()
     assert _constraint(snap, "left_cuboid")["detail"] == "wall -x"
     for r in snap["robots"]:
         assert r["tracking_error_mm"] > 10.0  # held back: the desired poses are outside the cuboid

@@ -1,0 +1,112 @@
+"""Control loops in this process: a session that moves only when stepped, and one stepped in
+real time by a thread of its own."""
+
+from __future__ import annotations
+
+import sys
+import threading
+
+from ..sim.commands import Command, CommandMethods, SetMasterPose
+from ..sim.session import Session
+from ..sim.snapshot import Snapshot
+from .loop import LoopStats, RealtimeLoop
+
+SWITCH_INTERVAL = 0.0002
+"""s: GIL hand-over period of the process while a control thread runs (CPython's default,
+5 ms, would let a busy render or server thread delay the control thread's wake-up)."""
+
+
+class SteppedLoop(CommandMethods):
+    """A Session that moves only when stepped (``step``): headless scripts, tests, the API's
+    ``realtime: false`` sessions."""
+
+    realtime = False
+
+    def __init__(self, session: Session):
+        self.session = session
+        self.scene, self.rig = session.scene, session.rig
+
+    def apply(self, command: Command) -> None:
+        self.session.apply(command)
+
+    def step(self, n: int = 1) -> None:
+        self.session.step(n)
+
+    def snapshot(self) -> Snapshot:
+        return self.session.snapshot()
+
+    def stats(self) -> LoopStats:
+        return LoopStats(failed_solves=self.session.failed_solves)
+
+    @property
+    def paused(self) -> bool:
+        return False
+
+    def pause(self) -> None:
+        """Nothing to pause: it moves only when stepped."""
+
+    def resume(self) -> None:
+        """Nothing to resume."""
+
+    def start(self) -> SteppedLoop:
+        return self
+
+    def stop(self) -> None:
+        """Nothing runs."""
+
+
+class ThreadLoop(SteppedLoop):
+    """The session stepped at dt by a daemon thread (``RealtimeLoop``); inputs are applied
+    under the session's lock between two periods."""
+
+    realtime = True
+
+    def __init__(self, session: Session, snapshot_period: float = 1.0 / 60.0):
+        super().__init__(session)
+        self._loop = RealtimeLoop(session, self._inbox, self._publish, snapshot_period)
+        self._wake = threading.Event()
+        self._snapshot = session.snapshot()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> ThreadLoop:
+        sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL))
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._loop.run, name=f"control-{self.scene.id}", daemon=True)
+            self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._loop.stopping.set()
+        self._wake.set()
+        if self._thread is not None:
+            self._thread.join(10.0)
+            self._thread = None
+
+    def apply(self, command: Command) -> None:
+        self.session.apply(command)
+        if not isinstance(command, SetMasterPose):
+            self._publish(self.session.snapshot())
+
+    def snapshot(self) -> Snapshot:
+        return self._snapshot if self._thread is not None else self.session.snapshot()
+
+    def stats(self) -> LoopStats:
+        return self._loop.stats()
+
+    @property
+    def paused(self) -> bool:
+        return self._loop.paused
+
+    def pause(self) -> None:
+        self._loop.paused = True
+
+    def resume(self) -> None:
+        self._loop.paused = False
+        self._wake.set()
+
+    def _inbox(self, timeout: float) -> None:
+        if timeout > 0.0 and self._wake.wait(timeout):
+            self._wake.clear()
+
+    def _publish(self, snapshot: Snapshot) -> None:
+        self._snapshot = snapshot

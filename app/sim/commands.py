@@ -1,0 +1,222 @@
+"""Commands to a session: every input as a value, checked against the scene before it is applied.
+
+A command is built by one of the functions below, which validate the raw input against the
+scene alone (names, ranges, finite numbers) and raise ``InputError`` naming the field and what
+is allowed; a built command is always applicable. So a caller in another thread or process
+learns of bad input at once, and the control loop applies commands between two periods
+without failing. Commands are plain data: a recording logs them (``to_json``) and a replay
+applies them again (``from_json``), bit for bit.
+
+``CommandMethods`` gives any object with ``scene`` and ``apply(command)`` (the Session, the
+control loops) the familiar methods ``set_master_pose``, ``set_clutch``, ``set_params``,
+``set_constraint_enabled`` and ``reset``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from controller import normalize_quaternion
+from controller.solvers import available_solvers
+
+from .errors import InputError
+
+MAX_STEPS_PER_CALL = 20_000  # ~6 s of compute at ~0.3 ms a step
+
+PARAM_RANGES = {
+    "alpha": (0.0, 1.0, "in [0, 1]"),
+    "beta": (0.0, 1.0, "in [0, 1]"),
+    "eta": (1e-9, 1e4, "in (0, 10000] 1/s"),
+    "eta_d": (1e-9, None, "> 0 1/s with eta_d * dt < 1"),
+    "motion_scale": (1e-3, 10.0, "in [0.001, 10]"),
+    "eta_f": (0.0, 1e4, "in [0, 10000] N/m"),
+    "eta_V": (0.0, 1e3, "in [0, 1000] N s/m"),
+}
+"""Parameter -> (lowest, highest or None, what is allowed in words)."""
+PARAM_NAMES = tuple(PARAM_RANGES)
+
+
+class Command:
+    op: ClassVar[str]
+
+    def to_json(self) -> dict:
+        return {"op": self.op, **asdict(self)}
+
+
+@dataclass(frozen=True)
+class SetMasterPose(Command):
+    """A master handle's pose: position (m) and unit quaternion wxyz."""
+
+    name: str
+    position: tuple[float, float, float]
+    wxyz: tuple[float, float, float, float]
+    op: ClassVar[str] = "pose"
+
+
+@dataclass(frozen=True)
+class SetClutch(Command):
+    """Press (True: the tool holds still) or release (False: follow again, re-anchored) a clutch."""
+
+    name: str
+    engaged: bool
+    op: ClassVar[str] = "clutch"
+
+
+@dataclass(frozen=True)
+class SetParams(Command):
+    """Any of PARAM_NAMES and ``solver``, applied all together."""
+
+    values: dict[str, Any]
+    op: ClassVar[str] = "params"
+
+
+@dataclass(frozen=True)
+class SetConstraintEnabled(Command):
+    id: str
+    enabled: bool
+    op: ClassVar[str] = "constraint"
+
+
+@dataclass(frozen=True)
+class Reset(Command):
+    """Back to the scene's start; then the masters named here at these poses (name -> pose)."""
+
+    masters: dict[str, SetMasterPose] = field(default_factory=dict)
+    op: ClassVar[str] = "reset"
+
+    def to_json(self) -> dict:
+        return {"op": self.op, "masters": {n: p.to_json() for n, p in self.masters.items()}}
+
+
+@dataclass(frozen=True)
+class Step(Command):
+    """Advance n control periods at once (sessions that are stepped, not run in real time)."""
+
+    n: int
+    op: ClassVar[str] = "step"
+
+
+_BY_OP = {c.op: c for c in (SetMasterPose, SetClutch, SetParams, SetConstraintEnabled, Reset, Step)}
+
+
+def from_json(d: dict) -> Command:
+    """The command of ``Command.to_json`` (from a recording of this project: trusted, exact)."""
+    d = dict(d)
+    cls = _BY_OP[d.pop("op")]
+    if cls is Reset:
+        return Reset({n: from_json(p) for n, p in d.get("masters", {}).items()})
+    if cls is SetMasterPose:
+        return SetMasterPose(d["name"], tuple(d["position"]), tuple(d["wxyz"]))
+    return cls(**d)
+
+
+# ---------------------------------------------------------------------- building, checked
+def vector(value: Any, n: int, field: str) -> np.ndarray:
+    """n finite numbers, or InputError naming ``field``."""
+    try:
+        a = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise InputError(f"{field}: expected {n} numbers, got {value!r}") from None
+    if a.shape != (n,):
+        raise InputError(f"{field}: expected {n} numbers, got {a.size}")
+    if not np.all(np.isfinite(a)):
+        raise InputError(f"{field}: every value must be finite (no NaN or infinity), got {a.tolist()}")
+    return a
+
+
+def _known(names: list[str], name: str, what: str) -> None:
+    if name not in names:
+        raise InputError(f"unknown {what} {name!r}; {what}s: {', '.join(names) or '(none)'}")
+
+
+def _bool(value: Any, field: str) -> bool:
+    if not isinstance(value, bool):
+        raise InputError(f"{field}: expected true or false, got {value!r}")
+    return value
+
+
+def master_pose(scene, name: str, position: Any, wxyz: Any) -> SetMasterPose:
+    """A master pose; a non-unit quaternion is normalised (it must not be zero)."""
+    _known([m.name for m in scene.masters], name, "master")
+    p = vector(position, 3, "position")
+    r = vector(wxyz, 4, "wxyz")
+    try:
+        r = normalize_quaternion(r)
+    except ValueError:
+        raise InputError(f"wxyz: a rotation [w, x, y, z] must have a non-zero norm, got {r.tolist()}") from None
+    return SetMasterPose(name, tuple(p.tolist()), tuple(r.tolist()))
+
+
+def clutch(scene, name: str, engaged: Any) -> SetClutch:
+    _known([m.name for m in scene.masters], name, "master")
+    return SetClutch(name, _bool(engaged, "engaged"))
+
+
+def check_param(key: str, value: Any, dt: float) -> Any:
+    """``value`` if it is allowed for parameter ``key`` (a float, or a solver name), else InputError."""
+    if key == "solver":
+        if value not in available_solvers():
+            raise InputError(f"solver: unknown {value!r}; allowed: {', '.join(available_solvers())}")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise InputError(f"{key}: expected a finite number, got {value!r}")
+    lo, hi, text = PARAM_RANGES[key]
+    if value < lo or (hi is not None and value > hi) or (key == "eta_d" and value * dt >= 1.0):
+        raise InputError(f"{key}: must be {text}, got {value!r}")
+    return float(value)
+
+
+def params(scene, values: dict[str, Any]) -> SetParams:
+    """Any of beta, alpha, eta, eta_d, motion_scale, eta_f, eta_V, solver: all valid, or InputError."""
+    allowed = set(PARAM_RANGES) | {"solver"}
+    unknown = sorted(set(values) - allowed)
+    if unknown:
+        raise InputError(f"unknown parameter(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}")
+    return SetParams({k: check_param(k, v, scene.controller.dt) for k, v in values.items()})
+
+
+def constraint_enabled(scene, cid: str, enabled: Any) -> SetConstraintEnabled:
+    ids = [c.id for c in scene.constraints]
+    if cid not in ids:
+        raise InputError(f"unknown constraint {cid!r}; constraints: {', '.join(ids)}")
+    return SetConstraintEnabled(cid, _bool(enabled, "enabled"))
+
+
+def reset(scene, masters: dict[str, dict] | None = None) -> Reset:
+    """A reset, then each master of ``masters`` (name -> {"position", "wxyz"}) at that pose."""
+    return Reset({n: master_pose(scene, n, p["position"], p.get("wxyz", (1.0, 0.0, 0.0, 0.0)))
+                  for n, p in (masters or {}).items()})
+
+
+def step(n: Any) -> Step:
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_STEPS_PER_CALL:
+        raise InputError(f"steps: expected a whole number in [1, {MAX_STEPS_PER_CALL}], got {n!r}")
+    return Step(n)
+
+
+class CommandMethods:
+    """Named methods for the commands, on anything with ``scene`` and ``apply(command)``."""
+
+    scene: Any
+
+    def apply(self, command: Command) -> None:
+        raise NotImplementedError
+
+    def set_master_pose(self, name: str, position: Any, wxyz: Any) -> None:
+        self.apply(master_pose(self.scene, name, position, wxyz))
+
+    def set_clutch(self, name: str, engaged: bool) -> None:
+        self.apply(clutch(self.scene, name, engaged))
+
+    def set_params(self, **values: Any) -> None:
+        self.apply(params(self.scene, values))
+
+    def set_constraint_enabled(self, cid: str, enabled: bool) -> None:
+        self.apply(constraint_enabled(self.scene, cid, enabled))
+
+    def reset(self, masters: dict[str, dict] | None = None) -> None:
+        self.apply(reset(self.scene, masters))

@@ -1,0 +1,66 @@
+"""A scene's robots, built once: the models placed at their bases, checked home
+configurations, and the scene's constraints built from its kind table.
+
+A Rig is what the scene is made of, without any state that changes while it runs: the
+Session steps on it, and a console draws it (robots, constraint shapes) without a Session.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+
+import numpy as np
+
+from robots import MODELS, Robot
+
+from .errors import SceneError
+from .shapes import Shape
+
+
+def checked_home(robot: Robot, q_home, source: str, i: int) -> np.ndarray:
+    """The scene's q_home of robot i (or the model's), checked for length and joint limits."""
+    if q_home is None:
+        return np.array(robot.q_home, dtype=float)
+    q = np.asarray(q_home, dtype=float)
+    if q.shape != (robot.n,):
+        raise SceneError(f"{source}: robots[{i}].q_home: expected {robot.n} values, one per joint "
+                         f"({', '.join(robot.joint_names)}), got {q.size}")
+    bad = np.flatnonzero((q < robot.q_min) | (q > robot.q_max))
+    if bad.size:
+        j = int(bad[0])
+        raise SceneError(f"{source}: robots[{i}].q_home[{j}] ({robot.joint_names[j]}) = {q[j]} is outside "
+                         f"its limits [{robot.q_min[j]}, {robot.q_max[j]}]")
+    return q
+
+
+class Rig:
+    """The robots of ``scene`` (in scene order) and their home configurations ``q_home``."""
+
+    def __init__(self, scene):
+        self.scene = scene
+        self.source = scene.id
+        self.robots: list[Robot] = []
+        self.q_home: list[np.ndarray] = []
+        for i, spec in enumerate(scene.robots):
+            robot = MODELS[spec.model](name=spec.name)
+            robot.set_base(spec.base.position, spec.base.wxyz)
+            self.q_home.append(checked_home(robot, spec.q_home, self.source, i))
+            self.robots.append(robot)
+        for q in self.q_home:
+            q.flags.writeable = False
+
+    def robot_index(self, name: str) -> int:
+        return self.scene.robot_index(name)
+
+    def wrist_length(self, i: int) -> float:
+        """Distance (m) from robot i's shaft end b to its tool tip at home."""
+        return self.robots[i].wrist_length(self.q_home[i])
+
+    def build_constraints(self) -> list:
+        """Each constraint of the scene as its controller object (VFI or JointLimits), in order."""
+        return [cs.build(self) for cs in self.scene.constraints]
+
+    @cached_property
+    def shapes(self) -> dict[str, tuple[Shape, ...]]:
+        """What to draw for each constraint, by id."""
+        return {cs.id: cs.shapes(self) for cs in self.scene.constraints}

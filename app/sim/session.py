@@ -1,0 +1,265 @@
+"""Session: one scene's simulated teleoperation, stepped deterministically.
+
+A Session owns the robots' q, the masters' poses and clutches, the parameters, the
+constraints and time. ``step()`` advances one control period:
+
+    master pose -> mapping (registration, motion scale, clutch) -> desired tool poses
+    q -> kinematics -> Problem (6) -> q_dot -> q += q_dot dt
+    impedance, eq. (7) -> force per master
+
+Inputs are ``commands`` (checked against the scene when they are built) given to ``apply``;
+the same scene, commands and number of steps give the same q bit for bit. ``apply`` and
+``snapshot`` take the session's lock, so a control thread and other threads can share it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import threading
+from dataclasses import dataclass
+import numpy as np
+
+from controller import VFI, CartesianImpedance, MasterSlaveMapping, QPParameters, Target, TeleopQP
+from controller import layout as lay
+
+from . import commands as cmd
+from .rig import Rig
+from .scene import Scene, load_scene
+from .snapshot import ConstraintState, MasterState, Params, Pose, RobotState, Snapshot, SolverState
+
+MASTER_VELOCITY_TIME_CONSTANT = 0.02
+"""s: low-pass filter on the master velocity used by the viscosity term of eq. (7)
+(the browser sends poses at <= 20 Hz; a raw difference would spike)."""
+
+
+def _tuple(a) -> tuple[float, ...]:
+    return tuple(a.tolist()) if hasattr(a, "tolist") else tuple(map(float, a))
+
+
+@dataclass
+class Master:
+    """A master handle driving robot ``robot``: its pose, filtered velocity and force (eq. 7)."""
+
+    name: str
+    robot: int
+    mapping: MasterSlaveMapping
+    position: np.ndarray
+    wxyz: np.ndarray
+    velocity: np.ndarray
+    force: np.ndarray
+    prev_position: np.ndarray
+
+
+class Session(cmd.CommandMethods):
+    """One scene, simulated. Build with ``Session(scene)`` or ``Session.from_id(id)``."""
+
+    def __init__(self, scene: Scene):
+        self.scene = scene
+        self.rig = Rig(scene)
+        self.robots = self.rig.robots
+        self.lock = threading.RLock()
+        self._log: list[dict] | None = None
+        self.built = dict(zip((cs.id for cs in scene.constraints), self.rig.build_constraints()))
+        self.constraints = [b for b in self.built.values() if isinstance(b, VFI)]
+        c = scene.controller
+        self.params = QPParameters(alpha=c.alpha, beta=c.beta, eta=c.eta, eta_d=c.eta_d, dt=c.dt)
+        Lambda = [np.where(r.forceps_mask, c.Lambda_F, c.Lambda_R).astype(float) for r in self.robots]
+        self.qp = TeleopQP([r.n for r in self.robots], Lambda, [None] * len(self.robots), self.constraints,
+                           self.params, solver=c.solver, discretization=c.discretization)
+        self._reset(cmd.Reset())
+
+    @classmethod
+    def from_id(cls, scene_id: str) -> Session:
+        return cls(load_scene(scene_id))
+
+    # ------------------------------------------------------------------ commands
+    def apply(self, command: cmd.Command) -> None:
+        """Apply a command built by ``commands`` (checked there; applying it cannot fail)."""
+        with self.lock:
+            if self._log is not None:
+                self._log_event(command)
+            self._HANDLERS[type(command)](self, command)
+
+    def step(self, n: int = 1) -> None:
+        """Advance n control periods."""
+        self.apply(cmd.step(n))
+
+    def _reset(self, c: cmd.Reset) -> None:
+        sc = self.scene
+        self.t, self.steps, self.failed_solves = 0.0, 0, 0
+        self.q = [q.copy() for q in self.rig.q_home]
+        self.enabled = {cs.id: cs.enabled for cs in sc.constraints}
+        for v in self.constraints:
+            v.enabled = self.enabled[v.id]
+        self._set_limits()
+        ctl = sc.controller
+        self._set_qp_params(alpha=ctl.alpha, beta=ctl.beta, eta=ctl.eta, eta_d=ctl.eta_d)
+        self.impedance = CartesianImpedance(sc.impedance.eta_f, sc.impedance.eta_V)
+        if self.qp.solver != ctl.solver:
+            self.qp.set_solver(ctl.solver)
+        self.qp.reset()
+        self.kins = [r.kinematics(q) for r, q in zip(self.robots, self.q)]
+        self.masters: dict[str, Master] = {}
+        for ms in sc.masters:
+            i = sc.robot_index(ms.robot)
+            mapping = MasterSlaveMapping(ms.motion_scale, ms.registration_wxyz)
+            pos, r = np.array(ms.start.position), np.array(ms.start.wxyz)
+            mapping.engage(pos, r, self.kins[i].tip.t, self.kins[i].rotation.r)
+            self.masters[ms.name] = Master(ms.name, i, mapping, pos, r, np.zeros(3), np.zeros(3), pos.copy())
+        self.targets = [Target(k.tip.t.copy(), k.rotation.r.copy()) for k in self.kins]  # masterless robots hold
+        self.last = None
+        for pose in c.masters.values():
+            self._pose(pose)
+
+    def _pose(self, c: cmd.SetMasterPose) -> None:
+        m = self.masters[c.name]
+        m.position, m.wxyz = np.array(c.position), np.array(c.wxyz)
+
+    def _clutch(self, c: cmd.SetClutch) -> None:
+        m = self.masters[c.name]
+        m.mapping.set_clutch(c.engaged, m.position, m.wxyz)
+
+    def _params(self, c: cmd.SetParams) -> None:
+        for key, v in c.values.items():
+            if key == "solver":
+                self.qp.set_solver(v)
+            elif key == "motion_scale":
+                for m in self.masters.values():
+                    m.mapping.set_motion_scale(v)
+            elif key in ("eta_f", "eta_V"):
+                self.impedance = self.impedance._replace(**{key: v})
+            else:
+                self._set_qp_params(**{key: v})
+
+    def _set_qp_params(self, **values: float) -> None:
+        self.params = self.qp.params = dataclasses.replace(self.params, **values)
+
+    def _constraint(self, c: cmd.SetConstraintEnabled) -> None:
+        self.enabled[c.id] = c.enabled
+        built = self.built[c.id]
+        if isinstance(built, VFI):
+            built.enabled = c.enabled
+        self._set_limits()
+
+    def _set_limits(self) -> None:
+        limits = [None] * len(self.robots)
+        for cs in self.scene.constraints:
+            if cs.kind == "joint-limits" and self.enabled[cs.id]:
+                limits[self.scene.robot_index(cs.robots[0])] = self.built[cs.id]
+        self.qp.limits = limits
+
+    def _steps(self, c: cmd.Step) -> None:
+        for _ in range(c.n):
+            self._step_once()
+
+    _HANDLERS = {cmd.Reset: _reset, cmd.SetMasterPose: _pose, cmd.SetClutch: _clutch, cmd.SetParams: _params,
+                 cmd.SetConstraintEnabled: _constraint, cmd.Step: _steps}
+
+    # ------------------------------------------------------------------ one control period
+    def _step_once(self) -> None:
+        dt = self.params.dt
+        for m in self.masters.values():
+            t_d, r_d = m.mapping.desired(m.position, m.wxyz)
+            self.targets[m.robot] = Target(t_d, r_d)
+        res = self.qp.step(self.q, self.kins, self.targets)
+        if not res.ok:
+            self.failed_solves += 1
+        self.q = res.q_next  # q + dt q_dot (q when the step failed)
+        self.kins = [r.kinematics(q) for r, q in zip(self.robots, self.q)]
+        a = dt / (MASTER_VELOCITY_TIME_CONSTANT + dt)
+        for m in self.masters.values():
+            raw = (m.position - m.prev_position) / dt
+            m.velocity = m.velocity + a * (raw - m.velocity)
+            m.prev_position = m.position.copy()
+            t = self.kins[m.robot].block[lay.T:lay.T + 3]  # tip position: no primitive views built per step
+            m.force = self.impedance.master_force(m.mapping, t, self.targets[m.robot].t_d, m.velocity)
+        self.last = res
+        self.steps += 1
+        self.t = self.steps * dt
+
+    # ------------------------------------------------------------------ output
+    def snapshot(self) -> Snapshot:
+        """The state now, as typed immutable values (SI units)."""
+        with self.lock:
+            robots = tuple(self._robot_state(i) for i in range(len(self.robots)))
+            masters = tuple(MasterState(m.name, self.robots[m.robot].name, _tuple(m.position), _tuple(m.wxyz),
+                                        m.mapping.clutched, m.mapping.motion_scale, _tuple(m.force))
+                            for m in self.masters.values())
+            constraints = tuple(self._constraint_state(cs) for cs in self.scene.constraints)
+            res, p = self.last, self.params
+            solver = SolverState(self.qp.solver, res.ok if res else True, res.status if res else "not stepped yet",
+                                 res.solve_time if res else 0.0, self.failed_solves)
+            params = Params(p.alpha, p.beta, p.eta, p.eta_d, p.dt, self.impedance.eta_f, self.impedance.eta_V)
+            return Snapshot(self.scene.id, self.t, self.steps, robots, masters, constraints, solver, params)
+
+    def _robot_state(self, i: int) -> RobotState:
+        r, k, tgt, q = self.robots[i], self.kins[i], self.targets[i], self.q[i]
+        err = k.tip.t - tgt.t_d
+        ang = 2.0 * math.acos(min(1.0, abs(float(k.rotation.r @ tgt.r_d))))
+        return RobotState(r.name, _tuple(q), Pose(_tuple(k.tip.t), _tuple(k.rotation.r)), _tuple(k.shaft.a.t),
+                          _tuple(k.shaft.b.t), Pose(_tuple(tgt.t_d), _tuple(tgt.r_d)), _tuple(err),
+                          math.sqrt(float(err @ err)), ang, float(np.min(np.minimum(q - r.q_min, r.q_max - q))))
+
+    def _constraint_state(self, cs) -> ConstraintState:
+        i = self.scene.robot_index(cs.robots[0])
+        rep = cs.report(self.built[cs.id], self.q[i], self.kins)
+        d = rep.distance if math.isfinite(rep.distance) else None
+        return ConstraintState(cs.id, cs.kind, self.enabled[cs.id], d, rep.safe_distance, rep.violation, rep.detail)
+
+    # ------------------------------------------------------------------ checkpoint and log
+    def checkpoint(self) -> dict:
+        """Everything ``step`` depends on, as JSON-exact data (floats round-trip through repr)."""
+        with self.lock:
+            masters = {n: {"position": m.position.tolist(), "wxyz": m.wxyz.tolist(), "velocity": m.velocity.tolist(),
+                           "prev_position": m.prev_position.tolist(), "force": m.force.tolist(),
+                           "mapping": m.mapping.state()} for n, m in self.masters.items()}
+            return {
+                "t": self.t, "steps": self.steps, "failed_solves": self.failed_solves,
+                "q": [q.tolist() for q in self.q],
+                "targets": [[list(map(float, tg.t_d)), list(map(float, tg.r_d))] for tg in self.targets],
+                "params": {k: getattr(self.params, k) for k in ("alpha", "beta", "eta", "eta_d")},
+                "impedance": [self.impedance.eta_f, self.impedance.eta_V],
+                "solver": self.qp.solver, "enabled": dict(self.enabled),
+                "prediction": self.qp.prediction_state(), "masters": masters,
+            }
+
+    def restore(self, st: dict) -> None:
+        """Put this session (built from the same scene) into the state of ``checkpoint``."""
+        with self.lock:
+            self.t, self.steps, self.failed_solves = st["t"], st["steps"], st["failed_solves"]
+            self.q = [np.array(q) for q in st["q"]]
+            self.kins = [r.kinematics(q) for r, q in zip(self.robots, self.q)]
+            self.targets = [Target(np.array(a), np.array(b)) for a, b in st["targets"]]
+            self._set_qp_params(**st["params"])
+            self.impedance = CartesianImpedance(*st["impedance"])
+            if st["solver"] != self.qp.solver:
+                self.qp.set_solver(st["solver"])
+            for cid, on in st["enabled"].items():
+                self._constraint(cmd.SetConstraintEnabled(cid, on))
+            self.qp.set_prediction_state(st["prediction"])
+            for n, ms in st["masters"].items():
+                m = self.masters[n]
+                m.position, m.wxyz = np.array(ms["position"]), np.array(ms["wxyz"])
+                m.velocity, m.prev_position = np.array(ms["velocity"]), np.array(ms["prev_position"])
+                m.force = np.array(ms["force"])
+                m.mapping.set_state(ms["mapping"])
+
+    def start_log(self) -> dict:
+        """Log every command from now on; returns the checkpoint the log starts from."""
+        with self.lock:
+            self._log = []
+            return self.checkpoint()
+
+    def log(self) -> list[dict] | None:
+        """The commands applied since ``start_log`` (None when not logging)."""
+        with self.lock:
+            return None if self._log is None else [dict(e) for e in self._log]
+
+    def _log_event(self, command: cmd.Command) -> None:
+        last = self._log[-1] if self._log else None
+        if isinstance(command, cmd.Step) and last is not None and last["op"] == "step":
+            last["n"] += command.n  # consecutive steps: one event
+        else:
+            self._log.append({"step": self.steps, **command.to_json()})
+

@@ -1,0 +1,146 @@
+"""The control loops behind one interface (app.runtime.ControlLoop): the same contract holds
+for the loop in a thread of this process and for the loop in a process of its own."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from app.runtime import ProcessLoop, SteppedLoop, ThreadLoop, start_loop
+from app.service.registry import Registry
+from app.sim import commands
+from app.sim.errors import InputError
+from app.sim.scene import load_scene
+from app.sim.session import Session
+
+from ...polling import wait_for
+
+SCENE = "dvrk_peg_transfer"
+
+
+@pytest.fixture(scope="module", params=["thread", "process"])
+def loop(request):
+    lp = start_loop(load_scene(SCENE), realtime=True, process=request.param == "process")
+    yield lp
+    lp.stop()
+
+
+@pytest.fixture
+def fresh(loop):
+    """The module's loop, running, back at the scene's start."""
+    if loop.paused:
+        loop.resume()
+    loop.reset()
+    return loop
+
+
+def master(loop):
+    m = loop.snapshot().masters[0]
+    return m.name, np.array(m.position), m.wxyz
+
+
+def test_the_loop_steps_at_the_control_rate_and_the_tool_follows_the_master(fresh):
+    s0 = fresh.snapshot().steps
+    name, p0, wxyz = master(fresh)
+    t0 = time.monotonic()
+    fresh.set_master_pose(name, p0 + [0.02, 0.0, 0.0], wxyz)  # 10 mm at the slave (scale 0.5)
+    assert wait_for(lambda: fresh.snapshot().steps >= s0 + 1000, timeout=10.0)
+    elapsed = time.monotonic() - t0
+    snap = fresh.snapshot()
+    assert (snap.steps - s0) / elapsed > 500  # periods of 1 ms (loosely: the machine is shared)
+    robot = snap.robot(snap.masters[0].robot)
+    assert np.allclose(robot.desired.position, robot.tip.position, atol=5e-4)
+    assert snap.master(name).position == tuple((p0 + [0.02, 0.0, 0.0]).tolist())
+    assert wait_for(lambda: fresh.stats().periods >= snap.steps - s0, timeout=5.0)
+    assert fresh.stats().failed_solves == 0
+
+
+def test_bad_input_is_refused_by_the_caller_with_the_sessions_message_and_changes_nothing(fresh):
+    before = fresh.snapshot().params.beta
+    plain = Session.from_id(SCENE)
+    with pytest.raises(InputError) as want:
+        plain.set_params(beta=2.0)
+    with pytest.raises(InputError) as got:
+        fresh.set_params(beta=2.0)
+    assert str(got.value) == str(want.value)
+    assert fresh.snapshot().params.beta == before
+    with pytest.raises(InputError, match="unknown master"):
+        fresh.set_master_pose("nobody", [0, 0, 0], [1, 0, 0, 0])
+
+
+def test_after_a_command_returns_the_snapshot_shows_it(fresh):
+    fresh.set_params(beta=0.25)
+    assert fresh.snapshot().params.beta == 0.25  # no waiting for the next publish
+    fresh.set_constraint_enabled("shaft_shaft", False)
+    assert fresh.snapshot().constraint("shaft_shaft").enabled is False
+    fresh.reset()
+    assert fresh.snapshot().params.beta == 0.5 and fresh.snapshot().constraint("shaft_shaft").enabled is True
+
+
+def test_paused_and_stepped_the_loop_matches_a_session_given_the_same_commands_bit_for_bit(fresh):
+    fresh.pause()
+    assert fresh.paused and fresh.stats().paused
+    fresh.reset()
+    s0 = fresh.snapshot().steps
+    time.sleep(0.2)
+    assert fresh.snapshot().steps == s0 == 0
+    ref = Session.from_id(SCENE)
+    name, p0, wxyz = master(fresh)
+    for k in range(5):
+        for target in (fresh, ref):
+            target.set_master_pose(name, p0 + [0.004 * k, -0.002 * k, 0.001 * k], wxyz)
+            target.apply(commands.step(40))
+            target.set_params(beta=0.5 + 0.05 * k)
+    snap, want = fresh.snapshot(), ref.snapshot()
+    assert snap.steps == want.steps == 200
+    assert [r.q for r in snap.robots] == [r.q for r in want.robots]
+    with pytest.raises(InputError, match="steps"):
+        commands.step(0)
+    fresh.resume()
+    assert wait_for(lambda: fresh.snapshot().steps > 250, timeout=5.0)
+
+
+def test_stop_ends_the_process_and_later_commands_say_so():
+    lp = ProcessLoop(load_scene(SCENE)).start()
+    proc = lp._proc
+    lp.stop()
+    assert not proc.is_alive()
+    with pytest.raises(InputError, match="stopped"):
+        lp.set_params(beta=0.3)
+
+
+def test_a_killed_control_process_is_an_input_error_not_a_hang():
+    lp = ProcessLoop(load_scene(SCENE)).start()
+    lp._proc.kill()
+    lp._proc.join(5)
+    assert wait_for(lambda: lp._dead is not None, timeout=5.0)
+    name, p0, wxyz = master(lp)
+    with pytest.raises(InputError, match="stopped"):
+        lp.set_master_pose(name, p0, wxyz)
+    with pytest.raises(InputError, match="stopped"):
+        lp.reset()
+    lp.stop()
+
+
+def test_a_stepped_loop_moves_only_when_stepped():
+    lp = start_loop(load_scene(SCENE), realtime=False)
+    assert isinstance(lp, SteppedLoop) and not lp.realtime
+    time.sleep(0.05)
+    assert lp.snapshot().steps == 0
+    lp.step(7)
+    assert lp.snapshot().steps == 7
+
+
+def test_registry_runs_realtime_sessions_in_processes_when_asked():
+    reg = Registry(control_process=True)
+    try:
+        live = reg.create(SCENE, realtime=True)
+        assert isinstance(live.loop, ProcessLoop)
+        assert wait_for(lambda: live.state().steps > 100, timeout=10.0)
+        thread = Registry().create(SCENE, realtime=True)
+        assert isinstance(thread.loop, ThreadLoop)
+        thread.loop.stop()
+    finally:
+        reg.close()
