@@ -21,7 +21,7 @@ test: $(STAMP)
 	$(VENV)/bin/python -m pytest $(PYTEST_ARGS)
 
 bench: $(STAMP)
-	$(VENV)/bin/vfi-teleop bench --steps 5000 --json
+	$(VENV)/bin/vfi-teleop bench --report BENCHMARKS.md
 
 clean:
 	rm -rf $(VENV) *.egg-info

@@ -27,8 +27,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     b = sub.add_parser("bench", help="time full control steps (median / p90 / p99 in us)")
     b.add_argument("--steps", type=_positive_int, default=5000, help="control steps to time (default 5000)")
-    b.add_argument("--solver", default="gi",
-                   help="QP backend: gi (default, compiled), daqp, piqp, or any qpsolvers solver; "
+    b.add_argument("--solver", default="daqp",
+                   help="QP backend: daqp (default), gi (ours, compiled), piqp, or any qpsolvers solver; "
                    "a comma-separated list runs an A/B comparison")
     b.add_argument("--scene", default=None, help="run a scene's full step instead of the built-in problem")
     b.add_argument("--json", action="store_true", help="print one JSON object per solver")
@@ -36,6 +36,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="measure the served console instead: control periods on time, render rate and "
                    "gizmo-to-robot latency with 4 websocket clients (--scene, default the dVRK scene)")
     b.add_argument("--seconds", type=_positive_int, default=10, help="with --serve: how long to measure (s)")
+    b.add_argument("--report", metavar="FILE", default=None,
+                   help="run every benchmark and write the markdown report FILE (make bench: BENCHMARKS.md)")
     s = sub.add_parser("serve", help="run the console, the HTTP API (/docs) and the landing page")
     s.add_argument("--scene", default=None, help="scene of the start-up session (default dvrk_peg_transfer; "
                    "see `vfi-teleop scenes`)")
@@ -60,12 +62,23 @@ def _port(text: str) -> int:
     return v
 
 
+def _console_factory():
+    """The viser console, or None (an API-only server) when it cannot be imported."""
+    try:
+        from .console import Console
+    except ImportError as exc:
+        print(f"vfi-teleop serve: console not available ({exc}); serving the API only", file=sys.stderr)
+        return None
+    return Console
+
+
 def _serve(args) -> int:
-    from .scene import DEFAULT_SCENE
-    from .server import ServeError, serve
+    from .service.serve import ServeError, serve
+    from .sim.scene import DEFAULT_SCENE
+    from .web.app import create_app
 
     try:
-        return serve(args.scene or DEFAULT_SCENE, host=args.host, port=args.port)
+        return serve(create_app, _console_factory(), args.scene or DEFAULT_SCENE, host=args.host, port=args.port)
     except ServeError as exc:
         print(f"vfi-teleop serve: {exc}", file=sys.stderr)
         return 2
@@ -74,7 +87,7 @@ def _serve(args) -> int:
 
 
 def _scenes(args) -> int:
-    from .scene import load_scene, scene_ids
+    from .sim.scene import load_scene, scene_ids
 
     for sid in scene_ids():
         sc = load_scene(sid)
@@ -85,7 +98,7 @@ def _scenes(args) -> int:
 
 
 def _experiment(args) -> int:
-    from .cli_experiment import run
+    from .tools.experiment_cli import run
 
     return run(args.name, args.json, args.out)
 
@@ -93,11 +106,16 @@ def _experiment(args) -> int:
 def _bench(args) -> int:
     from controller.solvers import available_solvers
 
-    from .bench import bench
+    from .tools.bench import bench
 
+    if args.report is not None:
+        from .tools.report import write_report
+
+        print(f"wrote {write_report(args.report)}")
+        return 0
     if args.serve:
-        from .bench_serve import bench_serve
-        from .scene import DEFAULT_SCENE, load_scene
+        from .sim.scene import DEFAULT_SCENE, load_scene
+        from .tools.bench_serve import bench_serve
 
         load_scene(args.scene or DEFAULT_SCENE)  # a clear error for an unknown id
         with contextlib.redirect_stdout(sys.stderr):  # viser's start-up banner: stdout stays JSON

@@ -1,24 +1,23 @@
-"""The browser console: a viser server showing one RealtimeSession, with master gizmos.
+"""The browser console: a viser server showing one control loop, with master gizmos.
 
-    c = Console(realtime, host="127.0.0.1", port=0)   # serves http://127.0.0.1:<port>/
-    c.drive_master("left", position, wxyz)            # what a gizmo drag calls
+    c = Console(loop, host="127.0.0.1", port=0)   # serves http://127.0.0.1:<port>/
+    c.drive_master("left", position, wxyz)        # what a gizmo drag calls
 
-Threads: the control loop (``RealtimeSession``) steps the session at dt and
-publishes snapshots; this module's render thread reads ``realtime.snapshot()``
-at ``RENDER_HZ`` and sends only what changed, inside ``server.atomic()``; viser's
-thread pool runs the callbacks (gizmo drags store the latest master pose with
-``session.set_master_pose``, GUI widgets call the session's setters). Nothing
-here waits for the control loop except the session lock that every setter takes
-for microseconds. Every viser client sees the same scene and panel.
+A gizmo's ``on_update`` sends the master pose to the control loop (``set_master_pose``: a
+command applied before the next control period); the loop steps and publishes snapshots;
+this module's render thread reads ``loop.snapshot()`` at ``RENDER_HZ`` and sends only what
+changed, inside ``server.atomic()``. GUI widgets send commands likewise (``panel``). Every
+viser client sees the same scene and panel.
 
-Shown per frame (see ``console_scene`` for geometry and colours): both robots,
-the force Gamma of eq. (7) as an arrow at each master gizmo (``ARROW_M_PER_N``)
-with a label in N, the tracking error as a line tool tip -> desired position with
-a label in mm, a faint ghost of the desired tool pose.
+Shown per frame (see ``world`` for geometry and colours): the robots, the force Gamma of
+eq. (7) as an arrow at each master gizmo (``ARROW_M_PER_N``) with a label in N, the tracking
+error as a line tool tip -> desired position with a label in mm, a faint ghost of the desired
+tool pose.
 """
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections import deque
@@ -28,14 +27,15 @@ from typing import Any
 import numpy as np
 import viser
 
-from .console_gui import Panel
-from .console_plots import Plots
-from .console_scene import ConstraintVisuals, WorldVisual
-from .console_urdf import RobotVisual, set_pose
-from .control_process import in_process_like, start_control
-from .realtime import RealtimeSession
-from .scene import scene_ids
-from .session import InputError, Session
+from ..runtime import ControlLoop
+from ..sim.errors import InputError
+from ..sim.snapshot import MasterState, Snapshot
+from .panel import Panel, PanelActions
+from .plots import Plots
+from .robot import RobotVisual, set_pose
+from .world import ConstraintVisuals, WorldVisual
+
+log = logging.getLogger("vfi_teleop.console")
 
 RENDER_HZ = 40.0
 ROBOT_HZ = 20.0  # robot meshes: ~20 pose messages per arm and update, the bulk of a frame's cost
@@ -51,29 +51,30 @@ GHOST_COLOR = (120, 200, 120)
 
 
 class Console:
-    """A viser server showing ``realtime``; see the module docstring."""
+    """A viser server showing ``loop``; see the module docstring.
 
-    def __init__(self, realtime: RealtimeSession, host: str = "127.0.0.1", port: int = 0, read_only: bool = False,
+    ``on_switch_scene(scene_id)`` (from the registry) starts the loop of another scene, which
+    the console then shows; without it the scene menu is disabled.
+    """
+
+    def __init__(self, loop: ControlLoop, host: str = "127.0.0.1", port: int = 0, read_only: bool = False,
                  scene_choices: list[str] | None = None,
-                 on_switch_scene: Callable[[str], RealtimeSession] | None = None):
+                 on_switch_scene: Callable[[str], ControlLoop] | None = None):
         self.read_only = read_only
-        self.scene_choices = list(scene_choices) if scene_choices is not None else scene_ids()
         self.on_switch_scene = on_switch_scene
+        self.scene_choices = list(scene_choices) if scene_choices is not None and on_switch_scene else None
         self.server = viser.ViserServer(host=host, port=port, label="vfi-teleop", verbose=False)
         self.server.scene.set_up_direction("+z")
         self.server.scene.configure_default_lights(True, cast_shadow=False)  # shadows: slow, and no help here
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
         self.host, self.port = host, self.server.get_port()
-        self.realtime = realtime
         self.frames = 0  # render loop iterations that read a snapshot
         self.frame_times: deque[float] = deque(maxlen=300)  # s of Python per frame
         self._frame_stamps: deque[float] = deque(maxlen=120)
         self._lock = threading.RLock()  # render frame vs attach
         self._gen = 0
-        self._owned: RealtimeSession | None = None  # a session started by switch_scene without a callback
         self._built = False
-        self._driven: dict[str, float] = {}  # master -> last drive_master time (monotonic)
-        self.attach(realtime)
+        self.attach(loop)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._render_loop, name="console-render", daemon=True)
         self._thread.start()
@@ -83,77 +84,68 @@ class Console:
     def url(self) -> str:
         return f"http://{self.host}:{self.port}/"
 
+    def client_count(self) -> int:
+        return len(self.server.get_clients())
+
     def stop(self) -> None:
-        """Stop the render thread and the viser server (not the session)."""
+        """Stop the render thread and the viser server (not the control loop)."""
         self._stop.set()
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(2.0)
         self.server.stop()
-        if self._owned is not None:
-            self._owned.stop()
 
     def drive_master(self, name: str, position, wxyz) -> None:
-        """Store a master handle's pose (what the gizmo's on_update calls); ignored in a watch view."""
+        """Send a master handle's pose (what the gizmo's on_update calls); ignored in a watch view."""
         if self.read_only:
             return
         self._driven[name] = time.monotonic()
         try:
-            self.realtime.session.set_master_pose(name, np.asarray(position, float), np.asarray(wxyz, float))
+            self.loop.set_master_pose(name, np.asarray(position, float), np.asarray(wxyz, float))
         except InputError as exc:
             self.panel.error(str(exc))
 
-    def attach(self, realtime: RealtimeSession) -> None:
-        """Show ``realtime`` (after a scene switch or a reset): rebuild robots, primitives, GUI."""
+    def attach(self, loop: ControlLoop) -> None:
+        """Show ``loop`` (after a scene switch): rebuild robots, constraint shapes, GUI."""
         with self._lock:
             if self._built:
                 self._teardown()
-            self.realtime = realtime
+            self.loop = loop
             self._gen += 1
-            root = f"/s{self._gen}"
-            self._root = root
-            session = realtime.session
-            snap = realtime.snapshot()
+            root = self._root = f"/s{self._gen}"
+            snap = loop.snapshot()
             scene = self.server.scene
             with self.server.atomic():
-                self._camera(session, snap)
+                self._camera(loop, snap)
                 self._root_frame = scene.add_frame(root, show_axes=False)
-                self.robots = [RobotVisual(scene, r, f"{root}/robots/{r.name}") for r in session.robots]
-                for rv, r in zip(self.robots, snap["robots"]):
-                    rv.update(r["q"])
-                WorldVisual(scene, session.scene, f"{root}/world")
-                self.cons = ConstraintVisuals(scene, session, f"{root}/constraints")
-                self.cons.update_poses(self.robots, [r["tip"]["position"] for r in snap["robots"]],
-                                       [True] * len(self.robots))
-                self.panel = Panel(self, snap)
+                self.robots = [RobotVisual(scene, r, f"{root}/robots/{r.name}", np.array(rs.q))
+                               for r, rs in zip(loop.rig.robots, snap.robots)]
+                WorldVisual(scene, loop.scene, f"{root}/world")
+                self.cons = ConstraintVisuals(scene, loop.rig, f"{root}/constraints")
+                self.cons.update_poses(self.robots, [r.tip.position for r in snap.robots], [True] * len(self.robots))
+                actions = PanelActions(self.switch_scene, self.reset, self.notify)
+                self.panel = Panel(self.server.gui, loop, snap, self.read_only, self.scene_choices, actions)
                 with self.panel.plots_folder:
-                    self.plots = Plots(self.server.gui, snap, RENDER_HZ)
-                self.plots.zone = dict(self.cons.zone)
+                    self.plots = Plots(self.server.gui, snap, dict(self.cons.zone), RENDER_HZ)
                 self._add_masters(scene, snap, root)
                 self._add_tool_marks(scene, snap, root)
             self._driven: dict[str, float] = {}
-            self._last_snap: dict | None = None
+            self._last_snap: Snapshot | None = None
             self._last_status = 0.0
             self._last_robots = 0.0
             self._robots_behind = False
             self._built = True
 
     def switch_scene(self, scene_id: str) -> None:
-        """What the scene selector calls: on_switch_scene(id) then attach; without a callback,
-        start a new session here (and stop the one this console started before)."""
-        if scene_id == self.realtime.session.scene.id:
+        """What the scene menu calls: the registry starts the other scene's loop, shown here."""
+        if scene_id == self.loop.scene.id:
             return
-        if self.on_switch_scene is not None:
-            new = self.on_switch_scene(scene_id)
-        else:
-            new = start_control(Session.from_id(scene_id), in_process_like(self.realtime))
-            if self._owned is not None:
-                self._owned.stop()
-            self._owned = new
-        self.attach(new)
+        if self.on_switch_scene is None:
+            raise InputError("scene: this console cannot switch scenes (open another scene from the landing page)")
+        self.attach(self.on_switch_scene(scene_id))
 
     def reset(self) -> None:
         """Back to the scene's start; plots start over."""
-        self.realtime.session.reset()
+        self.loop.reset()
         self._driven.clear()
         with self._lock:
             for r in self.plots.rings.values():
@@ -177,14 +169,14 @@ class Console:
                 "frame_ms_max": 1e3 * ft[-1]}
 
     # ------------------------------------------------------------------ building
-    def _camera(self, session: Session, snap: dict) -> None:
+    def _camera(self, loop: ControlLoop, snap: Snapshot) -> None:
         """Initial view: from the front and above, on the tools' workspace and the master handles."""
-        w = session.scene.world
-        work = [np.asarray(r["tip"]["position"]) for r in snap["robots"]]
+        w = loop.scene.world
+        work = [np.asarray(r.tip.position) for r in snap.robots]
         if w.board is not None:
             work.append(np.asarray(w.board.center))
         work += [np.asarray(b.center) for b in w.bodies.values()] + [np.asarray(b.center) for b in w.boxes.values()]
-        pts = work + [np.asarray(m["position"]) for m in snap["masters"]]
+        pts = work + [np.asarray(m.position) for m in snap.masters]
         c = np.mean(work, axis=0)
         span = float(np.max(np.ptp(np.array(pts), axis=0))) if len(pts) > 1 else 0.2
         dist = max(0.2, 1.35 * span)
@@ -196,19 +188,19 @@ class Console:
         cam.up = (0.0, 0.0, 1.0)
         cam.near = 0.005
 
-    def _add_masters(self, scene, snap: dict, root: str) -> None:
+    def _add_masters(self, scene, snap: Snapshot, root: str) -> None:
         self.gizmos: dict[str, Any] = {}
         self.arrows: dict[str, Any] = {}
         self.force_labels: dict[str, Any] = {}
         self._arrow_sent: dict[str, tuple] = {}
-        for m in snap["masters"]:
-            name, p, r = m["name"], np.asarray(m["position"]), np.asarray(m["wxyz"])
+        for m in snap.masters:
+            name = m.name
             if self.read_only:
                 g = scene.add_frame(f"{root}/masters/{name}", axes_length=0.02, axes_radius=0.001,
-                                    position=tuple(p), wxyz=tuple(r))
+                                    position=m.position, wxyz=m.wxyz)
             else:
-                g = scene.add_transform_controls(f"{root}/masters/{name}", scale=GIZMO_SCALE, position=tuple(p),
-                                                 wxyz=tuple(r), depth_test=False, line_width=3.0)
+                g = scene.add_transform_controls(f"{root}/masters/{name}", scale=GIZMO_SCALE, position=m.position,
+                                                 wxyz=m.wxyz, depth_test=False, line_width=3.0)
                 g.on_update(self._gizmo_cb(name))
             scene.add_label(f"{root}/masters/{name}/name", f"master {name}", position=(0.0, 0.0, -0.012),
                             font_screen_scale=0.8, anchor="top-center")
@@ -216,7 +208,7 @@ class Console:
             self.arrows[name] = scene.add_arrows(f"{root}/force/{name}", np.zeros((1, 2, 3), np.float32), FORCE_COLOR,
                                                  shaft_radius=0.0012, head_radius=0.003, head_length=0.006,
                                                  visible=False)
-            self.force_labels[name] = scene.add_label(f"{root}/force/{name}_label", "0.00 N", position=tuple(p),
+            self.force_labels[name] = scene.add_label(f"{root}/force/{name}_label", "0.00 N", position=m.position,
                                                       font_screen_scale=0.9, anchor="bottom-left", visible=False)
 
     def _gizmo_cb(self, name: str) -> Callable[[Any], None]:
@@ -225,21 +217,21 @@ class Console:
             self.drive_master(name, g.position, g.wxyz)
         return cb
 
-    def _add_tool_marks(self, scene, snap: dict, root: str) -> None:
-        driven = {m["robot"] for m in snap["masters"]}
+    def _add_tool_marks(self, scene, snap: Snapshot, root: str) -> None:
+        driven = {m.robot for m in snap.masters}
         self.marks: dict[str, dict] = {}
-        for r in snap["robots"]:
-            if r["name"] not in driven:
+        for r in snap.robots:
+            if r.name not in driven:
                 continue
-            tip, des = np.asarray(r["tip"]["position"]), np.asarray(r["desired"]["position"])
-            n = r["name"]
+            n = r.name
             self.marks[n] = {
-                "line": scene.add_line_segments(f"{root}/error/{n}", np.array([[tip, des]], np.float32), ERROR_COLOR,
+                "line": scene.add_line_segments(f"{root}/error/{n}", np.array([[r.tip.position, r.desired.position]],
+                                                                              np.float32), ERROR_COLOR,
                                                 thickness=3.0, thickness_units="screen", visible=False),
-                "label": scene.add_label(f"{root}/error/{n}_label", "0.0 mm", position=tuple(des),
+                "label": scene.add_label(f"{root}/error/{n}_label", "0.0 mm", position=r.desired.position,
                                          font_screen_scale=0.8, anchor="top-left", visible=False),
                 "ghost": scene.add_frame(f"{root}/ghost/{n}", axes_length=0.008, axes_radius=0.0004,
-                                         origin_radius=0.0008, position=tuple(des), wxyz=tuple(r["desired"]["wxyz"])),
+                                         origin_radius=0.0008, position=r.desired.position, wxyz=r.desired.wxyz),
                 "sent": None,
             }
             scene.add_icosphere(f"{root}/ghost/{n}/ball", radius=0.0025, color=GHOST_COLOR, opacity=0.3)
@@ -260,21 +252,16 @@ class Console:
                 with self._lock:
                     self._frame()
             except Exception as exc:  # noqa: BLE001 - keep rendering; show what broke
-                import traceback
-
-                traceback.print_exc()
-                self.panel._error = (f"render: {type(exc).__name__}: {exc}", time.monotonic())
+                log.exception("console render frame failed")
+                self.panel.error(f"render: {type(exc).__name__}: {exc}")
             t1 = time.perf_counter()
             self.frame_times.append(t1 - t0)
             self._frame_stamps.append(t1)
-            next_t += period
-            if next_t < t1:
-                next_t = t1
+            next_t = max(next_t + period, t1)
             self._stop.wait(next_t - t1)
 
     def _frame(self) -> None:
-        rt = self.realtime
-        snap = rt.snapshot()
+        snap = self.loop.snapshot()
         now = time.monotonic()
         self.frames += 1
         with self.server.atomic():
@@ -291,63 +278,56 @@ class Console:
             self.plots.send(now)
             if now - self._last_status >= 1.0 / STATUS_HZ:
                 self._last_status = now
-                self.panel.sync(snap, rt.stats(), self.render_stats()["render_hz"])
+                self.panel.sync(snap, self.loop.stats(), self.render_stats()["render_hz"])
 
-    def _draw_robots(self, snap: dict) -> None:
+    def _draw_robots(self, snap: Snapshot) -> None:
         """Robot meshes and the volumes that move with them (at ROBOT_HZ)."""
-        robots = snap["robots"]
-        moved = [rv.update(r["q"]) for rv, r in zip(self.robots, robots)]
-        tips = [np.asarray(r["tip"]["position"]) for r in robots]
-        self.cons.update_poses(self.robots, tips, moved)
+        moved = [rv.update(r.q) for rv, r in zip(self.robots, snap.robots)]
+        self.cons.update_poses(self.robots, [r.tip.position for r in snap.robots], moved)
 
-    def _draw(self, snap: dict, now: float) -> None:
+    def _draw(self, snap: Snapshot, now: float) -> None:
         """Constraint colours, plots, tracking errors, ghosts, forces (at RENDER_HZ)."""
-        robots = snap["robots"]
-        self.cons.update_states(snap["constraints"])
+        self.cons.update_states(snap.constraints)
         self.plots.sample(snap)
-        for r in robots:
-            mk = self.marks.get(r["name"])
-            if mk is None:
-                continue
-            key = (tuple(r["tip"]["position"]), tuple(r["desired"]["position"]), tuple(r["desired"]["wxyz"]))
-            if key == mk["sent"]:
+        for r in snap.robots:
+            mk = self.marks.get(r.name)
+            key = (r.tip.position, r.desired.position, r.desired.wxyz)
+            if mk is None or key == mk["sent"]:
                 continue
             mk["sent"] = key
             tip, des = np.asarray(key[0]), np.asarray(key[1])
-            show = r["tracking_error_mm"] >= ERROR_MIN_MM
+            show = 1e3 * r.tracking_error_m >= ERROR_MIN_MM
             if show:
                 mk["line"].points = np.array([[tip, des]], np.float32)
                 set_pose(mk["label"], 0.5 * (tip + des))
-                text = f"{r['tracking_error_mm']:.1f} mm"
+                text = f"{1e3 * r.tracking_error_m:.1f} mm"
                 if mk["label"].text != text:
                     mk["label"].text = text
             if mk["line"].visible != show:
                 mk["line"].visible = show
                 mk["label"].visible = show
             set_pose(mk["ghost"], des, key[2])
-        for m in snap["masters"]:
+        for m in snap.masters:
             self._draw_master(m, now)
 
-    def _draw_master(self, m: dict, now: float) -> None:
-        name = m["name"]
-        p, F = np.asarray(m["position"]), np.asarray(m["force"])
-        g = self.gizmos[name]
-        dragging = now - self._driven.get(name, -1e9) < DRIVE_HOLD_S
+    def _draw_master(self, m: MasterState, now: float) -> None:
+        g = self.gizmos[m.name]
+        p = np.asarray(m.position)
+        dragging = now - self._driven.get(m.name, -1e9) < DRIVE_HOLD_S
         if not dragging and (np.abs(np.asarray(g.position) - p).max() > 1e-6
-                             or np.abs(np.asarray(g.wxyz) - np.asarray(m["wxyz"])).max() > 1e-6):
-            set_pose(g, p, m["wxyz"])  # moved by the API, a reset or another view
-        key = (tuple(m["position"]), tuple(m["force"]))
-        if key == self._arrow_sent.get(name):
+                             or np.abs(np.asarray(g.wxyz) - np.asarray(m.wxyz)).max() > 1e-6):
+            set_pose(g, p, m.wxyz)  # moved by the API, a reset or another view
+        key = (m.position, m.force)
+        if key == self._arrow_sent.get(m.name):
             return
-        self._arrow_sent[name] = key
-        arrow, label = self.arrows[name], self.force_labels[name]
-        fn = float(m["force_n"])
-        show = fn >= ARROW_MIN_N
+        self._arrow_sent[m.name] = key
+        arrow, label = self.arrows[m.name], self.force_labels[m.name]
+        show = m.force_n >= ARROW_MIN_N
         if show:
-            end = p + ARROW_M_PER_N * F
+            end = p + ARROW_M_PER_N * np.asarray(m.force)
             arrow.points = np.array([[p, end]], np.float32)
             set_pose(label, end)
-            text = f"{fn:.2f} N"
+            text = f"{m.force_n:.2f} N"
             if label.text != text:
                 label.text = text
         if arrow.visible != show:

@@ -13,7 +13,8 @@ import numpy as np
 import viser
 import viser.uplot as uplot
 
-from .console_scene import constraint_margin
+from ..sim.snapshot import Snapshot
+from .world import constraint_margin
 
 WINDOW = 10.0  # s of history shown
 PLOT_HZ = 10.0  # re-sends per second
@@ -53,12 +54,12 @@ def _series(labels: list[str]) -> tuple:
 class Plots:
     """Three uPlot charts fed from snapshots; ``samples`` counts rows pushed (for tests)."""
 
-    def __init__(self, gui: viser.GuiApi, snapshot: dict, capacity_hz: float = 30.0):
-        self.masters = [m["name"] for m in snapshot["masters"]]
-        driven = {m["robot"] for m in snapshot["masters"]}
-        self.tools = [r["name"] for r in snapshot["robots"] if r["name"] in driven] or \
-            [r["name"] for r in snapshot["robots"]]
-        self.constraints = [(c["id"], c["kind"]) for c in snapshot["constraints"]]
+    def __init__(self, gui: viser.GuiApi, snapshot: Snapshot, zone: dict[str, str], capacity_hz: float = 30.0):
+        self.masters = [m.name for m in snapshot.masters]
+        driven = {m.robot for m in snapshot.masters}
+        self.tools = [r.name for r in snapshot.robots if r.name in driven] or [r.name for r in snapshot.robots]
+        self.constraints = [(c.id, c.kind) for c in snapshot.constraints]
+        self.zone = zone  # constraint id -> "restricted" | "safe"
         n = int(WINDOW * capacity_hz * 1.5)
         self.rings = {
             "error": Ring(n, len(self.tools)),
@@ -84,22 +85,21 @@ class Plots:
         self.sends = 0
         self._last_t = None
         self._last_send = -1e9
-        self.zone: dict[str, str] = {}
 
-    def sample(self, snap: dict) -> bool:
+    def sample(self, snap: Snapshot) -> bool:
         """Push one row per ring from a snapshot with a new time; True when pushed."""
-        t = float(snap["time"])
+        t = snap.time
         if self._last_t is not None and t == self._last_t:
             return False
         if self._last_t is not None and t < self._last_t:  # reset: start over
             for r in self.rings.values():
                 r.clear()
         self._last_t = t
-        robots = {r["name"]: r for r in snap["robots"]}
-        self.rings["error"].push([t] + [robots[n]["tracking_error_mm"] if n in robots else np.nan for n in self.tools])
-        masters = {m["name"]: m for m in snap["masters"]}
-        self.rings["force"].push([t] + [masters[n]["force_n"] if n in masters else np.nan for n in self.masters])
-        cons = {c["id"]: c for c in snap["constraints"]}
+        robots = {r.name: r for r in snap.robots}
+        self.rings["error"].push([t] + [1e3 * robots[n].tracking_error_m if n in robots else np.nan for n in self.tools])
+        masters = {m.name: m for m in snap.masters}
+        self.rings["force"].push([t] + [masters[n].force_n if n in masters else np.nan for n in self.masters])
+        cons = {c.id: c for c in snap.constraints}
         row = [t]
         for cid, _ in self.constraints:
             c = cons.get(cid)

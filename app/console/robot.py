@@ -1,19 +1,19 @@
 """A robot's URDF visuals in viser, posed by a small forward-kinematics pass of its own.
 
-``viser.extras.ViserUrdf.update_cfg`` costs 1.5-2.4 ms per arm (yourdfpy's scene
-graph); every millisecond the render thread spends in Python is taken from the
-1 kHz control loop (the GIL). Here each link is one flat scene node
-``<root>/<link>`` holding its meshes; a frame is
+Every millisecond the render thread spends in Python is taken from the threads it shares the
+GIL with, and yourdfpy's scene graph (``viser.extras.ViserUrdf.update_cfg``) walks far more
+than the links that moved. Here each link is one flat scene node ``<root>/<link>`` holding
+its meshes; a frame is
 
     T_world_link = T_world_base  prod_j  origin_j  motion_j(q_j)
 
-(revolute: rotation about the joint axis; prismatic: translation along it; mimic
-joints: multiplier * q + offset), about 50 us per arm, and a node is sent only when
-its pose moved by more than ``POSITION_TOL`` / ``ROTATION_TOL``. The same pass
-gives the world pose of any link, e.g. the tool shaft for its safety capsule.
-When the robot's pinocchio model (QP joints, display joints locked at 0) can pose
-every shown link, a private pinocchio Data does it instead (~20 us); ``forward``
-is the general path and the reference the tests hold the fast one against.
+(revolute: rotation about the joint axis; prismatic: translation along it; mimic joints:
+multiplier * q + offset), and a node is sent only when its pose moved by more than
+``POSITION_TOL`` / ``ROTATION_TOL``. The same pass gives the world pose of any link, e.g.
+the tool shaft for its safety capsule. When the robot's pinocchio model (QP joints, display
+joints locked at 0) can pose every shown link, a private pinocchio Data does it instead;
+``forward`` is the general path and the reference the tests hold the fast one against.
+BENCHMARKS.md has the cost of a frame.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ ROTATION_TOL = 1e-4  # max |delta R| entry (~0.006 deg)
 
 
 def set_pose(handle, position=None, wxyz=None) -> None:
-    """Set a scene node's pose without viser's per-call ``np.allclose`` (~0.1 ms each).
+    """Set a scene node's pose without viser's per-call ``np.allclose`` comparison.
 
     The caller has already decided that the pose changed. Uses the handle's queue
     (viser 1.1 internals) and falls back to the public setters if they are absent.
@@ -71,7 +71,9 @@ def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
 class RobotVisual:
     """The visual model of one Robot under ``root`` (e.g. ``/robots/psm_left``)."""
 
-    def __init__(self, scene: viser.SceneApi, robot, root: str, color: tuple[int, int, int] | None = None):
+    def __init__(self, scene: viser.SceneApi, robot, root: str, q: np.ndarray | None = None,
+                 color: tuple[int, int, int] | None = None):
+        """Draw ``robot`` under ``root`` at QP joints q (default its model's q_home)."""
         self.robot = robot
         self.root = root
         urdf: yourdfpy.URDF = robot.urdf
@@ -106,13 +108,13 @@ class RobotVisual:
         self._sent: dict[str, np.ndarray] = {}  # last sent world pose per link
         self._last_q: np.ndarray | None = None
         self.world: dict[str, np.ndarray] = {}
-        self._add_nodes(scene, urdf, color)
+        self._add_nodes(scene, urdf, robot.q_home if q is None else q, color)
         self._names = list(self.handles)
         self._handle_list = [self.handles[n] for n in self._names]
         self._sent_stack = np.stack([self._sent[n] for n in self._names]) if self._names else np.zeros((0, 4, 4))
         self._pin = self._pinocchio_frames()
 
-    def _add_nodes(self, scene, urdf: yourdfpy.URDF, color) -> None:
+    def _add_nodes(self, scene, urdf: yourdfpy.URDF, q: np.ndarray, color) -> None:
         sg = urdf.scene
         meshes: dict[str, list[trimesh.Trimesh]] = {}
         if sg is not None:
@@ -124,8 +126,7 @@ class RobotVisual:
                 m = mesh.copy()
                 m.apply_transform(T)
                 meshes.setdefault(link, []).append(m)
-        world = self.forward(self.robot.display_vector(self.robot.q_home_scene
-                                                       if hasattr(self.robot, "q_home_scene") else self.robot.q_home))
+        world = self.forward(self.robot.display_vector(q))
         # a link hung on a fixed or display-only joint (jaws at their shown value) moves with its
         # parent: its meshes join the parent's node (one pose message less per frame)
         rigid = set(self.robot.display_joints) | {"fixed"}

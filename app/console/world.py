@@ -1,11 +1,11 @@
-"""World geometry and constraint primitives of a scene, drawn once and recoloured by state.
+"""World geometry and constraint shapes of a scene, drawn once and recoloured by state.
 
-Static geometry (board, pegs, bodies, entry points, plane quads, cuboid edges) is
-sent once. Per frame only what changed is sent: the pose of a shaft's or tip's
-safety volume when its robot moved, a colour when a constraint changed state,
-the normal arrow of a tip-plane constraint under its tool.
+Static geometry (board, pegs, bodies, entry points, boxes) is sent once. Each constraint is
+drawn from its shapes (``app.sim.shapes``, declared by its kind), one drawing per shape type.
+Per frame only what changed is sent: the pose of a tool's safety volume when its robot moved,
+a colour when a constraint changed state, the normal arrow of a plane under its tool.
 
-States, from the snapshot's constraint report (distance d, safe distance d_safe):
+States, from the snapshot's constraint state (distance d, safe distance d_safe):
 margin = d - d_safe in a restricted zone (eq. 4), d_safe - d in a safe zone (eq. 5);
 disabled -> grey, margin < 0 (violated) -> red, margin < max(d_safe, ACTIVE_BAND)
 (d within about twice the safe distance) -> amber, else neutral.
@@ -21,7 +21,9 @@ import viser
 
 from controller.dq import quaternion_from_matrix, rotation_matrix
 
-from .console_urdf import set_pose
+from ..sim.shapes import BoxEdges, PlaneQuad, Sphere, TipBall, ToolCapsule
+from ..sim.snapshot import ConstraintState
+from .robot import set_pose
 
 ACTIVE_BAND = 0.005  # m: a constraint closer than this to its limit is "active" even if d_safe is tiny
 COLORS = {
@@ -33,30 +35,29 @@ COLORS = {
 BOARD_COLOR = (222, 226, 214)
 PEG_COLOR = (90, 90, 100)
 ENTRY_COLOR = (40, 40, 40)
+BOX_COLOR = (120, 120, 120)
 
 
-def constraint_margin(c: dict, zone: str) -> float | None:
-    """Signed distance to the limit (m; < 0 violated) of one snapshot constraint entry."""
-    d = c.get("distance")
-    if d is None:
+def constraint_margin(c: ConstraintState, zone: str) -> float | None:
+    """Signed distance to the limit (m; < 0 violated) of one constraint state."""
+    if c.distance is None:
         return None
-    ds = float(c.get("safe_distance") or 0.0)
-    if c.get("kind") == "joint-limits":
-        return float(d)
-    return (ds - d) if zone == "safe" else (d - ds)
+    if c.kind == "joint-limits":
+        return float(c.distance)
+    return (c.safe_distance - c.distance) if zone == "safe" else (c.distance - c.safe_distance)
 
 
-def constraint_state(c: dict, zone: str) -> str:
-    if not c.get("enabled", True):
+def constraint_state(c: ConstraintState, zone: str) -> str:
+    if not c.enabled:
         return "disabled"
-    if float(c.get("violation") or 0.0) > 1e-6:
+    if c.violation > 1e-6:
         return "violated"
     m = constraint_margin(c, zone)
     if m is None:
         return "inactive"
     if m < 0.0:
         return "violated"
-    if m < max(float(c.get("safe_distance") or 0.0), ACTIVE_BAND):
+    if m < max(c.safe_distance, ACTIVE_BAND):
         return "active"
     return "inactive"
 
@@ -90,19 +91,16 @@ def box_edges(center, half, R) -> np.ndarray:
 
 
 class WorldVisual:
-    """Board, pegs, planes, boxes, entry points and bodies of ``scene.world`` (static)."""
+    """Board, pegs, boxes, entry points and bodies of ``scene.world`` (static)."""
 
     def __init__(self, scene: viser.SceneApi, sc, root: str = "/world"):
         w = sc.world
-        self.board_top = None
         if w.board is not None:
             b = w.board
             _mesh(scene, f"{root}/board", trimesh.creation.box(extents=b.size), BOARD_COLOR, position=tuple(b.center))
-            top = b.center[2] + 0.5 * b.size[2]
-            self.board_top = top
             pegs = [trimesh.creation.cylinder(radius=0.5 * b.peg_diameter, height=b.peg_height,
                                               transform=trimesh.transformations.translation_matrix(
-                                                  [b.center[0] + x, b.center[1] + y, top + 0.5 * b.peg_height]))
+                                                  [b.center[0] + x, b.center[1] + y, b.top + 0.5 * b.peg_height]))
                     for x, y in b.pegs]
             if pegs:
                 _mesh(scene, f"{root}/pegs", trimesh.util.concatenate(pegs), PEG_COLOR)
@@ -114,112 +112,88 @@ class WorldVisual:
         for name, box in w.boxes.items():
             scene.add_line_segments(f"{root}/boxes/{name}", box_edges(box.center, box.half_extents,
                                                                       rotation_matrix(np.asarray(box.wxyz))),
-                                    (120, 120, 120), thickness=0.0006)
+                                    BOX_COLOR, thickness=0.0006)
 
 
 class ConstraintVisuals:
-    """One visual per constraint primitive, coloured by state; see the module docstring."""
+    """The shapes of every constraint, coloured by state; see the module docstring."""
 
-    def __init__(self, scene: viser.SceneApi, session, root: str = "/constraints"):
+    def __init__(self, scene: viser.SceneApi, rig, root: str = "/constraints"):
         self.scene = scene
-        sc, w = session.scene, session.scene.world
         self.zone: dict[str, str] = {}
         self.state: dict[str, str] = {}
-        self.tinted: dict[str, list] = {}  # id -> handles whose .color shows the state
-        self.movers: list[tuple] = []  # (kind, handle, robot index, extra) posed per frame
-        objs = {c.id: c for c in session.constraints}
-        for cs in sc.constraints:
-            cid, kind = cs.id, cs.kind
-            obj = objs.get(cid)
-            self.zone[cid] = getattr(obj, "zone", None) or cs.zone or "restricted"
-            idx = [sc.robot_index(r) for r in cs.robots]
-            handles: list = []
+        self.tinted: dict[str, list] = {}  # id -> handles whose colour shows the state
+        self.movers: list[tuple] = []  # (shape, handle) posed per frame from its robot
+        for cs in rig.scene.constraints:
             col = COLORS["inactive"] if cs.enabled else COLORS["disabled"]
-            base = f"{root}/{cid}"
-            if kind == "shaft-shaft":
-                for i, seg in zip(idx, cs.segments or ("shaft", "shaft")):
-                    r = session.robots[i]
-                    # the wrist's length changes with the wrist joints: its capsule is sized at home
-                    L = r.shaft_length if seg == "shaft" else r.wrist_length(r.q_home_scene)
-                    m = trimesh.creation.capsule(height=L, radius=max(0.5 * cs.d_safe, 1e-4), count=[16, 16])
-                    h = _mesh(scene, f"{base}/r{i}", m, col, opacity=0.35)
-                    handles.append(h)
-                    self.movers.append((seg, h, i, None))
-            elif kind == "tip-tip":
-                for i in idx:
-                    h = scene.add_icosphere(f"{base}/r{i}", radius=max(0.5 * cs.d_safe, 1e-4), color=col, opacity=0.3)
-                    handles.append(h)
-                    self.movers.append(("tip", h, i, None))
-            elif kind == "tip-plane":
-                n, p, size = self._plane(sc, cs)
-                R = _frame_from_z(n)
-                quad = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float) * [0.5 * size[0], 0.5 * size[1], 0]
-                h = scene.add_mesh_simple(f"{base}/plane", quad.astype(np.float32), np.array([[0, 1, 2], [0, 2, 3]], np.uint32),
-                                          color=col, opacity=0.22, side="double", position=tuple(p + 0.0004 * n),
-                                          wxyz=tuple(quaternion_from_matrix(R)))
-                arrow = scene.add_arrows(f"{base}/normal", np.array([[[0, 0, 0], [0, 0, 0.012]]], np.float32), col,
-                                         shaft_radius=0.0004, head_radius=0.0012, head_length=0.003,
-                                         wxyz=tuple(quaternion_from_matrix(R)), position=tuple(p))
-                handles += [h, arrow]
-                self.movers.append(("plane", arrow, idx[0], (n, p)))
-            elif kind == "entry-sphere":
-                p = np.asarray(w.entry_points[cs.entry_point], float)
-                h = scene.add_icosphere(f"{base}/sphere", radius=cs.d_safe, color=col, opacity=0.25, position=tuple(p))
-                handles.append(h)
-            elif kind == "workspace-cuboid":
-                b = w.boxes[cs.box]
-                edges = box_edges(b.center, b.half_extents, rotation_matrix(np.asarray(b.wxyz)))
-                h = scene.add_line_segments(f"{base}/edges", edges, col, thickness=0.0008)
-                handles.append(h)
-            self.tinted[cid] = handles
-            self.state[cid] = "inactive" if cs.enabled else "disabled"
+            self.zone[cs.id] = cs.zone
+            self.state[cs.id] = "inactive" if cs.enabled else "disabled"
+            self.tinted[cs.id] = []
+            for k, shape in enumerate(rig.shapes[cs.id]):
+                self.tinted[cs.id] += self._draw(shape, f"{root}/{cs.id}/{k}", col)
 
-    @staticmethod
-    def _plane(sc, cs):
-        w = sc.world
-        if cs.plane == "board" and cs.plane not in w.planes:
-            b = w.board
-            n = np.array([0.0, 0.0, 1.0])
-            p = np.array([b.center[0], b.center[1], b.center[2] + 0.5 * b.size[2]])
-            return n, p, (b.size[0] * 1.2, b.size[1] * 1.2)
-        pl = w.planes[cs.plane]
-        n = np.asarray(pl.normal, float)
-        return n / np.linalg.norm(n), np.asarray(pl.point, float), (0.2, 0.2)
+    def _draw(self, shape, name: str, col) -> list:
+        scene = self.scene
+        if isinstance(shape, ToolCapsule):
+            m = trimesh.creation.capsule(height=shape.length, radius=shape.radius, count=[16, 16])
+            h = _mesh(scene, name, m, col, opacity=0.35)
+            self.movers.append((shape, h))
+            return [h]
+        if isinstance(shape, TipBall):
+            h = scene.add_icosphere(name, radius=shape.radius, color=col, opacity=0.3)
+            self.movers.append((shape, h))
+            return [h]
+        if isinstance(shape, Sphere):
+            return [scene.add_icosphere(name, radius=shape.radius, color=col, opacity=0.25, position=shape.center)]
+        if isinstance(shape, BoxEdges):
+            return [scene.add_line_segments(name, box_edges(shape.center, shape.half_extents, shape.R), col,
+                                            thickness=0.0008)]
+        if isinstance(shape, PlaneQuad):
+            n, p = np.asarray(shape.normal), np.asarray(shape.point)
+            wxyz = tuple(quaternion_from_matrix(_frame_from_z(n)))
+            sx, sy = 0.5 * shape.size[0], 0.5 * shape.size[1]
+            quad = np.array([[-sx, -sy, 0], [sx, -sy, 0], [sx, sy, 0], [-sx, sy, 0]], np.float32)
+            h = scene.add_mesh_simple(f"{name}/plane", quad, np.array([[0, 1, 2], [0, 2, 3]], np.uint32), color=col,
+                                      opacity=0.22, side="double", position=tuple(p + 0.0004 * n), wxyz=wxyz)
+            arrow = scene.add_arrows(f"{name}/normal", np.array([[[0, 0, 0], [0, 0, 0.012]]], np.float32), col,
+                                     shaft_radius=0.0004, head_radius=0.0012, head_length=0.003, wxyz=wxyz,
+                                     position=tuple(p))
+            self.movers.append((shape, arrow))
+            return [h, arrow]
+        raise TypeError(f"no drawing for shape {type(shape).__name__}")
 
-    def update_states(self, constraints: list[dict]) -> int:
+    def update_states(self, constraints) -> int:
         """Recolour constraints whose state changed; returns how many changed."""
         changed = 0
         for c in constraints:
-            cid = c["id"]
-            st = constraint_state(c, self.zone.get(cid, "restricted"))
-            if st != self.state.get(cid):
-                self.state[cid] = st
-                changed += 1
-                for h in self.tinted.get(cid, []):
-                    if hasattr(h, "colors"):  # arrows, line segments: one colour per element
-                        h.colors = np.broadcast_to(np.array(COLORS[st], np.uint8), np.shape(h.colors)).copy()
-                    else:
-                        h.color = COLORS[st]
+            st = constraint_state(c, self.zone.get(c.id, "restricted"))
+            if st == self.state.get(c.id):
+                continue
+            changed += 1
+            for h in self.tinted.get(c.id, []):
+                if hasattr(h, "colors"):  # arrows, line segments: one colour per element
+                    h.colors = np.broadcast_to(np.array(COLORS[st], np.uint8), np.shape(h.colors)).copy()
+                else:
+                    h.color = COLORS[st]
+            self.state[c.id] = st  # after the colours: a reader of the state sees them sent
         return changed
 
     def update_poses(self, visuals, tips: list[np.ndarray], moved: list[bool]) -> None:
-        """Pose the moving volumes of robots that moved (visuals: RobotVisual per robot)."""
-        for kind, h, i, extra in self.movers:
+        """Pose the moving shapes of robots that moved (visuals: RobotVisual per robot)."""
+        for shape, h in self.movers:
+            i = shape.robot
             if not moved[i]:
                 continue
-            if kind == "shaft":
+            if isinstance(shape, ToolCapsule):
                 a, b = visuals[i].shaft()
+                if shape.segment == "wrist":  # shaft end b -> tip
+                    a, b = b, np.asarray(tips[i], float)
                 set_pose(h, 0.5 * (a + b), quaternion_from_matrix(_frame_from_z(b - a)))
-            elif kind == "wrist":  # shaft end b -> tip
-                _, b = visuals[i].shaft()
-                t = np.asarray(tips[i], float)
-                set_pose(h, 0.5 * (b + t), quaternion_from_matrix(_frame_from_z(t - b)))
-            elif kind == "tip":
+            elif isinstance(shape, TipBall):
                 set_pose(h, tips[i])
-            elif kind == "plane":
-                n, p = extra
-                t = np.asarray(tips[i], float)
-                set_pose(h, t - float(n @ (t - p)) * n)  # the tip's foot on the plane
+            else:  # PlaneQuad: the normal arrow at the tip's foot on the plane
+                n, p, t = np.asarray(shape.normal), np.asarray(shape.point), np.asarray(tips[i], float)
+                set_pose(h, t - float(n @ (t - p)) * n)
 
     def remove(self) -> None:
         for hs in self.tinted.values():

@@ -1,26 +1,26 @@
-"""``vfi-teleop serve``: one process with the HTTP API, the landing page and the consoles.
+"""``vfi-teleop serve``: the composition of a server: registry, web app, consoles, the start-up
+session, and uvicorn on one bound socket.
 
-uvicorn serves the FastAPI app (API, /docs, landing page, links) on one port;
-each realtime session's console is a viser server on its own port. The default
-scene's realtime session and its operator console exist from start-up.
+The web app and the console come in as factories (``app.cli`` passes ``web.app.create_app``
+and ``console.Console``), so this layer depends on neither.
 """
 
 from __future__ import annotations
 
-import contextlib
 import errno
 import os
 import socket
 import sys
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import Any
 
-from .control_process import wait_until_running
-from .registry import Registry
-from .scene import DEFAULT_SCENE, SceneError, scene_ids
+from ..sim.errors import SceneError
+from ..sim.scene import DEFAULT_SCENE, scene_ids
+from .registry import ConsoleFactory, Registry
 
 STARTUP_SESSION_ID = "default"
+WARM_UP_NOTE_AFTER = 6.0  # s: say why the first start on a machine is slow
 
 
 class ServeError(RuntimeError):
@@ -48,16 +48,6 @@ def bind_socket(host: str, port: int) -> socket.socket:
         raise ServeError(f"cannot listen on {host}:{port}: {exc.strerror}") from None
     sock.set_inheritable(True)
     return sock
-
-
-def console_factory() -> Callable[..., Any] | None:
-    """The real Console class, or None when the console cannot be imported."""
-    try:
-        from .console import Console
-    except ImportError as exc:
-        print(f"vfi-teleop serve: console not available ({exc}); serving the API only", file=sys.stderr)
-        return None
-    return Console
 
 
 class ServerThread:
@@ -88,19 +78,7 @@ class ServerThread:
         self.sock.close()
 
 
-@contextlib.contextmanager
-def running(registry: Registry, host: str = "127.0.0.1", port: int = 0) -> Iterator[ServerThread]:
-    """The API of ``registry`` served on (host, port) for the duration of a with block (tests, bench)."""
-    from .api import create_app
-
-    srv = ServerThread(create_app(registry), bind_socket(host, port)).start()
-    try:
-        yield srv
-    finally:
-        srv.stop()
-
-
-def _display_host(host: str) -> str:
+def display_host(host: str) -> str:
     if host in ("0.0.0.0", "::", ""):
         return "127.0.0.1"
     return f"[{host}]" if ":" in host else host
@@ -108,13 +86,11 @@ def _display_host(host: str) -> str:
 
 def warm_up(scenes: list[str]) -> None:
     """Step each scene once so numba compiles the control kernels before any control loop
-    runs (the first run on a machine takes ~20 s; later runs load the on-disk cache)."""
-    import threading
+    runs (the first run on a machine compiles them; later runs load the on-disk cache)."""
+    from ..sim.session import Session
 
-    from .session import Session
-
-    note = threading.Timer(6.0, lambda: print("compiling the control kernels (first run on this machine "
-                                              "only, about 20 s) ...", file=sys.stderr, flush=True))
+    note = threading.Timer(WARM_UP_NOTE_AFTER, lambda: print(
+        "compiling the control kernels (first run on this machine only) ...", file=sys.stderr, flush=True))
     note.start()
     try:
         for sid in scenes:
@@ -129,34 +105,30 @@ def control_process_wanted() -> bool:
     return os.environ.get("VFI_TELEOP_CONTROL_PROCESS", "1") != "0"
 
 
-def serve(scene_id: str = DEFAULT_SCENE, host: str = "127.0.0.1", port: int = 8080,
-          factory: Callable[..., Any] | None | str = "auto") -> int:
+def serve(app_factory: Callable[[Registry], Any], console_factory: ConsoleFactory | None,
+          scene_id: str = DEFAULT_SCENE, host: str = "127.0.0.1", port: int = 8080) -> int:
     """Run the server until interrupted. Raises ServeError for an unknown scene or a busy port."""
     import uvicorn
-
-    from .api import create_app
 
     if scene_id not in scene_ids():
         raise ServeError(f"unknown scene {scene_id!r}; allowed: {', '.join(scene_ids())}")
     sock = bind_socket(host, port)  # before anything slow, so a busy port fails at once
     warm_up(scene_ids())
-    registry = Registry(console_factory=console_factory() if factory == "auto" else factory, host=host,
-                        control_process=control_process_wanted())
+    registry = Registry(console_factory=console_factory, host=host, control_process=control_process_wanted())
     try:
         try:
             live = registry.create(scene_id, realtime=True, pinned=True, origin="startup",
                                    session_id=STARTUP_SESSION_ID)
         except SceneError as exc:
             raise ServeError(str(exc).splitlines()[0]) from None
-        wait_until_running(live.realtime)
-        base = f"http://{_display_host(host)}:{sock.getsockname()[1]}"
+        base = f"http://{display_host(host)}:{sock.getsockname()[1]}"
         if live.console is not None:
-            print(f"console:  http://{_display_host(host)}:{live.console.port}/   (scene {scene_id})")
+            print(f"console:  http://{display_host(host)}:{live.console.port}/   (scene {scene_id})")
         print(f"operator: {base}/operate/{live.id}?token={live.token}")
         print(f"watch:    {base}/watch/{live.id}")
         print(f"landing:  {base}/    API docs: {base}/docs")
         sys.stdout.flush()
-        server = uvicorn.Server(uvicorn.Config(create_app(registry), log_level="warning", lifespan="off"))
+        server = uvicorn.Server(uvicorn.Config(app_factory(registry), log_level="warning", lifespan="off"))
         server.run(sockets=[sock])
     finally:
         registry.close()

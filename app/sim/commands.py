@@ -25,7 +25,7 @@ from controller.solvers import available_solvers
 
 from .errors import InputError
 
-MAX_STEPS_PER_CALL = 20_000  # ~6 s of compute at ~0.3 ms a step
+MAX_STEPS_PER_CALL = 20_000  # 20 s of simulated time at dt = 1 ms in one request
 
 PARAM_RANGES = {
     "alpha": (0.0, 1.0, "in [0, 1]"),

@@ -18,12 +18,13 @@ from typing import Annotated, Any, ClassVar, Literal, Union
 import numpy as np
 from pydantic import Field, StrictBool, field_validator
 
-from controller import ConstraintReport, Cuboid, JointLimits, LineToPoint, PointToPlane, ShaftToShaft, TipToTip
+from controller import (ConstraintReport, Cuboid, JointLimits, LineToPoint, PointToPlane, PointToPoint, ShaftToShaft,
+                        TipToTip)
 from controller.dq import rotation_matrix
 
 from .errors import SceneError
-from .schema import Name, NonNegative, Strict, WorldSpec
-from .shapes import BoxEdges, PlaneQuad, Shape, Sphere, TipSphere, ToolCapsule
+from .schema import Name, NonNegative, Strict, Vec3, WorldSpec
+from .shapes import BoxEdges, PlaneQuad, Shape, Sphere, TipBall, ToolCapsule
 
 Zone = Literal["restricted", "safe"]
 MIN_DRAWN_RADIUS = 1e-4  # m: a safety volume of d_safe = 0 is still drawn
@@ -111,7 +112,7 @@ class TipTip(ConstraintKind):
 
     def shapes(self, rig):
         r = max(0.5 * self.d_safe, MIN_DRAWN_RADIUS)
-        return (TipSphere(self._index(rig, 0), r), TipSphere(self._index(rig, 1), r))
+        return (TipBall(self._index(rig, 0), r), TipBall(self._index(rig, 1), r))
 
 
 class TipPlane(ConstraintKind):
@@ -157,6 +158,27 @@ class EntrySphere(ConstraintKind):
         return (Sphere(tuple(rig.scene.world.entry_points[self.entry_point]), self.d_safe),)
 
 
+class TipSphere(ConstraintKind):
+    """The tool tip outside (restricted: a keep-out ball, e.g. around an organ) or inside (safe:
+    a spherical workspace) a sphere of radius d_safe around ``center`` (squared point-point
+    distance)."""
+
+    kind: Literal["tip-sphere"]
+    center: Vec3
+    zone: Zone = "restricted"
+
+    def check(self, world):
+        if self.d_safe <= 0.0:
+            raise ValueError(f"d_safe: a tip sphere needs a radius > 0 m, got {self.d_safe}")
+
+    def build(self, rig):
+        return PointToPoint(self.id, self._index(rig), np.asarray(self.center, float), self.d_safe, self.zone,
+                            self.enabled)
+
+    def shapes(self, rig):
+        return (Sphere(tuple(self.center), self.d_safe),)
+
+
 class WorkspaceCuboid(ConstraintKind):
     """The tool tip inside a box of ``[world.boxes]``: six restricted point-plane rows."""
 
@@ -191,6 +213,6 @@ class JointLimitsKind(ConstraintKind):
         return ConstraintReport(self.id, self.enabled, margin, 0.0, max(0.0, -margin), "joint")
 
 
-KINDS = (ShaftShaft, TipTip, TipPlane, EntrySphere, WorkspaceCuboid, JointLimitsKind)
+KINDS = (ShaftShaft, TipTip, TipPlane, EntrySphere, TipSphere, WorkspaceCuboid, JointLimitsKind)
 KIND_NAMES = tuple(k.model_fields["kind"].annotation.__args__[0] for k in KINDS)
 ConstraintSpec = Annotated[Union[KINDS], Field(discriminator="kind")]  # noqa: UP007 - a tuple of classes

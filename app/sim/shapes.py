@@ -51,11 +51,11 @@ class ToolCapsule:
 
 
 @dataclass(frozen=True)
-class TipSphere:
-    """A sphere of ``radius`` around the tool tip of ``robot``."""
+class TipBall:
+    """A ball of ``radius`` around the tool tip of ``robot`` (it moves with the tip)."""
 
     robot: int
     radius: float
 
 
-Shape = Sphere | BoxEdges | PlaneQuad | ToolCapsule | TipSphere
+Shape = Sphere | BoxEdges | PlaneQuad | ToolCapsule | TipBall

@@ -4,7 +4,7 @@ A step is everything from reading q and the targets to the new q: both robots'
 kinematics, the objective and VFI rows, the solve and the integration. Reported
 as median / p90 / p99 in microseconds (the machine is noisy: medians and tails,
 never a mean), with the per-robot kinematics call (``kinematics_us``) and the
-solve (``solve_us``; for ``gi`` the one compiled call of assembly and solve).
+solve (``solve_us``).
 """
 
 from __future__ import annotations
@@ -86,7 +86,7 @@ def run_problem(robots, qs, qp: TeleopQP, steps: int, progress: Callable[[int], 
 def run_scene(scene_id: str, steps: int, solver: str) -> dict:
     """A scene's full Session.step (mapping, kinematics, QP, integration, impedance) while
     every master circles 20 mm (master side) at 0.5 Hz."""
-    from .session import Session
+    from ..sim.session import Session
 
     s = Session.from_id(scene_id)
     s.set_params(solver=solver)
@@ -103,10 +103,10 @@ def run_scene(scene_id: str, steps: int, solver: str) -> dict:
     return {"step_us": percentiles_us(step_s), "solve_us": percentiles_us(solve_s), "failed_solves": s.failed_solves}
 
 
-def bench(steps: int = 5000, solver: str = "gi", scene: str | None = None) -> dict:
+def bench(steps: int = 5000, solver: str = "daqp", scene: str | None = None) -> dict:
     """The benchmark's JSON object (see the README)."""
     if scene is not None:
-        from .scene import load_scene
+        from ..sim.scene import load_scene
 
         load_scene(scene)  # a clear SceneError for an unknown id
         run_scene(scene, min(200, steps), solver)  # warm-up

@@ -11,7 +11,8 @@ sends), and from the first one drags a master gizmo with
   and the achieved control rate (periods / s);
 * the render loop's rate (frames / s) and Python time per frame;
 * gizmo-to-robot latency: from sending an update with a new target to the first
-  published snapshot whose desired tool position reflects it (median, p99, ms);
+  published snapshot of a control period that used it (the snapshot's master pose is the
+  one the period's desired tool pose was mapped from; median, p99, ms);
 * bytes and messages each client received.
 
 The clients run in a child process (as browsers would), so their decoding does not
@@ -159,56 +160,53 @@ def _clients_worker(url: str, clients: int, seconds: float, gizmo: str, p0: list
 
 
 def bench_serve(scene: str = "dvrk_peg_transfer", seconds: float = 10.0, clients: int = 4,
-                warmup: float = 1.5, amplitude: float = 0.02) -> dict:
+                warmup: float = 1.5, amplitude: float = 0.02, process: bool | None = None) -> dict:
     """Serve ``scene``, connect ``clients`` (in a child process), drag the first master at 20 Hz
-    for ``seconds``; see the module docstring."""
-    from .console import Console
-    from .control_process import start_control, wait_until_running
-    from .server import control_process_wanted
-    from .session import Session
+    for ``seconds``; see the module docstring. ``process``: the control loop in a process of its
+    own (None: as ``vfi-teleop serve`` would run it)."""
+    from ..console import Console
+    from ..runtime import start_loop
+    from ..service.serve import control_process_wanted
+    from ..sim.scene import load_scene
 
-    rt = start_control(Session.from_id(scene), control_process_wanted())  # as `vfi-teleop serve` runs it
-    wait_until_running(rt)
-    console = Console(rt, port=0)
+    loop = start_loop(load_scene(scene), True, control_process_wanted() if process is None else process)
+    console = Console(loop, port=0)
     proc = None
     try:
-        snap = rt.snapshot()
-        if not snap["masters"]:
+        snap = loop.snapshot()
+        if not snap.masters:
             raise ValueError(f"scene {scene!r} has no master to drive")
-        m = snap["masters"][0]
-        name, p0, wxyz = m["name"], list(m["position"]), list(m["wxyz"])
-        robot = next(i for i, r in enumerate(snap["robots"]) if r["name"] == m["robot"])
-        mapping = rt.session.masters[name].mapping
+        m = snap.masters[0]
+        name, p0, wxyz = m.name, list(m.position), list(m.wxyz)
         args = json.dumps([console.url, clients, seconds, console.gizmos[name].name, p0, wxyz, amplitude])
-        proc = subprocess.Popen([sys.executable, "-m", "app.bench_serve", "--worker", args], stdin=subprocess.PIPE,
-                                stdout=subprocess.PIPE, text=True, cwd=str(Path(__file__).resolve().parent.parent))
+        proc = subprocess.Popen([sys.executable, "-m", "app.tools.bench_serve", "--worker", args],
+                                stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                                cwd=str(Path(__file__).resolve().parents[2]))
         if proc.stdout.readline().strip() != "connected":
             raise RuntimeError("the websocket clients did not connect")
         time.sleep(warmup)  # initial scene transfer, JIT warm-up
 
-        late0, periods0, frames0 = rt.late_periods, rt.periods, console.frames
+        st0, frames0 = loop.stats(), console.frames
         t_start = time.perf_counter()
         proc.stdin.write("go\n")
         proc.stdin.flush()
-        seen: list[tuple[float, tuple]] = []  # (monotonic time, desired position) of each new snapshot
+        seen: list[tuple[float, tuple]] = []  # (monotonic time, master position) of each new snapshot
         last = None
         while proc.poll() is None and time.perf_counter() - t_start < seconds + 0.2:
-            s = rt.snapshot()
-            if s is not last:
+            s = loop.snapshot()
+            if s is not last and s.steps != getattr(last, "steps", None):
                 last = s
-                seen.append((time.monotonic(), tuple(s["robots"][robot]["desired"]["position"])))
+                seen.append((time.monotonic(), s.master(name).position))
             time.sleep(0.001)
         elapsed = time.perf_counter() - t_start
-        periods, late = rt.periods - periods0, rt.late_periods - late0
+        stats = loop.stats()
+        periods, late = stats.periods - st0.periods, stats.late_periods - st0.late_periods
         frames = console.frames - frames0
-        rs, stats = console.render_stats(), rt.stats()
+        rs = console.render_stats()
         out, _ = proc.communicate(timeout=30)
         worker = json.loads(out.strip().splitlines()[-1])
         # latency: first snapshot showing this target or a later one
-        index = {}
-        for j, (_, target) in enumerate(worker["sent"]):
-            t_d, _ = mapping.desired(np.asarray(target, float), np.asarray(wxyz, float))
-            index[tuple(map(float, t_d))] = j
+        index = {tuple(map(float, target)): j for j, (_, target) in enumerate(worker["sent"])}
         lat_ms, j_seen = [], -1
         pending = list(range(len(worker["sent"])))
         for t_obs, des in seen:
@@ -219,14 +217,14 @@ def bench_serve(scene: str = "dvrk_peg_transfer", seconds: float = 10.0, clients
         return {
             "scene": scene, "seconds": round(elapsed, 3), "clients": clients,
             "control": {
-                "dt_ms": 1e3 * rt.session.params.dt,
-                "process": type(rt).__name__ == "ControlProcess", "realtime_priority": stats["realtime_priority"],
+                "dt_ms": 1e3 * loop.scene.controller.dt,
+                "process": type(loop).__name__ == "ProcessLoop", "realtime_priority": stats.realtime_priority,
                 "periods": periods, "late_periods": late,
                 "on_time_pct": 100.0 * (1.0 - late / periods) if periods else None,
                 "rate_hz": periods / elapsed,
-                "step_ms_median": 1e3 * stats["step_time_median"],
-                "solve_us_median": 1e6 * stats["solve_time_median"],
-                "failed_solves": stats["failed_solves"],
+                "step_ms_median": 1e3 * stats.step_time_median,
+                "solve_us_median": 1e6 * stats.solve_time_median,
+                "failed_solves": stats.failed_solves,
             },
             "render": {
                 "frames": frames, "rate_hz": frames / elapsed,
@@ -243,11 +241,11 @@ def bench_serve(scene: str = "dvrk_peg_transfer", seconds: float = 10.0, clients
         if proc is not None and proc.poll() is None:
             proc.kill()
         console.stop()
-        rt.stop()
+        loop.stop()
 
 
 def main(argv: list[str] | None = None) -> None:
-    """python -m app.bench_serve [SECONDS] [CLIENTS]  (prints the JSON)."""
+    """python -m app.tools.bench_serve [SECONDS] [CLIENTS]  (prints the JSON)."""
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["--worker"]:
         print(json.dumps(_clients_worker(*json.loads(argv[1]))), flush=True)

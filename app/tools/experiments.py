@@ -29,8 +29,8 @@ import numpy as np
 
 from controller.distances import segment_to_segment_pair
 
-from .scene import load_scene
-from .session import Session
+from ..sim.scene import load_scene
+from ..sim.session import Session
 
 DVRK_SCENE = "dvrk_peg_transfer"
 INFANT_SCENE = "infant_peg_transfer"
@@ -303,14 +303,12 @@ def run_infant(out: Path | None = None, speed: float = 0.03, hold: float = 0.8) 
 
     def sample():
         nonlocal worst_plane, margin
-        for c in list(spheres.values()) + list(cuboids.values()):
-            c.block(s.kins)
         for i, n in enumerate(names):
             sph = next(c for c in spheres.values() if c.robots[0] == i)
-            d = sph.distance_of(sph.last_D[0])
+            d = sph.distance_of(sph.measure(s.kins)[0][0].D)
             worst_sphere[n] = (max(worst_sphere[n][0], d), max(worst_sphere[n][1], d - sph.d_safe))
             cub = next(c for c in cuboids.values() if c.robots[0] == i)
-            walls = [cub.distance_of(D) for D in cub.last_D]
+            walls = [cub.distance_of(m.D) for m, _ in cub.measure(s.kins)]
             for w, dw in zip(cub.LABELS, walls):
                 if -dw > worst_plane[0]:
                     worst_plane = (-dw, f"{cub.id} {w}")

@@ -18,9 +18,11 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from .registry import SessionLimitError, UnknownSession
-from .scene import SceneError
-from .session import MAX_STEPS_PER_CALL, InputError
+from ..service.config import param_allowed
+from ..service.registry import SessionLimitError, UnknownSession
+from ..sim.commands import MAX_STEPS_PER_CALL
+from ..sim.errors import InputError, SceneError
+from ..sim.scene import scene_ids
 
 log = logging.getLogger("vfi_teleop.api")
 
@@ -118,8 +120,6 @@ def _from_message(msg: str) -> tuple[str | None, Any]:
     elif m and "expected " in m.group(2):
         allowed = m.group(2).split("expected ", 1)[1].split(", got")[0]
     if allowed is None and field is not None:
-        from .api_config import param_allowed
-
         allowed = ALLOWED.get(field.split(".")[-1]) or param_allowed(field.split(".")[-1]) or None
     return field, allowed
 
@@ -140,8 +140,6 @@ def install_error_handlers(app: FastAPI) -> None:
             got = err.get("input")
             text = f"{field}: {msg}" + (f" (got {got!r})" if err.get("type") not in ("missing", "json_invalid")
                                         and not isinstance(got, dict) else "")
-            from .api_config import param_allowed
-
             allowed = ALLOWED.get(name) or param_allowed(name) or None
             if err.get("type") == "extra_forbidden":
                 allowed = _fields_at(request, loc[:-1]) or allowed
@@ -161,8 +159,6 @@ def install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(SceneError)
     async def _scene(request: Request, exc: SceneError):
-        from .scene import scene_ids
-
         return FiniteJSONResponse(error_body(str(exc), "scene", scene_ids()), status_code=422)
 
     @app.exception_handler(UnknownSession)

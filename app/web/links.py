@@ -1,7 +1,7 @@
 """Links people open in a browser: the landing page, demo and share links, console links.
 
 * ``/demo/{scene}?beta=0.99&disable=shaft_shaft``: a new realtime session in that
-  configuration (see api_config.QUERY_HELP), then its operator console.
+  configuration (see ``service.config.QUERY_HELP``), then its operator console.
 * ``/d/{code}``: a short link for a stored configuration (``POST /api/sessions/{id}/share``
   or the ``share_url`` of a session); a new session in it, then its console.
 * ``/operate/{id}?token=...``: the operator console of a session (403 without the token).
@@ -15,11 +15,11 @@ from __future__ import annotations
 from fastapi import APIRouter, Request
 from fastapi.responses import FileResponse, RedirectResponse
 
-from .api import STATIC_DIR, TOKEN_HELP, registry_of
-from .api_config import QUERY_HELP, overrides_from_query
-from .api_errors import ApiError
-from .registry import LiveSession
-from .scene import scene_ids
+from ..service.config import QUERY_HELP, overrides_from_query
+from ..service.registry import LiveSession
+from ..sim.scene import scene_ids
+from .deps import STATIC_DIR, TOKEN_HELP, registry_of
+from .errors import ApiError
 
 router = APIRouter()
 

@@ -1,7 +1,7 @@
-"""A small SVG drawing of a scene at its start: board and pegs, bodies, entry
-spheres, workspace boxes, and each robot's shaft and tool tip, in a cabinet
-projection (x right, z up, y receding). Drawn from the scene and the robots'
-kinematics at their home configuration, so every scene file gets a picture.
+"""A small SVG drawing of a scene at its start: board and pegs, bodies, entry points,
+workspace boxes, the constraints' spheres, and each robot's shaft and tool tip, in a cabinet
+projection (x right, z up, y receding). Drawn from the scene and the robots' kinematics at
+their home configuration, so every scene file gets a picture.
 """
 
 from __future__ import annotations
@@ -14,8 +14,9 @@ import numpy as np
 
 from controller.dq import rotation_matrix
 
-from .scene import load_scene
-from .session import Session
+from ..sim.rig import Rig
+from ..sim.scene import load_scene
+from ..sim.shapes import Sphere
 
 ROBOT_COLOURS = ("#2f6fb3", "#c0392b", "#27865f", "#8e44ad")
 W, H, PAD = 360, 240, 16
@@ -30,7 +31,7 @@ def _project(p) -> tuple[float, float]:
 def scene_svg(scene_id: str) -> str:
     """The picture of scene ``scene_id`` as an SVG document (raises SceneError)."""
     scene = load_scene(scene_id)
-    session = Session(scene)
+    rig = Rig(scene)
     shapes: list[tuple[str, list, dict]] = []  # (kind, world points, attributes)
     w = scene.world
     if w.board is not None:
@@ -59,11 +60,13 @@ def scene_svg(scene_id: str) -> str:
                     t[axis] = 1
                     shapes.append(("line", [p, corners[tuple(t)]],
                                    {"stroke": "#7f8c8d", "stroke-dasharray": "3 3"}))
-    radii = {cs.entry_point: cs.d_safe for cs in scene.constraints if cs.kind == "entry-sphere"}
-    for name, p in w.entry_points.items():
-        shapes.append(("circle", [p], {"r_world": radii.get(name, 0.002), "fill": "#f39c12", "fill-opacity": 0.35,
-                                       "stroke": "#d35400"}))
-    for i, k in enumerate(session.kins):
+    for p in w.entry_points.values():
+        shapes.append(("circle", [p], {"r_world": 0.002, "fill": "#d35400"}))
+    for sphere in (sh for shs in rig.shapes.values() for sh in shs if isinstance(sh, Sphere)):
+        shapes.append(("circle", [sphere.center], {"r_world": sphere.radius, "fill": "#f39c12", "fill-opacity": 0.35,
+                                                   "stroke": "#d35400"}))
+    for i, (robot, q) in enumerate(zip(rig.robots, rig.q_home)):
+        k = robot.kinematics(q)
         colour = ROBOT_COLOURS[i % len(ROBOT_COLOURS)]
         base = np.asarray(scene.robots[i].base.position, float)
         a, b = k.shaft.a.t, k.shaft.b.t

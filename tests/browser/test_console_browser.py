@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from app.console import GIZMO_SCALE
+from app.console.console import GIZMO_SCALE
 from tests.polling import wait_for
 
 VIEWPORT = {"width": 1200, "height": 760}
@@ -87,8 +87,8 @@ def test_dragging_the_gizmo_with_the_mouse_moves_the_master_and_the_tool(page, s
     c, rt = served
     client = next(iter(c.server.get_clients().values()))
     cam = client.camera
-    p0 = np.array(rt.session.masters["left"].position)
-    tip0 = np.array(next(r for r in rt.snapshot()["robots"] if r["name"] == "psm_left")["tip"]["position"])
+    p0 = np.array(rt.snapshot().master("left").position)
+    tip0 = np.array(rt.snapshot().robot("psm_left").tip.position)
     # grab the x arrow near its head and pull it along its own screen direction
     ax0 = np.array(_project(cam, p0 + [0.55 * GIZMO_SCALE, 0.0, 0.0]))
     ax1 = np.array(_project(cam, p0 + [0.95 * GIZMO_SCALE, 0.0, 0.0]))
@@ -99,13 +99,13 @@ def test_dragging_the_gizmo_with_the_mouse_moves_the_master_and_the_tool(page, s
     for k in range(1, 6):  # each move waits for a (slow, software-rendered) frame
         page.mouse.move(*(grab - direction * 12.0 * k))  # toward -x: away from the other arm
     page.mouse.up()
-    moved = wait_for(lambda: rt.session.masters["left"].position[0] < p0[0] - 0.003, timeout=5.0)
+    moved = wait_for(lambda: np.array(rt.snapshot().master("left").position)[0] < p0[0] - 0.003, timeout=5.0)
     page.screenshot(path=str(artifacts / "console_after_drag.png"), timeout=60_000)
     assert moved, "the mouse drag did not move the master handle"
-    p1 = np.array(rt.session.masters["left"].position)
+    p1 = np.array(rt.snapshot().master("left").position)
     assert abs(p1[1] - p0[1]) < 1e-3 and abs(p1[2] - p0[2]) < 1e-3  # along the x arrow only
 
     def tip_x():
-        return next(r for r in rt.snapshot()["robots"] if r["name"] == "psm_left")["tip"]["position"][0]
+        return rt.snapshot().robot("psm_left").tip.position[0]
 
     assert wait_for(lambda: abs(tip_x() - (tip0[0] + 0.5 * (p1[0] - p0[0]))) < 1e-3, timeout=5.0)

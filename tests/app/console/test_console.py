@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from app.console import ARROW_M_PER_N, Console
-from app.realtime import RealtimeSession
-from app.session import Session
+from app.runtime import ThreadLoop
+from app.sim.session import Session
 from tests.polling import wait_for
 
 SCENE = "dvrk_peg_transfer"
@@ -24,7 +24,7 @@ SCENE = "dvrk_peg_transfer"
 
 @pytest.fixture(scope="module")
 def served():
-    rt = RealtimeSession(Session.from_id(SCENE)).start()
+    rt = ThreadLoop(Session.from_id(SCENE)).start()
     c = Console(rt, port=0)
     yield c, rt
     c.stop()
@@ -37,8 +37,13 @@ def console(served):
     if rt.paused:
         rt.resume()
     c.reset()
-    wait_for(lambda: rt.snapshot()["time"] > 0.05)
+    wait_for(lambda: state(rt)["time"] > 0.05)
     yield c, rt
+
+
+def state(loop) -> dict:
+    """The loop's latest snapshot, as the API's JSON."""
+    return loop.snapshot().to_json()
 
 
 def robot(snap, name):
@@ -67,7 +72,7 @@ def test_console_serves_on_a_free_port_and_names_its_url(console):
 
 def test_drive_master_moves_the_tool_toward_the_target_scaled_by_motion_scale(console):
     c, rt = console
-    s0 = rt.snapshot()
+    s0 = state(rt)
     tip0 = np.array(robot(s0, "psm_left")["tip"]["position"])
     p0 = np.array(master(s0, "left")["position"])
     step = np.array([-0.02, 0.0, 0.0])  # away from the other arm
@@ -75,26 +80,26 @@ def test_drive_master_moves_the_tool_toward_the_target_scaled_by_motion_scale(co
     end = time.monotonic() + 2.0
     while time.monotonic() < end:
         c.drive_master("left", p0 + step, [1.0, 0.0, 0.0, 0.0])
-        errors.append(robot(rt.snapshot(), "psm_left")["tracking_error_mm"])
+        errors.append(robot(state(rt), "psm_left")["tracking_error_mm"])
         time.sleep(0.02)
-    final = wait_for(lambda: robot(rt.snapshot(), "psm_left")["tracking_error_mm"] < 0.5, timeout=3.0)
+    final = wait_for(lambda: robot(state(rt), "psm_left")["tracking_error_mm"] < 0.5, timeout=3.0)
     assert final, "the tool never reached its target"
-    tip1 = np.array(robot(rt.snapshot(), "psm_left")["tip"]["position"])
+    tip1 = np.array(robot(state(rt), "psm_left")["tip"]["position"])
     moved = tip1 - tip0
     assert max(errors) > 2.0  # the target jumped by 10 mm ...
     assert errors[-1] < max(errors)  # ... and the error fell while the tool followed
     np.testing.assert_allclose(moved, 0.5 * step, atol=1e-3)  # motion scale 0.5
     # the desired pose shown as the ghost is the commanded one
-    des = np.array(robot(rt.snapshot(), "psm_left")["desired"]["position"])
+    des = np.array(robot(state(rt), "psm_left")["desired"]["position"])
     np.testing.assert_allclose(des, tip0 + 0.5 * step, atol=1e-6)
 
 
 def test_pushing_into_the_board_shows_a_force_arrow_and_the_constraint_as_active(console):
     c, rt = console
-    p0 = np.array(master(rt.snapshot(), "left")["position"])
+    p0 = np.array(master(state(rt), "left")["position"])
     target = p0 + [0.0, 0.0, -0.12]  # the tool (0.5x) would go 60 mm down, 25 mm through the board
     drive(c, "left", target, seconds=1.5)
-    snap = rt.snapshot()
+    snap = state(rt)
     tip = robot(snap, "psm_left")["tip"]["position"]
     assert tip[2] > -0.0005  # the board plane held the tip
     force = master(snap, "left")["force_n"]
@@ -105,7 +110,7 @@ def test_pushing_into_the_board_shows_a_force_arrow_and_the_constraint_as_active
     assert wait_for(lambda: np.linalg.norm(np.diff(arrow.points[0], axis=0)) > 0.005)
     pts = np.asarray(arrow.points[0], float)
     length = float(np.linalg.norm(pts[1] - pts[0]))
-    f_now = master(rt.snapshot(), "left")["force_n"]
+    f_now = master(state(rt), "left")["force_n"]
     assert length == pytest.approx(ARROW_M_PER_N * f_now, rel=0.3)
     assert c.force_labels["left"].text.endswith(" N")
     assert wait_for(lambda: c.cons.state["left_tip_board"] in ("active", "violated"))
@@ -116,13 +121,13 @@ def test_pushing_into_the_board_shows_a_force_arrow_and_the_constraint_as_active
 def test_plots_receive_new_samples_and_data(console):
     c, rt = console
     n0, sends0 = c.plots.samples, c.plots.sends
-    p0 = np.array(master(rt.snapshot(), "left")["position"])
+    p0 = np.array(master(state(rt), "left")["position"])
     drive(c, "left", p0 + [0.0, 0.0, 0.01], seconds=0.6)
     assert wait_for(lambda: c.plots.samples > n0 + 5)
     assert wait_for(lambda: c.plots.sends > sends0)
     for key in ("error", "force", "distance"):
         data = c.plots.handles[key].data
-        assert len(data) == 1 + {"error": 2, "force": 2, "distance": len(rt.snapshot()["constraints"])}[key]
+        assert len(data) == 1 + {"error": 2, "force": 2, "distance": len(state(rt)["constraints"])}[key]
         assert len(data[0]) > 5
         assert np.all(np.diff(data[0]) >= 0.0)  # time runs forward
     assert max(c.plots.handles["error"].data[1]) > 0.1  # the left tool's error moved
@@ -131,38 +136,38 @@ def test_plots_receive_new_samples_and_data(console):
 def test_disabling_the_board_constraint_from_the_gui_lets_the_tool_through(console):
     c, rt = console
     box = c.panel.constraints["left_tip_board"]
-    p0 = np.array(master(rt.snapshot(), "left")["position"])
+    p0 = np.array(master(state(rt), "left")["position"])
     try:
         box.value = False  # fires on_update synchronously, like a click
-        assert rt.session.snapshot()["constraints"][1]["enabled"] is False
+        assert state(rt)["constraints"][1]["enabled"] is False
         assert wait_for(lambda: c.cons.state["left_tip_board"] == "disabled")
         drive(c, "left", p0 + [0.0, 0.0, -0.12], seconds=1.5)
-        assert robot(rt.snapshot(), "psm_left")["tip"]["position"][2] < -0.005
+        assert robot(state(rt), "psm_left")["tip"]["position"][2] < -0.005
     finally:
         box.value = True
-    assert next(x for x in rt.session.snapshot()["constraints"] if x["id"] == "left_tip_board")["enabled"]
+    assert next(x for x in state(rt)["constraints"] if x["id"] == "left_tip_board")["enabled"]
 
 
 def test_beta_slider_and_parameter_inputs_change_the_next_steps(console):
     c, rt = console
     c.panel.beta.value = 0.9
-    assert rt.session.params.beta == pytest.approx(0.9)
-    assert wait_for(lambda: rt.snapshot()["params"]["beta"] == pytest.approx(0.9))
+    assert rt.snapshot().params.beta == pytest.approx(0.9)
+    assert wait_for(lambda: state(rt)["params"]["beta"] == pytest.approx(0.9))
     c.panel.alpha.value = 0.5
     c.panel.eta.value = 20.0
     c.panel.scale.value = 0.25
-    assert rt.session.params.alpha == pytest.approx(0.5)
-    assert rt.session.params.eta == pytest.approx(20.0)
-    assert wait_for(lambda: master(rt.snapshot(), "left")["motion_scale"] == pytest.approx(0.25))
+    assert rt.snapshot().params.alpha == pytest.approx(0.5)
+    assert rt.snapshot().params.eta == pytest.approx(20.0)
+    assert wait_for(lambda: master(state(rt), "left")["motion_scale"] == pytest.approx(0.25))
     c.panel.solver.value = "daqp" if "daqp" in c.panel.solver.options else c.panel.solver.options[-1]
-    assert rt.session.qp.solver == c.panel.solver.value
+    assert rt.snapshot().solver.name == c.panel.solver.value
 
 
 def test_a_rejected_value_shows_an_error_and_leaves_the_session_as_it_was(console):
     c, rt = console
-    eta_d = rt.session.params.eta_d
+    eta_d = rt.snapshot().params.eta_d
     c.panel.eta_d.value = 5000.0  # eta_d * dt >= 1: InputError inside the callback
-    assert rt.session.params.eta_d == eta_d
+    assert rt.snapshot().params.eta_d == eta_d
     assert c.panel.eta_d.value == pytest.approx(eta_d)  # the widget shows the value in force
     assert c.panel._error is not None and "eta_d" in c.panel._error[0]
     assert wait_for(lambda: "eta_d" in c.panel.status.content)
@@ -174,21 +179,21 @@ def test_clutch_hold_button_and_toggle(console):
     c, rt = console
     hold = c.panel._hold_cb("left")
     hold(None)  # the browser's first hold callback
-    assert master(rt.session.snapshot(), "left")["clutch"] is True
-    p0 = np.array(master(rt.snapshot(), "left")["position"])
-    tip0 = np.array(robot(rt.snapshot(), "psm_left")["tip"]["position"])
+    assert master(state(rt), "left")["clutch"] is True
+    p0 = np.array(master(state(rt), "left")["position"])
+    tip0 = np.array(robot(state(rt), "psm_left")["tip"]["position"])
     for _ in range(8):  # keep holding while the handle moves: the tool stays
         hold(None)
         c.drive_master("left", p0 + [0.0, 0.0, 0.02], [1.0, 0.0, 0.0, 0.0])
         time.sleep(0.05)
-    tip1 = np.array(robot(rt.snapshot(), "psm_left")["tip"]["position"])
+    tip1 = np.array(robot(state(rt), "psm_left")["tip"]["position"])
     assert np.linalg.norm(tip1 - tip0) < 1e-4
     # released: the render loop sees the hold stop and unclutches
-    assert wait_for(lambda: master(rt.session.snapshot(), "left")["clutch"] is False, timeout=3.0)
+    assert wait_for(lambda: master(state(rt), "left")["clutch"] is False, timeout=3.0)
     c.panel.clutch_toggles["right"].value = True
-    assert master(rt.session.snapshot(), "right")["clutch"] is True
+    assert master(state(rt), "right")["clutch"] is True
     c.panel.clutch_toggles["right"].value = False
-    assert master(rt.session.snapshot(), "right")["clutch"] is False
+    assert master(state(rt), "right")["clutch"] is False
 
 
 def test_pause_and_resume(console):
@@ -196,25 +201,25 @@ def test_pause_and_resume(console):
     c.panel.toggle_pause()
     assert rt.paused
     time.sleep(0.05)  # a step under way when pausing completes
-    t = rt.snapshot()["time"]
+    t = state(rt)["time"]
     time.sleep(0.1)
-    assert rt.snapshot()["time"] == t
+    assert state(rt)["time"] == t
     assert wait_for(lambda: c.panel.pause.label == "Resume")
     c.panel.toggle_pause()
     assert not rt.paused
-    assert wait_for(lambda: rt.snapshot()["time"] > t)
+    assert wait_for(lambda: state(rt)["time"] > t)
 
 
 def test_gizmo_follows_a_master_pose_set_through_the_session(console):
     c, rt = console
-    p = np.array(master(rt.snapshot(), "right")["position"]) + [0.0, 0.01, 0.0]
-    rt.session.set_master_pose("right", p, [1.0, 0.0, 0.0, 0.0])  # e.g. the HTTP API
+    p = np.array(master(state(rt), "right")["position"]) + [0.0, 0.01, 0.0]
+    rt.set_master_pose("right", p, [1.0, 0.0, 0.0, 0.0])  # e.g. the HTTP API
     assert wait_for(lambda: np.allclose(c.gizmos["right"].position, p, atol=1e-9))
 
 
 def test_attach_shows_another_session_and_read_only_view_ignores_drives():
-    rt1 = RealtimeSession(Session.from_id(SCENE)).start()
-    rt2 = RealtimeSession(Session.from_id(SCENE)).start()
+    rt1 = ThreadLoop(Session.from_id(SCENE)).start()
+    rt2 = ThreadLoop(Session.from_id(SCENE)).start()
     switched = []
 
     def on_switch(scene_id):
@@ -225,19 +230,21 @@ def test_attach_shows_another_session_and_read_only_view_ignores_drives():
     watch = Console(rt1, read_only=True)
     try:
         assert watch.port != c.port
-        p0 = np.array(master(rt1.snapshot(), "left")["position"])
+        p0 = np.array(master(state(rt1), "left")["position"])
         watch.drive_master("left", p0 + [0.0, 0.0, 0.03], [1.0, 0.0, 0.0, 0.0])
-        assert np.allclose(rt1.session.masters["left"].position, p0)
+        time.sleep(0.05)
+        assert np.allclose(rt1.snapshot().master("left").position, p0)
         watch.panel.beta.value = 0.1  # disabled widget in a watch view: no effect
-        assert rt1.session.params.beta == pytest.approx(0.5)
+        assert rt1.snapshot().params.beta == pytest.approx(0.5)
         assert all(h.disabled for h in watch.panel.constraints.values())
         c.panel.scene.value = "another"  # the scene selector
         assert switched == ["another"]
-        assert c.realtime is rt2
-        p2 = np.array(master(rt2.snapshot(), "left")["position"])
+        assert c.loop is rt2
+        p2 = np.array(master(state(rt2), "left")["position"])
         drive(c, "left", p2 + [0.0, 0.0, 0.01], seconds=0.3)
         assert np.allclose(rt2.session.masters["left"].position, p2 + [0.0, 0.0, 0.01])
-        assert np.allclose(rt1.session.masters["left"].position, p0)
+        time.sleep(0.05)
+        assert np.allclose(rt1.snapshot().master("left").position, p0)
         assert wait_for(lambda: c.frames > 3)
     finally:
         c.stop()
@@ -247,24 +254,27 @@ def test_attach_shows_another_session_and_read_only_view_ignores_drives():
 
 
 def test_constraint_colour_states_follow_distance_zone_and_enabled():
-    from app.console_scene import constraint_state
+    from dataclasses import replace
 
-    c = {"kind": "tip-plane", "enabled": True, "distance": 0.050, "safe_distance": 0.001, "violation": 0.0}
+    from app.console.world import constraint_state
+    from app.sim.snapshot import ConstraintState
+
+    c = ConstraintState("board", "tip-plane", True, 0.050, 0.001, 0.0, "")
     assert constraint_state(c, "restricted") == "inactive"
-    assert constraint_state({**c, "distance": 0.003}, "restricted") == "active"  # within the active band
-    assert constraint_state({**c, "distance": 0.0005, "violation": 0.0005}, "restricted") == "violated"
-    assert constraint_state({**c, "enabled": False, "distance": 0.0}, "restricted") == "disabled"
-    sphere = {"kind": "entry-sphere", "enabled": True, "distance": 0.0005, "safe_distance": 0.002, "violation": 0.0}
+    assert constraint_state(replace(c, distance=0.003), "restricted") == "active"  # within the active band
+    assert constraint_state(replace(c, distance=0.0005, violation=0.0005), "restricted") == "violated"
+    assert constraint_state(replace(c, enabled=False, distance=0.0), "restricted") == "disabled"
+    sphere = ConstraintState("port", "entry-sphere", True, 0.0005, 0.002, 0.0, "")
     assert constraint_state(sphere, "safe") == "active"  # 0.5 mm from the entry point, 1.5 mm of margin
-    assert constraint_state({**sphere, "distance": 0.003, "violation": 0.001}, "safe") == "violated"
-    assert constraint_state({**c, "distance": None}, "restricted") == "inactive"  # not measured yet
+    assert constraint_state(replace(sphere, distance=0.003, violation=0.001), "safe") == "violated"
+    assert constraint_state(replace(c, distance=None), "restricted") == "inactive"  # not measured yet
 
 
 def test_infant_scene_shows_its_body_entry_spheres_and_cuboids():
-    rt = RealtimeSession(Session.from_id("infant_peg_transfer")).start()
+    rt = ThreadLoop(Session.from_id("infant_peg_transfer")).start()
     c = Console(rt)
     try:
-        ids = {cs.id for cs in rt.session.scene.constraints}
+        ids = {cs.id for cs in rt.scene.constraints}
         assert set(c.cons.tinted) == ids
         assert len(c.cons.tinted["left_entry_sphere"]) == 1 and len(c.cons.tinted["left_cuboid"]) == 1
         assert c.cons.zone["left_entry_sphere"] == "safe"
@@ -297,7 +307,7 @@ class _NullScene:
 
 @pytest.mark.parametrize("scene_id", [SCENE, "infant_peg_transfer"])
 def test_robot_visual_poses_links_like_yourdfpy_and_the_shaft_like_the_controller(scene_id):
-    from app.console_urdf import RobotVisual
+    from app.console.robot import RobotVisual
 
     s = Session.from_id(scene_id)
     rng = np.random.default_rng(0)
@@ -318,3 +328,76 @@ def test_robot_visual_poses_links_like_yourdfpy_and_the_shaft_like_the_controlle
             k = r.kinematics(q)
             np.testing.assert_allclose(a, k.shaft.a.t, atol=1e-9)
             np.testing.assert_allclose(b, k.shaft.b.t, atol=1e-9)
+
+
+class _RecordingScene(_NullScene):
+    """Records the scene nodes a drawing adds (name -> kind)."""
+
+    def __init__(self):
+        self.nodes: dict[str, str] = {}
+
+    def _add(self, kind, name, **kw):
+        self.nodes[name] = kind
+        return self._Handle(**kw)
+
+    def add_mesh_simple(self, name, vertices, faces, **kw):
+        return self._add("mesh", name, **kw)
+
+    def add_icosphere(self, name, **kw):
+        return self._add("sphere", name, **kw)
+
+    def add_line_segments(self, name, points, colors, **kw):
+        return self._add("lines", name, **kw)
+
+    def add_arrows(self, name, points, colors, **kw):
+        return self._add("arrows", name, **kw)
+
+
+def test_every_constraint_kind_of_a_scene_is_drawn_from_its_shapes():
+    """Each kind of the table draws through the shape drawings alone (tip-tip and tip-sphere
+    have no drawing code of their own)."""
+    import copy
+
+    from app.console.world import ConstraintVisuals
+    from app.sim.kinds import KIND_NAMES
+    from app.sim.rig import Rig
+    from app.sim.scene import load_scene, parse_scene
+
+    d = copy.deepcopy(load_scene(SCENE).model_dump())
+    d["constraints"] += [
+        {"id": "tips", "kind": "tip-tip", "robots": ["psm_left", "psm_right"], "d_safe": 0.01},
+        {"id": "organ", "kind": "tip-sphere", "robots": ["psm_left"], "center": [0.0, 0.0, 0.02], "d_safe": 0.005},
+    ]
+    d["world"]["boxes"] = {"box": {"center": [0.0, 0.0, 0.05], "half_extents": [0.05, 0.05, 0.05]}}
+    d["world"]["entry_points"] = {"port": [0.0, 0.0, 0.1]}
+    d["constraints"] += [{"id": "cube", "kind": "workspace-cuboid", "robots": ["psm_left"], "box": "box"},
+                         {"id": "port", "kind": "entry-sphere", "robots": ["psm_right"], "entry_point": "port",
+                          "d_safe": 0.002}]
+    rig = Rig(parse_scene(d))
+    assert {cs.kind for cs in rig.scene.constraints} == set(KIND_NAMES)
+    scene = _RecordingScene()
+    vis = ConstraintVisuals(scene, rig, "/c")
+    kinds = {cid: sorted(scene.nodes[n] for n in scene.nodes if n.startswith(f"/c/{cid}/")) for cid in vis.tinted}
+    assert kinds["shaft_shaft"] == ["mesh", "mesh"] and kinds["tips"] == ["sphere", "sphere"]
+    assert kinds["left_tip_board"] == ["arrows", "mesh"] and kinds["organ"] == ["sphere"]
+    assert kinds["cube"] == ["lines"] and kinds["port"] == ["sphere"] and kinds["left_joint_limits"] == []
+    # the shapes that follow a robot are posed from its state
+    tips = [np.array([0.01, 0.0, 0.02]), np.array([-0.01, 0.0, 0.03])]
+
+    class Shaft:
+        def __init__(self, a, b):
+            self.ends = (np.asarray(a, float), np.asarray(b, float))
+
+        def shaft(self):
+            return self.ends
+
+    visuals = [Shaft([0, 0, 0.1], [0, 0, 0.03]), Shaft([0, 0.01, 0.1], [0, 0.01, 0.04])]
+    vis.update_poses(visuals, tips, [True, True])
+    assert {type(shape).__name__ for shape, _ in vis.movers} == {"ToolCapsule", "TipBall", "PlaneQuad"}
+    for shape, h in vis.movers:
+        if type(shape).__name__ == "TipBall":
+            np.testing.assert_allclose(h.position, tips[shape.robot])
+        elif type(shape).__name__ == "PlaneQuad":  # the normal arrow at the tip's foot on the board (z = 0)
+            np.testing.assert_allclose(h.position, tips[shape.robot] * [1.0, 1.0, 0.0], atol=1e-12)
+        elif shape.segment == "shaft":  # the capsule's centre between the shaft ends
+            np.testing.assert_allclose(h.position, 0.5 * np.sum(visuals[shape.robot].ends, axis=0))

@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from app.bench_serve import ViserWsClient
+from app.tools.bench_serve import ViserWsClient
 from tests.polling import wait_for
 
 
@@ -42,9 +42,7 @@ def test_gizmo_drag_messages_from_a_websocket_client_move_the_robot_and_every_ta
         assert wait_for(lambda: "TransformControlsMessage" in a.types and "TransformControlsMessage" in b.types)
         gizmo = c.gizmos["right"].name
         snap = rt.snapshot()
-        m0 = next(m for m in snap["masters"] if m["name"] == "right")
-        r0 = next(r for r in snap["robots"] if r["name"] == "psm_right")
-        p0, tip0 = np.array(m0["position"]), np.array(r0["tip"]["position"])
+        p0, tip0 = np.array(snap.master("right").position), np.array(snap.robot("psm_right").tip.position)
         target = p0 + [0.02, 0.0, 0.01]  # away from the other arm and up
         a.drag(gizmo, p0, phase="start")
         for k in range(1, 11):  # 0.5 s of drag at the browser's 20 Hz
@@ -53,10 +51,10 @@ def test_gizmo_drag_messages_from_a_websocket_client_move_the_robot_and_every_ta
         a.drag(gizmo, target, phase="end")
 
         def tip():
-            return np.array(next(r for r in rt.snapshot()["robots"] if r["name"] == "psm_right")["tip"]["position"])
+            return np.array(rt.snapshot().robot("psm_right").tip.position)
 
         assert wait_for(lambda: np.linalg.norm(tip() - (tip0 + 0.5 * (target - p0))) < 1e-3, timeout=5.0)
-        np.testing.assert_allclose(rt.session.masters["right"].position, target)
+        np.testing.assert_allclose(rt.snapshot().master("right").position, target)
         np.testing.assert_allclose(c.gizmos["right"].position, target, atol=1e-12)
         # both tabs received the robot's links moving (the right arm's nodes)
         link_prefix = f"{c._root}/robots/psm_right/"
@@ -76,13 +74,13 @@ def test_a_client_that_sends_a_non_finite_pose_does_not_break_the_console(served
     a = ViserWsClient(c.url)
     try:
         gizmo = c.gizmos["left"].name
-        p0 = np.array(rt.snapshot()["masters"][0]["position"])
+        p0 = np.array(rt.snapshot().masters[0].position)
         a.drag(gizmo, p0, phase="start")
         a.drag(gizmo, [float("nan"), 0.0, 0.0])
         a.drag(gizmo, p0, phase="end")
         assert wait_for(lambda: c.panel._error is not None and "finite" in c.panel._error[0])
-        assert np.all(np.isfinite(rt.session.masters["left"].position))
-        t = rt.snapshot()["time"]
-        assert wait_for(lambda: rt.snapshot()["time"] > t)  # still stepping
+        assert np.all(np.isfinite(rt.snapshot().master("left").position))
+        t = rt.snapshot().time
+        assert wait_for(lambda: rt.snapshot().time > t)  # still stepping
     finally:
         a.close()

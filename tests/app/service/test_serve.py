@@ -17,13 +17,14 @@ from pathlib import Path
 import httpx
 import pytest
 
-from app.registry import Registry
-from app.server import ServeError, bind_socket, running
+from app.service.registry import Registry
+from app.service.serve import ServeError, bind_socket
+from app.web.app import running
 from tests.polling import wait_for
 
-from .test_api_teleop import teleop_flow
+from ..web.test_api_teleop import teleop_flow
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 CLI = [sys.executable, "-m", "app.cli"]
 
 
@@ -116,9 +117,10 @@ def test_operator_and_watch_links_open_real_consoles():
             assert r.headers["location"] == f"http://127.0.0.1:{watch.port}/" and body["token"] not in r.text
             assert httpx.get(r.headers["location"], timeout=10.0).status_code == 200
             # a watcher's gizmo drive is ignored: the master does not move
-            before = live.session.snapshot()["masters"][0]["position"]
+            before = live.state().masters[0].position
             watch.drive_master("left", [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0])
-            assert live.session.snapshot()["masters"][0]["position"] == before
+            time.sleep(0.1)
+            assert live.state().masters[0].position == before
             client.delete(f"/api/sessions/{body['id']}", headers={"X-Operator-Token": body["token"]})
             with pytest.raises(httpx.TransportError):
                 httpx.get(f"http://127.0.0.1:{op.port}/", timeout=2.0)
@@ -132,7 +134,7 @@ def run_cli(*args, timeout=60):
 
 
 def test_scenes_command_prints_id_title_and_a_line_of_description():
-    from app.scene import load_scene, scene_ids
+    from app.sim.scene import load_scene, scene_ids
 
     r = run_cli("scenes")
     assert r.returncode == 0, r.stderr

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from app.experiments import PEGS_XY, dvrk_waypoints, run_dvrk_beta, run_infant
+from app.tools.experiments import PEGS_XY, dvrk_waypoints, run_dvrk_beta, run_infant
 
 
 @pytest.fixture(scope="module")
@@ -114,7 +114,7 @@ def test_infant_writes_csv_and_plots(infant):
 
 
 def test_experiment_cli_prints_the_documented_json(capsys, monkeypatch, infant):
-    import app.experiments as ex
+    import app.tools.experiments as ex
 
     monkeypatch.setattr(ex, "run_infant", lambda out=None: infant[0])
     assert main(["experiment", "infant", "--json"]) == 0

@@ -11,9 +11,9 @@ import math
 import pytest
 from fastapi.testclient import TestClient
 
-from app.api import create_app
-from app.registry import Registry
-from app.session import MAX_STEPS_PER_CALL
+from app.service.registry import Registry
+from app.web.app import create_app
+from app.sim.commands import MAX_STEPS_PER_CALL
 
 SCENE = "dvrk_peg_transfer"
 
@@ -133,7 +133,7 @@ def test_delete_removes_the_session(client, registry):
 
 def test_delete_of_a_realtime_session_stops_its_thread(client, registry):
     body = client.post("/api/sessions", json={"realtime": True}).json()
-    rt = registry.peek(body["id"]).realtime
+    rt = registry.peek(body["id"]).loop
     assert rt._thread is not None and rt._thread.is_alive()
     thread = rt._thread
     client.delete(f"/api/sessions/{body['id']}", headers={"Authorization": f"Bearer {body['token']}"})
@@ -450,11 +450,11 @@ def test_stream_rate_is_bounded(client, session, query):
 def test_non_finite_values_in_a_state_become_null(client, session, registry):
     sid, _ = session
     live = registry.peek(sid)
-    live.session.t = float("nan")  # as if a computation had produced NaN
+    live.loop.session.t = float("nan")  # as if a computation had produced NaN
     r = client.get(f"/api/sessions/{sid}/state")
     assert r.status_code == 200 and r.json()["time"] is None
     json.loads(r.text, parse_constant=lambda c: pytest.fail(c))
-    live.session.t = 0.0
+    live.loop.session.t = 0.0
 
 
 def test_docs_and_openapi_are_served(client):

@@ -9,8 +9,8 @@ from urllib.parse import parse_qs, urlsplit
 import pytest
 from fastapi.testclient import TestClient
 
-from app.api import create_app
-from app.registry import Registry
+from app.service.registry import Registry
+from app.web.app import create_app
 
 SCENE = "dvrk_peg_transfer"
 
@@ -21,22 +21,25 @@ class FakeConsole:
     made: list[FakeConsole] = []
     next_port = 40000
 
-    def __init__(self, realtime, host="127.0.0.1", port=0, read_only=False, scene_choices=None,
+    def __init__(self, loop, host="127.0.0.1", port=0, read_only=False, scene_choices=None,
                  on_switch_scene=None):
-        self.realtime, self.host, self.read_only = realtime, host, read_only
+        self.loop, self.host, self.read_only = loop, host, read_only
         self.scene_choices, self.on_switch_scene = scene_choices, on_switch_scene
         FakeConsole.next_port += 1
         self.port = FakeConsole.next_port
-        self.attached, self.stopped = [realtime], False
+        self.attached, self.stopped = [loop], False
         FakeConsole.made.append(self)
 
     @property
     def url(self):
         return f"http://{self.host}:{self.port}/"
 
-    def attach(self, realtime):
-        self.attached.append(realtime)
-        self.realtime = realtime
+    def attach(self, loop):
+        self.attached.append(loop)
+        self.loop = loop
+
+    def client_count(self):
+        return 0
 
     def stop(self):
         self.stopped = True
@@ -124,7 +127,7 @@ def test_demo_link_to_an_unknown_scene_is_a_404(client):
 
 
 def test_the_papers_demo_links_all_open(client, registry):
-    from app.scene import scene_ids
+    from app.sim.scene import scene_ids
 
     for url in (f"/demo/{SCENE}?beta=0.5", f"/demo/{SCENE}?beta=0.99", f"/demo/{SCENE}?beta=0.01"):
         open_link(client, url)
@@ -192,7 +195,7 @@ def test_watch_link_cannot_change_the_session(client, registry):
     client.get(f"/watch/{sid}", follow_redirects=False)
     public = client.get("/api/sessions").text + client.get(f"/api/sessions/{sid}").text
     assert body["token"] not in public
-    before = registry.peek(sid).session.snapshot()["params"]
+    before = registry.peek(sid).state().params
     for method, path, payload in [
         ("PUT", "masters/left/pose", {"position": [0, 0, 0], "wxyz": [1, 0, 0, 0]}),
         ("PUT", "masters/left/clutch", {"engaged": True}),
@@ -205,9 +208,9 @@ def test_watch_link_cannot_change_the_session(client, registry):
     assert client.get(f"/operate/{sid}", follow_redirects=False).status_code == 403
     assert client.get(f"/operate/{sid}?token=guess", follow_redirects=False).status_code == 403
     live = registry.peek(sid)
-    assert live is not None and not live.realtime.paused
-    assert live.session.snapshot()["params"] == before
-    assert all(m.clutched is False for m in (x.mapping for x in live.session.masters.values()))
+    assert live is not None and not live.loop.paused
+    assert live.state().params == before
+    assert all(m.clutch is False for m in live.state().masters)
 
 
 def test_watch_of_a_stepped_session_is_a_409(client):
@@ -231,10 +234,10 @@ def test_each_realtime_session_gets_an_operator_console_and_delete_stops_it(clie
     body = client.post("/api/sessions", json={"realtime": True}).json()
     live = registry.peek(body["id"])
     op = live.console
-    assert op is not None and op.read_only is False and op.realtime is live.realtime
+    assert op is not None and op.read_only is False and op.loop is live.loop
     assert op.scene_choices and SCENE in op.scene_choices
     client.get(f"/watch/{body['id']}", follow_redirects=False)
-    watch, thread = live.watch_console, live.realtime._thread
+    watch, thread = live.watch_console, live.loop._thread
     client.delete(f"/api/sessions/{body['id']}", headers={"X-Operator-Token": body["token"]})
     assert op.stopped and watch.stopped and not thread.is_alive()
 
@@ -242,12 +245,12 @@ def test_each_realtime_session_gets_an_operator_console_and_delete_stops_it(clie
 def test_stepped_sessions_have_no_console_and_no_thread(client, registry):
     body = client.post("/api/sessions", json={"realtime": False}).json()
     live = registry.peek(body["id"])
-    assert live.console is None and live.realtime is None
-    assert not any(c.realtime is None for c in FakeConsole.made)
+    assert live.console is None and not live.is_realtime and not hasattr(live.loop, "_thread")
+    assert all(c.loop.realtime for c in FakeConsole.made)
 
 
 def test_scene_switch_from_the_console_replaces_the_sessions_realtime_loop(client, registry):
-    from app.scene import scene_ids
+    from app.sim.scene import scene_ids
 
     other = [s for s in scene_ids() if s != SCENE]
     if not other:
@@ -255,9 +258,9 @@ def test_scene_switch_from_the_console_replaces_the_sessions_realtime_loop(clien
     body = client.post("/api/sessions", json={"realtime": True}).json()
     live = registry.peek(body["id"])
     client.get(f"/watch/{body['id']}", follow_redirects=False)
-    old = live.realtime
+    old = live.loop
     new = live.console.on_switch_scene(other[0])
-    assert live.realtime is new and new.session.scene.id == other[0]
+    assert live.loop is new and new.scene.id == other[0]
     assert old._thread is None and new._thread.is_alive()
     assert live.watch_console.attached[-1] is new
     assert state(client, body["id"])["scene"] == other[0]

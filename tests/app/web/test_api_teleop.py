@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from app.api import create_app
-from app.registry import Registry
+from app.service.registry import Registry
+from app.web.app import create_app
 
 SCENE = "dvrk_peg_transfer"
 PAST_M = 0.010  # how far past the right shaft's axis the left shaft is asked to go

@@ -1,0 +1,1 @@
+"""Tools around the sessions: the paper's experiments, the benchmarks, the figures."""

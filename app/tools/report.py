@@ -1,0 +1,168 @@
+"""BENCHMARKS.md: every benchmark of the project, run again and written as one report.
+
+``vfi-teleop bench --report BENCHMARKS.md`` (what ``make bench`` runs) times the control step
+(built-in dVRK-shaped problem, each solver), the full scene steps, the robots' kinematics and
+the served console (control periods on time, render rate, gizmo latency), and writes the
+figures with the machine, the date and the command. Each section is one function returning
+markdown, so a new benchmark is one more entry of ``SECTIONS``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as dt
+import os
+import platform
+import sys
+from collections.abc import Callable, Iterator
+from importlib import metadata
+from pathlib import Path
+
+STEPS = 5000
+SERVE_SECONDS = 10
+SOLVERS = ("daqp", "gi", "quadprog")
+PACKAGES = ("numpy", "numba", "daqp", "pin", "qpsolvers", "viser", "uvicorn")
+
+
+def _cpu() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _memory_gib() -> str:
+    try:
+        kb = int(next(x for x in Path("/proc/meminfo").read_text().splitlines() if x.startswith("MemTotal")).split()[1])
+        return f"{kb / 2**20:.0f} GiB"
+    except (OSError, StopIteration, ValueError):
+        return "?"
+
+
+def machine() -> str:
+    versions = ", ".join(f"{p} {metadata.version(p)}" for p in PACKAGES if _installed(p))
+    return (f"- machine: {_cpu()}, {os.cpu_count()} cores, {_memory_gib()}, {platform.system()} {platform.release()}\n"
+            f"- Python {platform.python_version()}; {versions}\n"
+            f"- OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE', '(unset)')}")
+
+
+def _installed(p: str) -> bool:
+    try:
+        metadata.version(p)
+        return True
+    except metadata.PackageNotFoundError:
+        return False
+
+
+def _us(d: dict) -> str:
+    return f"{d['median']:.1f} | {d['p99']:.1f}"
+
+
+def control_step() -> str:
+    from .bench import bench
+
+    rows = []
+    for s in SOLVERS:
+        r = bench(steps=STEPS, solver=s)
+        rows.append(f"| {s} | {_us(r['step_us'])} | {_us(r['solve_us'])} | {_us(r['kinematics_us'])} | "
+                    f"{r['failed_solves']} |")
+    return ("## Control step, dVRK-shaped problem\n\n"
+            f"`vfi-teleop bench --steps {STEPS} --solver {','.join(SOLVERS)}`: two PSMs, a shaft-shaft segment "
+            "constraint coupling them, a tip-board plane per arm, joint limits, moving targets. A step is both "
+            "robots' kinematics, Problem (6) assembled and solved, and the integration. Times in us.\n\n"
+            "| solver | step median | step p99 | solve median | solve p99 | kinematics/robot median | p99 | failed |\n"
+            "|---|---|---|---|---|---|---|---|\n" + "\n".join(rows))
+
+
+def scene_steps() -> str:
+    from ..sim.scene import scene_ids
+    from .bench import bench
+
+    rows = []
+    for sid in scene_ids():
+        for s in SOLVERS[:2]:
+            r = bench(steps=STEPS, solver=s, scene=sid)
+            rows.append(f"| {sid} | {s} | {_us(r['step_us'])} | {_us(r['solve_us'])} | {r['failed_solves']} |")
+    return ("## Scene steps\n\n"
+            f"`vfi-teleop bench --steps {STEPS} --scene ID --solver daqp,gi`: a scene's whole `Session.step` "
+            "(mapping, kinematics, QP, integration, impedance) while every master circles 20 mm at 0.5 Hz. "
+            "Times in us.\n\n"
+            "| scene | solver | step median | step p99 | solve median | solve p99 | failed |\n|---|---|---|---|---|---|---|\n"
+            + "\n".join(rows))
+
+
+def kinematics() -> str:
+    from robots import psm, smartarm
+    from robots.bench import bench_kinematics
+
+    rows = []
+    for make in (psm, smartarm):
+        for compiled in (True, False):
+            robot = make()
+            robot.compiled = robot.compiled and compiled
+            r = bench_kinematics(robot, STEPS)
+            path = "compiled (robots/_kernel.py)" if compiled else "pinocchio"
+            rows.append(f"| {r['robot']} | {r['n']} | {path} | {r['median_us']:.1f} | {r['p99_us']:.1f} |")
+    return ("## Robot kinematics\n\n"
+            f"`python -m robots.bench --steps {STEPS}` (and `--pinocchio`): one `Robot.kinematics(q)` call (tip, "
+            "rotation, shaft and their Jacobians as one flat block) at random q. Times in us. The compiled "
+            "forward kinematics is ours: it is the per-step robot cost of every control period, and pinocchio's "
+            "path (the fallback for joint types the kernel does not know) is the comparison.\n\n"
+            "| robot | joints | path | median | p99 |\n|---|---|---|---|---|\n" + "\n".join(rows))
+
+
+@contextlib.contextmanager
+def _env(**values: str) -> Iterator[None]:
+    old = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def served_console() -> str:
+    from ..sim.scene import DEFAULT_SCENE
+    from .bench_serve import bench_serve
+
+    rows = []
+    for process in (True, False):
+        for priority in ("10", "0"):
+            with _env(VFI_TELEOP_RT_PRIORITY=priority), contextlib.redirect_stdout(sys.stderr):
+                r = bench_serve(DEFAULT_SCENE, seconds=SERVE_SECONDS, clients=4, process=process)
+            c, g = r["control"], r["gizmo_latency_ms"]
+            rows.append(f"| {'process' if process else 'thread'} | {'yes' if c['realtime_priority'] else 'no'} | "
+                        f"{c['on_time_pct']:.2f} | {c['rate_hz']:.0f} | {r['render']['rate_hz']:.1f} | "
+                        f"{g['median']:.1f} | {g['p99']:.1f} |")
+    return ("## Served console\n\n"
+            f"`vfi-teleop bench --serve --seconds {SERVE_SECONDS}` on the {DEFAULT_SCENE} scene: the control loop "
+            "(in a process of its own, as `serve` runs it, or in a thread of the server), a console and 4 websocket "
+            "clients that decode everything like browser tabs, one dragging a gizmo at 20 Hz. On time: 1 ms "
+            "periods that started before their deadline. Latency: gizmo message sent to the first snapshot of "
+            "a control period that used it (ms). Priority: SCHED_FIFO for the control loop where the OS allows it "
+            "(`VFI_TELEOP_RT_PRIORITY=0` turns it off).\n\n"
+            "| loop | real-time priority | on time % | control rate Hz | render Hz | latency median | latency p99 |\n"
+            "|---|---|---|---|---|---|---|\n" + "\n".join(rows))
+
+
+SECTIONS: tuple[Callable[[], str], ...] = (control_step, scene_steps, kinematics, served_console)
+
+
+def write_report(path: str | Path, command: str = "make bench") -> Path:
+    """Run every section and write the report to ``path``."""
+    started = dt.datetime.now().astimezone()
+    parts = [section() for section in SECTIONS]
+    head = ("# Benchmarks\n\n"
+            f"Regenerated by `{command}` (`vfi-teleop bench --report BENCHMARKS.md`) on "
+            f"{started:%Y-%m-%d %H:%M %Z}. Medians and 99th percentiles; the machine is shared and noisy, so "
+            "compare rows of one run, not runs.\n\n" + machine())
+    path = Path(path)
+    path.write_text("\n\n".join([head, *parts]) + "\n", encoding="utf-8")
+    return path

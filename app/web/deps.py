@@ -1,0 +1,89 @@
+"""What the routes share: the registry of the app, the operator token check, a session's
+public links and description, a scene's description."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+from fastapi import Depends, Request
+
+from ..service.registry import LiveSession, Registry
+from ..sim.scene import load_scene
+from .errors import ApiError
+
+STATIC_DIR = Path(__file__).resolve().parents[2] / "static"
+TOKEN_HELP = ("the operator token returned by POST /api/sessions, as the header X-Operator-Token "
+              "(or Authorization: Bearer TOKEN, or ?token=TOKEN)")
+
+
+def registry_of(request: Request) -> Registry:
+    return request.app.state.registry
+
+
+def base_url(request: Request) -> str:
+    return str(request.base_url).rstrip("/")
+
+
+def session_links(request: Request, live: LiveSession, token: bool = False) -> dict:
+    """Public links of a session; with ``token`` also the operator console link."""
+    base = base_url(request)
+    code = registry_of(request).store_link(live.configuration())
+    out = {
+        "watch_url": f"{base}/watch/{live.id}",
+        "share_url": f"{base}/d/{code}",
+        "state_url": f"{base}/api/sessions/{live.id}/state",
+    }
+    if token:
+        out["console_url"] = f"{base}/operate/{live.id}?token={live.token}"
+    return out
+
+
+def describe(request: Request, live: LiveSession) -> dict:
+    out = {
+        "id": live.id, "scene": live.scene_id, "title": live.scene.title, "realtime": live.is_realtime,
+        "origin": live.origin, "pinned": live.pinned, "created": live.created,
+        "has_console": live.console is not None, **session_links(request, live),
+    }
+    if live.is_realtime:
+        out["stats"] = live.loop.stats().to_json()
+    return out
+
+
+def token_of(request: Request) -> str | None:
+    tok = request.headers.get("x-operator-token")
+    auth = request.headers.get("authorization", "")
+    if not tok and auth.lower().startswith("bearer "):
+        tok = auth[7:].strip()
+    return tok or request.query_params.get("token")
+
+
+def live_session(request: Request, id: str) -> LiveSession:
+    return registry_of(request).get(id)
+
+
+def operator_session(request: Request, id: str) -> LiveSession:
+    """The session, if the request carries its operator token (403 otherwise)."""
+    live = registry_of(request).get(id)
+    if not live.check_token(token_of(request)):
+        raise ApiError(403, f"changing session {id!r} needs its operator token", "token", TOKEN_HELP)
+    return live
+
+
+Live = Annotated[LiveSession, Depends(live_session)]
+Operator = Annotated[LiveSession, Depends(operator_session)]
+
+
+def scene_info(scene_id: str) -> dict:
+    sc = load_scene(scene_id)
+    return {
+        "id": sc.id, "title": sc.title, "description": " ".join(sc.description.split()),
+        "robots": [{"name": r.name, "model": r.model, "base": r.base.model_dump()} for r in sc.robots],
+        "masters": [{"name": m.name, "robot": m.robot, "motion_scale": m.motion_scale} for m in sc.masters],
+        "constraints": [{"id": c.id, "kind": c.kind, "robots": c.robots, "d_safe": c.d_safe, "enabled": c.enabled}
+                        for c in sc.constraints],
+        "params": {**sc.controller.model_dump(include={"alpha", "beta", "eta", "eta_d", "dt", "solver"}),
+                   **sc.impedance.model_dump()},
+        "picture_url": f"/api/scenes/{sc.id}/picture.svg",
+        "demo_url": f"/demo/{sc.id}",
+    }
