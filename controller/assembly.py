@@ -1,9 +1,8 @@
 """Compiled assembly of Problem (6): objective blocks, joint bounds, VFI rows.
 
-Each kernel writes into preallocated buffers, so a control step makes a
-handful of compiled calls instead of hundreds of small numpy ones. The math is
-the one documented in ``tasks`` (objective), ``constraints`` (eqs. 4, 5 and
-the joint-limit dampers) and ``qp`` (the discretization feedback).
+Each kernel writes into buffers it is given (``workspace``). The math is the one
+documented in ``tasks`` (objective), ``constraints`` (eqs. 4, 5 and the
+joint-limit dampers) and ``qp`` (the discretization feedback).
 """
 
 from __future__ import annotations
@@ -73,15 +72,6 @@ def vfi_inequalities_into(W, w, norms, J, D, zeta, D_safe, D_safe_dot, sign, pre
 
 
 @jit
-def vfi_inequalities(J, D, zeta, D_safe, D_safe_dot, sign, pred, bound, eta_d, dt):
-    """(W, w, norms) of ``vfi_inequalities_into`` in new arrays."""
-    m, N = J.shape
-    W, w, norms = np.empty((m, N)), np.empty(m), np.empty(m)
-    vfi_inequalities_into(W, w, norms, J, D, zeta, D_safe, D_safe_dot, sign, pred, bound, eta_d, dt)
-    return W, w, norms
-
-
-@jit
 def predictions_into(pred, bound, J, D, zeta, q_dot, norms, dt):
     """Each row's prediction D + dt (J q_dot + zeta) for the next step, and the bound
     dt (||J|| ||q_dot|| + |zeta|) beyond which a prediction error is not a discretization error."""
@@ -92,35 +82,6 @@ def predictions_into(pred, bound, J, D, zeta, q_dot, norms, dt):
             s += J[i, j] * q_dot[j]
         pred[i] = D[i] + dt * (s + zeta[i])
         bound[i] = dt * (norms[i] * speed + abs(zeta[i])) + 1e-15
-
-
-@jit
-def predictions(J, D, zeta, q_dot, norms, dt):
-    """(pred, bound) of ``predictions_into`` in new arrays."""
-    m = J.shape[0]
-    pred, bound = np.empty(m), np.empty(m)
-    predictions_into(pred, bound, J, D, zeta, q_dot, norms, dt)
-    return pred, bound
-
-
-@jit
-def point_plane_rows(t, J_t, normals, offsets, normals_dot, offsets_dot):
-    """Signed point-plane rows for k planes n_k + eps d_k against one robot point.
-
-    d_k = <t, n_k> - d_k;  J_k = n_k^T J_t;  zeta_k = <t, n_k_dot> - d_k_dot.
-    Returns (D (k,), zeta (k,), J (k x n)).
-    """
-    k = normals.shape[0]
-    n = J_t.shape[1]
-    D = np.empty(k)
-    zeta = np.empty(k)
-    J = np.empty((k, n))
-    for i in range(k):
-        D[i] = normals[i, 0] * t[0] + normals[i, 1] * t[1] + normals[i, 2] * t[2] - offsets[i]
-        zeta[i] = normals_dot[i, 0] * t[0] + normals_dot[i, 1] * t[1] + normals_dot[i, 2] * t[2] - offsets_dot[i]
-        for j in range(n):
-            J[i, j] = normals[i, 0] * J_t[0, j] + normals[i, 1] * J_t[1, j] + normals[i, 2] * J_t[2, j]
-    return D, zeta, J
 
 
 @jit

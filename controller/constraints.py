@@ -20,46 +20,18 @@ robots' columns of the centralized q_dot (eq. 1).
 
 from __future__ import annotations
 
-import itertools
 import math
 from typing import Any, Literal, NamedTuple, Sequence
 
 import numpy as np
 
-from . import compiled
 from . import distances as dist
-from .assembly import joint_bounds_into, point_plane_rows
+from .assembly import joint_bounds_into
 from .dq import Array
+from .layout import LINE_POINT, PARAMS, PLANE, POINT, SEGMENT_END_TOLERANCE, SHAFT, SHAFT_SHAFT, TIP_TIP, WRIST
 from .primitives import segment_from_points
 
-_versions = itertools.count(1)
-_generation = [0]
-
-
-def constraint_generation() -> int:
-    """Changes whenever any VFI is created or changed (see ``VFI.version``)."""
-    return _generation[0]
-
 Zone = Literal["restricted", "safe"]
-
-
-class VFIRow(NamedTuple):
-    """One measured inequality before assembly: D, J per robot index, zeta, D_safe."""
-
-    D: float
-    zeta: float
-    D_safe: float
-    D_safe_dot: float
-    sign: float  # -1 restricted (eq. 4), +1 safe (eq. 5)
-    J: dict[int, Array]
-
-
-class VFIBlock(NamedTuple):
-    """A constraint's k rows: D (k,), zeta (k,), and J (k x n_i) for each robot it couples."""
-
-    D: Array
-    zeta: Array
-    J: tuple[Array, ...]
 
 
 class ConstraintReport(NamedTuple):
@@ -73,28 +45,38 @@ class ConstraintReport(NamedTuple):
     detail: str = ""
 
 
+def report(id: str, enabled: bool, d_safe: float, squared: bool, sign: float, D_rows: Sequence[float],
+           labels: Sequence[str]) -> ConstraintReport:
+    """The report of the worst of a constraint's rows: its distance d (m; sqrt(D) for squared
+    distances), d_safe and the violation max(0, -sign (d_safe - d)) (restricted: d below
+    d_safe; safe: d above it). No rows (not measured): distance NaN."""
+    if len(D_rows) == 0:
+        return ConstraintReport(id, enabled, float("nan"), d_safe, 0.0)
+    worst = None
+    for D, label in zip(D_rows, labels):
+        d = math.sqrt(max(D, 0.0)) if squared else float(D)
+        v = -sign * (d_safe - d)
+        if worst is None or v > worst[1]:
+            worst = (d, v, label)
+    d, v, label = worst
+    return ConstraintReport(id, enabled, d, d_safe, max(v, 0.0), label)
+
+
 class ProgramRows(NamedTuple):
-    """A constraint's rows for ``compiled.assemble``: kind, params (k x 8), labels (None:
-    the closest feature of each row)."""
+    """A constraint's rows for the compiled assembly: its kind (``layout``), params (k x
+    PARAMS) and a label per row (None: the closest feature of each row, as measured)."""
 
     kind: int
     params: Array
-    labels: list[str] | None
+    labels: tuple[str, ...] | None
 
 
-class VFI:
-    """Base class: one or more VFI rows between primitives (eqs. 4 and 5).
+class Versioned:
+    """Every change of a public attribute gives the object a new ``version`` (a count of
+    its own changes), so a QP holding it knows when to rebuild its compiled program.
+    Public arrays are stored read-only: change one by assigning a new array."""
 
-    Every change of a public attribute (enabled, d_safe, a primitive, its velocity)
-    gives the constraint a new ``version``, so a QP knows when to rebuild its
-    compiled program; the primitive arrays are read-only (assign a new array).
-    """
-
-    squared: bool = True
-    robots: tuple[int, ...] = ()
     version: int = 0
-    _last: tuple[list[float], list[str]] = ([], [])
-    _source: tuple | None = None  # (holder, first row, rows, labels) of the last compiled step
 
     def __setattr__(self, name: str, value: Any) -> None:
         if isinstance(value, np.ndarray) and not name.startswith("_"):
@@ -102,31 +84,18 @@ class VFI:
             value.flags.writeable = False
         object.__setattr__(self, name, value)
         if not name.startswith("_") and name != "version":
-            object.__setattr__(self, "version", next(_versions))
-            _generation[0] = self.version
+            object.__setattr__(self, "version", self.version + 1)
 
-    def program_rows(self) -> ProgramRows | None:
-        """The rows for the compiled assembly, or None when this constraint has none
-        (the QP then uses the reference assembly)."""
-        return None
 
-    @property
-    def last_D(self) -> list[float]:
-        """D of each row at the last step this constraint took part in."""
-        if self._source is None:
-            return self._last[0]
-        holder, r0, k, _ = self._source
-        return holder.D[r0:r0 + k].tolist()
+class VFI(Versioned):
+    """Base class: one or more VFI rows between primitives (eqs. 4 and 5).
 
-    @property
-    def last_detail(self) -> list[str]:
-        """Label of each row (closest feature, cuboid wall) at the last step."""
-        if self._source is None:
-            return self._last[1]
-        holder, r0, k, labels = self._source
-        if labels is not None:
-            return labels
-        return [dist.FEATURES[int(x)] for x in holder.feature[r0:r0 + k]]
+    Subclasses give ``measure`` (the readable math, one Distance or PairDistance per row)
+    and ``program_rows`` (the same rows for the compiled assembly; a test checks both agree).
+    """
+
+    squared: bool = True
+    robots: tuple[int, ...] = ()
 
     def __init__(self, id: str, d_safe: float, zone: Zone, enabled: bool = True):
         if not np.isfinite(d_safe) or d_safe < 0.0:
@@ -151,63 +120,25 @@ class VFI:
         return self.d_safe, self.d_safe_dot
 
     def measure(self, kins: Sequence[Any]) -> list[tuple[Any, str]]:
-        """Subclasses: a list of (Distance or PairDistance, label), one per row."""
+        """One (Distance or PairDistance, label) per row at the kinematics kins."""
         raise NotImplementedError
 
-    def _block(self, kins: Sequence[Any]) -> tuple[VFIBlock, list[str]]:
-        """Rows stacked; the default builds them from ``measure``, subclasses may compile it."""
-        measured = self.measure(kins)
-        D = np.array([m.D for m, _ in measured])
-        if len(self.robots) == 2:
-            J = (np.array([m.J1 for m, _ in measured]), np.array([m.J2 for m, _ in measured]))
-            zeta = np.zeros(len(measured))
-        else:
-            J = (np.array([m.J for m, _ in measured]),)
-            zeta = np.array([m.zeta for m, _ in measured])
-        return VFIBlock(D, zeta, J), [label for _, label in measured]
-
-    def block(self, kins: Sequence[Any]) -> VFIBlock:
-        """Measure the distances at the current kinematics: D, zeta and J per robot (stacked rows)."""
-        b, labels = self._block(kins)
-        self._source = None
-        self._last = (b.D.tolist(), labels)
-        return b
-
-    def rows(self, kins: Sequence[Any]) -> list[VFIRow]:
-        """The same measurement as ``block``, one VFIRow per inequality."""
-        b = self.block(kins)
-        D_safe, D_safe_dot = self.D_safe()
-        return [
-            VFIRow(float(b.D[k]), float(b.zeta[k]), D_safe, D_safe_dot, self.sign,
-                   {r: J[k] for r, J in zip(self.robots, b.J)})
-            for k in range(len(b.D))
-        ]
+    def program_rows(self) -> ProgramRows:
+        """The rows for the compiled assembly."""
+        raise NotImplementedError
 
     def distance_of(self, D: float) -> float:
         """Distance in m from the measured D (square root of squared distances)."""
         return math.sqrt(max(D, 0.0)) if self.squared else float(D)
 
-    def report(self) -> ConstraintReport:
-        """Current distance, safe distance and violation (m) of the worst row."""
-        return self.report_of(self.last_D, self.last_detail, self.enabled)
-
     def measure_report(self, kins: Sequence[Any]) -> ConstraintReport:
-        """The report at ``kins`` without changing this constraint's state (any thread)."""
-        b, labels = self._block(kins)
-        return self.report_of(b.D.tolist(), labels, self.enabled)
+        """The report at ``kins`` (this constraint is not changed; any thread)."""
+        measured = self.measure(kins)
+        return self.report_of([m.D for m, _ in measured], [label for _, label in measured], self.enabled)
 
     def report_of(self, D_rows: Sequence[float], labels: Sequence[str], enabled: bool) -> ConstraintReport:
-        if not D_rows:
-            return ConstraintReport(self.id, enabled, float("nan"), self.d_safe, 0.0)
-        sign = -self.sign
-        worst = None
-        for D, label in zip(D_rows, labels):
-            d = self.distance_of(D)
-            v = sign * (self.d_safe - d)
-            if worst is None or v > worst[1]:
-                worst = (d, v, label)
-        d, v, label = worst
-        return ConstraintReport(self.id, enabled, d, self.d_safe, max(v, 0.0), label)
+        """The report (``report``) of rows measured as D_rows with these labels."""
+        return report(self.id, enabled, self.d_safe, self.squared, self.sign, D_rows, labels)
 
 
 class PointToPlane(VFI):
@@ -231,15 +162,9 @@ class PointToPlane(VFI):
         k = kins[self.robots[0]]
         return [(dist.point_to_plane(k.tip, self.n, self.d_pi, self.n_dot, self.d_pi_dot), "")]
 
-    def _block(self, kins):
-        tip = kins[self.robots[0]].tip
-        D, zeta, J = point_plane_rows(tip.t, tip.J_t, self.n[None], np.array([self.d_pi]),
-                                      self.n_dot[None], np.array([self.d_pi_dot]))
-        return VFIBlock(D, zeta, (J,)), [""]
-
     def program_rows(self):
         row = np.concatenate([self.n, [self.d_pi], self.n_dot, [self.d_pi_dot]])
-        return ProgramRows(compiled.PLANE, row[None], [""])
+        return ProgramRows(PLANE, row[None], ("",))
 
 
 class Cuboid(VFI):
@@ -266,19 +191,17 @@ class Cuboid(VFI):
         self.normals = np.concatenate([-axes, axes], 0)[[0, 3, 1, 4, 2, 5]]
         wall = self.center[None, :] - self.normals * np.repeat(self.half_extents, 2)[:, None]
         self.offsets = np.einsum("ij,ij->i", wall, self.normals)
-        self._zero6x3, self._zero6 = np.zeros((6, 3)), np.zeros(6)
 
-    LABELS = [f"wall {f}" for f in FACES]
+    LABELS = tuple(f"wall {f}" for f in FACES)
 
-    def _block(self, kins):
+    def measure(self, kins):
         tip = kins[self.robots[0]].tip
-        D, zeta, J = point_plane_rows(tip.t, tip.J_t, self.normals, self.offsets, self._zero6x3, self._zero6)
-        return VFIBlock(D, zeta, (J,)), self.LABELS
+        return [(dist.point_to_plane(tip, n, d), label) for n, d, label in zip(self.normals, self.offsets, self.LABELS)]
 
     def program_rows(self):
-        rows = np.zeros((6, compiled.PARAMS))
+        rows = np.zeros((6, PARAMS))
         rows[:, 0:3], rows[:, 3] = self.normals, self.offsets
-        return ProgramRows(compiled.PLANE, rows, self.LABELS)
+        return ProgramRows(PLANE, rows, self.LABELS)
 
 
 class PointToPoint(VFI):
@@ -295,7 +218,7 @@ class PointToPoint(VFI):
         return [(dist.point_to_point(kins[self.robots[0]].tip, self.p, self.p_dot), "")]
 
     def program_rows(self):
-        return ProgramRows(compiled.POINT, np.concatenate([self.p, self.p_dot, [0.0, 0.0]])[None], [""])
+        return ProgramRows(POINT, np.concatenate([self.p, self.p_dot, [0.0, 0.0]])[None], ("",))
 
 
 class LineToPoint(VFI):
@@ -316,7 +239,7 @@ class LineToPoint(VFI):
         return [(dist.line_to_point(kins[self.robots[0]].shaft.line, self.p, self.p_dot), "")]
 
     def program_rows(self):
-        return ProgramRows(compiled.LINE_POINT, np.concatenate([self.p, self.p_dot, [0.0, 0.0]])[None], [""])
+        return ProgramRows(LINE_POINT, np.concatenate([self.p, self.p_dot, [0.0, 0.0]])[None], ("",))
 
 
 class TipToTip(VFI):
@@ -331,7 +254,7 @@ class TipToTip(VFI):
         return [(dist.point_to_point_pair(kins[a].tip, kins[b].tip), "point-point")]
 
     def program_rows(self):
-        return ProgramRows(compiled.TIP_TIP, np.zeros((1, compiled.PARAMS)), ["point-point"])
+        return ProgramRows(TIP_TIP, np.zeros((1, PARAMS)), ("point-point",))
 
 
 SEGMENTS = ("shaft", "wrist")
@@ -361,22 +284,16 @@ class ShaftToShaft(VFI):
         return k.shaft if self.segments[which] == "shaft" else segment_from_points(k.shaft.b, k.tip)
 
     def measure(self, kins):
-        m = dist.segment_to_segment_pair(self.segment(kins, 0), self.segment(kins, 1))
+        m = dist.segment_to_segment_pair(self.segment(kins, 0), self.segment(kins, 1), SEGMENT_END_TOLERANCE)
         return [(m, m.feature)]
 
-    def _block(self, kins):
-        D, J1, J2, k = dist.segment_pair_kernel(
-            *dist._segment_args(self.segment(kins, 0)), *dist._segment_args(self.segment(kins, 1)),
-            compiled.SEGMENT_END_TOLERANCE)
-        return VFIBlock(np.array((D,)), np.zeros(1), (J1[None], J2[None])), [dist.FEATURES[k]]
-
     def program_rows(self):
-        row = np.zeros((1, compiled.PARAMS))
-        row[0, :2] = [SEGMENTS.index(x) for x in self.segments]
-        return ProgramRows(compiled.SHAFT_SHAFT, row, None)
+        row = np.zeros((1, PARAMS))
+        row[0, :2] = [SHAFT if x == "shaft" else WRIST for x in self.segments]
+        return ProgramRows(SHAFT_SHAFT, row, None)
 
 
-class JointLimits:
+class JointLimits(Versioned):
     """Joint position and velocity limits of one robot as bounds on q_dot.
 
     Position limits as velocity dampers (Cheng et al. 1994):
@@ -384,7 +301,8 @@ class JointLimits:
     so q never crosses a limit in discrete time, intersected with the velocity
     limits -qd_max <= q_dot <= qd_max. In the form W q_dot <= w this is
     [-I; I] q_dot <= [k (q - q_min); k (q_max - q)] plus the velocity rows;
-    the QP passes it to the solver as box bounds.
+    the QP passes it to the solver as box bounds. Like a VFI, every change gives
+    it a new ``version``.
     """
 
     def __init__(self, q_min: Array, q_max: Array, qd_max: Array, k: float = 10.0):
@@ -398,19 +316,13 @@ class JointLimits:
     def bounds(self, q: Array, dt: float) -> tuple[Array, Array]:
         """(lb, ub) on q_dot; when q is outside a limit the bound lets it move back only."""
         lb, ub = np.empty(len(q)), np.empty(len(q))
-        self.bounds_into(lb, ub, 0, np.asarray(q, dtype=float), dt)
+        joint_bounds_into(lb, ub, 0, np.asarray(q, dtype=float), self.q_min, self.q_max, self.qd_max,
+                          self.gain(dt))
         return lb, ub
 
-    def bounds_into(self, lb: Array, ub: Array, off: int, q: Array, dt: float) -> None:
-        """Write the bounds into lb[off:off+n], ub[off:off+n] (outside a limit by more
-        than qd_max/k the joint moves back at full speed, never further out)."""
-        joint_bounds_into(lb, ub, off, q, self.q_min, self.q_max, self.qd_max, min(self.k, 1.0 / dt))
-
-    def inequality(self, q: Array, dt: float) -> tuple[Array, Array]:
-        """The same limits as rows W q_dot <= w (for inspection and tests)."""
-        lb, ub = self.bounds(q, dt)
-        n = len(q)
-        return np.vstack([-np.eye(n), np.eye(n)]), np.concatenate([-lb, ub])
+    def gain(self, dt: float) -> float:
+        """The damper gain used at period dt: k, at most 1/dt."""
+        return min(self.k, 1.0 / dt)
 
     def margin(self, q: Array) -> float:
         """Smallest distance of q to its position limits (rad or m; < 0 means outside)."""

@@ -1,20 +1,44 @@
-"""The flat kinematics block of one robot: what the compiled assembly reads.
+"""The arrays the compiled step reads, and the named offsets into them.
 
-One float array per robot and step holds every value and Jacobian row the QP
-needs, so the whole Problem (6) can be assembled by one compiled call:
+Every offset here is a module-level int, so numba compiles it as a constant: a kernel
+writes ``V[A:A + 3]``, never ``V[7:10]``.
+
+Kinematics block of one robot (one float array per robot and step):
 
     block = [ values (VALUES) | Jacobian rows (ROWS x n, row-major) ]
 
-values: t (0:3) tip position, m; r (3:7) tip rotation wxyz; a (7:10), b (10:13)
-shaft ends (b on the tool-tip side), m; l (13:16) shaft direction a -> b;
-m (16:19) its moment a x l, m; vec(R) (19:28) tip rotation matrix, row-major.
+values: t (T: 3) tip position, m; r (R: 4) tip rotation wxyz; a (A: 3), b (B: 3)
+shaft ends (b on the tool-tip side), m; l (L: 3) shaft direction a -> b; m (M: 3)
+its moment a x l, m; vec(R) (RMAT: 9) tip rotation matrix, row-major.
 
-Jacobian rows (each n wide): J_t (0:3), J_w (3:6) angular velocity, J_r (6:10)
-quaternion rate, J_ta (10:13), J_tb (13:16) shaft ends, J_l (16:19), J_m (19:22).
+Jacobian rows (each n wide): J_t (J_T: 3), J_w (J_W: 3) angular velocity, J_r (J_R: 4)
+quaternion rate, J_a (J_A: 3), J_b (J_B: 3) shaft ends, J_l (J_L: 3), J_m (J_M: 3).
 
-``robots`` fills it in its compiled kinematics kernel; ``pack`` builds it from
-any object with ``tip``, ``rotation`` and ``shaft`` attributes (tests, custom
-robots), so the compiled assembly accepts every kinematics the reference one does.
+``robots`` fills it in its compiled kinematics kernel; ``pack`` builds it from any
+object with ``tip``, ``rotation`` and ``shaft`` attributes (tests, custom robots).
+
+The tables of one QP (``program.build``; p robots, N joint velocities, m VFI rows):
+
+* robot table (int64, p x ROBOT_COLS): ROBOT_N joints, ROBOT_BLOCK start of its
+  block in the concatenated blocks, ROBOT_COL its first column of q_dot;
+* robot gains (float, p x GAIN_COLS): GAIN_WEIGHT beta_i, GAIN_LIMIT the joint-limit
+  damper gain k_i (negative: the robot has no limits, its q_dot is unbounded);
+* joint table (float, N x JOINT_COLS): JOINT_LAMBDA damping diagonal, JOINT_Q_MIN,
+  JOINT_Q_MAX (rad or m), JOINT_QD_MAX (rad/s or m/s);
+* row kinds (int64, m x KIND_COLS): KIND_KIND one of the kinds below, KIND_A and
+  KIND_B the robots of the row (KIND_B = KIND_A for one-robot rows);
+* row values (float, m x ROW_COLS): ROW_PARAMS (PARAMS numbers, per kind below),
+  ROW_D_SAFE, ROW_D_SAFE_DOT and ROW_SIGN (-1 restricted zone, eq. 4; +1 safe, eq. 5);
+* settings (float, SETTINGS): ALPHA, ETA (1/s), ETA_D (1/s), DT (s), REG (Hessian
+  regularization), INF (the solvers' infinity).
+
+Row kinds and their params:
+
+    PLANE        tip of a - plane n + eps d      n (3), d, n_dot (3), d_dot   signed, m
+    POINT        tip of a - workspace point p    p (3), p_dot (3)             squared, m^2
+    LINE_POINT   shaft line of a - point p       p (3), p_dot (3)             squared
+    TIP_TIP      tip of a - tip of b             -                            squared
+    SHAFT_SHAFT  segment of a - segment of b     which (2): SHAFT or WRIST    squared
 """
 
 from __future__ import annotations
@@ -25,13 +49,34 @@ import numpy as np
 
 from .dq import Array
 
+# ---- kinematics block
 VALUES = 28
 ROWS = 22
+T, R, A, B, L, M, RMAT = 0, 3, 7, 10, 13, 16, 19  # value offsets
+J_T, J_W, J_R, J_A, J_B, J_L, J_M = 0, 3, 6, 10, 13, 16, 19  # Jacobian row offsets
 
-# value offsets
-T, R, A, B, L, M, RMAT = 0, 3, 7, 10, 13, 16, 19
-# Jacobian row offsets
-J_T, J_W, J_R, J_A, J_B, J_L, J_M = 0, 3, 6, 10, 13, 16, 19
+# ---- tables of the compiled step
+ROBOT_N, ROBOT_BLOCK, ROBOT_COL = 0, 1, 2
+ROBOT_COLS = 3
+GAIN_WEIGHT, GAIN_LIMIT = 0, 1
+GAIN_COLS = 2
+JOINT_LAMBDA, JOINT_Q_MIN, JOINT_Q_MAX, JOINT_QD_MAX = 0, 1, 2, 3
+JOINT_COLS = 4
+KIND_KIND, KIND_A, KIND_B = 0, 1, 2
+KIND_COLS = 3
+PARAMS = 8
+ROW_PARAMS, ROW_D_SAFE, ROW_D_SAFE_DOT, ROW_SIGN = 0, 8, 9, 10
+ROW_COLS = 11
+ALPHA, ETA, ETA_D, DT, REG, INF = 0, 1, 2, 3, 4, 5
+SETTINGS = 6
+
+# ---- row kinds
+PLANE, POINT, LINE_POINT, TIP_TIP, SHAFT_SHAFT = 0, 1, 2, 3, 4
+SHAFT, WRIST = 0, 1
+"""SHAFT_SHAFT params: the shaft a -> b, or the wrist b -> tip (the straight line from the
+shaft's end to the tool tip)."""
+SEGMENT_END_TOLERANCE = 1e-9
+"""A closest-point parameter within this of 0 or 1 counts as a segment end."""
 
 
 def block_size(n: int) -> int:
@@ -40,8 +85,9 @@ def block_size(n: int) -> int:
 
 
 def pack(k: Any) -> Array:
-    """The block of a kinematics object (``tip``, ``rotation``, ``shaft``; ``J6_tip`` and
-    ``tip_R`` are optional and zero when missing: the assembly does not read them)."""
+    """The block of a kinematics object: its own ``block``, or one built from ``tip``,
+    ``rotation`` and ``shaft`` (``J6_tip`` and ``tip_R`` are optional and zero when
+    missing: the assembly does not read them)."""
     block = getattr(k, "block", None)
     if block is not None:
         return block

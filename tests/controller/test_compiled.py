@@ -1,11 +1,11 @@
-"""The compiled assembly builds exactly the problem the reference assembly builds.
+"""The compiled step builds exactly the problem the test oracle builds (``reference_qp``).
 
-Two TeleopQPs, one ``assembly="compiled"`` and one ``assembly="reference"`` (the
-per-constraint ``block`` path, written independently from the constraint
-objects), run in lockstep in closed loop with every constraint kind; the H, f,
-W, w, lb, ub they hand to the solver and the joint velocities must agree to
-rounding, also across the discretization feedback, constraint toggles, d_safe
-and primitive changes and the closest-feature switches of the shaft pair.
+A TeleopQP and a ``ReferenceQP`` (Problem (6) from the constraint objects' readable
+``measure``, written independently of the compiled kernels) run in lockstep in closed
+loop with every constraint kind; the H, f, W, w, lb, ub the solver gets and the joint
+velocities must agree to rounding, also across the discretization feedback,
+constraint toggles, d_safe, primitive and beta changes and the closest-feature
+switches of the shaft pair.
 """
 
 from __future__ import annotations
@@ -26,26 +26,9 @@ from controller import (
     TipToTip,
 )
 from controller.layout import pack
-from controller.solvers import make_backend
 
 from .chain import Arm7, RandomChain
-
-
-class Spy:
-    """A backend that records the problem it is given and passes it on."""
-
-    def __init__(self, name: str):
-        self.inner = make_backend(name)
-        self.name = self.inner.name
-        self.seen: list[np.ndarray] | None = None
-
-    def solve(self, H, f, W, w, lb, ub):
-        self.seen = [np.array(a, dtype=float) for a in (H, f, W, w, lb, ub)]
-        return self.inner.solve(H, f, W, w, lb, ub)
-
-    def solve_workspace(self, ws):
-        self.seen = [np.array(a, dtype=float) for a in (ws.H, ws.f, ws.W, ws.w, ws.lb, ws.ub)]
-        return self.inner.solve_workspace(ws)
+from .reference_qp import ReferenceQP
 
 
 def constraints(k0, k1):
@@ -66,20 +49,16 @@ def constraints(k0, k1):
     return [plane, box, ball, entry, tips, shafts]
 
 
-def make_pair(assembly: str, arms, solver: str = "daqp"):
+def make_pair(arms, solver: str = "daqp"):
+    """A TeleopQP and the oracle over the same robots, each with its own constraints."""
     qs = [a.q_home.copy() for a in arms]
     kins = [a.kinematics(q) for a, q in zip(arms, qs)]
-    qp = TeleopQP(
-        [a.n for a in arms],
-        [np.full(arms[0].n, 0.01), np.linspace(0.005, 0.02, arms[1].n)],
-        [JointLimits(arms[0].q_min, arms[0].q_max, arms[0].qd_max), None],  # robot 2 unbounded
-        constraints(*kins),
-        QPParameters(alpha=0.9, beta=0.3, eta=40.0, eta_d=8.0, dt=1e-3),
-        solver=solver,
-        assembly=assembly,
-    )
-    qp._backend = Spy(solver)
-    return qp, qs
+    args = lambda: ([a.n for a in arms],  # noqa: E731
+                    [np.full(arms[0].n, 0.01), np.linspace(0.005, 0.02, arms[1].n)],
+                    [JointLimits(arms[0].q_min, arms[0].q_max, arms[0].qd_max), None],  # robot 2 unbounded
+                    constraints(*kins),
+                    QPParameters(alpha=0.9, beta=0.3, eta=40.0, eta_d=8.0, dt=1e-3))
+    return TeleopQP(*args(), solver=solver), ReferenceQP(*args()), qs
 
 
 def close(a, b, tol=1e-10):
@@ -89,13 +68,13 @@ def close(a, b, tol=1e-10):
     assert np.max(np.abs(a - b), initial=0.0) <= tol * scale, np.max(np.abs(a - b))
 
 
-def test_compiled_and_reference_assembly_build_the_same_problem_in_closed_loop():
+def test_compiled_step_and_the_oracle_build_the_same_problem_in_closed_loop():
     left = Arm7(base=np.array([0.0, -0.06, 0.0]))
     right = Arm7(base=np.array([0.0, 0.06, 0.0]))
     right.qd_max = np.full(7, 1.5)
     arms = [left, right]
-    fast, q_fast = make_pair("compiled", arms)
-    ref, q_ref = make_pair("reference", arms)
+    fast, ref, q_fast = make_pair(arms)
+    q_ref = [q.copy() for q in q_fast]
     k0 = [a.kinematics(q) for a, q in zip(arms, q_fast)]
     start = [k.tip.t.copy() for k in k0]
     rots = [k.rotation.r.copy() for k in k0]
@@ -117,54 +96,55 @@ def test_compiled_and_reference_assembly_build_the_same_problem_in_closed_loop()
                 qp.constraints[2].enabled = True
         kf = [a.kinematics(q) for a, q in zip(arms, q_fast)]
         kr = [a.kinematics(q) for a, q in zip(arms, q_ref)]
-        predicted += ref._layout is not None and ref._executed(np.concatenate(q_ref))
+        predicted += ref.layout is not None and ref.executed(np.concatenate(q_ref))
         rf = fast.step(q_fast, kf, targets)
         rr = ref.step(q_ref, kr, targets)
-        assert rf.ok and rr.ok, (rf.status, rr.status)
-        for got, want in zip(fast._backend.seen, ref._backend.seen):
+        assert rf.ok and rr.ok, rf.status
+        for got, want in zip(fast.last_problem(), rr.problem):
             close(got, want)
-        close(np.concatenate(rf.q_dot), np.concatenate(rr.q_dot), 1e-8)
-        close(np.array(rf.t_tilde), np.array(rr.t_tilde))
-        close(np.array(rf.r_tilde), np.array(rr.r_tilde))
-        for cf, cr in zip(fast.constraints, ref.constraints):
-            assert cf.last_D == pytest.approx(cr.last_D, abs=1e-12)
-        assert [c.last_detail for c in fast.constraints] == [c.last_detail for c in ref.constraints]
-        features.add(fast.constraints[5].last_detail[0])
+        close(np.concatenate(rf.q_dot), rr.q_dot, 1e-8)
+        close(np.array(rf.t_tilde), rr.t_tilde)
+        close(np.array(rf.r_tilde), rr.r_tilde)
+        for c, rep in zip(fast.constraints, rf.constraints):
+            if c.enabled:
+                want = c.report_of(rr.D[c.id], rr.labels[c.id], True)
+                assert rep.distance == pytest.approx(want.distance, abs=1e-9)
+                assert rep.detail == want.detail
+            else:
+                assert c.id not in rr.D and rep.enabled is False
+        features.add(rf.constraints[5].detail)
         q_fast = rf.q_next
-        q_ref = [q + dt * qd for q, qd in zip(q_ref, rr.q_dot)]
+        q_ref = [q + dt * qd for q, qd in zip(q_ref, np.split(rr.q_dot, [7]))]
         close(np.concatenate(q_fast), np.concatenate(q_ref), 1e-9)
     assert len(features) >= 2, features  # the shaft pair switched closest features
     assert predicted > 500  # the discretization feedback was in use most of the time
-    active = [r.distance < 2 * r.safe_distance for r in fast.reports()]
+    active = [r.distance < 2 * r.safe_distance for r in rf.constraints]
     assert sum(active) >= 2
 
 
-def test_compiled_assembly_accepts_kinematics_without_a_flat_block():
+def test_compiled_step_accepts_kinematics_without_a_flat_block():
     """Kinematics objects with tip/rotation/shaft only (a custom robot) are packed."""
     chains = [RandomChain(7, seed=3, base=np.array([0.0, -0.2, 0.0])), RandomChain(6, seed=4)]
     qs = [c.random_q() for c in chains]
     kins = [c.kinematics(q) for c, q in zip(chains, qs)]
-    qps = [TeleopQP([7, 6], [np.full(7, 0.02), np.full(6, 0.02)], [None, None],
-                    [ShaftToShaft("s", 0, 1, 0.01), PointToPlane("p", 1, [0, 0, 1], -1.0)], assembly=a)
-           for a in ("compiled", "reference")]
-    for qp in qps:
-        qp._backend = Spy("daqp")
+    args = ([7, 6], [np.full(7, 0.02), np.full(6, 0.02)], [None, None],
+            [ShaftToShaft("s", 0, 1, 0.01), PointToPlane("p", 1, [0, 0, 1], -1.0)], QPParameters())
+    qp, ref = TeleopQP(*args), ReferenceQP(*args)
     targets = [Target(k.tip.t + [0.01, 0.0, 0.0], k.rotation.r) for k in kins]
-    res = [qp.step(qs, kins, targets) for qp in qps]
-    assert all(r.ok for r in res)
-    for got, want in zip(qps[0]._backend.seen, qps[1]._backend.seen):
-        close(got, want)
+    res, want = qp.step(qs, kins, targets), ref.step(qs, kins, targets)
+    assert res.ok and want.ok
+    for got, w in zip(qp.last_problem(), want.problem):
+        close(got, w)
     assert pack(kins[0]).shape == (28 + 22 * 7,)
 
 
-def test_gi_in_the_compiled_call_gives_daqps_solution():
+def test_gi_in_the_compiled_step_gives_daqps_solution_in_closed_loop():
     left = Arm7(base=np.array([0.0, -0.06, 0.0]))
     right = Arm7(base=np.array([0.0, 0.06, 0.0]))
     arms = [left, right]
     runs = {}
     for solver in ("gi", "daqp"):
-        qp, qs = make_pair("compiled", arms, solver)
-        qp._backend = make_backend(solver)
+        qp, _, qs = make_pair(arms, solver)
         k0 = [a.kinematics(q) for a, q in zip(arms, qs)]
         start = [k.tip.t.copy() for k in k0]
         traj = []
@@ -176,6 +156,7 @@ def test_gi_in_the_compiled_call_gives_daqps_solution():
             qs = res.q_next
             traj.append(np.concatenate(res.q_dot))
         runs[solver] = np.array(traj)
+    assert np.max(np.abs(runs["gi"])) > 0.05  # the robots moved
     assert np.max(np.abs(runs["gi"] - runs["daqp"])) < 1e-7
 
 
@@ -233,20 +214,20 @@ def test_wrist_segments_compiled_equal_reference_and_finite_differences(segments
         qs = [rng.uniform(a.q_min, a.q_max) * [0.3, 0.3, 1.0, 1.0, 0.8, 0.8] for a in arms]
         qs = [np.clip(q, a.q_min, a.q_max) for q, a in zip(qs, arms)]
         kins = [a.kinematics(q) for a, q in zip(arms, qs)]
-        ref = c._block(kins)[0]
-        qps = [TeleopQP([6, 6], [np.full(6, 0.01)] * 2, [None, None], [c], assembly=asm) for asm in ("compiled", "reference")]
-        for qp in qps:
-            qp._backend = Spy("daqp")
-            qp.step(qs, kins, [Target(k.tip.t, k.rotation.r) for k in kins])
-        for got, want in zip(qps[0]._backend.seen, qps[1]._backend.seen):
+        ref = c.measure(kins)[0][0]
+        args = ([6, 6], [np.full(6, 0.01)] * 2, [None, None], [c], QPParameters())
+        qp, oracle = TeleopQP(*args), ReferenceQP(*args)
+        targets = [Target(k.tip.t, k.rotation.r) for k in kins]
+        qp.step(qs, kins, targets)
+        for got, want in zip(qp.last_problem(), oracle.step(qs, kins, targets).problem):
             close(got, want)
         h = 1e-6
-        J = np.concatenate(ref.J, axis=1)[0]
+        J = np.concatenate([ref.J1, ref.J2])
         for col in range(12):
             dq = [np.zeros(6), np.zeros(6)]
             dq[col // 6][col % 6] = h
-            Dp = c._block([a.kinematics(q + d) for a, q, d in zip(arms, qs, dq)])[0].D[0]
-            Dm = c._block([a.kinematics(q - d) for a, q, d in zip(arms, qs, dq)])[0].D[0]
+            Dp = c.measure([a.kinematics(q + d) for a, q, d in zip(arms, qs, dq)])[0][0].D
+            Dm = c.measure([a.kinematics(q - d) for a, q, d in zip(arms, qs, dq)])[0][0].D
             assert (Dp - Dm) / (2 * h) == pytest.approx(J[col], abs=1e-7)
 
 

@@ -9,6 +9,7 @@ distance; residuals by central differences in time of the workspace motion alone
 from __future__ import annotations
 
 from types import SimpleNamespace
+from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from hypothesis import given, settings, strategies as st
 from hypothesis.extra.numpy import arrays
 
 from controller import distances as dist
+from controller.distances import PairDistance
 from controller.constraints import (
     Cuboid,
     LineToPoint,
@@ -571,6 +573,33 @@ def test_coplanar_shafts_that_do_not_touch_have_a_positive_distance(two_chains):
 ETA = 10.0
 
 
+class Row(NamedTuple):
+    """One measured inequality: D, zeta, D_safe, D_safe_dot, sign and J per robot index."""
+
+    D: float
+    zeta: float
+    D_safe: float
+    D_safe_dot: float
+    sign: float
+    J: dict
+
+
+def rows(c, kins):
+    """A constraint's rows from its readable ``measure`` (what the oracle assembles)."""
+    D_safe, D_safe_dot = c.D_safe()
+    out = []
+    for m, _ in c.measure(kins):
+        if isinstance(m, PairDistance):
+            out.append(Row(m.D, 0.0, D_safe, D_safe_dot, c.sign, {c.robots[0]: m.J1, c.robots[1]: m.J2}))
+        else:
+            out.append(Row(m.D, m.zeta, D_safe, D_safe_dot, c.sign, {c.robots[0]: m.J}))
+    return out
+
+
+def labels(c, kins):
+    return [label for _, label in c.measure(kins)]
+
+
 def reference_row(zone, J, D, D_safe, zeta, D_safe_dot, eta=ETA):
     """reference.md section 5: restricted -J q_dot <= eta (D - D_safe) + zeta_safe,
     safe J q_dot <= eta (D_safe - D) - zeta_safe, zeta_safe = zeta - D_safe_dot."""
@@ -581,7 +610,7 @@ def reference_row(zone, J, D, D_safe, zeta, D_safe_dot, eta=ETA):
 
 
 def row_inequality(row, robot, eta=ETA):
-    """The inequality a VFIRow stands for: sign J q_dot <= sign (eta (D_safe - D) - zeta_safe)."""
+    """The inequality a Row stands for: sign J q_dot <= sign (eta (D_safe - D) - zeta_safe)."""
     zeta_safe = row.zeta - row.D_safe_dot
     return row.sign * row.J[robot], row.sign * (eta * (row.D_safe - row.D) - zeta_safe)
 
@@ -619,7 +648,7 @@ def test_point_to_plane_row_restricted_zone(chain):
     c.n_dot = np.array([0.1, 0.2, -0.1])
     c.n_dot = c.n_dot - (c.n_dot @ n) * n  # primitives are read-only: assign a new array
     c.d_pi_dot = 0.3
-    (row,) = c.rows([k])
+    (row,) = rows(c, [k])
     assert row.sign == -1.0
     assert row.D == pytest.approx(0.05, abs=1e-14)
     assert row.D_safe == 0.02  # signed plane distance: d_safe as is, not squared
@@ -631,7 +660,7 @@ def test_point_to_plane_row_restricted_zone(chain):
         return float(tip(chain, x).t @ nt - (d_pi + tau * c.d_pi_dot))
 
     check_row_semantics(row, 0, "restricted", D_along, q, rng)
-    rep = c.report()
+    rep = c.measure_report([k])
     assert (rep.id, rep.enabled) == ("floor", True)
     assert rep.distance == pytest.approx(0.05, abs=1e-14)
     assert rep.safe_distance == 0.02
@@ -643,15 +672,13 @@ def test_point_to_plane_report_violation_when_too_close(chain):
     k = chain.kinematics(q)
     n = np.array([0.0, 0.0, 1.0])
     c = PointToPlane("floor", 0, n, float(k.tip.t[2]) - 0.004, d_safe=0.01)
-    c.rows([k])
-    rep = c.report()
+    rep = c.measure_report([k])
     assert rep.distance == pytest.approx(0.004, abs=1e-14)
     assert rep.violation == pytest.approx(0.006, abs=1e-14)
     # behind the plane: negative signed distance, violation d_safe + depth
     c2 = PointToPlane("floor", 0, n, float(k.tip.t[2]) + 0.003, d_safe=0.01)
-    c2.rows([k])
-    assert c2.report().distance == pytest.approx(-0.003, abs=1e-14)
-    assert c2.report().violation == pytest.approx(0.013, abs=1e-14)
+    assert c2.measure_report([k]).distance == pytest.approx(-0.003, abs=1e-14)
+    assert c2.measure_report([k]).violation == pytest.approx(0.013, abs=1e-14)
 
 
 def test_line_to_point_entry_sphere_safe_zone_row_and_report(chain):
@@ -666,7 +693,7 @@ def test_line_to_point_entry_sphere_safe_zone_row_and_report(chain):
     assert c.zone == "safe"
     c.p_dot = rng.normal(size=3) * 0.1
     c.d_safe_dot = 0.02
-    (row,) = c.rows([k])
+    (row,) = rows(c, [k])
     assert row.sign == 1.0
     assert row.D == pytest.approx(0.003 ** 2, abs=1e-14)
     assert row.D_safe == pytest.approx(0.005 ** 2, abs=1e-16)
@@ -679,15 +706,14 @@ def test_line_to_point_entry_sphere_safe_zone_row_and_report(chain):
     assert_jacobian(row.J[0], finite_difference(lambda x: D_along(x, 0.0), q))
     assert row.zeta == pytest.approx(time_derivative(lambda tau: D_along(q, tau)), abs=1e-8)
     check_row_semantics(row, 0, "safe", D_along, q, rng)
-    rep = c.report()
+    rep = c.measure_report([k])
     assert rep.distance == pytest.approx(0.003, abs=1e-12)  # metres: sqrt of D
     assert rep.safe_distance == 0.005
     assert rep.violation == 0.0
     # the shaft 8 mm from the entry point: outside the 5 mm sphere by 3 mm
     c.p = k.tip.t - 0.05 * line.l + 0.008 * off
-    c.rows([k])
-    assert c.report().distance == pytest.approx(0.008, abs=1e-12)
-    assert c.report().violation == pytest.approx(0.003, abs=1e-12)
+    assert c.measure_report([k]).distance == pytest.approx(0.008, abs=1e-12)
+    assert c.measure_report([k]).violation == pytest.approx(0.003, abs=1e-12)
 
 
 def test_point_to_point_sphere_restricted_row(chain):
@@ -697,13 +723,13 @@ def test_point_to_point_sphere_restricted_row(chain):
     p = k.tip.t + np.array([0.03, 0.0, -0.04])  # 5 cm away
     c = PointToPoint("ball", 0, p, d_safe=0.06)
     c.p_dot = np.array([0.1, -0.2, 0.05])
-    (row,) = c.rows([k])
+    (row,) = rows(c, [k])
     assert row.sign == -1.0 and row.D_safe == pytest.approx(0.0036, abs=1e-16)
     D_along = lambda x, tau: float(np.sum((tip(chain, x).t - p - tau * c.p_dot) ** 2))
     assert_jacobian(row.J[0], finite_difference(lambda x: D_along(x, 0.0), q))
     assert row.zeta == pytest.approx(time_derivative(lambda tau: D_along(q, tau)), abs=1e-8)
     check_row_semantics(row, 0, "restricted", D_along, q, rng)
-    rep = c.report()
+    rep = c.measure_report([k])
     assert rep.distance == pytest.approx(0.05, abs=1e-12)
     assert rep.violation == pytest.approx(0.01, abs=1e-12)
 
@@ -717,7 +743,7 @@ def test_tip_to_tip_row_has_jacobians_for_both_robot_indices(two_chains, indices
     qq = [q1, q2]
     i, j = indices
     c = TipToTip("tips", i, j, d_safe=0.01)
-    (row,) = c.rows(kins)
+    (row,) = rows(c, kins)
     assert set(row.J) == {0, 1}
     assert row.sign == -1.0 and row.zeta == 0.0 and row.D_safe == pytest.approx(1e-4, abs=1e-18)
     chains = [c1, c2]
@@ -730,7 +756,7 @@ def test_tip_to_tip_row_has_jacobians_for_both_robot_indices(two_chains, indices
         assert row.J[r].shape == (chains[r].n,)
         assert_jacobian(row.J[r], finite_difference(lambda x: D_of(x, r), qq[r]))
     d = np.linalg.norm(kins[0].tip.t - kins[1].tip.t)
-    rep = c.report()
+    rep = c.measure_report(kins)
     assert rep.distance == pytest.approx(d, abs=1e-12)
     assert rep.violation == max(0.01 - d, 0.0)
     # the inequality on the stacked q_dot = [q1_dot, q2_dot] against FD of D along it
@@ -758,10 +784,10 @@ def test_shaft_to_shaft_row_couples_both_robots_and_reports_metres(two_chains):
     seg2_of = attach(c2, q2, a2, b2)
     kins = [k1, SimpleNamespace(tip=k2.tip, shaft=seg2_of(q2))]
     c = ShaftToShaft("shafts", 0, 1, d_safe=0.006)
-    (row,) = c.rows(kins)
+    (row,) = rows(c, kins)
     assert set(row.J) == {0, 1} and row.sign == -1.0 and row.zeta == 0.0
     assert row.D_safe == pytest.approx(0.006 ** 2, abs=1e-18)
-    assert c.last_detail == ["line-line"]
+    assert labels(c, kins) == ["line-line"]
 
     def D_of(x, y):
         u, v = c1.kinematics(x).shaft, seg2_of(y)
@@ -771,7 +797,7 @@ def test_shaft_to_shaft_row_couples_both_robots_and_reports_metres(two_chains):
     J1, J2 = pair_fd(D_of, q1, q2)
     assert_jacobian(row.J[0], J1)
     assert_jacobian(row.J[1], J2)
-    rep = c.report()
+    rep = c.measure_report(kins)
     assert rep.distance == pytest.approx(0.004, abs=1e-10)
     assert rep.safe_distance == 0.006
     assert rep.violation == pytest.approx(0.002, abs=1e-10)
@@ -782,10 +808,9 @@ def test_disabled_constraint_reports_enabled_false(chain):
     q = qs(chain)[0]
     k = chain.kinematics(q)
     c = PointToPoint("off", 0, k.tip.t + np.array([0.0, 0.0, 0.01]), d_safe=0.02, enabled=False)
-    rep0 = c.report()
+    rep0 = c.report_of([], [], c.enabled)  # no rows measured
     assert rep0.enabled is False and np.isnan(rep0.distance) and rep0.violation == 0.0
-    c.rows([k])
-    rep = c.report()
+    rep = c.measure_report([k])
     assert rep.enabled is False
     assert rep.distance == pytest.approx(0.01, abs=1e-12)
     assert rep.violation == pytest.approx(0.01, abs=1e-12)
@@ -802,17 +827,17 @@ def test_cuboid_tip_at_the_centre_is_half_extents_from_every_wall():
     center, half = np.array([0.1, -0.2, 0.3]), np.array([0.05, 0.08, 0.12])
     c = Cuboid("box", 0, center, half, R=R)
     k = fixed_tip(center, rng=rng)
-    rows = c.rows([k])
-    assert len(rows) == 6
-    np.testing.assert_allclose([r.D for r in rows], np.repeat(half, 2), atol=1e-14)
-    assert c.last_detail == [f"wall {f}" for f in ("+x", "-x", "+y", "-y", "+z", "-z")]
-    for r in rows:
+    measured = rows(c, [k])
+    assert len(measured) == 6
+    np.testing.assert_allclose([r.D for r in measured], np.repeat(half, 2), atol=1e-14)
+    assert labels(c, [k]) == [f"wall {f}" for f in ("+x", "-x", "+y", "-y", "+z", "-z")]
+    for r in measured:
         assert r.sign == -1.0 and r.D_safe == 0.0 and r.zeta == 0.0
     # each row's Jacobian is its inward normal times J_t: +x wall has normal -R[:, 0]
     normals = np.array([-R[:, 0], R[:, 0], -R[:, 1], R[:, 1], -R[:, 2], R[:, 2]])
-    for r, nrm in zip(rows, normals):
+    for r, nrm in zip(measured, normals):
         np.testing.assert_allclose(r.J[0], nrm @ k.tip.J_t, atol=1e-14)
-    rep = c.report()
+    rep = c.measure_report([k])
     assert rep.violation == 0.0
     assert rep.distance == pytest.approx(half.min(), abs=1e-14)
 
@@ -825,12 +850,12 @@ def test_cuboid_outside_by_one_millimetre_violates_that_wall(axis, face):
     c = Cuboid("box", 0, center, half, R=R)
     sgn = 1.0 if face[0] == "+" else -1.0
     t = center + sgn * (half[axis] + 1e-3) * R[:, axis]
-    rows = c.rows([fixed_tip(t, rng=rng)])
-    D = {c.last_detail[i]: r.D for i, r in enumerate(rows)}
+    kins = [fixed_tip(t, rng=rng)]
+    D = {label: r.D for label, r in zip(labels(c, kins), rows(c, kins))}
     assert D[f"wall {face}"] == pytest.approx(-1e-3, abs=1e-14)
     opposite = ("-" if sgn > 0 else "+") + face[1]
     assert D[f"wall {opposite}"] == pytest.approx(2 * half[axis] + 1e-3, abs=1e-14)
-    rep = c.report()
+    rep = c.measure_report(kins)
     assert rep.detail == f"wall {face}"
     assert rep.violation == pytest.approx(1e-3, abs=1e-14)
     assert rep.distance == pytest.approx(-1e-3, abs=1e-14)
@@ -841,18 +866,18 @@ def test_cuboid_rows_match_finite_differences_on_a_chain(chain):
     k = chain.kinematics(q)
     R = random_rotation(np.random.default_rng(20))
     c = Cuboid("box", 0, k.tip.t + 0.01, np.array([0.1, 0.2, 0.3]), R=R, d_safe=0.005)
-    rows = c.rows([k])
+    measured = rows(c, [k])
 
     def D_of(x):
         kk = chain.kinematics(x)
-        return np.array([r.D for r in Cuboid("b", 0, k.tip.t + 0.01, np.array([0.1, 0.2, 0.3]), R=R).rows([kk])])
+        return np.array([r.D for r in rows(Cuboid("b", 0, k.tip.t + 0.01, np.array([0.1, 0.2, 0.3]), R=R), [kk])])
 
     J = finite_difference(D_of, q)
-    for i, r in enumerate(rows):
+    for i, r in enumerate(measured):
         assert_jacobian(r.J[0], J[i])
         assert r.D_safe == 0.005
     # the signed wall distances of a point inside sum to the box size along each axis
-    Ds = np.array([r.D for r in rows])
+    Ds = np.array([r.D for r in measured])
     np.testing.assert_allclose(Ds[0::2] + Ds[1::2], 2 * np.array([0.1, 0.2, 0.3]), atol=1e-14)
 
 
@@ -884,10 +909,10 @@ def test_squared_constraint_safe_distance_rate_is_twice_d_safe_times_its_rate(ch
     k = chain.kinematics(q)
     c = PointToPoint("p", 0, k.tip.t + 0.1, d_safe=0.03)
     c.d_safe_dot = -0.2
-    (row,) = c.rows([k])
+    (row,) = rows(c, [k])
     assert row.D_safe == pytest.approx(0.03 ** 2, abs=1e-18)
     assert row.D_safe_dot == pytest.approx(time_derivative(lambda tau: (0.03 + tau * -0.2) ** 2), abs=1e-9)
     pl = PointToPlane("f", 0, np.array([0.0, 0.0, 1.0]), 0.0, d_safe=0.03)
     pl.d_safe_dot = -0.2
-    (row,) = pl.rows([k])
+    (row,) = rows(pl, [k])
     assert (row.D_safe, row.D_safe_dot) == (0.03, -0.2)

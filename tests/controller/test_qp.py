@@ -136,8 +136,8 @@ def slide_against(constraint_kind, discretization):
         q = q + 1e-3 * res.q_dot[0]
         worst = max(worst, res.constraints[0].violation)
         margin = min(margin, lim.margin(q))
-    qp.step([q], [arm.kinematics(q)], [Target(t_d, r0)])
-    return worst, margin, qp.constraints[0].report().distance
+    last = qp.step([q], [arm.kinematics(q)], [Target(t_d, r0)])
+    return worst, margin, last.constraints[0].distance
 
 
 @pytest.mark.parametrize("kind,bound", [("plane", 1e-6), ("sphere", 10e-6)])
@@ -200,8 +200,8 @@ def test_joint_limits_stop_a_joint_at_its_limit_in_discrete_time():
         lb, ub = lim.bounds(q, 1e-3)
         q = q + 1e-3 * ub  # the most aggressive admissible step
         assert np.all(q <= arm.q_max + 1e-15)
-    W, w = lim.inequality(q, 1e-3)
-    assert W.shape == (14, 7) and np.all(W @ np.zeros(7) <= w + 1e-15)
+    lb, ub = lim.bounds(q, 1e-3)
+    assert np.all(lb <= 1e-15) and np.all(ub >= -1e-15)  # q_dot = 0 stays admissible at the limit
 
 
 def test_disabled_constraint_does_not_act_and_reports_disabled():
@@ -240,3 +240,66 @@ def test_a_robot_that_does_not_move_does_not_wind_up_the_discretization_feedback
     np.testing.assert_allclose(res.q_dot[0], first.q_dot[0], atol=1e-9)
     v = k.tip.J_t @ res.q_dot[0]
     assert v[2] >= -10.0 * 0.01 - 1e-9  # still eta_d times the distance to the plane
+
+
+def two_arm_qps():
+    """Two QPs over one arm each, with constraints of their own."""
+    arm = Arm7()
+    q = arm.q_home.copy()
+    k = arm.kinematics(q)
+    out = []
+    for name in ("a", "b"):
+        board = PointToPlane(f"{name}_board", 0, [0, 0, 1], float(k.tip.t[2]) - 0.02, 0.001)
+        out.append(TeleopQP([7], [np.full(7, 0.01)], [JointLimits(arm.q_min, arm.q_max, arm.qd_max)], [board]))
+    return out, q, k
+
+
+def test_a_constraint_change_rebuilds_only_the_program_of_the_qp_holding_it():
+    (qa, qb), q, k = two_arm_qps()
+    target = [Target(k.tip.t - [0.0, 0.0, 0.05], k.rotation.r)]
+    for qp in (qa, qb):
+        for _ in range(3):
+            qp.step([q], [k], target)
+    assert (qa.program_builds, qb.program_builds) == (1, 1)
+    qa.constraints[0].d_safe = 0.004  # a change of a's constraint
+    for qp in (qa, qb):
+        qp.step([q], [k], target)
+    assert (qa.program_builds, qb.program_builds) == (2, 1)
+    qb.constraints[0].enabled = False
+    qb.limits = [None]  # and of b's limits
+    for qp in (qa, qb):
+        qp.step([q], [k], target)
+    assert (qa.program_builds, qb.program_builds) == (2, 2)
+    other = PointToPlane("nobody's", 0, [0, 0, 1], 0.0)
+    other.d_pi = 1.0  # a constraint no QP holds
+    for qp in (qa, qb):
+        qp.step([q], [k], target)
+    assert (qa.program_builds, qb.program_builds) == (2, 2)
+    # the rebuilt program acts: a's board is 16 mm below the tip (20 mm, minus 4 mm d_safe)
+    v = k.tip.J_t @ qa.step([q], [k], target).q_dot[0]
+    assert v[2] == pytest.approx(-qa.params.eta_d * 0.016, rel=1e-6)
+
+
+def test_a_kept_result_reports_the_distances_its_step_measured():
+    """A StepResult holds its own data: later steps and constraint changes do not alter it."""
+    arm = Arm7()
+    q = arm.q_home.copy()
+    k = arm.kinematics(q)
+    board = PointToPlane("board", 0, [0, 0, 1], float(k.tip.t[2]) - 0.03, 0.002)
+    qp = TeleopQP([7], [np.full(7, 0.01)], [None], [board])
+    target = [Target(k.tip.t - [0.0, 0.0, 0.05], k.rotation.r)]
+    kept, kept_at = None, None
+    for i in range(300):
+        kins = [arm.kinematics(q)]
+        res = qp.step([q], kins, target)
+        if i == 10:
+            kept, kept_at = res, board.measure_report(kins)
+        q = res.q_next[0]
+    board.d_safe = 0.005
+    qp.step([q], [arm.kinematics(q)], target)
+    now = board.measure_report([arm.kinematics(q)])
+    assert now.distance < kept_at.distance - 0.005  # the tip moved toward the board since
+    (rep,) = kept.constraints
+    assert rep.distance == pytest.approx(kept_at.distance, abs=1e-12)
+    assert rep.safe_distance == 0.002  # the d_safe of that step
+    assert not any(isinstance(v, TeleopQP) for v in kept)
