@@ -42,6 +42,17 @@ def out_size(N: int, m: int, p: int) -> int:
     return 2 * N + 7 * p + 2 * m
 
 
+def out_views(dofs: list[int], m: int) -> tuple:
+    """Slices of ``out``: (q_dot per robot, q_next per robot, t_tilde, r_tilde, D, feature)."""
+    N, p = int(sum(dofs)), len(dofs)
+    c = np.concatenate([[0], np.cumsum(dofs)]).astype(int)
+    q_dot = tuple(slice(int(a), int(b)) for a, b in zip(c[:-1], c[1:]))
+    q_next = tuple(slice(N + s.start, N + s.stop) for s in q_dot)
+    o = 2 * N
+    return (q_dot, q_next, slice(o, o + 3 * p), slice(o + 3 * p, o + 7 * p), slice(o + 7 * p, o + 7 * p + m),
+            slice(o + 7 * p + m, o + 7 * p + 2 * m))
+
+
 @jit
 def _problem(ws, N, m):
     """(H, f, W, w, lb, ub) views of the workspace."""

@@ -167,7 +167,7 @@ class TeleopQP:
         sizes = [block_size(n) for n in self.dofs]
         self._robots[:, ROBOT_BLOCK] = np.concatenate([[0], np.cumsum(sizes)[:-1]])
         self._blocks_len = int(sum(sizes))
-        self._slices = [slice(int(a), int(b)) for a, b in zip(self.offsets[:-1], self.offsets[1:])]
+        self._views: dict[int, tuple] = {}  # slices of ``out`` per number of rows
         self._program: program.Program | None = None
         self.program_builds = 0
         """How many times this QP built its program (a new one after a change of its constraints)."""
@@ -294,16 +294,17 @@ class TeleopQP:
         return self._result(out, prog, finite, status, solve_time)
 
     def _result(self, out: Array, prog: program.Program, finite: bool, status: str, solve_time: float) -> StepResult:
-        """The StepResult of a step's ``out`` (``compiled.finish``)."""
-        p, N, m = len(self.dofs), self.N, len(prog.kinds)
-        t_tilde = out[2 * N:2 * N + 3 * p].reshape(p, 3)
-        r_tilde = out[2 * N + 3 * p:2 * N + 7 * p].reshape(p, 4)
-        o = 2 * N + 7 * p
-        q_dot, q_next = [out[s] for s in self._slices], [out[N + s.start:N + s.stop] for s in self._slices]
+        """The StepResult of a step's ``out`` (``compiled.finish``), as views of it."""
+        views = self._views.get(len(prog.kinds))
+        if views is None:
+            views = self._views[len(prog.kinds)] = compiled.out_views(self.dofs, len(prog.kinds))
+        q_dot, q_next, t_tilde, r_tilde, D, feature = views
+        p = len(self.dofs)
         if not finite:
             self.reset()
             status = NON_FINITE
         elif status != "solved":
             status = f"QP failed ({status}): holding still"
-        return StepResult(q_dot, finite and status == "solved", status, solve_time, t_tilde, r_tilde, q_next,
-                          out[o:o + m], out[o + m:o + 2 * m], prog.spans)
+        return StepResult([out[s] for s in q_dot], finite and status == "solved", status, solve_time,
+                          out[t_tilde].reshape(p, 3), out[r_tilde].reshape(p, 4), [out[s] for s in q_next],
+                          out[D], out[feature], prog.spans)

@@ -96,10 +96,6 @@ class MasterSlaveMapping:
         self._held = (t_s.copy(), r_s.copy())
         self._master = (t_m.copy(), r_m.copy())
 
-    @property
-    def engaged(self) -> bool:
-        return self._anchor is not None
-
     def set_clutch(self, pressed: bool, t_m: Array, r_m: Array) -> None:
         """Press: hold the desired pose. Release: re-anchor at the current master pose."""
         if pressed == self.clutched:
@@ -143,10 +139,6 @@ class CartesianImpedance(NamedTuple):
 
     eta_f: float
     eta_V: float
-
-    def force(self, t_tilde_master: Array, t_dot_master: Array) -> Array:
-        """Gamma = -eta_f t_tilde^master - eta_V t_dot_master (N)."""
-        return -self.eta_f * np.asarray(t_tilde_master) - self.eta_V * np.asarray(t_dot_master)
 
     def master_force(self, mapping: MasterSlaveMapping, t: Array, t_d: Array, t_dot_master: Array) -> Array:
         """Gamma for slave tip t and desired t_d (m, slave frame), master velocity (m/s)."""

@@ -9,8 +9,7 @@ runs the same functions as plain Python: correct but slow.
 joint tree and the tool parameters are one constant table T taken from the pinocchio
 model at construction and at ``set_base`` (``Robot._fk_table``), and the result, the
 flat block of ``controller.layout``, is written into W, which the caller allocates
-(boxing an array that numba allocated costs about 1 us more than ``np.empty``). About
-1.8 us per call on a 2-core development machine, 0.7 us of it the dispatch;
+(so no array is allocated inside the compiled code and boxed on return);
 ``tool_kinematics`` (the same tool primitives from a given Jacobian and two poses) is
 what the pinocchio fallback path of ``Robot.kinematics`` calls.
 
@@ -52,6 +51,7 @@ import os
 import numpy as np
 
 from controller.dq import shepperd
+from controller import layout as lay
 from controller.layout import ROWS, VALUES
 
 try:  # pragma: no cover - exercised by whichever mode the suite runs in
@@ -107,15 +107,15 @@ def tool_kinematics_into(JW, Ht, Ha, params, W):  # pragma: no cover - compiled
     lz = Ha[2, 0] * u0 + Ha[2, 1] * u1 + Ha[2, 2] * u2
     bx, by, bz = ax + L * lx, ay + L * ly, az + L * lz
     mx, my, mz = ay * lz - az * ly, az * lx - ax * lz, ax * ly - ay * lx
-    V[0], V[1], V[2] = tx, ty, tz
-    V[3], V[4], V[5], V[6] = qw, qx, qy, qz
-    V[7], V[8], V[9] = ax, ay, az
-    V[10], V[11], V[12] = bx, by, bz
-    V[13], V[14], V[15] = lx, ly, lz
-    V[16], V[17], V[18] = mx, my, mz
-    V[19], V[20], V[21] = r00, r01, r02
-    V[22], V[23], V[24] = r10, r11, r12
-    V[25], V[26], V[27] = r20, r21, r22
+    V[lay.T], V[lay.T + 1], V[lay.T + 2] = tx, ty, tz
+    V[lay.R], V[lay.R + 1], V[lay.R + 2], V[lay.R + 3] = qw, qx, qy, qz
+    V[lay.A], V[lay.A + 1], V[lay.A + 2] = ax, ay, az
+    V[lay.B], V[lay.B + 1], V[lay.B + 2] = bx, by, bz
+    V[lay.L], V[lay.L + 1], V[lay.L + 2] = lx, ly, lz
+    V[lay.M], V[lay.M + 1], V[lay.M + 2] = mx, my, mz
+    V[lay.RMAT], V[lay.RMAT + 1], V[lay.RMAT + 2] = r00, r01, r02
+    V[lay.RMAT + 3], V[lay.RMAT + 4], V[lay.RMAT + 5] = r10, r11, r12
+    V[lay.RMAT + 6], V[lay.RMAT + 7], V[lay.RMAT + 8] = r20, r21, r22
     for j in range(n):
         if params[4 + j] == 0.0:  # joint j does not move the tip (a branch of a tree)
             for i in range(ROWS):
@@ -124,30 +124,30 @@ def tool_kinematics_into(JW, Ht, Ha, params, W):  # pragma: no cover - compiled
         vx, vy, vz = JW[0, j], JW[1, j], JW[2, j]
         wx, wy, wz = JW[3, j], JW[4, j], JW[5, j]
         # tip: v_O + w x t; w; r_dot = (1/2) (0, w) r
-        J[0, j] = vx + wy * tz - wz * ty
-        J[1, j] = vy + wz * tx - wx * tz
-        J[2, j] = vz + wx * ty - wy * tx
-        J[3, j], J[4, j], J[5, j] = wx, wy, wz
-        J[6, j] = -0.5 * (wx * qx + wy * qy + wz * qz)
-        J[7, j] = 0.5 * (qw * wx + wy * qz - wz * qy)
-        J[8, j] = 0.5 * (qw * wy + wz * qx - wx * qz)
-        J[9, j] = 0.5 * (qw * wz + wx * qy - wy * qx)
-        if params[4 + n + j] == 0.0:
-            for i in range(10, ROWS):
+        J[lay.J_T, j] = vx + wy * tz - wz * ty
+        J[lay.J_T + 1, j] = vy + wz * tx - wx * tz
+        J[lay.J_T + 2, j] = vz + wx * ty - wy * tx
+        J[lay.J_W, j], J[lay.J_W + 1, j], J[lay.J_W + 2, j] = wx, wy, wz
+        J[lay.J_R, j] = -0.5 * (wx * qx + wy * qy + wz * qz)
+        J[lay.J_R + 1, j] = 0.5 * (qw * wx + wy * qz - wz * qy)
+        J[lay.J_R + 2, j] = 0.5 * (qw * wy + wz * qx - wx * qz)
+        J[lay.J_R + 3, j] = 0.5 * (qw * wz + wx * qy - wy * qx)
+        if params[4 + n + j] == 0.0:  # joint j does not move the shaft: zero shaft rows
+            for i in range(lay.J_A, ROWS):
                 J[i, j] = 0.0
             continue
-        J[10, j] = vx + wy * az - wz * ay  # a_dot = v_O + w x a
-        J[11, j] = vy + wz * ax - wx * az
-        J[12, j] = vz + wx * ay - wy * ax
-        J[13, j] = vx + wy * bz - wz * by  # b_dot = v_O + w x b
-        J[14, j] = vy + wz * bx - wx * bz
-        J[15, j] = vz + wx * by - wy * bx
-        J[16, j] = wy * lz - wz * ly  # l_dot = w x l
-        J[17, j] = wz * lx - wx * lz
-        J[18, j] = wx * ly - wy * lx
-        J[19, j] = vy * lz - vz * ly + wy * mz - wz * my  # m_dot = v_O x l + w x m
-        J[20, j] = vz * lx - vx * lz + wz * mx - wx * mz
-        J[21, j] = vx * ly - vy * lx + wx * my - wy * mx
+        J[lay.J_A, j] = vx + wy * az - wz * ay  # a_dot = v_O + w x a
+        J[lay.J_A + 1, j] = vy + wz * ax - wx * az
+        J[lay.J_A + 2, j] = vz + wx * ay - wy * ax
+        J[lay.J_B, j] = vx + wy * bz - wz * by  # b_dot = v_O + w x b
+        J[lay.J_B + 1, j] = vy + wz * bx - wx * bz
+        J[lay.J_B + 2, j] = vz + wx * by - wy * bx
+        J[lay.J_L, j] = wy * lz - wz * ly  # l_dot = w x l
+        J[lay.J_L + 1, j] = wz * lx - wx * lz
+        J[lay.J_L + 2, j] = wx * ly - wy * lx
+        J[lay.J_M, j] = vy * lz - vz * ly + wy * mz - wz * my  # m_dot = v_O x l + w x m
+        J[lay.J_M + 1, j] = vz * lx - vx * lz + wz * mx - wx * mz
+        J[lay.J_M + 2, j] = vx * ly - vy * lx + wx * my - wy * mx
 
 
 TREE_WIDTH = 20

@@ -37,10 +37,8 @@ that carry it:
   ``segment_from_points`` for the rigid shaft);
 
 so the shaft rows have zero columns for the joints between the shaft link and the tip.
-Per call about 11-13 us median on a 2-core development machine (``python -m
-robots.bench``; the pinocchio path it replaced: 16-19 us on the same machine, same
-runs): about 3 us for the copy of q and the compiled call, the rest for the result
-objects (16 numpy views of the block and 7 named tuples, about 0.25 us each). A model
+The named primitives of the result are views of its block, made on first access (the
+QP reads the block only; ``python -m robots.bench`` times both). A model
 with a joint type the kernel does not know (anything but pinocchio's RX/RY/RZ, PX/PY/PZ, RevoluteUnaligned,
 PrismaticUnaligned) falls back to pinocchio (``computeJointJacobians`` and two frame
 placements) followed by the same tool kernel (``Robot.compiled`` is False).
@@ -62,7 +60,7 @@ import pinocchio as pin
 import yourdfpy
 
 from controller import layout as lay
-from controller.dq import Array, quaternion_from_matrix, rotation_matrix
+from controller.dq import Array, rotation_matrix
 from controller.layout import ROWS, VALUES
 from controller.primitives import Line, Point, Rotation, Segment
 
@@ -358,10 +356,9 @@ class Robot:
     def kinematics(self, q: Array) -> RobotKinematics:
         """One FK pass at q (n,) -> tip, rotation, shaft and extra frames with Jacobians.
 
-        Cost: one compiled call (FK of the joint tree, WORLD Jacobian, tool primitives;
-        see the module docstring); about 5 us, and about 6 us more on the first access to
-        the named primitives (views of the block, made then). Extra frames
-        add a pinocchio ``computeJointJacobians`` and their frame Jacobians. Outputs are
+        One compiled call (FK of the joint tree, WORLD Jacobian, tool primitives; see the
+        module docstring); the named primitives are views of the block made on their first
+        access. Extra frames add a pinocchio ``computeJointJacobians`` and their frame Jacobians. Outputs are
         fresh arrays (views of one array owned by the result, ``block``, and a copy of q).
         """
         q = np.array(q, dtype=float)  # our own copy: it is also the result's q
@@ -408,11 +405,6 @@ class Robot:
         the wrist segment (``controller.constraints.SEGMENTS``)."""
         k = self.kinematics(q)
         return float(np.linalg.norm(k.tip.t - k.shaft.b.t))
-
-    def tip_pose(self, q: Array) -> tuple[Array, Array]:
-        """Tool-tip position (m) and rotation r (wxyz, w >= 0) at q."""
-        t, R = self.frame_pose(q, self.model.frames[self._fid_tip].name)
-        return t, quaternion_from_matrix(R)
 
     # ------------------------------------------------------------------ visuals
     @property
