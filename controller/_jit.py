@@ -1,10 +1,14 @@
 """Numba compilation for the small numeric kernels of the control step.
 
-Every step evaluates dozens of 3-vector and 3 x n expressions; as numpy calls
-each costs about a microsecond of dispatch on this class of machine, compiled
-they cost nanoseconds. ``jit`` compiles in nopython mode and caches the machine
-code next to the sources, so only the first run on a machine pays the compile.
-Set ``VFI_TELEOP_NO_JIT=1`` to run the same functions as plain Python/numpy.
+Every step evaluates dozens of 3-vector and 3 x n expressions; as numpy calls each
+pays Python's dispatch, compiled together they cost a few arithmetic operations.
+``jit`` compiles in nopython mode and caches the machine code next to the sources
+(``__pycache__``), so only the first run pays the compile.
+
+numba keys a cached function on its own source file only: after editing a kernel,
+the cached callers in other modules still hold the old code until their cache goes
+(delete ``controller/__pycache__/*.nb[ic]``, or set ``NUMBA_CACHE_DIR`` to a fresh
+folder). Set ``VFI_TELEOP_NO_JIT=1`` to run the same functions as plain Python/numpy.
 """
 
 from __future__ import annotations

@@ -33,8 +33,8 @@ C8 = np.diag([1.0, -1.0, -1.0, -1.0, 1.0, -1.0, -1.0, -1.0])
 
 
 def cross(a: Array, b: Array) -> Array:
-    """a x b. For single 3-vectors this is ~30x faster than ``np.cross`` (which
-    pays for axis handling on every call); stacked inputs go to ``np.cross``."""
+    """a x b. Single 3-vectors by scalar arithmetic (``np.cross`` pays for its axis
+    handling on every call); stacked inputs go to ``np.cross``."""
     if a.ndim == 1 and b.ndim == 1:
         x, y, z = a.tolist()
         u, v, w = b.tolist()

@@ -2,8 +2,10 @@
 
     min (1/2) x^T H x + f^T x   s.t.  A x <= b,  lb <= x <= ub,   H positive definite
 
-Written for the small dense problems of the control step (tens of variables and
-rows) so that the whole step, assembly and solve, runs in one compiled call.
+For the small dense problems of the control step (tens of variables and rows):
+``compiled.step_gi`` runs it inside the compiled step. An opt-in backend
+(``solver="gi"``); the default is DAQP, and the tests hold this solver to DAQP's
+solutions and verdicts on random QPs and in closed loop.
 
 The method starts at the unconstrained minimum x = -H^{-1} f and adds the most
 violated constraint p at each iteration, keeping the active set's KKT system in

@@ -2,11 +2,14 @@
 
 Unbounded variables have lb = -INF, ub = INF (1e30, what PIQP and DAQP take as infinite).
 
-``piqp`` keeps one ``piqp.DenseSolver`` and updates it in place (qpsolvers'
-``solve_qp`` would build a fresh solver each call); ``daqp`` calls DAQP
-directly; any other name goes through ``qpsolvers.solve_qp``. Every backend
-returns a ``Solution`` and never raises on a numerical failure: a failure is
-``x = None`` plus a status text.
+``TeleopQP`` solves ``daqp`` (the default) and ``gi`` inside its compiled step
+(``daqp_native``, ``compiled.step_gi``); these backends are the Python form of every
+solver: ``daqp`` through DAQP's Python binding (used when ``daqp_native.AVAILABLE``
+is False), ``gi`` through ``gi.solve_qp``, ``piqp`` as one ``piqp.DenseSolver``
+updated in place (qpsolvers' ``solve_qp`` would build a fresh solver each call),
+and any other name through ``qpsolvers.solve_qp``. Every backend returns a
+``Solution`` and never raises on a numerical failure: a failure is ``x = None``
+plus a status text.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .daqp_native import EXITFLAGS, PRIMAL_TOL
 from .dq import Array
 
 
@@ -90,11 +94,12 @@ class PIQPBackend(Backend):
 
 
 class DAQPBackend(Backend):
-    """DAQP dual active-set solver (bounds as the first, simple constraints)."""
+    """DAQP dual active-set solver (bounds as the first, simple constraints), with the
+    settings of ``daqp_native`` (primal_tol 1e-10, DAQP's defaults otherwise)."""
 
     name = "daqp"
 
-    def __init__(self, primal_tol: float = 1e-10):
+    def __init__(self, primal_tol: float = PRIMAL_TOL):
         import daqp
 
         self._daqp = daqp
@@ -112,7 +117,7 @@ class DAQPBackend(Backend):
             self._sense = np.zeros(len(bu), dtype=np.int32)
         x, _, exitflag, _ = self._daqp.solve(H, f, W, bu, bl, self._sense, primal_tol=self.primal_tol)
         if exitflag < 1:
-            return None, f"daqp: exit flag {exitflag}"
+            return None, f"daqp: {EXITFLAGS.get(exitflag, f'exit flag {exitflag}')}"
         return np.asarray(x, dtype=float), "solved"
 
     def solve_workspace(self, ws) -> Solution:
@@ -121,8 +126,7 @@ class DAQPBackend(Backend):
 
 
 class GIBackend(Backend):
-    """Our compiled Goldfarb-Idnani dual active-set solver (``controller.gi``). With the
-    compiled assembly the QP runs it inside the same compiled call (no Python in between)."""
+    """Our compiled Goldfarb-Idnani dual active-set solver (``controller.gi``), opt-in."""
 
     name = "gi"
 
@@ -155,7 +159,8 @@ class QPSolversBackend(Backend):
 
 
 def make_backend(name: str) -> Backend:
-    """Backend by name: 'gi' (ours, compiled), 'daqp', 'piqp', or any qpsolvers solver."""
+    """Backend by name: 'daqp' (the default), 'gi' (ours), 'piqp', or any qpsolvers solver;
+    ValueError for an unknown name."""
     if name == "gi":
         return GIBackend()
     if name == "piqp":
