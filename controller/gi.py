@@ -130,14 +130,10 @@ def _drop(J, R, active, u, q, l):
 
 
 @jit
-def solve_qp(H, f, A, b, lb, ub, x):
-    """Solve into x (N,); return (status, iterations). On failure x holds the last
-    iterate (the caller must not use it)."""
-    N = H.shape[0]
-    m = A.shape[0]
-    # constraints n_i^T x + c_i >= 0: rows, then the finite bounds
-    Nc = np.empty((m + 2 * N, N))
-    cc = np.empty(m + 2 * N)
+def _normals(A, b, lb, ub, Nc, cc):
+    """Write the constraints as n_i^T x + c_i >= 0 into Nc, cc (rows of A, then the finite
+    bounds); return their number K."""
+    m, N = A.shape
     k = 0
     for i in range(m):
         for j in range(N):
@@ -155,16 +151,73 @@ def solve_qp(H, f, A, b, lb, ub, x):
             Nc[k, j] = 1.0
             cc[k] = -lb[j]
             k += 1
-    K = k
-    for i in range(K):
-        if not np.isfinite(cc[i]):
-            return NOT_FINITE, 0
-    for i in range(N):
+    return k
+
+
+@jit
+def _finite(H, f, c):
+    """No NaN or infinite entry in H, f or c."""
+    for i in range(c.shape[0]):
+        if not np.isfinite(c[i]):
+            return False
+    for i in range(f.shape[0]):
         if not np.isfinite(f[i]):
-            return NOT_FINITE, 0
-        for j in range(N):
+            return False
+        for j in range(f.shape[0]):
             if not np.isfinite(H[i, j]):
-                return NOT_FINITE, 0
+                return False
+    return True
+
+
+@jit
+def _directions(J, R, n_p, q, d, z, r):
+    """For the normal n_p: d = J^T n_p, the primal step direction z = J_2 d_2 (J_2: the
+    columns of J past the q active ones) and the dual one r = R^{-1} d[:q]."""
+    N = J.shape[0]
+    for i in range(N):
+        s = 0.0
+        for k in range(N):
+            s += J[k, i] * n_p[k]
+        d[i] = s
+    for i in range(N):
+        s = 0.0
+        for j in range(q, N):
+            s += J[i, j] * d[j]
+        z[i] = s
+    for i in range(q - 1, -1, -1):
+        s = d[i]
+        for j in range(i + 1, q):
+            s -= R[i, j] * r[j]
+        r[i] = s / R[i, i]
+
+
+@jit
+def _most_violated(Nc, cc, K, is_active, x):
+    """(p, s_p): the inactive constraint with the smallest n^T x + c below
+    -FEASIBILITY_TOLERANCE, or (-1, -FEASIBILITY_TOLERANCE) when all hold."""
+    p, s_p = -1, -FEASIBILITY_TOLERANCE
+    for i in range(K):
+        if is_active[i]:
+            continue
+        s = cc[i]
+        for j in range(x.shape[0]):
+            s += Nc[i, j] * x[j]
+        if s < s_p:
+            p, s_p = i, s
+    return p, s_p
+
+
+@jit
+def solve_qp(H, f, A, b, lb, ub, x):
+    """Solve into x (N,); return (status, iterations). On failure x holds the last
+    iterate (the caller must not use it)."""
+    N = H.shape[0]
+    m = A.shape[0]
+    Nc = np.empty((m + 2 * N, N))
+    cc = np.empty(m + 2 * N)
+    K = _normals(A, b, lb, ub, Nc, cc)
+    if not _finite(H, f, cc[:K]):
+        return NOT_FINITE, 0
     J = np.empty((N, N))
     if not _cholesky_inverse_transpose(H, J):
         return NOT_CONVEX, 0
@@ -187,16 +240,7 @@ def solve_qp(H, f, A, b, lb, ub, x):
     it = 0
     max_it = 10 * (N + K) + 10
     while True:
-        # step 1: the most violated constraint
-        p, s_p = -1, -FEASIBILITY_TOLERANCE
-        for i in range(K):
-            if is_active[i]:
-                continue
-            s = cc[i]
-            for j in range(N):
-                s += Nc[i, j] * x[j]
-            if s < s_p:
-                p, s_p = i, s
+        p, s_p = _most_violated(Nc, cc, K, is_active, x)  # step 1
         if p < 0:
             return SOLVED, it
         u_p = 0.0
@@ -206,21 +250,7 @@ def solve_qp(H, f, A, b, lb, ub, x):
             if it > max_it:
                 return MAX_ITERATIONS, it
             n_p = Nc[p]
-            for i in range(N):
-                s = 0.0
-                for k in range(N):
-                    s += J[k, i] * n_p[k]
-                d[i] = s
-            for i in range(N):
-                s = 0.0
-                for j in range(q, N):
-                    s += J[i, j] * d[j]
-                z[i] = s
-            for i in range(q - 1, -1, -1):  # r = R^{-1} d[:q]
-                s = d[i]
-                for j in range(i + 1, q):
-                    s -= R[i, j] * r[j]
-                r[i] = s / R[i, i]
+            _directions(J, R, n_p, q, d, z, r)
             t1, l = np.inf, -1
             for i in range(q):
                 if r[i] > 0.0 and u[i] / r[i] < t1:
