@@ -3,7 +3,7 @@
 Inputs of every entry point (the tables are named in ``layout``, the workspace
 segments in ``workspace``):
 
-    out       fresh output (OUT_SIZE): q_dot, q_next, t_tilde, r_tilde, D, feature
+    out       fresh output (``out_size``): q_dot, q_next, t_tilde, r_tilde, D, feature
     ws        the QP's workspace array (its problem, and the discretization feedback)
     q         (N,) joint positions; targets (7 p,): t_d (3), r_d (4) of each robot
     blocks    the robots' kinematics blocks, concatenated
@@ -14,7 +14,7 @@ segments in ``workspace``):
     remember  store each row's prediction for the next step (``discretization="predictive"``)
 
 ``assemble`` writes H, f, the bounds and the VFI rows W q_dot <= w into ws;
-``finish`` writes out and the predictions. ``step_gi`` is both around ``gi.solve_qp``
+``finish`` writes out and the predictions. ``step_gi`` runs both around ``gi.solve_qp``
 in one call; ``daqp_native.step_daqp`` the same around DAQP's C solver;
 ``assemble_step`` + a Python backend + ``finish_step`` serve every other solver.
 The math: ``tasks`` (objective), ``assembly`` (dampers, rows (4), (5), predictions),
