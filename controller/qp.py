@@ -137,8 +137,10 @@ class TeleopQP:
 
     ``Lambda[i]`` is the diagonal of robot i's damping matrix (Lambda_R and
     Lambda_F blocks, Sec. IV-A-3); ``limits[i]`` its JointLimits (or None);
-    ``constraints`` the VFIs, enabled or not. ``solver``: a name of
-    ``solvers.available_solvers()``.
+    ``constraints`` the VFIs, enabled or not (``limits`` and ``constraints`` may be
+    assigned new lists; a change of one of them, or of a constraint, rebuilds the
+    program at the next step). ``solver``: a name of ``solvers.available_solvers()``.
+    ``Lambda`` and ``dofs`` are fixed at construction.
     """
 
     dofs: Sequence[int]
@@ -169,8 +171,7 @@ class TeleopQP:
         self._blocks_len = int(sum(sizes))
         self._views: dict[int, tuple] = {}  # slices of ``out`` per number of rows
         self._program: program.Program | None = None
-        self.program_builds = 0
-        """How many times this QP built its program (a new one after a change of its constraints)."""
+        self.program_builds = 0  # how many times this QP built its program (see ``_current_program``)
         self._settings_key: tuple | None = None
         self._settings = np.zeros(SETTINGS)
         self._gains = np.zeros((p, GAIN_COLS))
