@@ -51,14 +51,13 @@ def key(constraints: Sequence[Any], limits: Sequence[Any], dt: float) -> tuple:
             *limits, *[-1 if x is None else x.version for x in limits], dt)
 
 
-def build(constraints: Sequence[Any], limits: Sequence[Any], dofs: Sequence[int], Lambda: Sequence[Array],
-          dt: float) -> Program:
-    """The program of these constraints (VFIs) and limits (JointLimits or None per robot)."""
-    p, N = len(dofs), int(sum(dofs))
-    joints = np.zeros((N, JOINT_COLS))
+def joint_table(dofs: Sequence[int], Lambda: Sequence[Array], limits: Sequence[Any], dt: float) -> tuple[Array, Array]:
+    """(joint table, damper gain per robot): Lambda and the limits of each joint; a robot
+    without limits has gain -1 (its q_dot unbounded)."""
+    joints = np.zeros((int(sum(dofs)), JOINT_COLS))
     joints[:, JOINT_QD_MAX] = 1.0
     joints[:, JOINT_LAMBDA] = np.concatenate(Lambda)
-    gain = np.full(p, -1.0)
+    gain = np.full(len(dofs), -1.0)
     c0 = 0
     for i, (n, lim) in enumerate(zip(dofs, limits)):
         if lim is not None:
@@ -66,31 +65,42 @@ def build(constraints: Sequence[Any], limits: Sequence[Any], dofs: Sequence[int]
             joints[s, JOINT_Q_MIN], joints[s, JOINT_Q_MAX], joints[s, JOINT_QD_MAX] = lim.q_min, lim.q_max, lim.qd_max
             gain[i] = lim.gain(dt)
         c0 += n
-    kinds, rows, spans, layout = [], [], [], []
+    return joints, gain
+
+
+def constraint_rows(c: Any, start: int, p: int) -> tuple[Array, Array, RowSpan]:
+    """(row kinds, row values, span) of one enabled constraint whose rows begin at start."""
+    pr = c.program_rows()
+    k = len(pr.params)
+    a = c.robots[0]
+    b = c.robots[1] if len(c.robots) > 1 else a
+    if not (0 <= a < p and 0 <= b < p):
+        raise ValueError(f"constraint {c.id!r} couples robots {c.robots}; the QP has robots 0..{p - 1}")
+    kind = np.zeros((k, KIND_COLS), dtype=np.int64)
+    kind[:, KIND_KIND], kind[:, KIND_A], kind[:, KIND_B] = pr.kind, a, b
+    values = np.zeros((k, ROW_COLS))
+    values[:, ROW_PARAMS:ROW_PARAMS + PARAMS] = pr.params
+    values[:, ROW_D_SAFE], values[:, ROW_D_SAFE_DOT] = c.D_safe()
+    values[:, ROW_SIGN] = c.sign
+    labels = None if pr.labels is None else tuple(pr.labels)
+    return kind, values, RowSpan(c.id, True, start, k, labels, c.d_safe, c.squared, c.sign)
+
+
+def build(constraints: Sequence[Any], limits: Sequence[Any], dofs: Sequence[int], Lambda: Sequence[Array],
+          dt: float) -> Program:
+    """The program of these constraints (VFIs) and limits (JointLimits or None per robot)."""
+    joints, gain = joint_table(dofs, Lambda, limits, dt)
+    kinds, rows, spans = [np.zeros((0, KIND_COLS), dtype=np.int64)], [np.zeros((0, ROW_COLS))], []
     start = 0
     for c in constraints:
         if not c.enabled:
             spans.append(RowSpan(c.id, False, start, 0, (), c.d_safe, c.squared, c.sign))
             continue
-        pr = c.program_rows()
-        k = len(pr.params)
-        a = c.robots[0]
-        b = c.robots[1] if len(c.robots) > 1 else a
-        if not (0 <= a < p and 0 <= b < p):
-            raise ValueError(f"constraint {c.id!r} couples robots {c.robots}; the QP has robots 0..{p - 1}")
-        kind = np.zeros((k, KIND_COLS), dtype=np.int64)
-        kind[:, KIND_KIND], kind[:, KIND_A], kind[:, KIND_B] = pr.kind, a, b
-        values = np.zeros((k, ROW_COLS))
-        values[:, ROW_PARAMS:ROW_PARAMS + PARAMS] = pr.params
-        values[:, ROW_D_SAFE], values[:, ROW_D_SAFE_DOT] = c.D_safe()
-        values[:, ROW_SIGN] = c.sign
+        kind, values, span = constraint_rows(c, start, len(dofs))
         kinds.append(kind)
         rows.append(values)
-        labels = None if pr.labels is None else tuple(pr.labels)
-        spans.append(RowSpan(c.id, True, start, k, labels, c.d_safe, c.squared, c.sign))
-        layout.append((c.id, k))
-        start += k
-    kinds_a = np.concatenate(kinds) if kinds else np.zeros((0, KIND_COLS), dtype=np.int64)
-    rows_a = np.concatenate(rows) if rows else np.zeros((0, ROW_COLS))
-    return Program(key(constraints, limits, dt), kinds_a, np.ascontiguousarray(rows_a), joints, gain, tuple(spans),
-                   tuple(layout))
+        spans.append(span)
+        start += span.rows
+    layout = tuple((s.id, s.rows) for s in spans if s.enabled)
+    return Program(key(constraints, limits, dt), np.concatenate(kinds), np.ascontiguousarray(np.concatenate(rows)),
+                   joints, gain, tuple(spans), layout)

@@ -132,14 +132,11 @@ class Robot:
         self.name = name or model.name or path.stem
         self.joint_names: tuple[str, ...] = tuple(model.names[1:])
         self.n = int(model.nq)
+        self._q_shape = (self.n,)
         self.q_min = _frozen(model.lowerPositionLimit)
         self.q_max = _frozen(model.upperPositionLimit)
         self.qd_max = _frozen(model.velocityLimit)
-        for j, lo, hi, vd in zip(self.joint_names, self.q_min, self.q_max, self.qd_max):
-            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-                raise RobotModelError(f"joint {j!r} of {path} has limits [{lo:g}, {hi:g}]: need finite lower < upper")
-            if not (math.isfinite(vd) and vd > 0.0):
-                raise RobotModelError(f"joint {j!r} of {path} has velocity limit {vd:g}: need a finite value > 0")
+        self._check_limits(path)
         unknown = [j for j in forceps_joints if j not in self.joint_names]
         if unknown:
             raise RobotModelError(f"forceps joints {unknown} are not QP joints of {path}; QP joints: {list(self.joint_names)}")
@@ -147,37 +144,8 @@ class Robot:
         self.forceps_mask.flags.writeable = False
         self.q_home = _frozen(check_home(q_home, self.joint_names, self.q_min, self.q_max, path))
 
-        # tool tip, shaft end a (a frame added on the shaft link; b = a + L l) and extra frames
-        self.tip_frame, self.shaft_frame = tip_frame, shaft_frame
-        self._fid_tip = frame_id(model, path, tip_frame, "tip")
-        sid = frame_id(model, path, shaft_frame, "shaft")
-        s_a, s_b = (float(s) for s in shaft_ends)
-        if not (math.isfinite(s_a) and math.isfinite(s_b) and abs(s_b - s_a) > 1e-6):
-            raise RobotModelError(f"shaft_ends {shaft_ends!r} for {path}: need two finite offsets (m) that differ")
-        axis = unit_axis(shaft_axis, path)
-        self.shaft_ends = (s_a, s_b)
-        self.shaft_axis = axis * math.copysign(1.0, s_b - s_a)
-        self.shaft_length = abs(s_b - s_a)
-        self._fid_a = self._add_frame(model, f"{self.name}::shaft_a", sid, axis * s_a)
-        self._q_shape = (self.n,)
-        self._tip_joint = model.frames[self._fid_tip].parentJoint
-        shaft_joint = model.frames[sid].parentJoint
-        if shaft_joint not in list(model.supports[self._tip_joint]):
-            raise RobotModelError(
-                f"shaft frame {shaft_frame!r} of {path} is not on the kinematic chain of tip frame "
-                f"{tip_frame!r}: the shaft must be carried by a link between the base and the tip"
-            )
-        self._params = np.concatenate(  # constant kernel parameters, see robots._kernel
-            [self.shaft_axis, [self.shaft_length], self._columns(model, self._tip_joint), self._columns(model, shaft_joint)]
-        )
-        self._extra: list[tuple[str, int]] = []
-        for spec in frames:
-            if isinstance(spec, str):
-                self._extra.append((spec, frame_id(model, path, spec, "extra")))
-            else:
-                fname, parent, offset = spec
-                pid = frame_id(model, path, parent, f"parent of extra frame {fname!r}:")
-                self._extra.append((fname, self._add_frame(model, f"{self.name}::{fname}", pid, np.asarray(offset, float))))
+        self._set_tool(model, path, tip_frame, shaft_frame, shaft_axis, shaft_ends)
+        self._extra = self._extra_frames(model, path, frames)
         self.frame_names = tuple(f for f, _ in self._extra)
         self.model, self.data = model, model.createData()
 
@@ -192,6 +160,52 @@ class Robot:
         if base is not None:
             self.set_base(*base)
         self._check_shaft_direction(path)
+
+    def _check_limits(self, path: Path) -> None:
+        """Every QP joint has finite limits q_min < q_max and a velocity limit qd_max > 0."""
+        for j, lo, hi, vd in zip(self.joint_names, self.q_min, self.q_max, self.qd_max):
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise RobotModelError(f"joint {j!r} of {path} has limits [{lo:g}, {hi:g}]: need finite lower < upper")
+            if not (math.isfinite(vd) and vd > 0.0):
+                raise RobotModelError(f"joint {j!r} of {path} has velocity limit {vd:g}: need a finite value > 0")
+
+    def _set_tool(self, model: pin.Model, path: Path, tip_frame: str, shaft_frame: str,
+                  shaft_axis: str | Sequence[float], shaft_ends: tuple[float, float]) -> None:
+        """The tool tip and the shaft a -> b (a frame added on the shaft link at a; b = a + L l),
+        checked to lie on the tip's chain; the kernel's constant tool parameters."""
+        self.tip_frame, self.shaft_frame = tip_frame, shaft_frame
+        self._fid_tip = frame_id(model, path, tip_frame, "tip")
+        sid = frame_id(model, path, shaft_frame, "shaft")
+        s_a, s_b = (float(s) for s in shaft_ends)
+        if not (math.isfinite(s_a) and math.isfinite(s_b) and abs(s_b - s_a) > 1e-6):
+            raise RobotModelError(f"shaft_ends {shaft_ends!r} for {path}: need two finite offsets (m) that differ")
+        axis = unit_axis(shaft_axis, path)
+        self.shaft_ends = (s_a, s_b)
+        self.shaft_axis = axis * math.copysign(1.0, s_b - s_a)
+        self.shaft_length = abs(s_b - s_a)
+        self._fid_a = self._add_frame(model, f"{self.name}::shaft_a", sid, axis * s_a)
+        self._tip_joint = model.frames[self._fid_tip].parentJoint
+        shaft_joint = model.frames[sid].parentJoint
+        if shaft_joint not in list(model.supports[self._tip_joint]):
+            raise RobotModelError(
+                f"shaft frame {shaft_frame!r} of {path} is not on the kinematic chain of tip frame "
+                f"{tip_frame!r}: the shaft must be carried by a link between the base and the tip"
+            )
+        self._params = np.concatenate(  # constant kernel parameters, see robots._kernel
+            [self.shaft_axis, [self.shaft_length], self._columns(model, self._tip_joint), self._columns(model, shaft_joint)]
+        )
+
+    def _extra_frames(self, model: pin.Model, path: Path, frames: Sequence[FrameSpec]) -> list[tuple[str, int]]:
+        """(name, frame id) of each extra frame; (name, parent, offset) specs are added to the model."""
+        out: list[tuple[str, int]] = []
+        for spec in frames:
+            if isinstance(spec, str):
+                out.append((spec, frame_id(model, path, spec, "extra")))
+            else:
+                fname, parent, offset = spec
+                pid = frame_id(model, path, parent, f"parent of extra frame {fname!r}:")
+                out.append((fname, self._add_frame(model, f"{self.name}::{fname}", pid, np.asarray(offset, float))))
+        return out
 
     @classmethod
     def from_urdf(cls, path: str | Path, *args, **kwargs) -> Robot:
