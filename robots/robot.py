@@ -37,10 +37,8 @@ that carry it:
   ``segment_from_points`` for the rigid shaft);
 
 so the shaft rows have zero columns for the joints between the shaft link and the tip.
-Per call about 11-13 us median on a 2-core development machine (``python -m
-robots.bench``; the pinocchio path it replaced: 16-19 us on the same machine, same
-runs): about 3 us for the copy of q and the compiled call, the rest for the result
-objects (16 numpy views of the block and 7 named tuples, about 0.25 us each). A model
+The named primitives of the result are views of its block, made on first access (the
+QP reads the block only; ``python -m robots.bench`` times both). A model
 with a joint type the kernel does not know (anything but pinocchio's RX/RY/RZ, PX/PY/PZ, RevoluteUnaligned,
 PrismaticUnaligned) falls back to pinocchio (``computeJointJacobians`` and two frame
 placements) followed by the same tool kernel (``Robot.compiled`` is False).
@@ -53,7 +51,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from operator import itemgetter
 from pathlib import Path
 from types import MappingProxyType
 
@@ -61,10 +58,8 @@ import numpy as np
 import pinocchio as pin
 import yourdfpy
 
-from controller import layout as lay
-from controller.dq import Array, quaternion_from_matrix, rotation_matrix
-from controller.layout import ROWS, VALUES
-from controller.primitives import Line, Point, Rotation, Segment
+from controller.dq import Array, rotation_matrix
+from controller.layout import block_size
 
 from ._kernel import (
     AXIS,
@@ -79,6 +74,7 @@ from ._kernel import (
     robot_kinematics,
     tool_kinematics,
 )
+from .kinematics import EMPTY, RobotKinematics
 from .loading import RobotModelError, check_home, frame_id, load_models, unit_axis
 
 __all__ = ["FrameSpec", "Robot", "RobotKinematics", "RobotModelError"]
@@ -87,74 +83,13 @@ FrameSpec = str | tuple[str, str, Sequence[float]]
 """An extra frame: an existing frame name, or (name, parent frame, offset xyz in m)."""
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-_EMPTY: Mapping[str, tuple[Array, Array, Array]] = MappingProxyType({})
-_new = tuple.__new__  # NamedTuple construction without the keyword-argument wrapper
 _empty = np.empty
-_value_views = itemgetter(*(slice(o, o + k) for o, k in ((lay.T, 3), (lay.R, 4), (lay.A, 3), (lay.B, 3), (lay.L, 3),
-                                                         (lay.M, 3), (lay.RMAT, 9))))
-"""Block -> t, r, a, b, l, m, vec(R)."""
-_row_views = itemgetter(*(slice(o, o + k) for o, k in ((lay.J_T, 3), (lay.J_R, 4), (lay.J_A, 3), (lay.J_B, 3),
-                                                       (lay.J_L, 3), (lay.J_M, 3), (lay.J_T, 6))))
-"""Jacobian rows (ROWS x n) -> J_t, J_r, J_a, J_b, J_l, J_m, J6 = [J_t; J_w]."""
-_ROWS_PART = slice(VALUES, None)
 _E = np.eye(3)
 _JOINT_AXES = {  # pinocchio joint type -> (kind, axis in the joint frame or None: its .axis)
     "JointModelRX": (REVOLUTE, _E[0]), "JointModelRY": (REVOLUTE, _E[1]), "JointModelRZ": (REVOLUTE, _E[2]),
     "JointModelPX": (PRISMATIC, _E[0]), "JointModelPY": (PRISMATIC, _E[1]), "JointModelPZ": (PRISMATIC, _E[2]),
     "JointModelRevoluteUnaligned": (REVOLUTE, None), "JointModelPrismaticUnaligned": (PRISMATIC, None),
 }
-
-
-class RobotKinematics:
-    """Everything the controller needs from one robot at one configuration (world, SI).
-
-    ``block`` holds the values and Jacobians as one flat array (``controller.layout``),
-    which is all the compiled QP assembly reads; the named primitives are views of it,
-    made on first access (a control step that only solves pays nothing for them).
-    Read-only: a new configuration is a new RobotKinematics.
-
-    q: joint positions (n,), rad or m (a copy). tip: tool-tip position t (3,) m and
-    J_t (3 x n). rotation: tool-tip rotation r (4,) wxyz (w >= 0) and J_r (4 x n),
-    vec4 r_dot = J_r q_dot. tip_R: tool-tip rotation matrix (3 x 3). J6_tip:
-    LOCAL_WORLD_ALIGNED Jacobian of the tool tip (6 x n), [v; w] = J6 q_dot. shaft:
-    tool shaft a -> b (b at the tip side) and its line directed a -> b. frames: extra
-    named frames, name -> (t (3,), R (3 x 3), J6 (6 x n)).
-    """
-
-    __slots__ = ("q", "block", "frames", "_views")
-
-    def __init__(self, q: Array, block: Array, frames: Mapping[str, tuple[Array, Array, Array]] = _EMPTY):
-        self.q, self.block, self.frames = q, block, frames
-        self._views: tuple | None = None
-
-    def _made(self) -> tuple:
-        W, n = self.block, self.q.shape[0]
-        t, r, a, b, l, m, R = _value_views(W)
-        J_t, J_r, J_a, J_b, J_l, J_m, J6 = _row_views(W[_ROWS_PART].reshape(ROWS, n))
-        R.shape = (3, 3)
-        shaft = _new(Segment, (_new(Line, (l, m, J_l, J_m)), _new(Point, (a, J_a)), _new(Point, (b, J_b))))
-        self._views = (_new(Point, (t, J_t)), _new(Rotation, (r, J_r)), R, J6, shaft)
-        return self._views
-
-    @property
-    def tip(self) -> Point:
-        return (self._views or self._made())[0]
-
-    @property
-    def rotation(self) -> Rotation:
-        return (self._views or self._made())[1]
-
-    @property
-    def tip_R(self) -> Array:
-        return (self._views or self._made())[2]
-
-    @property
-    def J6_tip(self) -> Array:
-        return (self._views or self._made())[3]
-
-    @property
-    def shaft(self) -> Segment:
-        return (self._views or self._made())[4]
 
 
 class Robot:
@@ -197,14 +132,11 @@ class Robot:
         self.name = name or model.name or path.stem
         self.joint_names: tuple[str, ...] = tuple(model.names[1:])
         self.n = int(model.nq)
+        self._q_shape = (self.n,)
         self.q_min = _frozen(model.lowerPositionLimit)
         self.q_max = _frozen(model.upperPositionLimit)
         self.qd_max = _frozen(model.velocityLimit)
-        for j, lo, hi, vd in zip(self.joint_names, self.q_min, self.q_max, self.qd_max):
-            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-                raise RobotModelError(f"joint {j!r} of {path} has limits [{lo:g}, {hi:g}]: need finite lower < upper")
-            if not (math.isfinite(vd) and vd > 0.0):
-                raise RobotModelError(f"joint {j!r} of {path} has velocity limit {vd:g}: need a finite value > 0")
+        self._check_limits(path)
         unknown = [j for j in forceps_joints if j not in self.joint_names]
         if unknown:
             raise RobotModelError(f"forceps joints {unknown} are not QP joints of {path}; QP joints: {list(self.joint_names)}")
@@ -212,7 +144,35 @@ class Robot:
         self.forceps_mask.flags.writeable = False
         self.q_home = _frozen(check_home(q_home, self.joint_names, self.q_min, self.q_max, path))
 
-        # tool tip, shaft end a (a frame added on the shaft link; b = a + L l) and extra frames
+        self._set_tool(model, path, tip_frame, shaft_frame, shaft_axis, shaft_ends)
+        self._extra = self._extra_frames(model, path, frames)
+        self.frame_names = tuple(f for f, _ in self._extra)
+        self.model, self.data = model, model.createData()
+
+        # base pose: placements of what hangs from the universe, kept for set_base
+        self._root_joints = [(j, pin.SE3(model.jointPlacements[j])) for j in range(1, model.njoints) if model.parents[j] == 0]
+        self._root_frames = [(i, pin.SE3(f.placement)) for i, f in enumerate(model.frames) if f.parentJoint == 0]
+        self.base_position = np.zeros(3)
+        self.base_wxyz = np.array([1.0, 0.0, 0.0, 0.0])
+        self._block_size = block_size(self.n)
+        self._fk = self._fk_table()
+        self.compiled = self._fk is not None
+        if base is not None:
+            self.set_base(*base)
+        self._check_shaft_direction(path)
+
+    def _check_limits(self, path: Path) -> None:
+        """Every QP joint has finite limits q_min < q_max and a velocity limit qd_max > 0."""
+        for j, lo, hi, vd in zip(self.joint_names, self.q_min, self.q_max, self.qd_max):
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise RobotModelError(f"joint {j!r} of {path} has limits [{lo:g}, {hi:g}]: need finite lower < upper")
+            if not (math.isfinite(vd) and vd > 0.0):
+                raise RobotModelError(f"joint {j!r} of {path} has velocity limit {vd:g}: need a finite value > 0")
+
+    def _set_tool(self, model: pin.Model, path: Path, tip_frame: str, shaft_frame: str,
+                  shaft_axis: str | Sequence[float], shaft_ends: tuple[float, float]) -> None:
+        """The tool tip and the shaft a -> b (a frame added on the shaft link at a; b = a + L l),
+        checked to lie on the tip's chain; the kernel's constant tool parameters."""
         self.tip_frame, self.shaft_frame = tip_frame, shaft_frame
         self._fid_tip = frame_id(model, path, tip_frame, "tip")
         sid = frame_id(model, path, shaft_frame, "shaft")
@@ -224,7 +184,6 @@ class Robot:
         self.shaft_axis = axis * math.copysign(1.0, s_b - s_a)
         self.shaft_length = abs(s_b - s_a)
         self._fid_a = self._add_frame(model, f"{self.name}::shaft_a", sid, axis * s_a)
-        self._q_shape = (self.n,)
         self._tip_joint = model.frames[self._fid_tip].parentJoint
         shaft_joint = model.frames[sid].parentJoint
         if shaft_joint not in list(model.supports[self._tip_joint]):
@@ -235,28 +194,18 @@ class Robot:
         self._params = np.concatenate(  # constant kernel parameters, see robots._kernel
             [self.shaft_axis, [self.shaft_length], self._columns(model, self._tip_joint), self._columns(model, shaft_joint)]
         )
-        self._extra: list[tuple[str, int]] = []
+
+    def _extra_frames(self, model: pin.Model, path: Path, frames: Sequence[FrameSpec]) -> list[tuple[str, int]]:
+        """(name, frame id) of each extra frame; (name, parent, offset) specs are added to the model."""
+        out: list[tuple[str, int]] = []
         for spec in frames:
             if isinstance(spec, str):
-                self._extra.append((spec, frame_id(model, path, spec, "extra")))
+                out.append((spec, frame_id(model, path, spec, "extra")))
             else:
                 fname, parent, offset = spec
                 pid = frame_id(model, path, parent, f"parent of extra frame {fname!r}:")
-                self._extra.append((fname, self._add_frame(model, f"{self.name}::{fname}", pid, np.asarray(offset, float))))
-        self.frame_names = tuple(f for f, _ in self._extra)
-        self.model, self.data = model, model.createData()
-
-        # base pose: placements of what hangs from the universe, kept for set_base
-        self._root_joints = [(j, pin.SE3(model.jointPlacements[j])) for j in range(1, model.njoints) if model.parents[j] == 0]
-        self._root_frames = [(i, pin.SE3(f.placement)) for i, f in enumerate(model.frames) if f.parentJoint == 0]
-        self.base_position = np.zeros(3)
-        self.base_wxyz = np.array([1.0, 0.0, 0.0, 0.0])
-        self._block_size = VALUES + ROWS * self.n
-        self._fk = self._fk_table()
-        self.compiled = self._fk is not None
-        if base is not None:
-            self.set_base(*base)
-        self._check_shaft_direction(path)
+                out.append((fname, self._add_frame(model, f"{self.name}::{fname}", pid, np.asarray(offset, float))))
+        return out
 
     @classmethod
     def from_urdf(cls, path: str | Path, *args, **kwargs) -> Robot:
@@ -358,10 +307,9 @@ class Robot:
     def kinematics(self, q: Array) -> RobotKinematics:
         """One FK pass at q (n,) -> tip, rotation, shaft and extra frames with Jacobians.
 
-        Cost: one compiled call (FK of the joint tree, WORLD Jacobian, tool primitives;
-        see the module docstring); about 5 us, and about 6 us more on the first access to
-        the named primitives (views of the block, made then). Extra frames
-        add a pinocchio ``computeJointJacobians`` and their frame Jacobians. Outputs are
+        One compiled call (FK of the joint tree, WORLD Jacobian, tool primitives; see the
+        module docstring); the named primitives are views of the block made on their first
+        access. Extra frames add a pinocchio ``computeJointJacobians`` and their frame Jacobians. Outputs are
         fresh arrays (views of one array owned by the result, ``block``, and a copy of q).
         """
         q = np.array(q, dtype=float)  # our own copy: it is also the result's q
@@ -374,7 +322,7 @@ class Robot:
                 pin.computeJointJacobians(self.model, self.data, q)  # for _frames
         else:
             W = self._pinocchio_block(q)
-        return RobotKinematics(q, W, self._frames() if self._extra else _EMPTY)
+        return RobotKinematics(q, W, self._frames() if self._extra else EMPTY)
 
     def _pinocchio_block(self, q: Array) -> Array:
         """The block by pinocchio: ``computeJointJacobians``, two frame placements and the
@@ -408,11 +356,6 @@ class Robot:
         the wrist segment (``controller.constraints.SEGMENTS``)."""
         k = self.kinematics(q)
         return float(np.linalg.norm(k.tip.t - k.shaft.b.t))
-
-    def tip_pose(self, q: Array) -> tuple[Array, Array]:
-        """Tool-tip position (m) and rotation r (wxyz, w >= 0) at q."""
-        t, R = self.frame_pose(q, self.model.frames[self._fid_tip].name)
-        return t, quaternion_from_matrix(R)
 
     # ------------------------------------------------------------------ visuals
     @property
