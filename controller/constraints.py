@@ -26,6 +26,7 @@ from typing import Any, Literal, NamedTuple, Sequence
 import numpy as np
 
 from . import distances as dist
+from ._jit import jit
 from .assembly import joint_bounds_into
 from .dq import Array
 from .layout import LINE_POINT, PARAMS, PLANE, POINT, SEGMENT_END_TOLERANCE, SHAFT, SHAFT_SHAFT, TIP_TIP, WRIST
@@ -326,4 +327,13 @@ class JointLimits(Versioned):
 
     def margin(self, q: Array) -> float:
         """Smallest distance of q to its position limits (rad or m; < 0 means outside)."""
-        return float(np.min(np.minimum(q - self.q_min, self.q_max - q)))
+        return limit_margin(np.asarray(q, dtype=float), self.q_min, self.q_max)
+
+
+@jit
+def limit_margin(q: Array, q_min: Array, q_max: Array) -> float:
+    """min_j min(q_j - q_min_j, q_max_j - q_j) (compiled: the period rows read it every period)."""
+    m = np.inf
+    for j in range(q.shape[0]):
+        m = min(m, q[j] - q_min[j], q_max[j] - q[j])
+    return m

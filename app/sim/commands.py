@@ -49,11 +49,13 @@ class Command:
 
 @dataclass(frozen=True)
 class SetMasterPose(Command):
-    """A master handle's pose: position (m) and unit quaternion wxyz."""
+    """A master handle's pose: position (m) and unit quaternion wxyz; ``t``, the input's own
+    time stamp (s, the sender's clock), is echoed in the period rows for round-trip timing."""
 
     name: str
     position: tuple[float, float, float]
     wxyz: tuple[float, float, float, float]
+    t: float | None = None
     op: ClassVar[str] = "pose"
 
 
@@ -110,7 +112,7 @@ def from_json(d: dict) -> Command:
     if cls is Reset:
         return Reset({n: from_json(p) for n, p in d.get("masters", {}).items()})
     if cls is SetMasterPose:
-        return SetMasterPose(d["name"], tuple(d["position"]), tuple(d["wxyz"]))
+        return SetMasterPose(d["name"], tuple(d["position"]), tuple(d["wxyz"]), d.get("t"))
     return cls(**d)
 
 
@@ -139,8 +141,9 @@ def _bool(value: Any, field: str) -> bool:
     return value
 
 
-def master_pose(scene, name: str, position: Any, wxyz: Any) -> SetMasterPose:
-    """A master pose; a non-unit quaternion is normalised (it must not be zero)."""
+def master_pose(scene, name: str, position: Any, wxyz: Any, t: Any = None) -> SetMasterPose:
+    """A master pose; a non-unit quaternion is normalised (it must not be zero); ``t`` an
+    optional finite time stamp of the input (s)."""
     _known([m.name for m in scene.masters], name, "master")
     p = vector(position, 3, "position")
     r = vector(wxyz, 4, "wxyz")
@@ -148,7 +151,8 @@ def master_pose(scene, name: str, position: Any, wxyz: Any) -> SetMasterPose:
         r = normalize_quaternion(r)
     except ValueError:
         raise InputError(f"wxyz: a rotation [w, x, y, z] must have a non-zero norm, got {r.tolist()}") from None
-    return SetMasterPose(name, tuple(p.tolist()), tuple(r.tolist()))
+    stamp = None if t is None else float(vector(t, 1, "t")[0])
+    return SetMasterPose(name, tuple(p.tolist()), tuple(r.tolist()), stamp)
 
 
 def clutch(scene, name: str, engaged: Any) -> SetClutch:

@@ -18,12 +18,16 @@ import dataclasses
 import math
 import threading
 from dataclasses import dataclass
+from functools import lru_cache
+
 import numpy as np
 
 from controller import VFI, CartesianImpedance, MasterSlaveMapping, QPParameters, Target, TeleopQP
 from controller import layout as lay
+from controller.solvers import available_solvers
 
 from . import commands as cmd
+from .period import PeriodLayout
 from .rig import Rig
 from .scene import Scene, load_scene
 from .snapshot import ConstraintState, MasterState, Params, Pose, RobotState, Snapshot, SolverState
@@ -49,6 +53,7 @@ class Master:
     velocity: np.ndarray
     force: np.ndarray
     prev_position: np.ndarray
+    stamp: float = math.nan  # the t of the last pose input that came with one (echoed to devices)
 
 
 class Session(cmd.CommandMethods):
@@ -60,6 +65,8 @@ class Session(cmd.CommandMethods):
         self.robots = self.rig.robots
         self.lock = threading.RLock()
         self._log: list[dict] | None = None
+        self._period: PeriodLayout | None = None
+        self._plan: list[tuple] | None = None
         self.built = dict(zip((cs.id for cs in scene.constraints), self.rig.build_constraints()))
         self.constraints = [b for b in self.built.values() if isinstance(b, VFI)]
         c = scene.controller
@@ -115,6 +122,8 @@ class Session(cmd.CommandMethods):
     def _pose(self, c: cmd.SetMasterPose) -> None:
         m = self.masters[c.name]
         m.position, m.wxyz = np.array(c.position), np.array(c.wxyz)
+        if c.t is not None:
+            m.stamp = c.t
 
     def _clutch(self, c: cmd.SetClutch) -> None:
         m = self.masters[c.name]
@@ -207,6 +216,63 @@ class Session(cmd.CommandMethods):
         d = rep.distance if math.isfinite(rep.distance) else None
         return ConstraintState(cs.id, cs.kind, self.enabled[cs.id], d, rep.safe_distance, rep.violation, rep.detail)
 
+    # ------------------------------------------------------------------ every period
+    @property
+    def period_layout(self) -> PeriodLayout:
+        """Where each value of ``period_row`` sits (fixed for the session)."""
+        if self._period is None:
+            sc = self.scene
+            self._period = PeriodLayout.of([(r.name, r.n) for r in self.robots], [m.name for m in sc.masters],
+                                           [c.id for c in sc.constraints])
+        return self._period
+
+    def period_row(self, out: np.ndarray) -> None:
+        """Write this period's state into ``out`` (``period_layout.size`` floats; see ``period``).
+        Constraint distances are those this period's QP measured, at the q the period started from."""
+        res, p = self.last, self.params
+        parts = [np.array((self.t, self.steps, 1.0 if res is None or res.ok else 0.0, res.solve_time if res else 0.0,
+                           self.failed_solves, _solver_index(self.qp.solver), p.alpha, p.beta, p.eta, p.eta_d,
+                           self.impedance.eta_f, self.impedance.eta_V))]
+        for i, (q, k, tgt) in enumerate(zip(self.q, self.kins, self.targets)):  # period.ROBOT_FIELDS
+            parts += (q, res.q_dot[i] if res is not None else np.zeros(q.shape), k.block[lay_T], k.block[lay_R],
+                      tgt.t_d, tgt.r_d)
+        for m in self.masters.values():  # period.MASTER_FIELDS
+            parts += (m.position, m.wxyz, m.force, (1.0 if m.mapping.clutched else 0.0, m.stamp))
+        parts.append(np.array(self._period_constraints(res)))
+        np.concatenate(parts, out=out)
+
+    def _period_constraints(self, res) -> list[float]:
+        """(enabled, distance, safe distance, violation) of every constraint (period.CONSTRAINT_FIELDS):
+        from the step's rows (joint limits: the smallest margin); NaN distance when it has no rows."""
+        out: list[float] = []
+        D = res.D.tolist() if res is not None else []
+        for cs, built, k in self._period_plan():
+            out.append(1.0 if self.enabled[cs.id] else 0.0)
+            if k is None:  # joint limits of robot i
+                margin = built.margin(self.q[self.scene.robot_index(cs.robots[0])])
+                out += (margin, 0.0, max(0.0, -margin))
+                continue
+            span = res.spans[k] if res is not None else None
+            if span is None or not span.enabled or span.rows == 0:
+                out += (math.nan, built.d_safe, 0.0)
+                continue
+            worst_v, worst_d = -math.inf, math.nan
+            for Dr in D[span.start:span.start + span.rows]:
+                d = math.sqrt(max(Dr, 0.0)) if span.squared else Dr
+                v = -span.sign * (span.d_safe - d)
+                if v > worst_v:
+                    worst_v, worst_d = v, d
+            out += (worst_d, span.d_safe, max(worst_v, 0.0))
+        return out
+
+    def _period_plan(self) -> list[tuple]:
+        """Per constraint of the scene: (spec, controller object, index of its span in a step's
+        ``spans``, or None for joint limits)."""
+        if self._plan is None:
+            index = {c.id: k for k, c in enumerate(self.constraints)}
+            self._plan = [(cs, self.built[cs.id], index.get(cs.id)) for cs in self.scene.constraints]
+        return self._plan
+
     # ------------------------------------------------------------------ checkpoint and log
     def checkpoint(self) -> dict:
         """Everything ``step`` depends on, as JSON-exact data (floats round-trip through repr)."""
@@ -263,3 +329,13 @@ class Session(cmd.CommandMethods):
         else:
             self._log.append({"step": self.steps, **command.to_json()})
 
+
+
+lay_T, lay_R = slice(lay.T, lay.T + 3), slice(lay.R, lay.R + 4)
+
+
+@lru_cache(maxsize=32)
+def _solver_index(name: str) -> float:
+    """The solver's index in ``available_solvers`` (a number in the period row)."""
+    solvers = available_solvers()
+    return float(solvers.index(name)) if name in solvers else -1.0
