@@ -62,6 +62,8 @@ def _us(d: dict) -> str:
 
 
 def control_step() -> str:
+    from controller import daqp_native
+
     from .bench import bench
 
     rows = []
@@ -72,7 +74,9 @@ def control_step() -> str:
     return ("## Control step, dVRK-shaped problem\n\n"
             f"`vfi-teleop bench --steps {STEPS} --solver {','.join(SOLVERS)}`: two PSMs, a shaft-shaft segment "
             "constraint coupling them, a tip-board plane per arm, joint limits, moving targets. A step is both "
-            "robots' kinematics, Problem (6) assembled and solved, and the integration. Times in us.\n\n"
+            "robots' kinematics, Problem (6) assembled and solved, and the integration. Times in us; solve is the "
+            "one compiled call of assembly and solve (daqp, gi) or the solver call (others). DAQP's C solver "
+            f"is called from the compiled step: {daqp_native.REASON}.\n\n"
             "| solver | step median | step p99 | solve median | solve p99 | kinematics/robot median | p99 | failed |\n"
             "|---|---|---|---|---|---|---|---|\n" + "\n".join(rows))
 
@@ -114,6 +118,59 @@ def kinematics() -> str:
             "| robot | joints | path | median | p99 |\n|---|---|---|---|---|\n" + "\n".join(rows))
 
 
+def _time_us(fn, args_list) -> tuple[float, float]:
+    import time
+
+    import numpy as np
+
+    for a in args_list[:50]:
+        fn(a)
+    out = []
+    for a in args_list:
+        t0 = time.perf_counter()
+        fn(a)
+        out.append(time.perf_counter() - t0)
+    us = 1e6 * np.asarray(out)
+    return float(np.median(us)), float(np.percentile(us, 99))
+
+
+def robot_visuals() -> str:
+    import numpy as np
+
+    from robots import psm, smartarm
+
+    from ..console.robot import RobotVisual
+
+    class Null:  # what RobotVisual needs of viser's scene, without a server
+        def add_frame(self, name, **kw):
+            return type("H", (), {"position": None, "wxyz": None})()
+
+        add_mesh_simple = lambda self, name, v, f, **kw: None  # noqa: E731
+
+    rows = []
+    rng = np.random.default_rng(0)
+    for make in (psm, smartarm):
+        r = make()
+        v = RobotVisual(Null(), r, "/r")
+        qs = [r.q_min + rng.random(r.n) * (r.q_max - r.q_min) for _ in range(1000)]
+        ours = _time_us(v._poses, qs)
+        links = list(v._names)
+
+        def yourdfpy(q, r=r, links=links):
+            r.urdf.update_cfg(r.display_vector(q))
+            return [r.urdf.get_transform(link) for link in links]
+
+        ref = _time_us(yourdfpy, qs)
+        rows.append(f"| {r.name} | {len(links)} | {ours[0]:.1f} | {ours[1]:.1f} | {ref[0]:.1f} | {ref[1]:.1f} |")
+    return ("## Console: posing a robot's links\n\n"
+            "`app/console/robot.py` poses the links itself (a private pinocchio Data) instead of yourdfpy's "
+            "scene graph, which `viser.extras.ViserUrdf` uses: the render thread shares the GIL with the server "
+            "(and, with `VFI_TELEOP_CONTROL_PROCESS=0`, with the control loop). World poses of every drawn link "
+            "at random q, us per call.\n\n"
+            "| robot | links | ours median | ours p99 | yourdfpy median | yourdfpy p99 |\n|---|---|---|---|---|---|\n"
+            + "\n".join(rows))
+
+
 @contextlib.contextmanager
 def _env(**values: str) -> Iterator[None]:
     old = {k: os.environ.get(k) for k in values}
@@ -152,7 +209,20 @@ def served_console() -> str:
             "|---|---|---|---|---|---|---|\n" + "\n".join(rows))
 
 
-SECTIONS: tuple[Callable[[], str], ...] = (control_step, scene_steps, kinematics, served_console)
+def own_code() -> str:
+    return ("## Our own code where a library exists\n\n"
+            "- `gi` (`controller/gi.py`): a Goldfarb-Idnani QP solver, opt-in only (`--solver gi`); DAQP is the "
+            "default. Kept because it is tested against DAQP and quadprog and compares with it above.\n"
+            "- The DAQP binding (`controller/daqp_native.py`): DAQP's own C entry point, called from the compiled "
+            "step instead of through `daqp.solve`, so the step has no Python between assembly and solve and "
+            "costs what the step with gi costs (above). It checks itself against `daqp.solve` at import and "
+            "falls back to it.\n"
+            "- Compiled forward kinematics (`robots/_kernel.py`) instead of pinocchio per step: see Robot kinematics.\n"
+            "- The console's link poses (`app/console/robot.py`) instead of yourdfpy's scene graph: see above.")
+
+
+SECTIONS: tuple[Callable[[], str], ...] = (control_step, scene_steps, kinematics, robot_visuals, served_console,
+                                            own_code)
 
 
 def write_report(path: str | Path, command: str = "make bench") -> Path:
