@@ -139,10 +139,24 @@ def _bool(value: Any, field: str) -> bool:
     return value
 
 
+def within_workspace(scene, p: np.ndarray, field: str = "position") -> np.ndarray:
+    """``p`` (m) if it is within the scene's workspace bound (``world.workspace_radius`` from
+    the world origin), else InputError naming the bound."""
+    bound = scene.world.workspace_radius
+    big = float(np.max(np.abs(p)))
+    dist = big * float(np.linalg.norm(p / big)) if big > 0.0 else 0.0  # scaled: no overflow near 1e308
+    if not dist <= bound:
+        raise InputError(f"{field}: {dist:.6g} m from the world origin is outside the workspace bound of "
+                         f"{bound:g} m (world.workspace_radius of scene {scene.id!r}); "
+                         f"allowed: a point within {bound:g} m of the world origin")
+    return p
+
+
 def master_pose(scene, name: str, position: Any, wxyz: Any) -> SetMasterPose:
-    """A master pose; a non-unit quaternion is normalised (it must not be zero)."""
+    """A master pose within the workspace bound; a non-unit quaternion is normalised (it must
+    not be zero)."""
     _known([m.name for m in scene.masters], name, "master")
-    p = vector(position, 3, "position")
+    p = within_workspace(scene, vector(position, 3, "position"))
     r = vector(wxyz, 4, "wxyz")
     try:
         r = normalize_quaternion(r)

@@ -118,6 +118,9 @@ class Scene(Strict):
         for i, m in enumerate(self.masters):
             if m.robot not in robots:
                 raise _ref_error(f"masters[{i}].robot", m.robot, "robot", robots)
+            if sum(x * x for x in m.start.position) > self.world.workspace_radius ** 2:
+                raise ValueError(f"masters[{i}].start.position: outside the workspace bound "
+                                 f"world.workspace_radius = {self.world.workspace_radius:g} m")
         for i, c in enumerate(self.constraints):
             if len(c.robots) != c.ROBOTS:
                 raise ValueError(f"constraints[{i}].robots: kind {c.kind!r} acts on {c.ROBOTS} robot(s), "

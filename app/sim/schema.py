@@ -119,12 +119,19 @@ BOARD_PLANE = "board"
 """The plane name of a board's top face (normal +z), usable when no plane of that name is declared."""
 
 
+DEFAULT_WORKSPACE_RADIUS = 2.0  # m
+
+
 class WorldSpec(Strict):
+    """World geometry; ``workspace_radius`` (m) bounds every master position: a pose farther
+    than this from the world origin is refused (a typo or a runaway input device)."""
+
     board: Board | None = None
     planes: dict[Name, PlaneSpec] = {}
     boxes: dict[Name, Box] = {}
     entry_points: dict[Name, Vec3] = {}
     bodies: dict[Name, Body] = {}
+    workspace_radius: Positive = DEFAULT_WORKSPACE_RADIUS
 
     def plane_names(self) -> list[str]:
         """Declared planes, plus ``board`` (its top face) when there is a board."""

@@ -388,3 +388,29 @@ def test_default_source_is_named_when_none_given(dvrk_dict):
         parse_scene(d)
     assert str(info.value).startswith("<scene>: controller.beta")
 
+
+
+# ---------------------------------------------------------------------------- workspace bound
+def test_workspace_bound_defaults_to_2_m_and_a_scene_may_set_it(dvrk_dict):
+    from app.sim import commands
+    from app.sim.errors import InputError
+
+    assert load_scene("dvrk_peg_transfer").world.workspace_radius == 2.0
+    d = copy.deepcopy(dvrk_dict)
+    d["world"]["workspace_radius"] = 0.5
+    sc = parse_scene(d, SRC)
+    inside = commands.master_pose(sc, "left", [0.3, 0.0, 0.39], [1.0, 0.0, 0.0, 0.0])  # 0.4920 m
+    assert inside.position == (0.3, 0.0, 0.39)
+    with pytest.raises(InputError, match=r"position: 0.5098\d+ m from the world origin is outside the workspace "
+                                         r"bound of 0.5 m \(world.workspace_radius"):
+        commands.master_pose(sc, "left", [0.3, 0.0, 0.4123], [1.0, 0.0, 0.0, 0.0])
+
+
+def test_a_master_starting_outside_the_workspace_bound_is_a_scene_error(dvrk_dict):
+    msg = _one_error(_error(dvrk_dict, lambda d: d["world"].__setitem__("workspace_radius", 0.05)))
+    assert "masters[0].start.position: outside the workspace bound world.workspace_radius = 0.05 m" in msg
+
+
+def test_workspace_bound_must_be_positive(dvrk_dict):
+    msg = _one_error(_error(dvrk_dict, lambda d: d["world"].__setitem__("workspace_radius", 0.0)))
+    assert "world.workspace_radius" in msg
