@@ -12,12 +12,13 @@ from collections.abc import Sequence
 from ..sim.commands import Command
 from ..sim.scene import Scene
 from ..sim.session import Session
-from .client import ControlLoop
+from .client import ControlLoop, ControlStatus, LoopUnavailable
 from .local import SteppedLoop, ThreadLoop
 from .loop import LoopStats
 from .process import ProcessLoop
 
-__all__ = ["ControlLoop", "LoopStats", "ProcessLoop", "SteppedLoop", "ThreadLoop", "start_loop"]
+__all__ = ["ControlLoop", "ControlStatus", "LoopStats", "LoopUnavailable", "ProcessLoop", "SteppedLoop", "ThreadLoop",
+           "start_loop"]
 
 
 def start_loop(scene: Scene, realtime: bool = True, process: bool = False,

@@ -8,13 +8,43 @@ before anything is sent.
 
 from __future__ import annotations
 
-from typing import Protocol
+from dataclasses import asdict, dataclass
+from typing import Literal, Protocol
 
 from ..sim.commands import Command
 from ..sim.rig import Rig
 from ..sim.scene import Scene
 from ..sim.snapshot import Snapshot
 from .loop import LoopStats
+
+
+ControlState = Literal["running", "restarting", "failed"]
+
+
+@dataclass(frozen=True)
+class ControlStatus:
+    """Whether the control loop runs: ``running``; ``restarting`` (its process died and is being
+    restarted from the last checkpoint); ``failed`` (it died too often, or its thread raised:
+    ``reset`` starts it again). ``restarts``: restarts so far; ``last_error``: why it last
+    stopped (None if never); ``pid``: the control process (None for a loop in this process)."""
+
+    state: ControlState = "running"
+    restarts: int = 0
+    last_error: str | None = None
+    pid: int | None = None
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+class LoopUnavailable(RuntimeError):
+    """A command arrived while the control loop is not running (``status.state`` is
+    ``restarting`` or ``failed``); ``retry_after`` (s) is when to try again, None when only a
+    reset helps."""
+
+    def __init__(self, message: str, status: ControlStatus, retry_after: float | None):
+        super().__init__(message)
+        self.status, self.retry_after = status, retry_after
 
 
 class ControlLoop(Protocol):
@@ -24,7 +54,8 @@ class ControlLoop(Protocol):
     command: a master pose is applied before the next period; any other command has been
     applied when ``apply`` returns, and ``snapshot`` shows its effect. ``snapshot`` is the
     latest published state (at least 30 Hz while running). The ``CommandMethods`` names
-    (``set_master_pose`` ...) are on every implementation.
+    (``set_master_pose`` ...) are on every implementation. While ``control().state`` is not
+    ``running``, ``apply`` raises LoopUnavailable (a reset of a failed loop starts it again).
     """
 
     scene: Scene
@@ -36,6 +67,8 @@ class ControlLoop(Protocol):
     def snapshot(self) -> Snapshot: ...
 
     def stats(self) -> LoopStats: ...
+
+    def control(self) -> ControlStatus: ...
 
     @property
     def paused(self) -> bool: ...

@@ -6,9 +6,10 @@ from __future__ import annotations
 import sys
 import threading
 
-from ..sim.commands import Command, CommandMethods, SetMasterPose
+from ..sim.commands import Command, CommandMethods, Reset, SetMasterPose
 from ..sim.session import Session
 from ..sim.snapshot import Snapshot
+from .client import ControlStatus, LoopUnavailable
 from .loop import LoopStats, RealtimeLoop
 
 SWITCH_INTERVAL = 0.0002
@@ -38,6 +39,9 @@ class SteppedLoop(CommandMethods):
     def stats(self) -> LoopStats:
         return LoopStats(failed_solves=self.session.failed_solves)
 
+    def control(self) -> ControlStatus:
+        return ControlStatus()
+
     @property
     def paused(self) -> bool:
         return False
@@ -57,12 +61,14 @@ class SteppedLoop(CommandMethods):
 
 class ThreadLoop(SteppedLoop):
     """The session stepped at dt by a daemon thread (``RealtimeLoop``); inputs are applied
-    under the session's lock between two periods."""
+    under the session's lock between two periods. If a step raises, the thread ends and the
+    loop is ``failed`` until a reset, which starts a new thread."""
 
     realtime = True
 
     def __init__(self, session: Session, snapshot_period: float = 1.0 / 60.0):
         super().__init__(session)
+        self.snapshot_period = snapshot_period
         self._loop = RealtimeLoop(session, self._inbox, self._publish, snapshot_period)
         self._wake = threading.Event()
         self._snapshot = session.snapshot()
@@ -83,9 +89,22 @@ class ThreadLoop(SteppedLoop):
             self._thread = None
 
     def apply(self, command: Command) -> None:
+        status = self.control()
+        if status.state == "failed" and not isinstance(command, Reset):
+            raise LoopUnavailable(f"the control loop of {self.scene.id!r} failed: {status.last_error}; "
+                                  "a reset starts it again from the scene's start", status, None)
         self.session.apply(command)
         if not isinstance(command, SetMasterPose):
             self._publish(self.session.snapshot())
+        if status.state == "failed":
+            self._loop = RealtimeLoop(self.session, self._inbox, self._publish, self.snapshot_period)
+            self._thread = None
+            self.start()
+
+    def control(self) -> ControlStatus:
+        if self._thread is not None and not self._thread.is_alive() and self._loop.error is not None:
+            return ControlStatus("failed", 0, f"the control thread stopped: {self._loop.error}")
+        return ControlStatus()
 
     def snapshot(self) -> Snapshot:
         return self._snapshot if self._thread is not None else self.session.snapshot()

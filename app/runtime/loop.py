@@ -42,9 +42,13 @@ class LoopStats:
         return asdict(self)
 
 
-def raise_priority() -> bool:
-    """Give the calling thread real-time priority if allowed; True when it got it."""
-    prio = int(os.environ.get("VFI_TELEOP_RT_PRIORITY", RT_PRIORITY))
+def priority_wanted() -> int:
+    """The SCHED_FIFO priority control loops ask for (``VFI_TELEOP_RT_PRIORITY``; 0: none)."""
+    return int(os.environ.get("VFI_TELEOP_RT_PRIORITY", RT_PRIORITY))
+
+
+def raise_priority(prio: int) -> bool:
+    """Give the calling thread real-time priority ``prio`` if allowed; True when it got it."""
     if prio <= 0 or not hasattr(os, "sched_setscheduler"):
         return False
     try:
@@ -64,12 +68,15 @@ class RealtimeLoop:
 
     inbox(timeout): serve pending input, waiting for some at most ``timeout`` s (called once
     per period with 0, and repeatedly while paused); publish(snapshot): hand a snapshot to
-    the readers.
+    the readers. ``priority``: the SCHED_FIFO priority to ask for (None: ``priority_wanted()``).
+    An exception of a step ends ``run``; ``error`` then says what it was.
     """
 
     def __init__(self, session: Session, inbox: Callable[[float], None], publish: Callable[[Snapshot], None],
-                 snapshot_period: float = 1.0 / 60.0):
+                 snapshot_period: float = 1.0 / 60.0, priority: int | None = None):
         self.session = session
+        self.priority = priority
+        self.error: str | None = None
         self.inbox, self.publish = inbox, publish
         self.snapshot_period = snapshot_period
         self.stopping = threading.Event()
@@ -81,7 +88,14 @@ class RealtimeLoop:
         self._solve_times: deque[tuple[float, float]] = deque(maxlen=4000)  # (wall time, solve s)
 
     def run(self) -> None:
-        self.realtime_priority = raise_priority()
+        try:
+            self._run()
+        except Exception as exc:
+            self.error = f"{type(exc).__name__}: {exc}"
+            raise
+
+    def _run(self) -> None:
+        self.realtime_priority = raise_priority(priority_wanted() if self.priority is None else self.priority)
         dt = self.session.params.dt
         deadline = time.perf_counter()
         last_publish = -1e9

@@ -1,170 +1,178 @@
-"""A session's control loop in a process of its own, behind the ``ControlLoop`` interface.
+"""A session's control loop in a process of its own, supervised, behind ``ControlLoop``.
 
 In the server's process the control thread would share the GIL with the web server, viser and
 the render threads; alone in a child process it keeps its 1 ms periods. The parent keeps only
-what is static (``scene``, ``rig``: the robots, for drawing) and the child's latest snapshot
-and stats; it never runs a Session of its own.
+what is static (``scene``, ``rig``: the robots, for drawing) and the child's latest snapshot,
+stats and checkpoint; it never runs a Session of its own.
 
-The pipe (a spawned child: the parent has threads, so no fork):
+Supervision. With every snapshot the child sends a checkpoint of the session at the same
+instant (``Session.checkpoint``: everything a step depends on, bit for bit). When the child
+dies (killed, crashed, or silent for ``HANG_AFTER`` s) the parent starts a new one from the
+last checkpoint and sends again the latest pose of each master. The robots continue from the
+state everyone last saw: nothing jumps back, and no published step is integrated twice (the
+steps the dead child made after its last snapshot were never shown and are dropped).
+``MAX_CRASHES`` deaths within ``CRASH_WINDOW`` s mark the loop ``failed``; a reset starts it
+again from the scene's start. While it is not running, commands raise LoopUnavailable.
+
+Control processes are forked by a fork server whose preload (``warm``) has imported the
+session and loaded the compiled kernels, so a restart takes ~0.1 s (a spawned interpreter
+needs seconds to import them).
+
+The pipe (the parent has threads, so a child is never forked from it):
 
 * parent -> child: ``(rid, command)``, a ``commands.Command`` or "pause", "resume", "stop".
   rid 0 (master poses, 20 Hz and up) is not answered; any other rid is answered once the
   child has applied it, between two control periods.
-* child -> parent: ``("state", snapshot, stats)`` at the snapshot rate (sent in the period
-  after the one that built it, so no period carries both), ``("answer", rid, error,
-  snapshot, stats)`` with the state after the command, ``("error", text)`` for an
-  unanswered command that failed.
+* child -> parent: ``("state", snapshot, stats, checkpoint)`` at the snapshot rate, sent at
+  the start of the period after the one that built the snapshot, before any input is applied
+  (so the checkpoint is the snapshot's state, and no period carries both costs);
+  ``("answer", rid, error, snapshot, stats, checkpoint)`` with the state after the command;
+  ``("beat", stats)`` every ``BEAT_PERIOD`` s when nothing else was sent (paused);
+  ``("error", text)`` for an unanswered command that failed; ``("crash", text)`` before the
+  child exits on an exception.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
+import logging
 import multiprocessing as mp
 import signal
 import threading
 import time
+from collections import deque
 from collections.abc import Sequence
 from typing import Any
 
-from ..sim.commands import Command, CommandMethods, SetMasterPose
+from ..sim.commands import Command, CommandMethods, Reset, SetMasterPose
 from ..sim.errors import InputError
 from ..sim.rig import Rig
-from ..sim.scene import Scene, parse_scene
-from ..sim.session import Session
+from ..sim.scene import Scene
 from ..sim.snapshot import Snapshot
-from .loop import LoopStats, RealtimeLoop
+from .child import child_main
+from .client import ControlStatus, LoopUnavailable
+from .loop import LoopStats, priority_wanted
+
+log = logging.getLogger("vfi_teleop.control")
 
 ANSWER_TIMEOUT = 30.0  # s
-START_TIMEOUT = 120.0  # s: the child imports, builds its session and loads the compiled kernels
-STATS_PERIOD = 0.5  # s: how often the child recomputes its timing statistics
-LOOP_OPS = ("pause", "resume", "stop")
+START_TIMEOUT = 120.0  # s: the first start on a machine compiles the kernels
+HANG_AFTER = 5.0  # s: a child silent this long is killed and restarted
+STALE_AFTER = 0.5  # s: stats older than this report rate 0
+MAX_CRASHES = 3
+CRASH_WINDOW = 60.0  # s
+RETRY_AFTER = 1.0  # s: what a command refused during a restart is told
+_context: Any = None
 
 
-class _Child:
-    """The child's side: a RealtimeLoop whose inbox is the pipe."""
+def control_context():
+    """The multiprocessing context of control processes: the fork server, preloaded with
+    ``warm`` (spawn where the platform has no fork server)."""
+    global _context
+    if _context is None:
+        if "forkserver" in mp.get_all_start_methods():
+            ctx = mp.get_context("forkserver")
+            ctx.set_forkserver_preload([f"{__package__}.warm"])
+        else:  # pragma: no cover - Windows
+            ctx = mp.get_context("spawn")
+        _context = ctx
+    return _context
 
-    def __init__(self, session: Session, conn, snapshot_period: float):
-        self.session, self.conn = session, conn
-        self.loop = RealtimeLoop(session, self.inbox, self.publish, snapshot_period)
-        self._outbox: Snapshot | None = None
-        self._stats: tuple[float, LoopStats] = (-1e9, LoopStats())
-        conn.send(("state", session.snapshot(), self.stats()))  # ready
 
-    def publish(self, snapshot: Snapshot) -> None:
-        self._outbox = snapshot
-
-    def stats(self) -> LoopStats:
-        t, cached = self._stats
-        now = time.perf_counter()
-        if now - t > STATS_PERIOD:
-            cached = self.loop.stats()
-            self._stats = (now, cached)
-        lp = self.loop
-        return LoopStats(cached.rate_hz, cached.solve_time_median, cached.step_time_median, lp.late_periods,
-                         lp.periods, self.session.failed_solves, lp.paused, lp.realtime_priority)
-
-    def inbox(self, timeout: float) -> None:
-        if self._outbox is not None:
-            self.conn.send(("state", self._outbox, self.stats()))
-            self._outbox = None
-        if not self.conn.poll(timeout):
-            return
-        while self.conn.poll():
-            rid, op = self.conn.recv()
-            error = self._do(op)
-            if rid:
-                self.conn.send(("answer", rid, error, self.session.snapshot(), self.stats()))
-            elif error is not None:
-                self.conn.send(("error", error))
-
-    def _do(self, op: Any) -> str | None:
+def _exit_reason(proc) -> str:
+    proc.join(1.0)
+    code = proc.exitcode
+    if code is None:
+        return "closed its pipe"
+    if code < 0:
         try:
-            if op == "pause":
-                self.loop.paused = True
-            elif op == "resume":
-                self.loop.paused = False
-            elif op == "stop":
-                self.loop.stopping.set()
-            else:
-                self.session.apply(op)
-        except Exception as exc:  # noqa: BLE001 - say what failed, keep the loop running
-            return f"{getattr(op, 'op', op)} failed: {type(exc).__name__}: {exc}"
-        return None
-
-
-def _child_main(conn, scene: dict, initial: Sequence[Command], snapshot_period: float) -> None:
-    """The child process. Ctrl-C in a terminal reaches the whole process group; the parent
-    stops the child (or the child ends when the pipe closes), so the child ignores it."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    session = Session(parse_scene(scene, "control process"))
-    for c in initial:
-        session.apply(c)
-    try:
-        _Child(session, conn, snapshot_period).loop.run()
-    except (BrokenPipeError, EOFError, OSError):  # the parent went away
-        pass
+            return f"was killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"was killed by signal {-code}"
+    return f"exited with code {code}"
 
 
 class ProcessLoop(CommandMethods):
-    """``ControlLoop`` with the session in a child process; see the module docstring."""
+    """``ControlLoop`` with the session in a supervised child process; see the module docstring."""
 
     realtime = True
 
     def __init__(self, scene: Scene, initial: Sequence[Command] = (), snapshot_period: float = 1.0 / 60.0):
         self.scene, self.rig = scene, Rig(scene)
         self.snapshot_period = snapshot_period
-        self.last_error: str | None = None
+        self.last_error: str | None = None  # of the last unanswered command that failed
         self._initial = list(initial)
         self._snapshot: Snapshot | None = None
         self._stats = LoopStats()
+        self._checkpoint: dict | None = None
+        self._heard = time.monotonic()
         self._proc = self._conn = None
+        self._lock = threading.RLock()  # status, answers, pipe replacement
         self._send_lock = threading.Lock()
         self._ids = itertools.count(1)
         self._answers: dict[int, list] = {}
-        self._ready = threading.Event()
-        self._dead: str | None = None
+        self._status = ControlStatus()
+        self._crashes: deque[float] = deque()
+        self._crash_text: str | None = None
+        self._poses: dict[str, SetMasterPose] = {}  # the latest pose sent per master since the last reset
+        self._fresh: list[Command] | None = None  # the next start is from the scene's start with these
+        self._revive = threading.Event()  # a reset of a failed loop, or stop
+        self._running = threading.Condition(self._lock)
+        self._stopping = False
+        self._supervisor: threading.Thread | None = None
 
     # ------------------------------------------------------------------ ControlLoop
     def start(self) -> ProcessLoop:
-        """Start the child and wait for its first state."""
-        if self._proc is not None:
+        """Start the child, wait for its first state, and supervise it."""
+        if self._supervisor is not None:
             return self
-        ctx = mp.get_context("spawn")
-        self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_child_main, name=f"control-{self.scene.id}", daemon=True,
-                                 args=(child, self.scene.model_dump(), self._initial, self.snapshot_period))
-        self._proc.start()
-        child.close()
-        threading.Thread(target=self._read, name="control-process-reader", daemon=True).start()
-        if not self._ready.wait(START_TIMEOUT) or self._snapshot is None:
-            self.stop()
-            raise RuntimeError(f"the control process of {self.scene.id!r} did not start "
-                               f"({self._dead or f'no state in {START_TIMEOUT:.0f} s'})")
+        self._launch(self._initial, None, False)
+        self._status = ControlStatus(pid=self._proc.pid)
+        self._supervisor = threading.Thread(target=self._supervise, name=f"control-supervisor-{self.scene.id}",
+                                            daemon=True)
+        self._supervisor.start()
         return self
 
     def stop(self) -> None:
-        if self._proc is None:
+        if self._supervisor is None:
             return
+        self._stopping = True
+        self._revive.set()
         try:
             self._ask("stop", timeout=5.0)
-        except InputError:
+        except (InputError, LoopUnavailable):
             pass
-        self._proc.join(5.0)
-        if self._proc.is_alive():
-            self._proc.terminate()
-        self._proc = None
+        self._supervisor.join(10.0)
+        self._supervisor = None
+        proc = self._proc  # the last child, also one started while stopping
+        if proc is not None:
+            proc.join(5.0)
+            if proc.is_alive():
+                proc.kill()
 
     def apply(self, command: Command) -> None:
-        if isinstance(command, SetMasterPose):
+        if isinstance(command, Reset) and self._status.state == "failed":
+            self._start_fresh(command)
+        elif isinstance(command, SetMasterPose):
+            self._poses[command.name] = command
             self._send(0, command)
         else:
+            if isinstance(command, Reset):
+                self._poses.clear()
             self._ask(command)
 
     def snapshot(self) -> Snapshot:
         return self._snapshot
 
     def stats(self) -> LoopStats:
-        return self._stats
+        st = self._stats
+        if self._status.state != "running" or st.paused or time.monotonic() - self._heard > STALE_AFTER:
+            st = dataclasses.replace(st, rate_hz=0.0)
+        return st
+
+    def control(self) -> ControlStatus:
+        return self._status
 
     @property
     def paused(self) -> bool:
@@ -178,55 +186,174 @@ class ProcessLoop(CommandMethods):
 
     @property
     def pid(self) -> int | None:
-        return None if self._proc is None else self._proc.pid
+        return self._status.pid
+
+    # ------------------------------------------------------------------ starting
+    def _launch(self, initial: Sequence[Command], checkpoint: dict | None, paused: bool) -> None:
+        """Fork a child (from ``checkpoint`` if given, then ``initial``) and wait for its first state."""
+        ctx = control_context()
+        conn, child = ctx.Pipe()
+        proc = ctx.Process(target=child_main, name=f"control-{self.scene.id}", daemon=True,
+                           args=(child, self.scene.model_dump(), list(initial), self.snapshot_period, checkpoint,
+                                 paused, priority_wanted()))
+        proc.start()
+        child.close()
+        try:
+            msg = conn.recv() if conn.poll(START_TIMEOUT) else None
+        except (EOFError, OSError):
+            msg = None
+        if msg is None or msg[0] != "state":
+            proc.kill()
+            conn.close()
+            why = msg[1] if msg is not None and msg[0] == "crash" else _exit_reason(proc) if not proc.is_alive() \
+                else f"no state in {START_TIMEOUT:.0f} s"
+            raise RuntimeError(f"the control process of {self.scene.id!r} did not start ({why})")
+        with self._lock:
+            old = self._conn
+            with self._send_lock:
+                self._proc, self._conn = proc, conn
+            self._take_state(msg[1], msg[2], msg[3])
+        if old is not None:
+            old.close()
+
+    def _start_fresh(self, command: Reset) -> None:
+        """A reset of a failed loop: start it again from the scene's start, then ``command``."""
+        with self._lock:
+            self._fresh = [command]
+            self._crashes.clear()
+            self._poses.clear()
+            self._revive.set()
+            self._running.wait_for(lambda: self._fresh is None or self._stopping, START_TIMEOUT)
+        if self._status.state != "running":
+            raise self._unavailable()
+
+    # ------------------------------------------------------------------ supervision
+    def _supervise(self) -> None:
+        while not self._stopping:
+            reason = self._pump(self._conn, self._proc)
+            if self._stopping:
+                return
+            self._died(reason)
+            self._relaunch()
+
+    def _pump(self, conn, proc) -> str:
+        """Read the child's messages until it dies; why it died."""
+        while True:
+            try:
+                if not conn.poll(HANG_AFTER):
+                    proc.kill()
+                    return f"did not answer for {HANG_AFTER:.0f} s and was killed"
+                msg = conn.recv()
+            except (EOFError, OSError):
+                text, self._crash_text = self._crash_text, None
+                return f"stopped on {text}" if text else _exit_reason(proc)
+            self._receive(msg)
+
+    def _receive(self, msg: tuple) -> None:
+        kind = msg[0]
+        if kind == "state":
+            self._take_state(msg[1], msg[2], msg[3])
+        elif kind == "answer":
+            _, rid, error, snap, stats, checkpoint = msg
+            self._take_state(snap, stats, checkpoint)
+            slot = self._answers.get(rid)
+            if slot is not None:
+                slot[1] = error
+                slot[0].set()
+        elif kind == "beat":
+            self._stats, self._heard = msg[1], time.monotonic()
+        elif kind == "crash":
+            self._crash_text = msg[1]
+        else:
+            self.last_error = msg[1]
+
+    def _take_state(self, snap: Snapshot, stats: LoopStats, checkpoint: dict) -> None:
+        self._snapshot, self._stats, self._checkpoint = snap, stats, checkpoint
+        self._heard = time.monotonic()
+
+    def _died(self, reason: str) -> None:
+        now = time.monotonic()
+        with self._lock:
+            self._crashes.append(now)
+            while self._crashes and now - self._crashes[0] > CRASH_WINDOW:
+                self._crashes.popleft()
+            failed = len(self._crashes) >= MAX_CRASHES
+            error = f"the control process {reason}"
+            if failed:
+                error += f" ({len(self._crashes)} times within {CRASH_WINDOW:.0f} s)"
+            self._status = dataclasses.replace(self._status, state="failed" if failed else "restarting",
+                                               last_error=error, pid=None)
+            for slot in self._answers.values():
+                slot[0].set()  # their commands may be lost: _ask says so
+        log.warning("session loop %r: %s; %s", self.scene.id, error, "failed" if failed else "restarting")
+
+    def _relaunch(self) -> None:
+        """Start a new child: from the last checkpoint, or, after a reset of a failed loop, from
+        the scene's start. While failed, first wait for that reset."""
+        while not self._stopping:
+            fresh = self._fresh
+            if self._status.state == "failed" and fresh is None:
+                self._revive.wait()
+                self._revive.clear()
+                continue
+            try:
+                if fresh is not None:
+                    self._launch(fresh, None, False)
+                else:
+                    self._launch(list(self._poses.values()), self._checkpoint, self._stats.paused)
+            except (RuntimeError, OSError) as exc:
+                self._died(f"could not be restarted: {exc}")
+                if self._status.state == "failed":
+                    self._settle_fresh()  # a reset waiting on this start learns it failed
+                continue
+            with self._lock:
+                self._status = dataclasses.replace(self._status, state="running", restarts=self._status.restarts + 1,
+                                                   pid=self._proc.pid)
+            self._settle_fresh()
+            return
+
+    def _settle_fresh(self) -> None:
+        with self._lock:
+            self._fresh = None
+            self._running.notify_all()
 
     # ------------------------------------------------------------------ the pipe
-    def _check_alive(self) -> None:
-        if self._dead is not None:
-            raise InputError(f"the control process of {self.scene.id!r} stopped ({self._dead})")
+    def _unavailable(self, doing: str = "") -> LoopUnavailable:
+        st = self._status
+        if st.state == "failed":
+            return LoopUnavailable(f"the control loop of {self.scene.id!r} failed: {st.last_error}; "
+                                   "a reset starts it again from the scene's start", st, None)
+        return LoopUnavailable(f"the control loop of {self.scene.id!r} is restarting ({st.last_error}){doing}; "
+                               f"try again in {RETRY_AFTER:.0f} s", st, RETRY_AFTER)
+
+    def _check(self, op: Any) -> None:
+        if self._stopping and op != "stop":
+            raise InputError(f"the control loop of {self.scene.id!r} was stopped")
+        if self._status.state != "running":
+            raise self._unavailable()
 
     def _send(self, rid: int, op: Any) -> None:
-        self._check_alive()
+        self._check(op)
         try:
             with self._send_lock:
                 self._conn.send((rid, op))
-        except (BrokenPipeError, OSError) as exc:
-            self._dead = self._dead or type(exc).__name__
-            self._check_alive()
+        except (BrokenPipeError, OSError):
+            raise self._unavailable() from None
 
     def _ask(self, op: Any, timeout: float = ANSWER_TIMEOUT) -> None:
         """Send one command or loop operation and wait until the child has applied it."""
-        self._check_alive()
         rid = next(self._ids)
-        slot = self._answers[rid] = [threading.Event(), None]
+        with self._lock:
+            self._check(op)
+            slot = self._answers[rid] = [threading.Event(), False]  # False: no answer (yet)
         try:
             self._send(rid, op)
             if not slot[0].wait(timeout):
                 raise InputError(f"the control process of {self.scene.id!r} did not answer in {timeout} s")
         finally:
-            self._answers.pop(rid, None)
-        self._check_alive()
+            with self._lock:
+                self._answers.pop(rid, None)
+        if slot[1] is False:
+            raise self._unavailable(f"; {getattr(op, 'op', op)} may not have been applied")
         if slot[1] is not None:
             raise InputError(slot[1])
-
-    def _read(self) -> None:
-        while True:
-            try:
-                msg = self._conn.recv()
-            except (EOFError, OSError) as exc:
-                self._dead = type(exc).__name__
-                for slot in list(self._answers.values()):
-                    slot[0].set()
-                self._ready.set()
-                return
-            if msg[0] == "state":
-                self._snapshot, self._stats = msg[1], msg[2]
-                self._ready.set()
-            elif msg[0] == "answer":
-                _, rid, error, self._snapshot, self._stats = msg
-                slot = self._answers.get(rid)
-                if slot is not None:
-                    slot[1] = error
-                    slot[0].set()
-            else:
-                self.last_error = msg[1]

@@ -111,19 +111,6 @@ def test_stop_ends_the_process_and_later_commands_say_so():
         lp.set_params(beta=0.3)
 
 
-def test_a_killed_control_process_is_an_input_error_not_a_hang():
-    lp = ProcessLoop(load_scene(SCENE)).start()
-    lp._proc.kill()
-    lp._proc.join(5)
-    assert wait_for(lambda: lp._dead is not None, timeout=5.0)
-    name, p0, wxyz = master(lp)
-    with pytest.raises(InputError, match="stopped"):
-        lp.set_master_pose(name, p0, wxyz)
-    with pytest.raises(InputError, match="stopped"):
-        lp.reset()
-    lp.stop()
-
-
 def test_a_stepped_loop_moves_only_when_stepped():
     lp = start_loop(load_scene(SCENE), realtime=False)
     assert isinstance(lp, SteppedLoop) and not lp.realtime

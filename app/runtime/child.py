@@ -1,0 +1,104 @@
+"""The control process's side of ``process.ProcessLoop``: a RealtimeLoop whose inbox is the
+pipe to the parent (the messages are listed in ``process``)."""
+
+from __future__ import annotations
+
+import dataclasses
+import signal
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from ..sim.commands import Command
+from ..sim.scene import parse_scene
+from ..sim.session import Session
+from ..sim.snapshot import Snapshot
+from .loop import LoopStats, RealtimeLoop
+
+STATS_PERIOD = 0.5  # s: how often the child recomputes its timing statistics
+BEAT_PERIOD = 0.25  # s: the longest the child stays silent
+
+
+class ChildLoop:
+    """The child's side: a RealtimeLoop whose inbox is the pipe."""
+
+    def __init__(self, session: Session, conn, snapshot_period: float, paused: bool, priority: int):
+        self.session, self.conn = session, conn
+        self.loop = RealtimeLoop(session, self.inbox, self.publish, snapshot_period, priority)
+        self.loop.paused = paused
+        self._outbox: Snapshot | None = None
+        self._stats: tuple[float, LoopStats] = (-1e9, LoopStats())
+        self._sent = time.perf_counter()
+        self._send(("state", session.snapshot(), self.stats(), session.checkpoint()))  # ready
+
+    def publish(self, snapshot: Snapshot) -> None:
+        self._outbox = snapshot
+
+    def stats(self) -> LoopStats:
+        t, cached = self._stats
+        now = time.perf_counter()
+        if now - t > STATS_PERIOD:
+            cached = self.loop.stats()
+            self._stats = (now, cached)
+        lp = self.loop
+        return dataclasses.replace(cached, late_periods=lp.late_periods, periods=lp.periods,
+                                   failed_solves=self.session.failed_solves, paused=lp.paused,
+                                   realtime_priority=lp.realtime_priority)
+
+    def _send(self, msg: tuple) -> None:
+        self.conn.send(msg)
+        self._sent = time.perf_counter()
+
+    def inbox(self, timeout: float) -> None:
+        if self._outbox is not None:  # no step since the snapshot: the checkpoint is its state
+            self._send(("state", self._outbox, self.stats(), self.session.checkpoint()))
+            self._outbox = None
+        elif time.perf_counter() - self._sent > BEAT_PERIOD:
+            self._send(("beat", self.stats()))
+        if not self.conn.poll(timeout):
+            return
+        while self.conn.poll():
+            rid, op = self.conn.recv()
+            error = self._do(op)
+            if rid:
+                s = self.session
+                self._send(("answer", rid, error, s.snapshot(), self.stats(), s.checkpoint()))
+            elif error is not None:
+                self._send(("error", error))
+
+    def _do(self, op: Any) -> str | None:
+        try:
+            if op == "pause":
+                self.loop.paused = True
+            elif op == "resume":
+                self.loop.paused = False
+            elif op == "stop":
+                self.loop.stopping.set()
+            else:
+                self.session.apply(op)
+        except Exception as exc:  # noqa: BLE001 - say what failed, keep the loop running
+            return f"{getattr(op, 'op', op)} failed: {type(exc).__name__}: {exc}"
+        return None
+
+
+def child_main(conn, scene: dict, initial: Sequence[Command], snapshot_period: float,
+                checkpoint: dict | None, paused: bool, priority: int) -> None:
+    """The child process: the session (restored from ``checkpoint`` if given, then the
+    commands ``initial``), stepped in real time. Ctrl-C in a terminal reaches the whole process
+    group; the parent stops the child (or the child ends when the pipe closes), so the child
+    ignores it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        session = Session(parse_scene(scene, "control process"))
+        if checkpoint is not None:
+            session.restore(checkpoint)
+        for c in initial:
+            session.apply(c)
+        ChildLoop(session, conn, snapshot_period, paused, priority).loop.run()
+    except (BrokenPipeError, EOFError, ConnectionError):  # the parent went away
+        pass
+    except Exception as exc:
+        try:
+            conn.send(("crash", f"{type(exc).__name__}: {exc}"))
+        finally:
+            raise SystemExit(1) from None
