@@ -42,8 +42,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scene", default=None, help="scene of the start-up session (default dvrk_peg_transfer; "
                    "see `vfi-teleop scenes`)")
     s.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1, this machine only)")
-    s.add_argument("--port", type=_port, default=8080, help="port of the API and landing page (default 8080); "
-                   "each console gets a free port of its own")
+    s.add_argument("--port", type=_port, default=8080, help="the one port of the API, the landing page and "
+                   "every console (default 8080)")
+    s.add_argument("--root-path", type=_root_path, default="", metavar="/PREFIX",
+                   help="serve every page and link below /PREFIX, behind a reverse proxy (with or without "
+                   "stripping the prefix)")
+    s.add_argument("--certfile", default=None, help="TLS certificate (PEM): serve https and wss")
+    s.add_argument("--keyfile", default=None, help="the certificate's private key (PEM)")
+    s.add_argument("--sessions-per-minute", type=_positive_int, default=30, metavar="N",
+                   help="new sessions one client address may open a minute (API, demo and share links; "
+                   "default 30)")
     sub.add_parser("scenes", help="list the scenes: id, title, description")
     e = sub.add_parser("experiment", help="reproduce the paper's experiments in simulation (Sec. V)")
     e.add_argument("name", choices=["dvrk-beta", "infant"], help="dvrk-beta: Sec. V-A; infant: Sec. V-B")
@@ -62,6 +70,13 @@ def _port(text: str) -> int:
     return v
 
 
+def _root_path(text: str) -> str:
+    text = text.strip().rstrip("/")
+    if text and (not text.startswith("/") or any(c in text for c in "?#% ")):
+        raise argparse.ArgumentTypeError(f"expected a path like /teleop, got {text!r}")
+    return text
+
+
 def _console_factory():
     """The viser console, or None (an API-only server) when it cannot be imported."""
     try:
@@ -78,7 +93,9 @@ def _serve(args) -> int:
     from .web.app import create_app
 
     try:
-        return serve(create_app, _console_factory(), args.scene or DEFAULT_SCENE, host=args.host, port=args.port)
+        return serve(create_app, _console_factory(), args.scene or DEFAULT_SCENE, host=args.host, port=args.port,
+                     root_path=args.root_path, certfile=args.certfile, keyfile=args.keyfile,
+                     app_options={"sessions_per_minute": args.sessions_per_minute})
     except ServeError as exc:
         print(f"vfi-teleop serve: {exc}", file=sys.stderr)
         return 2

@@ -17,7 +17,7 @@ async function getJSON(url) {
 async function showScenes() {
   const box = document.getElementById("scene-list");
   try {
-    const scenes = await getJSON("/api/scenes");
+    const scenes = await getJSON("api/scenes");
     box.replaceChildren(...scenes.map((s) => {
       const constraints = s.constraints.map((c) => c.id).join(", ");
       return el("article", { class: "card" },
@@ -38,7 +38,7 @@ async function showScenes() {
 async function showSessions() {
   const box = document.getElementById("session-list");
   try {
-    const sessions = await getJSON("/api/sessions");
+    const sessions = await getJSON("api/sessions");
     if (!sessions.length) {
       box.replaceChildren(el("p", { class: "muted" }, "No live sessions."));
       return;

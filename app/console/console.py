@@ -27,9 +27,10 @@ from typing import Any
 import numpy as np
 import viser
 
-from ..runtime import ControlLoop
+from ..runtime import ControlLoop, LoopUnavailable
 from ..sim.errors import InputError
 from ..sim.snapshot import MasterState, Snapshot
+from .gate import Gate
 from .panel import Panel, PanelActions
 from .plots import Plots
 from .robot import RobotVisual, set_pose
@@ -39,7 +40,10 @@ log = logging.getLogger("vfi_teleop.console")
 
 RENDER_HZ = 40.0
 ROBOT_HZ = 20.0  # robot meshes: ~20 pose messages per arm and update, the bulk of a frame's cost
+WATCH_RENDER_HZ = 20.0  # a watch view (many tabs, each frame encoded per tab) at a lower rate
+WATCH_ROBOT_HZ = 10.0
 STATUS_HZ = 2.0
+CONTROL_HZ = 10.0  # how often the banner checks the control loop
 ARROW_M_PER_N = 0.01  # force arrow length: 1 cm per newton
 ARROW_MIN_N = 0.01  # smaller forces hide the arrow
 ERROR_MIN_MM = 0.3  # smaller tracking errors hide their line and label
@@ -54,13 +58,18 @@ class Console:
     """A viser server showing ``loop``; see the module docstring.
 
     ``on_switch_scene(scene_id)`` (from the registry) starts the loop of another scene, which
-    the console then shows; without it the scene menu is disabled.
+    the console then shows; without it the scene menu is disabled. The server listens on
+    ``host`` (the registry passes 127.0.0.1: browsers reach it through the web server's relay,
+    which asks ``admit`` about every message a browser sends). A watch view (``read_only``)
+    renders at ``WATCH_RENDER_HZ``.
     """
 
     def __init__(self, loop: ControlLoop, host: str = "127.0.0.1", port: int = 0, read_only: bool = False,
                  scene_choices: list[str] | None = None,
                  on_switch_scene: Callable[[str], ControlLoop] | None = None):
         self.read_only = read_only
+        self.render_hz, self.robot_hz = (WATCH_RENDER_HZ, WATCH_ROBOT_HZ) if read_only else (RENDER_HZ, ROBOT_HZ)
+        self.gate = Gate(read_only)
         self.on_switch_scene = on_switch_scene
         self.scene_choices = list(scene_choices) if scene_choices is not None and on_switch_scene else None
         self.server = viser.ViserServer(host=host, port=port, label="vfi-teleop", verbose=False)
@@ -87,6 +96,11 @@ class Console:
     def client_count(self) -> int:
         return len(self.server.get_clients())
 
+    def admit(self, raw: bytes | str) -> tuple[bool, str | None]:
+        """Whether a browser's message may reach viser: (pass it on, reason to close the
+        connection or None); see ``gate``."""
+        return self.gate.admit(raw)
+
     def stop(self) -> None:
         """Stop the render thread and the viser server (not the control loop)."""
         self._stop.set()
@@ -101,7 +115,8 @@ class Console:
         self._driven[name] = time.monotonic()
         try:
             self.loop.set_master_pose(name, np.asarray(position, float), np.asarray(wxyz, float))
-        except InputError as exc:
+        except (InputError, LoopUnavailable) as exc:
+            self._driven.pop(name, None)  # the gizmo goes back to the master's pose
             self.panel.error(str(exc))
 
     def attach(self, loop: ControlLoop) -> None:
@@ -125,12 +140,12 @@ class Console:
                 actions = PanelActions(self.switch_scene, self.reset, self.notify)
                 self.panel = Panel(self.server.gui, loop, snap, self.read_only, self.scene_choices, actions)
                 with self.panel.plots_folder:
-                    self.plots = Plots(self.server.gui, snap, dict(self.cons.zone), RENDER_HZ)
+                    self.plots = Plots(self.server.gui, snap, dict(self.cons.zone), self.render_hz)
                 self._add_masters(scene, snap, root)
                 self._add_tool_marks(scene, snap, root)
             self._driven: dict[str, float] = {}
             self._last_snap: Snapshot | None = None
-            self._last_status = 0.0
+            self._last_status = self._last_control = 0.0
             self._last_robots = 0.0
             self._robots_behind = False
             self._built = True
@@ -244,7 +259,7 @@ class Console:
 
     # ------------------------------------------------------------------ rendering
     def _render_loop(self) -> None:
-        period = 1.0 / RENDER_HZ
+        period = 1.0 / self.render_hz
         next_t = time.perf_counter()
         while not self._stop.is_set():
             t0 = time.perf_counter()
@@ -269,24 +284,27 @@ class Console:
             new = snap is not self._last_snap
             self._last_snap = snap
             if new or self._robots_behind:
-                self._robots_behind = now - self._last_robots < 0.95 / ROBOT_HZ
+                self._robots_behind = now - self._last_robots < 0.95 / self.robot_hz
                 if not self._robots_behind:
                     self._last_robots = now
                     self._draw_robots(snap)
             if new:
                 self._draw(snap, now)
             self.plots.send(now)
+            if now - self._last_control >= 1.0 / CONTROL_HZ:
+                self._last_control = now
+                self.panel.show_control(self.loop.control(), now)
             if now - self._last_status >= 1.0 / STATUS_HZ:
                 self._last_status = now
                 self.panel.sync(snap, self.loop.stats(), self.render_stats()["render_hz"])
 
     def _draw_robots(self, snap: Snapshot) -> None:
-        """Robot meshes and the volumes that move with them (at ROBOT_HZ)."""
+        """Robot meshes and the volumes that move with them (at robot_hz)."""
         moved = [rv.update(r.q) for rv, r in zip(self.robots, snap.robots)]
         self.cons.update_poses(self.robots, [r.tip.position for r in snap.robots], moved)
 
     def _draw(self, snap: Snapshot, now: float) -> None:
-        """Constraint colours, plots, tracking errors, ghosts, forces (at RENDER_HZ)."""
+        """Constraint colours, plots, tracking errors, ghosts, forces (at render_hz)."""
         self.cons.update_states(snap.constraints)
         self.plots.sample(snap)
         for r in snap.robots:

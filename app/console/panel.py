@@ -1,4 +1,5 @@
-"""The console's GUI panel: scene, parameters, constraints, clutches, run controls, status.
+"""The console's GUI panel: scene, parameters, constraints, clutches, run controls, status,
+and a banner while the control loop is down (restarting or failed) or just restarted.
 
 Every widget sends a command to the control loop. Every callback goes through
 ``Panel._guarded``: an ``InputError`` (or any other error) becomes a notification and the
@@ -10,6 +11,7 @@ keeps such programmatic ``.value`` writes from sending a command back. A watch v
 
 from __future__ import annotations
 
+import html
 import threading
 import time
 from collections.abc import Callable
@@ -20,7 +22,7 @@ import viser
 
 from controller.solvers import available_solvers
 
-from ..runtime import ControlLoop, LoopStats
+from ..runtime import ControlLoop, ControlStatus, LoopStats, LoopUnavailable
 from ..sim.errors import InputError
 from ..sim.snapshot import Snapshot
 
@@ -28,6 +30,9 @@ HOLD_HZ = 10.0  # the browser repeats a held button's callback at this rate
 HOLD_RELEASE_S = 0.35  # no hold callback for this long = released
 TOUCH_S = 1.0  # a widget edited less than this ago is not overwritten from snapshots
 ERROR_SHOWN_S = 10.0
+RESTARTED_SHOWN_S = 8.0  # the banner says "restarted" this long after a restart
+BANNER = ('<div style="padding:0.6em 0.8em;border-radius:6px;font-weight:600;color:#fff;background:{bg}">'
+          '{text}</div>')
 
 
 @dataclass(frozen=True)
@@ -51,8 +56,11 @@ class Panel:
         self.handles: list[Any] = []
         self._error: tuple[str, float] | None = None
         self.title = loop.scene.title + (" (watch view)" if read_only else "")
+        self.banner = gui.add_html("", visible=False)
+        self._banner_key: tuple | None = None
+        self._restarts, self._restarted_at = loop.control().restarts, -1e9
         self.status = gui.add_markdown(f"**{self.title}**  \nstarting...")
-        self.handles.append(self.status)
+        self.handles += [self.banner, self.status]
         choices = list(scene_choices or [])
         if loop.scene.id not in choices:
             choices.append(loop.scene.id)
@@ -126,7 +134,7 @@ class Panel:
             self._touched[what] = time.monotonic()
             try:
                 fn(event)
-            except InputError as exc:
+            except (InputError, LoopUnavailable) as exc:
                 self.error(str(exc), getattr(event, "client", None))
             except Exception as exc:  # noqa: BLE001 - a callback must never die
                 self.error(f"{what}: {type(exc).__name__}: {exc}", getattr(event, "client", None))
@@ -165,7 +173,7 @@ class Panel:
                 self.holding.pop(name, None)
                 try:
                     self.loop.set_clutch(name, bool(self.clutch_toggles[name].value))
-                except InputError as exc:
+                except (InputError, LoopUnavailable) as exc:
                     self.error(str(exc))
 
     def toggle_pause(self) -> None:
@@ -195,6 +203,26 @@ class Panel:
     def error(self, message: str, client: Any = None) -> None:
         self._error = (message, time.monotonic())
         self.actions.notify("Input rejected", message, client)
+
+    def show_control(self, st: ControlStatus, now: float) -> None:
+        """The banner: red while the control loop is down, amber for a while after a restart."""
+        if st.restarts != self._restarts:
+            self._restarts, self._restarted_at = st.restarts, now
+        if st.state == "failed":
+            key = ("#c0392b", f"Control loop failed: {st.last_error}. Reset starts it again.")
+        elif st.state == "restarting":
+            key = ("#c0392b", f"Control loop down, restarting: {st.last_error}")
+        elif now - self._restarted_at < RESTARTED_SHOWN_S:
+            key = ("#d68910", f"Control loop restarted from its last state ({st.restarts} restart"
+                   f"{'s' if st.restarts != 1 else ''}): {st.last_error}")
+        else:
+            key = None
+        if key == self._banner_key:
+            return
+        self._banner_key = key
+        if key is not None:
+            self.banner.content = BANNER.format(bg=key[0], text=html.escape(key[1]))
+        self.banner.visible = key is not None
 
     def sync(self, snap: Snapshot, stats: LoopStats, render_hz: float) -> None:
         """Status line and widget values from the latest snapshot (a few times a second)."""

@@ -3,7 +3,8 @@
 Each live session is a control loop (``app.runtime``) on one scene: stepped on request, or
 in real time in a thread or a process of its own. A realtime session gets an operator
 console when the registry has a console factory, and lazily, on the first watch request, a
-read-only watch console. Every session has an operator token (``secrets.token_urlsafe(16)``)
+read-only watch console. Consoles listen on ``CONSOLE_HOST`` (loopback) only: browsers reach
+them through the web server, which checks the operator token and relays each websocket. Every session has an operator token (``secrets.token_urlsafe(16)``)
 needed to change it; reading its state needs none. The number of live sessions is bounded;
 past the bound ``create`` raises SessionLimitError (unless an idle session can be evicted).
 
@@ -38,8 +39,12 @@ EVICT_IDLE_AFTER = 900.0
 """s: past the session limit, a non-pinned session unused for this long (and with no
 console clients, when the console can tell) is closed to make room."""
 
+CONSOLE_HOST = "127.0.0.1"
+
 ConsoleFactory = Callable[..., Any]
-"""(loop, host=, port=, read_only=, scene_choices=, on_switch_scene=) -> a console with .stop()."""
+"""(loop, host=, port=, read_only=, scene_choices=, on_switch_scene=) -> a console with
+``host`` and ``port`` (where it listens), ``admit(raw) -> (pass on, reason to close or None)``
+for each message a browser sends, ``attach(loop)``, ``client_count()`` and ``stop()``."""
 
 
 class SessionLimitError(RuntimeError):
@@ -120,11 +125,10 @@ class Registry:
     """The live sessions of one server."""
 
     def __init__(self, console_factory: ConsoleFactory | None = None, max_sessions: int = MAX_SESSIONS,
-                 host: str = "127.0.0.1", evict_idle_after: float = EVICT_IDLE_AFTER, control_process: bool = False):
+                 evict_idle_after: float = EVICT_IDLE_AFTER, control_process: bool = False):
         self.console_factory = console_factory
         self.control_process = control_process  # realtime loops in processes of their own
         self.max_sessions = max_sessions
-        self.host = host
         self.evict_idle_after = evict_idle_after
         self._lock = threading.RLock()
         self._sessions: dict[str, LiveSession] = {}
@@ -153,7 +157,7 @@ class Registry:
             live = LiveSession(sid, base, loop, secrets.token_urlsafe(16), overrides, origin, pinned)
             if realtime and self.console_factory is not None:
                 live.console = self.console_factory(
-                    loop, host=self.host, port=0, read_only=False, scene_choices=scene_ids(),
+                    loop, host=CONSOLE_HOST, port=0, read_only=False, scene_choices=scene_ids(),
                     on_switch_scene=lambda new_scene, _id=sid: self.switch_scene(_id, new_scene))
         except BaseException:
             if loop is not None:
@@ -235,7 +239,7 @@ class Registry:
             return None
         with self._lock:
             if live.watch_console is None:
-                live.watch_console = self.console_factory(live.loop, host=self.host, port=0, read_only=True,
+                live.watch_console = self.console_factory(live.loop, host=CONSOLE_HOST, port=0, read_only=True,
                                                           scene_choices=None, on_switch_scene=None)
             return live.watch_console
 

@@ -1,5 +1,6 @@
 """``vfi-teleop serve``: the composition of a server: registry, web app, consoles, the start-up
-session, and uvicorn on one bound socket.
+session, and uvicorn on one bound socket, the only one reachable from other machines (the
+consoles listen on loopback and are relayed by the web app).
 
 The web app and the console come in as factories (``app.cli`` passes ``web.app.create_app``
 and ``console.Console``), so this layer depends on neither.
@@ -10,6 +11,7 @@ from __future__ import annotations
 import errno
 import os
 import socket
+import ssl
 import sys
 import threading
 from collections.abc import Callable
@@ -21,6 +23,8 @@ from .registry import ConsoleFactory, Registry
 
 STARTUP_SESSION_ID = "default"
 WARM_UP_NOTE_AFTER = 6.0  # s: say why the first start on a machine is slow
+MAX_WS_MESSAGE = 1024 * 1024  # bytes: a browser -> console message (they are far smaller)
+LOOPBACK = ("127.0.0.1", "::1", "localhost")
 
 
 class ServeError(RuntimeError):
@@ -50,15 +54,58 @@ def bind_socket(host: str, port: int) -> socket.socket:
     return sock
 
 
+class _Prefixed:
+    """ASGI wrapper for ``root_path``: a request that still carries the prefix (a reverse proxy
+    that does not strip it, or a link opened on this server directly) is served as one that
+    does not, so every link works both ways."""
+
+    def __init__(self, app, root_path: str):
+        self.app, self.twice = app, root_path * 2
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] in ("http", "websocket"):
+            path = scope["path"]
+            if path == self.twice or path.startswith(self.twice + "/"):
+                n = len(self.twice) // 2
+                scope = {**scope, "path": path[n:], "raw_path": scope.get("raw_path", b"")[n:]}
+        return await self.app(scope, receive, send)
+
+
+def uvicorn_config(app, root_path: str = "", certfile: str | None = None, keyfile: str | None = None,
+                   log_level: str = "warning"):
+    """uvicorn's configuration of the server: ``root_path`` behind a reverse proxy, TLS when
+    given a certificate, websocket messages of at most MAX_WS_MESSAGE bytes, and no
+    per-message compression (console frames are compressed already; deflating each one for
+    each tab would cost the server more than it saves)."""
+    import uvicorn
+
+    return uvicorn.Config(_Prefixed(app, root_path) if root_path else app, log_level=log_level, lifespan="off",
+                          root_path=root_path, ssl_certfile=certfile, ssl_keyfile=keyfile,
+                          ws_max_size=MAX_WS_MESSAGE, ws_per_message_deflate=False)
+
+
+def check_certificate(certfile: str | None, keyfile: str | None) -> None:
+    """ServeError unless the certificate and key (both or neither) can serve TLS."""
+    if not certfile and not keyfile:
+        return
+    if not (certfile and keyfile):
+        raise ServeError("TLS needs both --certfile and --keyfile")
+    try:
+        ssl.create_default_context(ssl.Purpose.CLIENT_AUTH).load_cert_chain(certfile, keyfile)
+    except (OSError, ValueError) as exc:  # ssl.SSLError is an OSError
+        raise ServeError(f"cannot serve TLS with --certfile {certfile} and --keyfile {keyfile}: "
+                         f"{getattr(exc, 'strerror', None) or exc}") from None
+
+
 class ServerThread:
     """uvicorn serving ``app`` on an already bound socket, in a background thread."""
 
-    def __init__(self, app, sock: socket.socket, log_level: str = "warning"):
+    def __init__(self, app, sock: socket.socket, log_level: str = "warning", **options):
         import uvicorn
 
         self.sock = sock
         self.port = sock.getsockname()[1]
-        self.server = uvicorn.Server(uvicorn.Config(app, log_level=log_level, lifespan="off"))
+        self.server = uvicorn.Server(uvicorn_config(app, log_level=log_level, **options))
         self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [sock]}, daemon=True,
                                        name="uvicorn")
 
@@ -105,32 +152,54 @@ def control_process_wanted() -> bool:
     return os.environ.get("VFI_TELEOP_CONTROL_PROCESS", "1") != "0"
 
 
-def serve(app_factory: Callable[[Registry], Any], console_factory: ConsoleFactory | None,
-          scene_id: str = DEFAULT_SCENE, host: str = "127.0.0.1", port: int = 8080) -> int:
-    """Run the server until interrupted. Raises ServeError for an unknown scene or a busy port."""
+def startup_lines(base: str, live, scene_id: str) -> list[str]:
+    """What serve prints: the operator link (with the token), the watch link, the landing page."""
+    return [f"operator: {base}/console/{live.id}/?token={live.token}   (scene {scene_id})",
+            f"watch:    {base}/watch/{live.id}/",
+            f"landing:  {base}/    API docs: {base}/docs"]
+
+
+def exposure_warning(host: str, port: int, tls: bool) -> str | None:
+    """One line for a server reachable from other machines."""
+    if host in LOOPBACK:
+        return None
+    return (f"warning: listening on {host}:{port}, reachable from other machines: an operator link "
+            "(?token=...) grants control of its session's robots to whoever holds it"
+            + ("" if tls else "; without --certfile/--keyfile it travels in clear text"))
+
+
+def serve(app_factory: Callable[..., Any], console_factory: ConsoleFactory | None,
+          scene_id: str = DEFAULT_SCENE, host: str = "127.0.0.1", port: int = 8080, root_path: str = "",
+          certfile: str | None = None, keyfile: str | None = None, app_options: dict | None = None) -> int:
+    """Run the server until interrupted. Raises ServeError for an unknown scene, a busy port
+    or an unusable certificate. ``app_options`` go to ``app_factory(registry, **app_options)``."""
     import uvicorn
 
     if scene_id not in scene_ids():
         raise ServeError(f"unknown scene {scene_id!r}; allowed: {', '.join(scene_ids())}")
+    check_certificate(certfile, keyfile)
     sock = bind_socket(host, port)  # before anything slow, so a busy port fails at once
-    warm_up(scene_ids())
-    registry = Registry(console_factory=console_factory, host=host, control_process=control_process_wanted())
+    registry = None
     try:
+        warm_up(scene_ids())
+        registry = Registry(console_factory=console_factory, control_process=control_process_wanted())
         try:
             live = registry.create(scene_id, realtime=True, pinned=True, origin="startup",
                                    session_id=STARTUP_SESSION_ID)
         except SceneError as exc:
             raise ServeError(str(exc).splitlines()[0]) from None
-        base = f"http://{display_host(host)}:{sock.getsockname()[1]}"
-        if live.console is not None:
-            print(f"console:  http://{display_host(host)}:{live.console.port}/   (scene {scene_id})")
-        print(f"operator: {base}/operate/{live.id}?token={live.token}")
-        print(f"watch:    {base}/watch/{live.id}")
-        print(f"landing:  {base}/    API docs: {base}/docs")
+        bound = sock.getsockname()[1]
+        warning = exposure_warning(host, bound, bool(certfile))
+        if warning:
+            print(warning, file=sys.stderr)
+        base = f"{'https' if certfile else 'http'}://{display_host(host)}:{bound}{root_path}"
+        print("\n".join(startup_lines(base, live, scene_id)))
         sys.stdout.flush()
-        server = uvicorn.Server(uvicorn.Config(app_factory(registry), log_level="warning", lifespan="off"))
+        server = uvicorn.Server(uvicorn_config(app_factory(registry, **(app_options or {})), root_path, certfile,
+                                               keyfile))
         server.run(sockets=[sock])
     finally:
-        registry.close()
+        if registry is not None:
+            registry.close()
         sock.close()
     return 0

@@ -48,16 +48,28 @@ def decode_frame(raw: bytes) -> list[dict]:
     return list(msgspec.msgpack.decode(inner)["messages"])
 
 
+def socket_url(page_url: str) -> str:
+    """The websocket URL a viser page opens: the page's URL without its query and trailing slash."""
+    url = page_url.replace("http://", "ws://", 1).replace("https://", "wss://", 1).split("?")[0]
+    return url[:-1] if url.endswith("/") else url
+
+
 class ViserWsClient:
     """A websocket client behaving like a viser browser tab; runs its own asyncio loop thread.
 
-    ``send(type, **fields)`` sends one client -> server message (plain msgpack of the
+    ``url``: a page URL (its socket as the viser client derives it) or a ws:// URL;
+    ``headers``: extra handshake headers (a Cookie, X-Operator-Token); ``ssl``: an SSL context
+    for wss. ``send(type, **fields)`` sends one client -> server message (plain msgpack of the
     message's fields plus ``type``); everything received is decoded and counted, and
-    ``on_message`` (if given) sees each decoded message in the client's thread.
+    ``on_message`` (if given) sees each decoded message in the client's thread. ``closed``:
+    (code, reason) once the server closed the connection. A refused handshake raises
+    ConnectionError from websockets' InvalidStatus (its ``response.status_code``).
     """
 
-    def __init__(self, url: str, decode: bool = True, on_message=None):
-        self.url = url.replace("http://", "ws://").rstrip("/")
+    def __init__(self, url: str, decode: bool = True, on_message=None, headers: dict | None = None, ssl=None):
+        self.url = socket_url(url) if url.startswith("http") else url
+        self.headers, self.ssl = headers, ssl
+        self.closed: tuple[int, str] | None = None
         self.decode = decode
         self.on_message = on_message
         self.frames = 0
@@ -72,7 +84,7 @@ class ViserWsClient:
         self._thread = threading.Thread(target=self._run, daemon=True, name="viser-ws-client")
         self._thread.start()
         if not self._ready.wait(10.0) or self._error is not None:
-            raise ConnectionError(f"could not connect to {self.url}: {self._error!r}")
+            raise ConnectionError(f"could not connect to {self.url}: {self._error!r}") from self._error
 
     def _run(self) -> None:
         asyncio.set_event_loop(self._loop)
@@ -81,7 +93,8 @@ class ViserWsClient:
     async def _main(self) -> None:
         try:
             self._ws = await websockets.connect(self.url, subprotocols=[f"viser-v{viser.__version__}"],
-                                                max_size=None, compression=None, close_timeout=0.5)
+                                                max_size=None, compression=None, close_timeout=0.5,
+                                                additional_headers=self.headers, ssl=self.ssl)
         except BaseException as exc:  # noqa: BLE001 - reported by __init__
             self._error = exc
             self._ready.set()
@@ -102,9 +115,13 @@ class ViserWsClient:
                         self.on_message(m)
         except websockets.exceptions.ConnectionClosed:
             pass
+        self.closed = (self._ws.close_code, self._ws.close_reason)
 
     def send(self, type: str, **fields: Any) -> None:
-        payload = msgspec.msgpack.encode({"type": type, **fields})
+        self.send_raw(msgspec.msgpack.encode({"type": type, **fields}))
+
+    def send_raw(self, payload: bytes) -> None:
+        """Send one binary frame as it is."""
         asyncio.run_coroutine_threadsafe(self._ws.send(payload), self._loop).result(5.0)
 
     def drag(self, name: str, position, wxyz=(1.0, 0.0, 0.0, 0.0), phase: str = "update") -> None:

@@ -1,5 +1,5 @@
-"""What the routes share: the registry of the app, the operator token check, a session's
-public links and description, a scene's description."""
+"""What the routes share: the registry of the app, the URL prefix, the operator token check,
+the new-session budget, a session's public links, description and state, a scene's description."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Annotated
 
 from fastapi import Depends, Request
+from starlette.requests import HTTPConnection
 
 from ..service.registry import LiveSession, Registry
 from ..sim.scene import load_scene
@@ -17,12 +18,23 @@ TOKEN_HELP = ("the operator token returned by POST /api/sessions, as the header 
               "(or Authorization: Bearer TOKEN, or ?token=TOKEN)")
 
 
-def registry_of(request: Request) -> Registry:
-    return request.app.state.registry
+def registry_of(conn: HTTPConnection) -> Registry:
+    return conn.app.state.registry
+
+
+def prefix(conn: HTTPConnection) -> str:
+    """The path the app is mounted at behind a reverse proxy (``--root-path``), or ""."""
+    return conn.scope.get("root_path", "").rstrip("/")
 
 
 def base_url(request: Request) -> str:
+    """Scheme, host and prefix the client used (``X-Forwarded-Proto`` from a local proxy counts)."""
     return str(request.base_url).rstrip("/")
+
+
+def console_path(live: LiveSession, token: bool = True) -> str:
+    """The operator console of a session below the prefix, with its token."""
+    return f"/console/{live.id}/" + (f"?token={live.token}" if token else "")
 
 
 def session_links(request: Request, live: LiveSession, token: bool = False) -> dict:
@@ -30,12 +42,12 @@ def session_links(request: Request, live: LiveSession, token: bool = False) -> d
     base = base_url(request)
     code = registry_of(request).store_link(live.configuration())
     out = {
-        "watch_url": f"{base}/watch/{live.id}",
+        "watch_url": f"{base}/watch/{live.id}/",
         "share_url": f"{base}/d/{code}",
         "state_url": f"{base}/api/sessions/{live.id}/state",
     }
     if token:
-        out["console_url"] = f"{base}/operate/{live.id}?token={live.token}"
+        out["console_url"] = base + console_path(live)
     return out
 
 
@@ -44,10 +56,26 @@ def describe(request: Request, live: LiveSession) -> dict:
         "id": live.id, "scene": live.scene_id, "title": live.scene.title, "realtime": live.is_realtime,
         "origin": live.origin, "pinned": live.pinned, "created": live.created,
         "has_console": live.console is not None, **session_links(request, live),
+        "control": live.loop.control().to_json(),
     }
     if live.is_realtime:
         out["stats"] = live.loop.stats().to_json()
     return out
+
+
+def state_json(live: LiveSession) -> dict:
+    """A session's snapshot as JSON, with whether its control loop runs (``control``)."""
+    return {**live.state().to_json(), "control": live.loop.control().to_json()}
+
+
+def session_budget(request: Request) -> None:
+    """Count a new session against the client's budget (429 past it)."""
+    client = request.client.host if request.client else "unknown"
+    limit = request.app.state.new_sessions
+    wait = limit.take(client)
+    if wait is not None:
+        raise ApiError(429, f"too many new sessions from {client}: the limit is {limit.budget} a minute",
+                       "sessions", f"try again in {wait:.0f} s", headers={"Retry-After": str(max(1, round(wait)))})
 
 
 def token_of(request: Request) -> str | None:
@@ -72,9 +100,10 @@ def operator_session(request: Request, id: str) -> LiveSession:
 
 Live = Annotated[LiveSession, Depends(live_session)]
 Operator = Annotated[LiveSession, Depends(operator_session)]
+NewSession = Depends(session_budget)
 
 
-def scene_info(scene_id: str) -> dict:
+def scene_info(scene_id: str, root: str = "") -> dict:
     sc = load_scene(scene_id)
     return {
         "id": sc.id, "title": sc.title, "description": " ".join(sc.description.split()),
@@ -84,6 +113,6 @@ def scene_info(scene_id: str) -> dict:
                         for c in sc.constraints],
         "params": {**sc.controller.model_dump(include={"alpha", "beta", "eta", "eta_d", "dt", "solver"}),
                    **sc.impedance.model_dump()},
-        "picture_url": f"/api/scenes/{sc.id}/picture.svg",
-        "demo_url": f"/demo/{sc.id}",
+        "picture_url": f"{root}/api/scenes/{sc.id}/picture.svg",
+        "demo_url": f"{root}/demo/{sc.id}",
     }

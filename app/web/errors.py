@@ -18,6 +18,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from ..runtime import LoopUnavailable
 from ..service.config import param_allowed
 from ..service.registry import SessionLimitError, UnknownSession
 from ..sim.commands import MAX_STEPS_PER_CALL
@@ -48,9 +49,11 @@ class FiniteJSONResponse(JSONResponse):
 
 
 class ApiError(Exception):
-    def __init__(self, status: int, error: str, field: str | None = None, allowed: Any = None):
+    def __init__(self, status: int, error: str, field: str | None = None, allowed: Any = None,
+                 headers: dict[str, str] | None = None):
         super().__init__(error)
         self.status, self.error, self.field, self.allowed = status, error, field, allowed
+        self.headers = headers
 
 
 def error_body(error: str, field: str | None = None, allowed: Any = None, **extra) -> dict:
@@ -150,7 +153,17 @@ def install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(ApiError)
     async def _api(request: Request, exc: ApiError):
-        return FiniteJSONResponse(error_body(exc.error, exc.field, exc.allowed), status_code=exc.status)
+        return FiniteJSONResponse(error_body(exc.error, exc.field, exc.allowed), status_code=exc.status,
+                                  headers=exc.headers)
+
+    @app.exception_handler(LoopUnavailable)
+    async def _loop_down(request: Request, exc: LoopUnavailable):
+        sid = request.path_params.get("id", "{id}")
+        allowed = (f"retry after {exc.retry_after:g} s" if exc.retry_after is not None
+                   else f"POST /api/sessions/{sid}/reset starts the control loop again")
+        headers = {"Retry-After": str(max(1, round(exc.retry_after)))} if exc.retry_after is not None else None
+        return FiniteJSONResponse(error_body(str(exc), "control", allowed, control=exc.status.to_json()),
+                                  status_code=503, headers=headers)
 
     @app.exception_handler(InputError)
     async def _input(request: Request, exc: InputError):

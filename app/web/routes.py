@@ -22,7 +22,8 @@ from ..service.registry import LiveSession
 from ..sim import commands
 from ..sim.scene import scene_ids
 from ..sim.snapshot import Snapshot
-from .deps import Live, Operator, base_url, describe, registry_of, scene_info, session_links
+from .deps import (Live, NewSession, Operator, base_url, describe, prefix, registry_of, scene_info, session_links,
+                   state_json)
 from .errors import ApiError, finite
 from .models import Clutch, ConstraintToggle, CreateSession, MasterPose, Params, Step
 from .pictures import scene_svg
@@ -59,14 +60,14 @@ def _params_of(snap: Snapshot) -> dict:
 
 
 @router.get("/scenes", summary="The scenes: id, title, description, robots, masters, constraints")
-def list_scenes() -> list[dict]:
-    return [scene_info(s) for s in scene_ids()]
+def list_scenes(request: Request) -> list[dict]:
+    return [scene_info(s, prefix(request)) for s in scene_ids()]
 
 
 @router.get("/scenes/{scene_id}", summary="One scene")
-def get_scene(scene_id: str) -> dict:
+def get_scene(scene_id: str, request: Request) -> dict:
     _known_scene(scene_id)
-    return scene_info(scene_id)
+    return scene_info(scene_id, prefix(request))
 
 
 @router.get("/scenes/{scene_id}/picture.svg", summary="A drawing of the scene at its start (SVG)",
@@ -76,9 +77,10 @@ def scene_picture(scene_id: str) -> Response:
     return Response(scene_svg(scene_id), media_type="image/svg+xml", headers={"Cache-Control": "public, max-age=300"})
 
 
-@router.post("/sessions", status_code=201, summary="Create a session",
+@router.post("/sessions", status_code=201, summary="Create a session", dependencies=[NewSession],
              description="Returns its id, operator token and links: console_url (operator, carries the token), "
-             "watch_url (read-only), share_url (a short link that opens a new session in this configuration).")
+             "watch_url (read-only), share_url (a short link that opens a new session in this configuration). "
+             "New sessions per client address are limited (429 past the budget, 30 a minute by default).")
 def create_session(body: CreateSession, request: Request) -> dict:
     live = registry_of(request).create(body.scene, body.overrides.normalized(), realtime=body.realtime, origin="api")
     return {"id": live.id, "scene": live.scene_id, "realtime": live.is_realtime, "token": live.token,
@@ -107,9 +109,11 @@ def delete_session(live: Operator, request: Request) -> dict:
 
 @router.get("/sessions/{id}/state", summary="The session's snapshot",
             description="Robots (q, tip, desired pose, tracking error), masters (pose, clutch, force), constraints "
-            "(distance, safe distance, violation), solver status and time, parameters, time. SI units; *_mm fields.")
+            "(distance, safe distance, violation), solver status and time, parameters, time; control: whether "
+            "the control loop runs (running, restarting, failed), its restarts and last error. SI units; *_mm "
+            "fields. While the loop restarts or has failed, commands get 503.")
 def get_state(live: Live) -> dict:
-    return live.state().to_json()
+    return state_json(live)
 
 
 @router.put("/sessions/{id}/masters/{name}/pose", summary="Set a master's pose (operator)")
@@ -149,13 +153,13 @@ def step(live: Operator, body: Step) -> dict:
         raise ApiError(409, f"session {live.id!r} runs in real time; only a session created with "
                        "realtime: false can be stepped", "realtime", [False])
     live.loop.step(body.steps)
-    return live.state().to_json()
+    return state_json(live)
 
 
 @router.post("/sessions/{id}/reset", summary="Back to the session's configured start (operator)")
 def reset(live: Operator, request: Request) -> dict:
     registry_of(request).reset(live)
-    return live.state().to_json()
+    return state_json(live)
 
 
 @router.post("/sessions/{id}/pause", summary="Pause a realtime session's control loop (operator)")
@@ -200,7 +204,7 @@ async def stream(request: Request, id: str,
                 if live is None:
                     yield "event: end\ndata: {}\n\n"
                     return
-                snap = await run_in_threadpool(lambda: live.state().to_json())
+                snap = await run_in_threadpool(state_json, live)
                 yield f"event: state\nid: {n}\ndata: {json.dumps(finite(snap), allow_nan=False)}\n\n"
                 n += 1
                 next_t += 1.0 / rate

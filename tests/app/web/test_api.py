@@ -27,7 +27,7 @@ def registry():
 
 @pytest.fixture(scope="module")
 def client(registry):
-    with TestClient(create_app(registry), raise_server_exceptions=False) as c:
+    with TestClient(create_app(registry, sessions_per_minute=10_000), raise_server_exceptions=False) as c:
         yield c
 
 
@@ -96,7 +96,7 @@ def test_create_returns_id_token_and_links_and_the_listing_hides_the_token(clien
     one = client.get(f"/api/sessions/{sid}")
     assert one.status_code == 200 and one.json()["realtime"] is False
     assert token not in listing.text and token not in one.text
-    assert one.json()["watch_url"].endswith(f"/watch/{sid}")
+    assert one.json()["watch_url"].endswith(f"/watch/{sid}/")
     assert "/d/" in one.json()["share_url"]
 
 
@@ -104,8 +104,8 @@ def test_create_response_has_console_watch_and_share_urls(client, registry):
     r = client.post("/api/sessions", json={"realtime": False, "overrides": {"beta": 0.2}})
     body = r.json()
     assert r.status_code == 201
-    assert body["console_url"].endswith(f"/operate/{body['id']}?token={body['token']}")
-    assert body["watch_url"].endswith(f"/watch/{body['id']}")
+    assert body["console_url"] == f"http://testserver/console/{body['id']}/?token={body['token']}"
+    assert body["watch_url"] == f"http://testserver/watch/{body['id']}/"
     assert "/d/" in body["share_url"]
     assert state(client, body["id"])["params"]["beta"] == 0.2
     registry.delete(body["id"])

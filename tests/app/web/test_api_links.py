@@ -1,9 +1,12 @@
 """Demo links, short share links, operator and watch links, the landing page, and the
-registry's console handling, with a fake console factory (no viser needed).
+registry's console handling, with a fake console factory (no viser needed: its page is
+served by a small HTTP server on loopback, relayed through /console/{id}/ and /watch/{id}/).
 """
 
 from __future__ import annotations
 
+import threading
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from urllib.parse import parse_qs, urlsplit
 
 import pytest
@@ -15,18 +18,32 @@ from app.web.app import create_app
 SCENE = "dvrk_peg_transfer"
 
 
+class _Page(BaseHTTPRequestHandler):
+    def do_GET(self):  # noqa: N802 - http.server's name
+        body = f"<html>{'watch' if self.server.read_only else 'operator'} page {self.path}</html>".encode()
+        self.send_response(200)
+        self.send_header("Content-Type", "text/html")
+        self.send_header("Content-Length", str(len(body)))
+        self.end_headers()
+        self.wfile.write(body)
+
+    def log_message(self, *args):
+        pass
+
+
 class FakeConsole:
-    """Records how the registry builds, attaches and stops consoles."""
+    """Records how the registry builds, attaches and stops consoles; serves a one-line page."""
 
     made: list[FakeConsole] = []
-    next_port = 40000
 
     def __init__(self, loop, host="127.0.0.1", port=0, read_only=False, scene_choices=None,
                  on_switch_scene=None):
         self.loop, self.host, self.read_only = loop, host, read_only
         self.scene_choices, self.on_switch_scene = scene_choices, on_switch_scene
-        FakeConsole.next_port += 1
-        self.port = FakeConsole.next_port
+        self.http = ThreadingHTTPServer((host, port), _Page)
+        self.http.read_only = read_only
+        self.port = self.http.server_address[1]
+        threading.Thread(target=self.http.serve_forever, daemon=True).start()
         self.attached, self.stopped = [loop], False
         FakeConsole.made.append(self)
 
@@ -41,8 +58,13 @@ class FakeConsole:
     def client_count(self):
         return 0
 
+    def admit(self, raw):
+        return False, None
+
     def stop(self):
         self.stopped = True
+        self.http.shutdown()
+        self.http.server_close()
 
 
 @pytest.fixture
@@ -55,17 +77,17 @@ def registry():
 
 @pytest.fixture
 def client(registry):
-    with TestClient(create_app(registry), raise_server_exceptions=False) as c:
+    with TestClient(create_app(registry, sessions_per_minute=10_000), raise_server_exceptions=False) as c:
         yield c
 
 
 def open_link(client, url):
-    """Follow a demo or share link to the operator link: (session id, token)."""
+    """Follow a demo or share link to the operator console: (session id, token)."""
     r = client.get(url, follow_redirects=False)
     assert r.status_code == 303, r.text
     loc = urlsplit(r.headers["location"])
-    assert loc.path.startswith("/operate/")
-    return loc.path.rsplit("/", 1)[1], parse_qs(loc.query)["token"][0]
+    assert loc.path.startswith("/console/") and loc.path.endswith("/")
+    return loc.path.split("/")[2], parse_qs(loc.query)["token"][0]
 
 
 def state(client, sid):
@@ -84,9 +106,11 @@ def test_demo_link_opens_a_new_realtime_session_in_that_configuration(client, re
     s = state(client, sid)
     assert s["params"]["beta"] == 0.99 and s["params"]["eta"] == 40.0
     assert enabled(s, "shaft_shaft") is False and enabled(s, "left_tip_board") is True
-    # the operator link carries the token and redirects to the operator console
+    # the operator link carries the token; the old /operate link ends at the same console
     r = client.get(f"/operate/{sid}?token={token}", follow_redirects=False)
-    assert r.status_code == 307 and r.headers["location"] == f"http://testserver:{live.console.port}/"
+    assert r.status_code == 307 and r.headers["location"] == f"/console/{sid}/?token={token}"
+    page = client.get(f"/console/{sid}/?token={token}")
+    assert page.status_code == 200 and page.text == "<html>operator page /</html>"
     assert live.console.read_only is False
 
 
@@ -111,7 +135,7 @@ def test_demo_link_does_not_touch_other_sessions(client, registry):
     ("beta=2", "beta"), ("beta=nan", "beta"), ("eta=inf", "eta"), ("beta=high", "beta"),
     ("disable=nope", "constraints"), ("solver=magic", "solver"), ("color=red", "color"),
     ("master.left=1,2", "master"), ("master.nobody=0,0,0", "masters"), ("master.left=0,0,0,0,0,0,0", "masters"),
-    ("constraint.shaft_shaft=maybe", "constraint"),
+    ("constraint.shaft_shaft=maybe", "constraint"), ("master.left=1e308,-1e308,0", "position"),
 ])
 def test_bad_demo_link_is_a_4xx_and_creates_nothing(client, registry, query, field):
     r = client.get(f"/demo/{SCENE}?{query}", follow_redirects=False)
@@ -177,13 +201,13 @@ def test_watch_link_gives_a_read_only_console_without_the_token(client, registry
     live = registry.peek(body["id"])
     assert live.watch_console is None  # lazily, on the first watch request
     r = client.get(f"/watch/{body['id']}", follow_redirects=False)
-    assert r.status_code == 307
+    assert r.status_code == 307 and r.headers["location"] == f"/watch/{body['id']}/"
+    r = client.get(f"/watch/{body['id']}/")
+    assert r.status_code == 200 and r.text == "<html>watch page /</html>"
     assert live.watch_console is not None and live.watch_console.read_only is True
-    assert r.headers["location"] == f"http://testserver:{live.watch_console.port}/"
-    assert body["token"] not in r.headers["location"]
     assert live.watch_console.on_switch_scene is None
     # a second watcher shares the same watch console
-    client.get(f"/watch/{body['id']}", follow_redirects=False)
+    client.get(f"/watch/{body['id']}/")
     assert sum(c.read_only for c in FakeConsole.made) == 1
 
 
@@ -192,7 +216,7 @@ def test_watch_link_cannot_change_the_session(client, registry):
     operator token: each mutation through the operator routes is a 403 and changes nothing."""
     body = client.post("/api/sessions", json={"realtime": True}).json()
     sid = body["id"]
-    client.get(f"/watch/{sid}", follow_redirects=False)
+    client.get(f"/watch/{sid}/")
     public = client.get("/api/sessions").text + client.get(f"/api/sessions/{sid}").text
     assert body["token"] not in public
     before = registry.peek(sid).state().params
@@ -207,6 +231,10 @@ def test_watch_link_cannot_change_the_session(client, registry):
         assert r.status_code == 403 and r.json()["field"] == "token", (method, path, r.text)
     assert client.get(f"/operate/{sid}", follow_redirects=False).status_code == 403
     assert client.get(f"/operate/{sid}?token=guess", follow_redirects=False).status_code == 403
+    for url in (f"/console/{sid}/", f"/console/{sid}/?token=guess"):
+        r = client.get(url)
+        assert r.status_code == 403 and r.headers["content-type"].startswith("text/html")
+        assert "operator token" in r.text and f"/watch/{sid}/" in r.text and "operator page" not in r.text
     live = registry.peek(sid)
     assert live is not None and not live.loop.paused
     assert live.state().params == before
@@ -215,7 +243,7 @@ def test_watch_link_cannot_change_the_session(client, registry):
 
 def test_watch_of_a_stepped_session_is_a_409(client):
     body = client.post("/api/sessions", json={"realtime": False}).json()
-    r = client.get(f"/watch/{body['id']}", follow_redirects=False)
+    r = client.get(f"/watch/{body['id']}/", follow_redirects=False)
     assert r.status_code == 409 and "not realtime" in r.json()["error"]
 
 
@@ -225,7 +253,9 @@ def test_operate_without_consoles_is_a_clear_404():
         body = c.post("/api/sessions", json={"realtime": True}).json()
         r = c.get(f"/operate/{body['id']}?token={body['token']}", follow_redirects=False)
         assert r.status_code == 404 and "without consoles" in r.json()["error"]
-        assert c.get(f"/watch/{body['id']}", follow_redirects=False).status_code == 404
+        r = c.get(f"/console/{body['id']}/?token={body['token']}")
+        assert r.status_code == 404 and "without consoles" in r.json()["error"]
+        assert c.get(f"/watch/{body['id']}/", follow_redirects=False).status_code == 404
     reg.close()
 
 
@@ -236,7 +266,7 @@ def test_each_realtime_session_gets_an_operator_console_and_delete_stops_it(clie
     op = live.console
     assert op is not None and op.read_only is False and op.loop is live.loop
     assert op.scene_choices and SCENE in op.scene_choices
-    client.get(f"/watch/{body['id']}", follow_redirects=False)
+    client.get(f"/watch/{body['id']}/")
     watch, thread = live.watch_console, live.loop._thread
     client.delete(f"/api/sessions/{body['id']}", headers={"X-Operator-Token": body["token"]})
     assert op.stopped and watch.stopped and not thread.is_alive()
@@ -257,7 +287,7 @@ def test_scene_switch_from_the_console_replaces_the_sessions_realtime_loop(clien
         pytest.skip("only one scene")  # pragma: no cover
     body = client.post("/api/sessions", json={"realtime": True}).json()
     live = registry.peek(body["id"])
-    client.get(f"/watch/{body['id']}", follow_redirects=False)
+    client.get(f"/watch/{body['id']}/")
     old = live.loop
     new = live.console.on_switch_scene(other[0])
     assert live.loop is new and new.scene.id == other[0]
@@ -290,13 +320,14 @@ def test_landing_page_lists_the_papers_demos_and_links_to_docs(client):
     r = client.get("/")
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/html")
     html = r.text
-    for link in (f"/demo/{SCENE}?beta=0.5", f"/demo/{SCENE}?beta=0.99", f"/demo/{SCENE}?beta=0.01",
-                 "/demo/infant_peg_transfer", 'href="/docs"'):
+    assert '<base href="/">' in html  # every link below is relative to the app's prefix
+    for link in (f'href="demo/{SCENE}?beta=0.5"', f'href="demo/{SCENE}?beta=0.99"', f'href="demo/{SCENE}?beta=0.01"',
+                 'href="demo/infant_peg_transfer"', 'href="docs"'):
         assert link in html
     assert client.get("/static/app.js").status_code == 200
     assert client.get("/static/style.css").status_code == 200
     js = client.get("/static/app.js").text
-    assert "/api/scenes" in js and "picture_url" in js
+    assert '"api/scenes"' in js and "picture_url" in js
 
 
 def test_every_scene_has_a_picture_and_a_description_for_the_landing_page(client):
