@@ -47,7 +47,7 @@ class BodyLimit:
     async def _too_large(self, send, size: int, partial: bool = False) -> None:
         what = f"more than {size}" if partial else str(size)
         body = json.dumps({"error": f"the request body ({what} bytes) is too large", "field": "body",
-                           "allowed": f"at most {self.limit} bytes ({self.limit // 1024} KiB)"}).encode()
+                           "allowed": f"at most {self.limit} bytes ({self.limit / 2**20:g} MiB)"}).encode()
         await send({"type": "http.response.start", "status": 413,
                     "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
                                 (b"connection", b"close")]})

@@ -474,3 +474,48 @@ def test_docs_and_openapi_are_served(client):
 
 def test_unknown_page_is_a_json_404(client):
     assert_error(client.get("/api/nothing-here"), 404)
+
+
+# ------------------------------------------------------------------ bounds, sizes, budgets
+@pytest.mark.parametrize("position", [[1e308, -1e308, 0.0], [0.0, 2.5, 0.0], [-1.5, -1.5, 0.0]])
+def test_a_master_position_outside_the_workspace_bound_is_a_422_naming_it(client, session, position):
+    sid, h = session
+    before = state(client, sid)
+    body = assert_error(client.put(f"/api/sessions/{sid}/masters/left/pose", headers=h,
+                                   json={"position": position, "wxyz": [1, 0, 0, 0]}), 422, "position")
+    assert "workspace bound of 2 m" in body["error"] and "world.workspace_radius" in body["error"]
+    assert "within 2 m of the world origin" in body["allowed"]
+    assert state(client, sid) == before
+
+
+def test_a_body_over_1_mib_is_a_413_and_changes_nothing(client, session, registry):
+    sid, h = session
+    before, n = state(client, sid), len(registry.list())
+    big = '{"beta": 0.3, "pad": "' + "x" * (1024 * 1024) + '"}'
+    r = client.patch(f"/api/sessions/{sid}/params", content=big, headers={**h, "Content-Type": "application/json"})
+    body = assert_error(r, 413)
+    assert body["field"] == "body" and "(1 MiB)" in body["allowed"]
+    chunked = client.post("/api/sessions", content=iter([b'{"scene": "', b"x" * (1024 * 1024), b'"}']),
+                          headers={"Content-Type": "application/json"})  # no Content-Length: counted as it comes
+    assert_error(chunked, 413)
+    assert state(client, sid) == before and len(registry.list()) == n
+    ok = client.patch(f"/api/sessions/{sid}/params", content='{"beta": 0.3}', headers={**h, "Content-Type": "application/json"})
+    assert ok.status_code == 200
+
+
+def test_new_sessions_past_the_clients_budget_are_a_429_and_demo_links_count_too():
+    reg = Registry(console_factory=None, max_sessions=8)
+    with TestClient(create_app(reg, sessions_per_minute=3)) as c:
+        assert c.post("/api/sessions", json={"realtime": False}).status_code == 201
+        assert c.get(f"/demo/{SCENE}", follow_redirects=False).status_code == 303
+        assert c.post("/api/sessions", json={"realtime": False}).status_code == 201
+        n = len(reg.list())
+        for r in (c.post("/api/sessions", json={"realtime": False}), c.get(f"/demo/{SCENE}", follow_redirects=False)):
+            body = assert_error(r, 429, "sessions")
+            assert "limit is 3 a minute" in body["error"] and "try again in" in body["allowed"]
+            assert 1 <= int(r.headers["Retry-After"]) <= 60
+        assert len(reg.list()) == n
+        # another client address has its own budget
+        other = TestClient(create_app(reg, sessions_per_minute=3), client=("10.0.0.2", 5000))
+        assert other.post("/api/sessions", json={"realtime": False}).status_code == 201
+    reg.close()
