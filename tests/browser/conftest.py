@@ -43,3 +43,23 @@ def browser():
 def artifacts() -> Path:
     ARTIFACTS.mkdir(exist_ok=True)
     return ARTIFACTS
+
+
+@pytest.fixture(scope="module")
+def one_port():
+    """A session served as `vfi-teleop serve` serves it: its console reached only through the
+    API's port (its console_url). Yields (Console, control loop, console_url, watch_url)."""
+    import httpx
+
+    from app.console import Console
+    from app.service.registry import Registry
+    from app.web.app import running
+
+    reg = Registry(console_factory=Console)
+    try:
+        with running(reg, "127.0.0.1", 0) as srv:
+            body = httpx.post(f"http://127.0.0.1:{srv.port}/api/sessions", json={"realtime": True}, timeout=30).json()
+            live = reg.peek(body["id"])
+            yield live.console, live.loop, body["console_url"], body["watch_url"]
+    finally:
+        reg.close()

@@ -1,4 +1,5 @@
-"""The console in a real browser: Debian's chromium (headless, software WebGL) via Playwright.
+"""The console in a real browser: Debian's chromium (headless, software WebGL) via Playwright,
+opened at the session's console_url, through the API's one port (page and websocket relayed).
 
 The page loads, the 3D canvas is not blank, the panel shows the beta slider and a
 toggle per constraint, and dragging the left master gizmo's x arrow with the mouse
@@ -20,10 +21,17 @@ VIEWPORT = {"width": 1200, "height": 760}
 
 
 @pytest.fixture(scope="module")
-def page(browser, served):
-    c, _ = served
+def served(one_port):
+    c, loop, console_url, _ = one_port
+    return c, loop
+
+
+@pytest.fixture(scope="module")
+def page(browser, one_port):
+    c, _, console_url, _ = one_port
+    assert f":{c.port}/" not in console_url  # not the console's own server
     pg = browser.new_page(viewport=VIEWPORT)
-    pg.goto(c.url)
+    pg.goto(console_url)
     pg.wait_for_selector("canvas", timeout=30_000)
     pg.get_by_text("beta", exact=True).first.wait_for(timeout=30_000)
     assert wait_for(lambda: len(c.server.get_clients()) >= 1, timeout=10.0)

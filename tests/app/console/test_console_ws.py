@@ -84,3 +84,44 @@ def test_a_client_that_sends_a_non_finite_pose_does_not_break_the_console(served
         assert wait_for(lambda: rt.snapshot().time > t)  # still stepping
     finally:
         a.close()
+
+
+def test_the_banner_shows_while_the_control_loop_is_down_and_after_it_restarted():
+    """A console on a supervised control process killed for real: every tab receives a red
+    banner while the loop has failed, an amber one for a while after it restarted."""
+    import os
+    import signal
+
+    from app.console import Console
+    from app.runtime import ProcessLoop
+    from app.sim.scene import load_scene
+
+    loop = ProcessLoop(load_scene("dvrk_peg_transfer")).start()
+    c = Console(loop, port=0)
+    seen: list[str] = []
+
+    def on_message(m):
+        content = m.get("updates", {}).get("content") if m["type"] == "GuiUpdateMessage" else None
+        if content and "Control loop" in content:
+            seen.append(content)
+
+    tab = ViserWsClient(c.url, on_message=on_message)
+    try:
+        banner = c.panel.banner
+        assert not banner.visible
+        for n in range(3):
+            os.kill(loop.control().pid, signal.SIGKILL)
+            assert wait_for(lambda n=n: loop.control().restarts > n or loop.control().state == "failed", timeout=10.0)
+        assert wait_for(lambda: loop.control().state == "failed", timeout=5.0)
+        assert wait_for(lambda: banner.visible and "Control loop failed" in banner.content, timeout=5.0)
+        assert "SIGKILL" in banner.content and "Reset starts it again" in banner.content and "#c0392b" in banner.content
+        assert wait_for(lambda: any("Control loop failed" in s for s in seen), timeout=5.0)  # the tab got it
+        c.reset()  # the panel's Reset button
+        assert loop.control().state == "running"
+        assert wait_for(lambda: "Control loop restarted" in banner.content and banner.visible, timeout=5.0)
+        assert "#d68910" in banner.content
+        assert wait_for(lambda: any("Control loop restarted" in s for s in seen), timeout=5.0)
+    finally:
+        tab.close()
+        c.stop()
+        loop.stop()
