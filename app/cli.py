@@ -33,8 +33,12 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--scene", default=None, help="run a scene's full step instead of the built-in problem")
     b.add_argument("--json", action="store_true", help="print one JSON object per solver")
     b.add_argument("--serve", action="store_true",
-                   help="measure the served console instead: control periods on time, render rate and "
-                   "gizmo-to-robot latency with 4 websocket clients (--scene, default the dVRK scene)")
+                   help="measure the served console instead: control periods on time, render rates and "
+                   "gizmo-to-robot latency with --clients websocket clients through the server's port "
+                   "(--scene, default the dVRK scene)")
+    b.add_argument("--clients", type=_positive_int, default=4,
+                   help="with --serve: websocket clients, the first the operator dragging at 20 Hz, the others "
+                   "watchers (default 4)")
     b.add_argument("--seconds", type=_positive_int, default=10, help="with --serve: how long to measure (s)")
     b.add_argument("--report", metavar="FILE", default=None,
                    help="run every benchmark and write the markdown report FILE (make bench: BENCHMARKS.md)")
@@ -136,7 +140,7 @@ def _bench(args) -> int:
 
         load_scene(args.scene or DEFAULT_SCENE)  # a clear error for an unknown id
         with contextlib.redirect_stdout(sys.stderr):  # viser's start-up banner: stdout stays JSON
-            out = bench_serve(args.scene or DEFAULT_SCENE, seconds=args.seconds, clients=4)
+            out = bench_serve(args.scene or DEFAULT_SCENE, seconds=args.seconds, clients=args.clients)
         print(json.dumps(out))
         return 0
 

@@ -1,15 +1,18 @@
 """Benchmark of the served console: control loop, render loop and gizmo latency with clients.
 
-``bench_serve(scene, seconds, clients)`` starts the session's control loop as ``vfi-teleop
-serve`` does (a process of its own; ``VFI_TELEOP_CONTROL_PROCESS=0``: a thread) and a Console,
-connects ``clients`` websocket clients that speak viser's protocol like a browser
-(subprotocol ``viser-v<version>``; they read and decode everything the server
-sends), and from the first one drags a master gizmo with
+``bench_serve(scene, seconds, clients)`` serves a session as ``vfi-teleop serve`` does (the
+web app on one port, the control loop in a process of its own, ``VFI_TELEOP_CONTROL_PROCESS=0``:
+a thread, its consoles on loopback), and connects ``clients`` websocket clients through that
+port, as users do: the first is the operator (it loads console_url, so it holds the cookie,
+and opens /console/{id}), the others are watchers (/watch/{id}). They speak viser's protocol
+like a browser (subprotocol ``viser-v<version>``; the operator decodes everything it gets,
+the watchers read it all), and the operator drags a master gizmo with
 ``TransformControlsUpdateMessage`` at 20 Hz (the browser's rate). It reports:
 
 * control periods on time: 100 (1 - late / periods) % over the measured window,
   and the achieved control rate (periods / s);
-* the render loop's rate (frames / s) and Python time per frame;
+* the operator console's and the watch console's render rates (frames / s) and Python time
+  per frame;
 * gizmo-to-robot latency: from sending an update with a new target to the first
   published snapshot of a control period that used it (the snapshot's master pose is the
   one the period's desired tool pose was mapped from; median, p99, ms);
@@ -145,30 +148,36 @@ def _percentile(values: list[float], q: float) -> float | None:
     return float(np.percentile(values, q)) if values else None
 
 
-def _clients_worker(url: str, clients: int, seconds: float, gizmo: str, p0: list[float], wxyz: list[float],
-                    amplitude: float) -> dict:
-    """In a separate process (like browsers): connect, drag from the first client, drain all."""
-    conns = [ViserWsClient(url, decode=(i == 0)) for i in range(clients)]
+def _clients_worker(console_url: str, watch_url: str, clients: int, seconds: float, gizmo: str, p0: list[float],
+                    wxyz: list[float], amplitude: float) -> dict:
+    """In a separate process (like browsers): load the pages and connect through the server's
+    port, drag from the operator, drain every client."""
+    import httpx
+
+    page = httpx.get(console_url, timeout=30.0)
+    page.raise_for_status()
+    cookie = {"Cookie": "; ".join(f"{k}={v}" for k, v in page.cookies.items())}
+    conns = [ViserWsClient(console_url, decode=True, headers=cookie)]
+    if clients > 1:
+        httpx.get(watch_url, timeout=30.0).raise_for_status()  # starts the watch console
+        conns += [ViserWsClient(watch_url, decode=False) for _ in range(clients - 1)]
     print("connected", flush=True)
     sys.stdin.readline()  # the parent's "go" after its warm-up
     p0a = np.asarray(p0, float)
     sent: list[tuple[float, list[float]]] = []
-    driver = conns[0] if conns else None
-    if driver is not None:
-        driver.drag(gizmo, p0a, wxyz, phase="start")
+    driver = conns[0]
+    driver.drag(gizmo, p0a, wxyz, phase="start")
     t0 = time.monotonic()
     k = 0
     while time.monotonic() - t0 < seconds:
-        if driver is not None:
-            ang = 2.0 * np.pi * 0.25 * k * 0.05  # a 20 mm circle at 0.25 Hz, a new target every update
-            # (+1 um of height per update: every target differs, so each can be recognised)
-            target = (p0a + amplitude * np.array([np.cos(ang) - 1.0, np.sin(ang), 0.0]) + [0.0, 0.0, 1e-6 * k]).tolist()
-            sent.append((time.monotonic(), target))
-            driver.drag(gizmo, target, wxyz)
+        ang = 2.0 * np.pi * 0.25 * k * 0.05  # a 20 mm circle at 0.25 Hz, a new target every update
+        # (+1 um of height per update: every target differs, so each can be recognised)
+        target = (p0a + amplitude * np.array([np.cos(ang) - 1.0, np.sin(ang), 0.0]) + [0.0, 0.0, 1e-6 * k]).tolist()
+        sent.append((time.monotonic(), target))
+        driver.drag(gizmo, target, wxyz)
         k += 1
         time.sleep(max(0.0, t0 + 0.05 * k - time.monotonic()))  # 20 Hz, the browser's rate
-    if driver is not None:
-        driver.drag(gizmo, p0a, wxyz, phase="end")
+    driver.drag(gizmo, p0a, wxyz, phase="end")
     time.sleep(0.3)
     out = {"sent": sent, "received": [{"frames": c.frames, "bytes": c.bytes, "messages": c.messages} for c in conns]}
     for c in conns:
@@ -176,63 +185,85 @@ def _clients_worker(url: str, clients: int, seconds: float, gizmo: str, p0: list
     return out
 
 
+def _latencies_ms(sent: list, seen: list[tuple[float, tuple]]) -> list[float]:
+    """Per target sent: ms until the first snapshot showing it or a later one."""
+    index = {tuple(map(float, target)): j for j, (_, target) in enumerate(sent)}
+    lat_ms, j_seen = [], -1
+    pending = list(range(len(sent)))
+    for t_obs, des in seen:
+        j_seen = max(j_seen, index.get(des, -1))
+        while pending and pending[0] <= j_seen and t_obs >= sent[pending[0]][0]:
+            j = pending.pop(0)
+            lat_ms.append(1e3 * (t_obs - sent[j][0]))
+    return lat_ms
+
+
+def _render(console, frames0: int, elapsed: float) -> dict | None:
+    if console is None:
+        return None
+    rs = console.render_stats()
+    return {"frames": console.frames - frames0, "rate_hz": (console.frames - frames0) / elapsed,
+            "frame_ms_median": rs["frame_ms_median"], "frame_ms_max": rs["frame_ms_max"]}
+
+
 def bench_serve(scene: str = "dvrk_peg_transfer", seconds: float = 10.0, clients: int = 4,
                 warmup: float = 1.5, amplitude: float = 0.02, process: bool | None = None) -> dict:
-    """Serve ``scene``, connect ``clients`` (in a child process), drag the first master at 20 Hz
-    for ``seconds``; see the module docstring. ``process``: the control loop in a process of its
-    own (None: as ``vfi-teleop serve`` would run it)."""
-    from ..console import Console
-    from ..runtime import start_loop
-    from ..service.serve import control_process_wanted
-    from ..sim.scene import load_scene
+    """Serve ``scene`` on one port, connect ``clients`` through it (in a child process: one
+    operator, the others watchers), drag the operator's first master at 20 Hz for ``seconds``;
+    see the module docstring. ``process``: the control loop in a process of its own (None: as
+    ``vfi-teleop serve`` would run it)."""
+    import httpx
 
-    loop = start_loop(load_scene(scene), True, control_process_wanted() if process is None else process)
-    console = Console(loop, port=0)
+    from ..console import Console
+    from ..service.registry import Registry
+    from ..service.serve import control_process_wanted
+    from ..web.app import running
+
+    if clients < 1:
+        raise ValueError(f"clients: at least 1 (the operator), got {clients}")
+    reg = Registry(console_factory=Console, control_process=control_process_wanted() if process is None else process)
     proc = None
     try:
-        snap = loop.snapshot()
-        if not snap.masters:
-            raise ValueError(f"scene {scene!r} has no master to drive")
-        m = snap.masters[0]
-        name, p0, wxyz = m.name, list(m.position), list(m.wxyz)
-        args = json.dumps([console.url, clients, seconds, console.gizmos[name].name, p0, wxyz, amplitude])
-        proc = subprocess.Popen([sys.executable, "-m", "app.tools.bench_serve", "--worker", args],
-                                stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-                                cwd=str(Path(__file__).resolve().parents[2]))
-        if proc.stdout.readline().strip() != "connected":
-            raise RuntimeError("the websocket clients did not connect")
-        time.sleep(warmup)  # initial scene transfer, JIT warm-up
-
-        st0, frames0 = loop.stats(), console.frames
-        t_start = time.perf_counter()
-        proc.stdin.write("go\n")
-        proc.stdin.flush()
-        seen: list[tuple[float, tuple]] = []  # (monotonic time, master position) of each new snapshot
-        last = None
-        while proc.poll() is None and time.perf_counter() - t_start < seconds + 0.2:
-            s = loop.snapshot()
-            if s is not last and s.steps != getattr(last, "steps", None):
-                last = s
-                seen.append((time.monotonic(), s.master(name).position))
-            time.sleep(0.001)
-        elapsed = time.perf_counter() - t_start
-        stats = loop.stats()
-        periods, late = stats.periods - st0.periods, stats.late_periods - st0.late_periods
-        frames = console.frames - frames0
-        rs = console.render_stats()
-        out, _ = proc.communicate(timeout=30)
+        with running(reg, "127.0.0.1", 0, sessions_per_minute=1000) as srv:
+            body = httpx.post(f"http://127.0.0.1:{srv.port}/api/sessions", json={"scene": scene, "realtime": True},
+                              timeout=120.0).json()
+            live = reg.peek(body["id"])
+            loop, console = live.loop, live.console
+            snap = loop.snapshot()
+            if not snap.masters:
+                raise ValueError(f"scene {scene!r} has no master to drive")
+            m = snap.masters[0]
+            name, p0, wxyz = m.name, list(m.position), list(m.wxyz)
+            args = json.dumps([body["console_url"], body["watch_url"], clients, seconds, console.gizmos[name].name,
+                               p0, wxyz, amplitude])
+            proc = subprocess.Popen([sys.executable, "-m", "app.tools.bench_serve", "--worker", args],
+                                    stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                                    cwd=str(Path(__file__).resolve().parents[2]))
+            if proc.stdout.readline().strip() != "connected":
+                raise RuntimeError("the websocket clients did not connect")
+            time.sleep(warmup)  # initial scene transfer, JIT warm-up
+            watch = live.watch_console
+            st0, frames0, wframes0 = loop.stats(), console.frames, watch.frames if watch is not None else 0
+            t_start = time.perf_counter()
+            proc.stdin.write("go\n")
+            proc.stdin.flush()
+            seen: list[tuple[float, tuple]] = []  # (monotonic time, master position) of each new snapshot
+            last = None
+            while proc.poll() is None and time.perf_counter() - t_start < seconds + 0.2:
+                s = loop.snapshot()
+                if s is not last and s.steps != getattr(last, "steps", None):
+                    last = s
+                    seen.append((time.monotonic(), s.master(name).position))
+                time.sleep(0.001)
+            elapsed = time.perf_counter() - t_start
+            stats = loop.stats()
+            periods, late = stats.periods - st0.periods, stats.late_periods - st0.late_periods
+            operator, watching = _render(console, frames0, elapsed), _render(watch, wframes0, elapsed)
+            out, _ = proc.communicate(timeout=60)
         worker = json.loads(out.strip().splitlines()[-1])
-        # latency: first snapshot showing this target or a later one
-        index = {tuple(map(float, target)): j for j, (_, target) in enumerate(worker["sent"])}
-        lat_ms, j_seen = [], -1
-        pending = list(range(len(worker["sent"])))
-        for t_obs, des in seen:
-            j_seen = max(j_seen, index.get(des, -1))
-            while pending and pending[0] <= j_seen and t_obs >= worker["sent"][pending[0]][0]:
-                j = pending.pop(0)
-                lat_ms.append(1e3 * (t_obs - worker["sent"][j][0]))
+        lat_ms = _latencies_ms(worker["sent"], seen)
         return {
-            "scene": scene, "seconds": round(elapsed, 3), "clients": clients,
+            "scene": scene, "seconds": round(elapsed, 3), "clients": clients, "watchers": clients - 1,
             "control": {
                 "dt_ms": 1e3 * loop.scene.controller.dt,
                 "process": type(loop).__name__ == "ProcessLoop", "realtime_priority": stats.realtime_priority,
@@ -243,10 +274,7 @@ def bench_serve(scene: str = "dvrk_peg_transfer", seconds: float = 10.0, clients
                 "solve_us_median": 1e6 * stats.solve_time_median,
                 "failed_solves": stats.failed_solves,
             },
-            "render": {
-                "frames": frames, "rate_hz": frames / elapsed,
-                "frame_ms_median": rs["frame_ms_median"], "frame_ms_max": rs["frame_ms_max"],
-            },
+            "render": operator, "watch_render": watching,
             "gizmo_latency_ms": {
                 "updates_sent": len(worker["sent"]), "measured": len(lat_ms),
                 "median": _percentile(lat_ms, 50), "p99": _percentile(lat_ms, 99),
@@ -257,8 +285,7 @@ def bench_serve(scene: str = "dvrk_peg_transfer", seconds: float = 10.0, clients
     finally:
         if proc is not None and proc.poll() is None:
             proc.kill()
-        console.stop()
-        loop.stop()
+        reg.close()
 
 
 def main(argv: list[str] | None = None) -> None:

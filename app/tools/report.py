@@ -20,6 +20,7 @@ from pathlib import Path
 
 STEPS = 5000
 SERVE_SECONDS = 10
+MANY_WATCHERS = 20  # clients of the many-watchers section: one operator and 19 watchers
 SOLVERS = ("daqp", "gi", "quadprog")
 PACKAGES = ("numpy", "numba", "daqp", "pin", "qpsolvers", "viser", "uvicorn")
 
@@ -143,16 +144,38 @@ def served_console() -> str:
                         f"{g['median']:.1f} | {g['p99']:.1f} |")
     return ("## Served console\n\n"
             f"`vfi-teleop bench --serve --seconds {SERVE_SECONDS}` on the {DEFAULT_SCENE} scene: the control loop "
-            "(in a process of its own, as `serve` runs it, or in a thread of the server), a console and 4 websocket "
-            "clients that decode everything like browser tabs, one dragging a gizmo at 20 Hz. On time: 1 ms "
-            "periods that started before their deadline. Latency: gizmo message sent to the first snapshot of "
-            "a control period that used it (ms). Priority: SCHED_FIFO for the control loop where the OS allows it "
-            "(`VFI_TELEOP_RT_PRIORITY=0` turns it off).\n\n"
+            "(in a process of its own, as `serve` runs it, or in a thread of the server), its consoles and 4 "
+            "websocket clients connected through the server's one port as browsers connect: an operator (on "
+            "/console/{id}, with the cookie of its page, decoding everything) dragging a gizmo at 20 Hz, and 3 "
+            "watchers (/watch/{id}). On time: 1 ms periods that started before their deadline. Latency: gizmo "
+            "message sent to the first snapshot of a control period that used it (ms). Priority: SCHED_FIFO for "
+            "the control loop where the OS allows it (`VFI_TELEOP_RT_PRIORITY=0` turns it off).\n\n"
             "| loop | real-time priority | on time % | control rate Hz | render Hz | latency median | latency p99 |\n"
             "|---|---|---|---|---|---|---|\n" + "\n".join(rows))
 
 
-SECTIONS: tuple[Callable[[], str], ...] = (control_step, scene_steps, kinematics, served_console)
+def many_watchers() -> str:
+    from ..sim.scene import DEFAULT_SCENE
+    from .bench_serve import bench_serve
+
+    rows = []
+    for priority in ("10", "0"):
+        with _env(VFI_TELEOP_RT_PRIORITY=priority), contextlib.redirect_stdout(sys.stderr):
+            r = bench_serve(DEFAULT_SCENE, seconds=SERVE_SECONDS, clients=MANY_WATCHERS, process=True)
+        c, g = r["control"], r["gizmo_latency_ms"]
+        rows.append(f"| {'yes' if c['realtime_priority'] else 'no'} | {c['on_time_pct']:.2f} | {c['rate_hz']:.0f} | "
+                    f"{r['render']['rate_hz']:.1f} | {r['watch_render']['rate_hz']:.1f} | {g['median']:.1f} | "
+                    f"{g['p99']:.1f} |")
+    return (f"## Many watchers\n\n`vfi-teleop bench --serve --clients {MANY_WATCHERS} --seconds {SERVE_SECONDS}`: "
+            f"as above with {MANY_WATCHERS} clients through the one port, the operator dragging at 20 Hz and "
+            f"{MANY_WATCHERS - 1} watchers, the control loop in its process. Watchers share one watch console, "
+            "which renders at a lower rate than the operator's (every frame is encoded once per tab). Floors: "
+            ">= 99 % on time with priority, operator render >= 30 Hz, latency p99 < 100 ms.\n\n"
+            "| real-time priority | on time % | control rate Hz | operator render Hz | watch render Hz | "
+            "latency median | latency p99 |\n|---|---|---|---|---|---|---|\n" + "\n".join(rows))
+
+
+SECTIONS: tuple[Callable[[], str], ...] = (control_step, scene_steps, kinematics, served_console, many_watchers)
 
 
 def write_report(path: str | Path, command: str = "make bench") -> Path:
