@@ -32,9 +32,9 @@ def base_url(request: Request) -> str:
     return str(request.base_url).rstrip("/")
 
 
-def console_path(live: LiveSession, token: bool = True) -> str:
+def console_path(live: LiveSession) -> str:
     """The operator console of a session below the prefix, with its token."""
-    return f"/console/{live.id}/" + (f"?token={live.token}" if token else "")
+    return f"/console/{live.id}/?token={live.token}"
 
 
 def session_links(request: Request, live: LiveSession, token: bool = False) -> dict:

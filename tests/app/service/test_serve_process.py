@@ -11,6 +11,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -39,6 +40,8 @@ def served():
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
     lines: dict[str, str] = {}
+    errors: list[str] = []  # its stderr, line by line
+    threading.Thread(target=lambda: errors.extend(iter(proc.stderr.readline, "")), daemon=True).start()
     try:
         deadline = time.monotonic() + 120
         while "landing" not in lines and time.monotonic() < deadline:
@@ -47,9 +50,9 @@ def served():
                 break
             key, _, value = line.partition(":")
             lines[key.strip()] = value.strip()
-        assert "landing" in lines, (lines, proc.stderr.read() if proc.poll() is not None else "")
+        assert "landing" in lines, (lines, errors)
         with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30.0) as client:
-            yield proc, port, lines, client
+            yield proc, port, lines, errors, client
     finally:
         children = psutil.Process(proc.pid).children(recursive=True) if proc.poll() is None else []
         proc.send_signal(signal.SIGINT)
@@ -58,7 +61,7 @@ def served():
         except subprocess.TimeoutExpired:  # pragma: no cover - a hang is a failure
             proc.kill()
             raise
-    assert proc.returncode == 0, proc.stderr.read()
+    assert proc.returncode == 0, errors
     gone, alive = psutil.wait_procs(children, timeout=10)
     assert not alive, f"left running after Ctrl-C: {alive}"  # control processes and the fork server end too
 
@@ -80,7 +83,9 @@ def loopback(ip: str) -> bool:
 
 
 def test_serve_prints_links_on_its_port_a_warning_and_no_tokenless_operator_link(served):
-    proc, port, lines, client = served
+    proc, port, lines, errors, client = served
+    warnings = [e for e in errors if e.startswith("warning:")]
+    assert len(warnings) == 1 and f"0.0.0.0:{port}" in warnings[0] and "grants control" in warnings[0]
     operator = lines["operator"].split()[0]
     assert operator == f"http://127.0.0.1:{port}/console/default/?token={operator.split('token=')[1]}"
     assert lines["watch"] == f"http://127.0.0.1:{port}/watch/default/"
@@ -93,7 +98,7 @@ def test_serve_prints_links_on_its_port_a_warning_and_no_tokenless_operator_link
 
 
 def test_serve_listens_on_its_port_only_beyond_loopback(served):
-    proc, port, lines, client = served
+    proc, port, lines, _, client = served
     client.get(lines["watch"])  # the start-up session's watch console too
     socks = listening(proc.pid)
     assert {p for ip, p in socks if not loopback(ip)} == {port}, socks
@@ -101,7 +106,7 @@ def test_serve_listens_on_its_port_only_beyond_loopback(served):
 
 
 def test_a_drag_through_the_console_url_moves_the_robot_and_through_watch_nothing(served):
-    _, _, lines, client = served
+    _, _, lines, _, client = served
     console_url, watch_url = lines["operator"].split()[0], lines["watch"]
     r = client.get(console_url)
     assert r.status_code == 200
@@ -140,7 +145,7 @@ def test_a_drag_through_the_console_url_moves_the_robot_and_through_watch_nothin
 
 
 def test_a_killed_control_process_comes_back_and_takes_commands(served):
-    proc, _, lines, client = served
+    proc, _, lines, _, client = served
     token = lines["operator"].split()[0].split("token=")[1]
     info = client.get("/api/sessions/default").json()
     pid = info["control"]["pid"]
