@@ -101,7 +101,7 @@ class ProcessLoop(CommandMethods):
     def __init__(self, scene: Scene, initial: Sequence[Command] = (), snapshot_period: float = 1.0 / 60.0):
         self.scene, self.rig = scene, Rig(scene)
         self.snapshot_period = snapshot_period
-        self.last_error: str | None = None  # of the last unanswered command that failed
+        self.command_error: str | None = None  # the last unanswered command that failed
         self._initial = list(initial)
         self._snapshot: Snapshot | None = None
         self._stats = LoopStats()
@@ -198,15 +198,18 @@ class ProcessLoop(CommandMethods):
                                  paused, priority_wanted()))
         proc.start()
         child.close()
+        answered = conn.poll(START_TIMEOUT)
         try:
-            msg = conn.recv() if conn.poll(START_TIMEOUT) else None
+            msg = conn.recv() if answered else None
         except (EOFError, OSError):
             msg = None
         if msg is None or msg[0] != "state":
+            if msg is not None and msg[0] == "crash":
+                why = msg[1]
+            else:
+                why = _exit_reason(proc) if answered else f"no state in {START_TIMEOUT:.0f} s"
             proc.kill()
             conn.close()
-            why = msg[1] if msg is not None and msg[0] == "crash" else _exit_reason(proc) if not proc.is_alive() \
-                else f"no state in {START_TIMEOUT:.0f} s"
             raise RuntimeError(f"the control process of {self.scene.id!r} did not start ({why})")
         with self._lock:
             old = self._conn
@@ -265,7 +268,7 @@ class ProcessLoop(CommandMethods):
         elif kind == "crash":
             self._crash_text = msg[1]
         else:
-            self.last_error = msg[1]
+            self.command_error = msg[1]
 
     def _take_state(self, snap: Snapshot, stats: LoopStats, checkpoint: dict) -> None:
         self._snapshot, self._stats, self._checkpoint = snap, stats, checkpoint
