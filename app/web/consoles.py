@@ -26,6 +26,7 @@ from html import escape
 import httpx
 import websockets
 from fastapi import APIRouter, Request, WebSocket
+from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from starlette.requests import HTTPConnection
 
@@ -135,7 +136,8 @@ def watch_slash(id: str, request: Request) -> RedirectResponse:
 async def watch_page(id: str, path: str, request: Request) -> Response:
     reg = registry_of(request)
     live = reg.get(id)
-    return await _page(console_of(live, reg.watch_console(live)), path, request)
+    console = await run_in_threadpool(reg.watch_console, live)  # built on first use: not on the event loop
+    return await _page(console_of(live, console), path, request)
 
 
 @router.websocket("/watch/{id}")
@@ -143,7 +145,7 @@ async def watch_page(id: str, path: str, request: Request) -> Response:
 async def watch_socket(websocket: WebSocket, id: str) -> None:
     reg = registry_of(websocket)
     live = reg.peek(id)
-    console = reg.watch_console(live) if live is not None else None
+    console = await run_in_threadpool(reg.watch_console, live) if live is not None else None
     if console is None:
         await websocket.send_denial_response(HTMLResponse("no such console", status_code=404))
         return
