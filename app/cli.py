@@ -33,8 +33,12 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--scene", default=None, help="run a scene's full step instead of the built-in problem")
     b.add_argument("--json", action="store_true", help="print one JSON object per solver")
     b.add_argument("--serve", action="store_true",
-                   help="measure the served console instead: control periods on time, render rate and "
-                   "gizmo-to-robot latency with 4 websocket clients (--scene, default the dVRK scene)")
+                   help="measure the served console instead: control periods on time, render rates and "
+                   "gizmo-to-robot latency with --clients websocket clients through the server's port "
+                   "(--scene, default the dVRK scene)")
+    b.add_argument("--clients", type=_positive_int, default=4,
+                   help="with --serve: websocket clients, the first the operator dragging at 20 Hz, the others "
+                   "watchers (default 4)")
     b.add_argument("--seconds", type=_positive_int, default=10, help="with --serve: how long to measure (s)")
     b.add_argument("--report", metavar="FILE", default=None,
                    help="run every benchmark and write the markdown report FILE (make bench: BENCHMARKS.md)")
@@ -42,8 +46,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scene", default=None, help="scene of the start-up session (default dvrk_peg_transfer; "
                    "see `vfi-teleop scenes`)")
     s.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1, this machine only)")
-    s.add_argument("--port", type=_port, default=8080, help="port of the API and landing page (default 8080); "
-                   "each console gets a free port of its own")
+    s.add_argument("--port", type=_port, default=8080, help="the one port of the API, the landing page and "
+                   "every console (default 8080)")
+    s.add_argument("--root-path", type=_root_path, default="", metavar="/PREFIX",
+                   help="serve every page and link below /PREFIX, behind a reverse proxy (with or without "
+                   "stripping the prefix)")
+    s.add_argument("--certfile", default=None, help="TLS certificate (PEM): serve https and wss")
+    s.add_argument("--keyfile", default=None, help="the certificate's private key (PEM)")
+    s.add_argument("--sessions-per-minute", type=_positive_int, default=30, metavar="N",
+                   help="new sessions one client address may open a minute (API, demo and share links; "
+                   "default 30)")
     sub.add_parser("scenes", help="list the scenes: id, title, description")
     e = sub.add_parser("experiment", help="reproduce the paper's experiments in simulation (Sec. V)")
     e.add_argument("name", choices=["dvrk-beta", "infant"], help="dvrk-beta: Sec. V-A; infant: Sec. V-B")
@@ -62,6 +74,13 @@ def _port(text: str) -> int:
     return v
 
 
+def _root_path(text: str) -> str:
+    text = text.strip().rstrip("/")
+    if text and (not text.startswith("/") or any(c in text for c in "?#% ")):
+        raise argparse.ArgumentTypeError(f"expected a path like /teleop, got {text!r}")
+    return text
+
+
 def _console_factory():
     """The viser console, or None (an API-only server) when it cannot be imported."""
     try:
@@ -78,7 +97,9 @@ def _serve(args) -> int:
     from .web.app import create_app
 
     try:
-        return serve(create_app, _console_factory(), args.scene or DEFAULT_SCENE, host=args.host, port=args.port)
+        return serve(create_app, _console_factory(), args.scene or DEFAULT_SCENE, host=args.host, port=args.port,
+                     root_path=args.root_path, certfile=args.certfile, keyfile=args.keyfile,
+                     app_options={"sessions_per_minute": args.sessions_per_minute})
     except ServeError as exc:
         print(f"vfi-teleop serve: {exc}", file=sys.stderr)
         return 2
@@ -119,7 +140,7 @@ def _bench(args) -> int:
 
         load_scene(args.scene or DEFAULT_SCENE)  # a clear error for an unknown id
         with contextlib.redirect_stdout(sys.stderr):  # viser's start-up banner: stdout stays JSON
-            out = bench_serve(args.scene or DEFAULT_SCENE, seconds=args.seconds, clients=4)
+            out = bench_serve(args.scene or DEFAULT_SCENE, seconds=args.seconds, clients=args.clients)
         print(json.dumps(out))
         return 0
 
