@@ -14,6 +14,7 @@ from ..sim.scene import parse_scene
 from ..sim.session import Session
 from ..sim.snapshot import Snapshot
 from .loop import LoopStats, RealtimeLoop
+from .stream import PeriodRing
 
 STATS_PERIOD = 0.5  # s: how often the child recomputes its timing statistics
 BEAT_PERIOD = 0.25  # s: the longest the child stays silent
@@ -22,9 +23,10 @@ BEAT_PERIOD = 0.25  # s: the longest the child stays silent
 class ChildLoop:
     """The child's side: a RealtimeLoop whose inbox is the pipe."""
 
-    def __init__(self, session: Session, conn, snapshot_period: float, paused: bool, priority: int):
+    def __init__(self, session: Session, conn, snapshot_period: float, paused: bool, priority: int,
+                 ring: PeriodRing | None = None):
         self.session, self.conn = session, conn
-        self.loop = RealtimeLoop(session, self.inbox, self.publish, snapshot_period, priority)
+        self.loop = RealtimeLoop(session, self.inbox, self.publish, snapshot_period, priority, ring)
         self.loop.paused = paused
         self._outbox: Snapshot | None = None
         self._stats: tuple[float, LoopStats] = (-1e9, LoopStats())
@@ -82,9 +84,10 @@ class ChildLoop:
 
 
 def child_main(conn, scene: dict, initial: Sequence[Command], snapshot_period: float,
-                checkpoint: dict | None, paused: bool, priority: int) -> None:
+               checkpoint: dict | None, paused: bool, priority: int, ring: tuple[str, int, int] | None = None) -> None:
     """The child process: the session (restored from ``checkpoint`` if given, then the
-    commands ``initial``), stepped in real time. Ctrl-C in a terminal reaches the whole process
+    commands ``initial``), stepped in real time, writing its period rows to the parent's ring
+    ``ring`` (name, row size, capacity). Ctrl-C in a terminal reaches the whole process
     group; the parent stops the child (or the child ends when the pipe closes), so the child
     ignores it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -94,7 +97,8 @@ def child_main(conn, scene: dict, initial: Sequence[Command], snapshot_period: f
             session.restore(checkpoint)
         for c in initial:
             session.apply(c)
-        ChildLoop(session, conn, snapshot_period, paused, priority).loop.run()
+        rows = None if ring is None else PeriodRing.attach(*ring)
+        ChildLoop(session, conn, snapshot_period, paused, priority, rows).loop.run()
     except (BrokenPipeError, EOFError, ConnectionError):  # the parent went away
         pass
     except Exception as exc:

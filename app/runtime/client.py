@@ -12,10 +12,12 @@ from dataclasses import asdict, dataclass
 from typing import Literal, Protocol
 
 from ..sim.commands import Command
+from ..sim.period import PeriodLayout
 from ..sim.rig import Rig
 from ..sim.scene import Scene
 from ..sim.snapshot import Snapshot
 from .loop import LoopStats
+from .stream import PeriodRing
 
 
 ControlState = Literal["running", "restarting", "failed"]
@@ -61,6 +63,8 @@ class ControlLoop(Protocol):
     scene: Scene
     rig: Rig
     realtime: bool  # steps by itself at dt (False: only when stepped)
+    period_layout: PeriodLayout  # the fields of a period row
+    period_ring: PeriodRing  # every period's row while it has a reader (``period_ring.reader()``)
 
     def apply(self, command: Command) -> None: ...
 

@@ -6,11 +6,12 @@ from __future__ import annotations
 import sys
 import threading
 
-from ..sim.commands import Command, CommandMethods, Reset, SetMasterPose
+from ..sim.commands import Command, CommandMethods, Reset, SetMasterPose, step
 from ..sim.session import Session
 from ..sim.snapshot import Snapshot
 from .client import ControlStatus, LoopUnavailable
 from .loop import LoopStats, RealtimeLoop
+from .stream import PeriodRing
 
 SWITCH_INTERVAL = 0.0002
 """s: GIL hand-over period of the process while a control thread runs (CPython's default,
@@ -26,12 +27,23 @@ class SteppedLoop(CommandMethods):
     def __init__(self, session: Session):
         self.session = session
         self.scene, self.rig = session.scene, session.rig
+        self.period_layout = session.period_layout
+        self.period_ring = PeriodRing(self.period_layout.size)
 
     def apply(self, command: Command) -> None:
         self.session.apply(command)
 
     def step(self, n: int = 1) -> None:
-        self.session.step(n)
+        """n control periods (each one's row to the ring while it has readers)."""
+        if not self.period_ring.wanted:
+            self.session.step(n)
+            return
+        step(n)  # checked first: all or nothing
+        with self.session.lock:
+            for _ in range(n):
+                self.session.step(1)
+                self.session.period_row(self.period_ring.slot())
+                self.period_ring.commit()
 
     def snapshot(self) -> Snapshot:
         return self.session.snapshot()
@@ -69,7 +81,7 @@ class ThreadLoop(SteppedLoop):
     def __init__(self, session: Session, snapshot_period: float = 1.0 / 60.0):
         super().__init__(session)
         self.snapshot_period = snapshot_period
-        self._loop = RealtimeLoop(session, self._inbox, self._publish, snapshot_period)
+        self._loop = self._realtime_loop()
         self._wake = threading.Event()
         self._snapshot = session.snapshot()
         self._thread: threading.Thread | None = None
@@ -97,9 +109,12 @@ class ThreadLoop(SteppedLoop):
         if not isinstance(command, SetMasterPose):
             self._publish(self.session.snapshot())
         if status.state == "failed":
-            self._loop = RealtimeLoop(self.session, self._inbox, self._publish, self.snapshot_period)
+            self._loop = self._realtime_loop()
             self._thread = None
             self.start()
+
+    def _realtime_loop(self) -> RealtimeLoop:
+        return RealtimeLoop(self.session, self._inbox, self._publish, self.snapshot_period, ring=self.period_ring)
 
     def control(self) -> ControlStatus:
         if self._thread is not None and not self._thread.is_alive() and self._loop.error is not None:

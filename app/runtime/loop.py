@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass
 
 from ..sim.session import Session
 from ..sim.snapshot import Snapshot
+from .stream import PeriodRing
 
 RT_PRIORITY = 10
 FAR_BEHIND = 0.05  # s: a loop this late (e.g. a paused debugger) resynchronises instead of catching up
@@ -69,12 +70,14 @@ class RealtimeLoop:
     inbox(timeout): serve pending input, waiting for some at most ``timeout`` s (called once
     per period with 0, and repeatedly while paused); publish(snapshot): hand a snapshot to
     the readers. ``priority``: the SCHED_FIFO priority to ask for (None: ``priority_wanted()``).
+    ``ring``: a PeriodRing that gets every period's row while it has readers (``stream``).
     An exception of a step ends ``run``; ``error`` then says what it was.
     """
 
     def __init__(self, session: Session, inbox: Callable[[float], None], publish: Callable[[Snapshot], None],
-                 snapshot_period: float = 1.0 / 60.0, priority: int | None = None):
+                 snapshot_period: float = 1.0 / 60.0, priority: int | None = None, ring: PeriodRing | None = None):
         self.session = session
+        self.ring = ring
         self.priority = priority
         self.error: str | None = None
         self.inbox, self.publish = inbox, publish
@@ -107,6 +110,9 @@ class RealtimeLoop:
                 continue
             t0 = time.perf_counter()
             self.session.step(1)
+            if self.ring is not None and self.ring.wanted:
+                self.session.period_row(self.ring.slot())
+                self.ring.commit()
             t1 = time.perf_counter()
             self._step_times.append(t1 - t0)
             self._solve_times.append((t1, self.session.last.solve_time))

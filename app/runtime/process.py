@@ -46,6 +46,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from ..sim.commands import Command, CommandMethods, Reset, SetMasterPose
+from ..sim.period import PeriodLayout
 from ..sim.errors import InputError
 from ..sim.rig import Rig
 from ..sim.scene import Scene
@@ -53,6 +54,7 @@ from ..sim.snapshot import Snapshot
 from .child import child_main
 from .client import ControlStatus, LoopUnavailable
 from .loop import LoopStats, priority_wanted
+from .stream import PeriodRing
 
 log = logging.getLogger("vfi_teleop.control")
 
@@ -100,6 +102,8 @@ class ProcessLoop(CommandMethods):
 
     def __init__(self, scene: Scene, initial: Sequence[Command] = (), snapshot_period: float = 1.0 / 60.0):
         self.scene, self.rig = scene, Rig(scene)
+        self.period_layout = PeriodLayout.for_scene(scene, self.rig.robots)
+        self.period_ring = PeriodRing.shared(self.period_layout.size)  # every child writes here, restarts too
         self.snapshot_period = snapshot_period
         self.command_error: str | None = None  # the last unanswered command that failed
         self._initial = list(initial)
@@ -150,6 +154,7 @@ class ProcessLoop(CommandMethods):
             proc.join(5.0)
             if proc.is_alive():
                 proc.kill()
+        self.period_ring.close(unlink=True)
 
     def apply(self, command: Command) -> None:
         if isinstance(command, Reset) and self._status.state == "failed":
@@ -195,7 +200,8 @@ class ProcessLoop(CommandMethods):
         conn, child = ctx.Pipe()
         proc = ctx.Process(target=child_main, name=f"control-{self.scene.id}", daemon=True,
                            args=(child, self.scene.model_dump(), list(initial), self.snapshot_period, checkpoint,
-                                 paused, priority_wanted()))
+                                 paused, priority_wanted(),
+                                 (self.period_ring.name, self.period_ring.size, self.period_ring.capacity)))
         proc.start()
         child.close()
         answered = conn.poll(START_TIMEOUT)

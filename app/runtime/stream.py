@@ -8,16 +8,19 @@ so a row overwritten while it was copied is counted as lost, never returned torn
 
 ``PeriodRing.shared`` puts the ring in shared memory, so the control process writes it and
 the server's process reads it (the pipe carries commands and snapshots, not 1 kHz rows).
+The loop writes rows only while the ring has a reader (``wanted``): nobody pays for them
+otherwise. Readers live in the process that made the ring.
 """
 
 from __future__ import annotations
 
+import threading
 from multiprocessing import shared_memory
 
 import numpy as np
 
 CAPACITY = 4096  # rows: 4 s of periods at 1 kHz
-HEADER = 2  # float64 words: count, row size
+HEADER = 3  # float64 words: count, row size, readers
 
 
 class PeriodRing:
@@ -30,6 +33,8 @@ class PeriodRing:
         mem = np.zeros(words) if buffer is None else np.ndarray((words,), dtype=np.float64, buffer=buffer)
         self._count = mem[0:1]  # float64 holds counts exactly up to 2**53 periods (285 000 years at 1 kHz)
         mem[1] = size
+        self._readers = mem[2:3]
+        self._lock = threading.Lock()  # readers come and go in several threads of one process
         self.rows = mem[HEADER:].reshape(slots, size)
         self.size, self.capacity, self.slots = size, capacity, slots
 
@@ -54,6 +59,11 @@ class PeriodRing:
         """Rows written so far."""
         return int(self._count[0])
 
+    @property
+    def wanted(self) -> bool:
+        """Does anyone read the rows (should the loop write them)?"""
+        return self._readers[0] > 0.0
+
     def slot(self) -> np.ndarray:
         """The row to write next (a view); ``commit`` makes it visible."""
         return self.rows[self.count % self.slots]
@@ -62,12 +72,19 @@ class PeriodRing:
         self._count[0] += 1
 
     def reader(self, from_start: bool = False) -> PeriodReader:
-        """A reader of the rows written from now on (or of those still in the ring)."""
+        """A reader of the rows written from now on (or of those still in the ring); close it
+        when done (a ring without readers is not written)."""
+        with self._lock:
+            self._readers[0] += 1.0
         return PeriodReader(self, max(0, self.count - self.capacity) if from_start else self.count)
+
+    def _drop_reader(self) -> None:
+        with self._lock:
+            self._readers[0] = max(0.0, self._readers[0] - 1.0)
 
     def close(self, unlink: bool = False) -> None:
         if self._shm is not None:
-            self.rows = self._count = None
+            self.rows = self._count = self._readers = None
             self._shm.close()
             if unlink:
                 self._shm.unlink()
@@ -80,6 +97,18 @@ class PeriodReader:
     def __init__(self, ring: PeriodRing, position: int):
         self.ring, self.position = ring, position
         self.lost = 0
+        self.closed = False
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            self.ring._drop_reader()
+
+    def __enter__(self) -> PeriodReader:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def take(self) -> np.ndarray:
         """Copies of the rows written since the last take, oldest first ((k, size), maybe k = 0).

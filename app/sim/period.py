@@ -62,6 +62,11 @@ class PeriodLayout:
                 add(f"constraint/{c}/{name}", k)
         return cls(slices, o, tuple(r for r, _ in robots), tuple(masters), tuple(constraints))
 
+    @classmethod
+    def for_scene(cls, scene, robots) -> PeriodLayout:
+        """The layout of a scene's rows (``robots``: its Robot objects, in scene order)."""
+        return cls.of([(r.name, r.n) for r in robots], [m.name for m in scene.masters], [c.id for c in scene.constraints])
+
     def field(self, rows: np.ndarray, name: str) -> np.ndarray:
         """The values of ``name`` in a row (k,) or a block of rows (m, k): a view."""
         return rows[..., self.slices[name]]

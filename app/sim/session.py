@@ -221,9 +221,7 @@ class Session(cmd.CommandMethods):
     def period_layout(self) -> PeriodLayout:
         """Where each value of ``period_row`` sits (fixed for the session)."""
         if self._period is None:
-            sc = self.scene
-            self._period = PeriodLayout.of([(r.name, r.n) for r in self.robots], [m.name for m in sc.masters],
-                                           [c.id for c in sc.constraints])
+            self._period = PeriodLayout.for_scene(self.scene, self.robots)
         return self._period
 
     def period_row(self, out: np.ndarray) -> None:

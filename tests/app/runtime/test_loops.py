@@ -131,3 +131,31 @@ def test_registry_runs_realtime_sessions_in_processes_when_asked():
         thread.loop.stop()
     finally:
         reg.close()
+
+
+def test_a_period_reader_gets_every_control_period_in_order(fresh):
+    lay = fresh.period_layout
+    with fresh.period_ring.reader() as reader:
+        assert fresh.period_ring.wanted
+        got = []
+        assert wait_for(lambda: got.append(reader.take()) or sum(len(r) for r in got) >= 500, timeout=10.0)
+    rows = np.concatenate(got)
+    steps = lay.field(rows, "steps")[:, 0]
+    assert np.all(np.diff(steps) == 1.0) and reader.lost == 0  # every period, once, in order
+    np.testing.assert_allclose(lay.field(rows, "time")[:, 0], steps * fresh.scene.controller.dt, rtol=0, atol=1e-12)
+    name = fresh.scene.masters[0].name
+    assert np.allclose(lay.field(rows, f"master/{name}/position")[-1], fresh.snapshot().master(name).position)
+    assert not fresh.period_ring.wanted  # no reader: the loop stops writing rows
+    n = fresh.period_ring.count
+    time.sleep(0.2)
+    assert fresh.period_ring.count == n
+
+
+def test_a_stepped_loop_writes_a_row_per_step_while_read():
+    lp = start_loop(load_scene(SCENE), realtime=False)
+    lp.step(3)
+    assert lp.period_ring.count == 0
+    with lp.period_ring.reader() as reader:
+        lp.step(7)
+        rows = reader.take()
+    assert lp.period_layout.field(rows, "steps")[:, 0].tolist() == [4, 5, 6, 7, 8, 9, 10]
