@@ -7,7 +7,7 @@ runs the same functions as plain Python: correct but slow.
 
 ``robot_kinematics(q, T, W)`` is the per-step entry point (one numba dispatch): the
 joint tree and the tool parameters are one constant table T taken from the pinocchio
-model at construction and at ``set_base`` (``Robot._fk_table``), and the result, the
+model at construction and at ``set_base`` (``robots.tree.tree_table``), and the result, the
 flat block of ``controller.layout``, is written into W, which the caller allocates
 (so no array is allocated inside the compiled code and boxed on return);
 ``tool_kinematics`` (the same tool primitives from a given Jacobian and two poses) is
@@ -18,12 +18,13 @@ pinocchio order (parents before children), with P_j the joint placement in its
 parent (``model.jointPlacements[j]``, the base pose folded into the root joints),
 u_j the joint axis in the joint frame and x = q[idx_q[j]],
 
-* revolute:  oM_j = oM_parent(j) P_j [Rod(u_j, x) | 0],
+* revolute (and continuous):  oM_j = oM_parent(j) P_j [Rod(u_j, x) | 0],
   Rod(u, x) = cos x I + sin x S(u) + (1 - cos x) u u^T  (Rodrigues);
 * prismatic: oM_j = oM_parent(j) P_j [I | u_j x];
 
 with oM_0 = I (the universe). A frame f on joint k has the pose oM_k F_f
-(``model.frames[f].placement``).
+(``model.frames[f].placement``). A mimic joint (x = s q_leader + c) moves like this with the
+leader's q and adds s times its Jacobian column to the leader's column.
 
 WORLD joint Jacobian (pinocchio's ``data.J`` after ``computeJointJacobians``), column
 idx_v[j], with R_j, p_j the rotation and origin of oM_j:
@@ -150,10 +151,10 @@ def tool_kinematics_into(JW, Ht, Ha, params, W):  # pragma: no cover - compiled
         J[lay.J_M + 2, j] = vx * ly - vy * lx + wx * my - wy * mx
 
 
-TREE_WIDTH = 20
+TREE_WIDTH = 21
 """Minimum row width of the tree table of ``robot_kinematics``."""
 # columns of a joint / frame row of the tree table
-PLACEMENT, AXIS, PARENT, KIND, IDX_Q, IDX_V = 0, 12, 15, 16, 17, 18
+PLACEMENT, AXIS, PARENT, KIND, IDX_Q, IDX_V, SCALE, OFFSET = 0, 12, 15, 16, 17, 18, 19, 20
 
 
 @_jit
@@ -171,13 +172,16 @@ def robot_kinematics(q, T, W):  # pragma: no cover - compiled
     """Forward kinematics, WORLD Jacobian and ``tool_kinematics`` in one compiled call.
 
     q (n,): joint positions (rad or m). T (nj + 2, >= max(TREE_WIDTH, 4 + 2 n)): the
-    constant tree table (``Robot._fk_table``): row 0 the ``tool_kinematics`` params
+    constant tree table (``robots.tree.tree_table``): row 0 the ``tool_kinematics`` params
     (4 + 2 n); rows j = 1 .. nj-1 the joints, in pinocchio order (parents first):
     T[j, PLACEMENT:PLACEMENT + 12] the joint placement P_j (3 x 4 row-major),
     T[j, AXIS:AXIS + 3] the axis u_j, and as floats T[j, PARENT] the parent joint,
     T[j, KIND] REVOLUTE / PRISMATIC, T[j, IDX_Q] and T[j, IDX_V] the q and velocity
     index; rows nj and nj + 1 the tip frame and the shaft end a (placement in their
-    joint, PARENT their joint). W (28 + 22 n): the output block (``controller.layout``).
+    joint, PARENT their joint). A mimic joint moves by x = T[j, SCALE] q[idx_q] + T[j, OFFSET]
+    with idx_q, idx_v those of its leader, and adds T[j, SCALE] times its column to the
+    leader's (dx/dq_leader = SCALE); any other joint has SCALE 1 and OFFSET 0.
+    W (28 + 22 n): the output block (``controller.layout``).
     """
     nj = T.shape[0] - 2
     n = q.shape[0]
@@ -188,7 +192,8 @@ def robot_kinematics(q, T, W):  # pragma: no cover - compiled
     O[0, 0], O[0, 5], O[0, 10] = 1.0, 1.0, 1.0
     JW = np.zeros((6, n))
     for j in range(1, nj):
-        x = q[int(T[j, IDX_Q])]
+        scale = T[j, SCALE]
+        x = scale * q[int(T[j, IDX_Q])] + T[j, OFFSET]
         ux, uy, uz = T[j, AXIS], T[j, AXIS + 1], T[j, AXIS + 2]
         revolute = T[j, KIND] == REVOLUTE
         if revolute:
@@ -215,15 +220,19 @@ def robot_kinematics(q, T, W):  # pragma: no cover - compiled
         wx = O[j, 0] * ux + O[j, 1] * uy + O[j, 2] * uz
         wy = O[j, 4] * ux + O[j, 5] * uy + O[j, 6] * uz
         wz = O[j, 8] * ux + O[j, 9] * uy + O[j, 10] * uz
-        col = int(T[j, IDX_V])
+        col = int(T[j, IDX_V])  # a mimic joint shares its leader's column: add to it
         if revolute:
             px, py, pz = O[j, 3], O[j, 7], O[j, 11]
-            JW[0, col] = py * wz - pz * wy
-            JW[1, col] = pz * wx - px * wz
-            JW[2, col] = px * wy - py * wx
-            JW[3, col], JW[4, col], JW[5, col] = wx, wy, wz
+            JW[0, col] += scale * (py * wz - pz * wy)
+            JW[1, col] += scale * (pz * wx - px * wz)
+            JW[2, col] += scale * (px * wy - py * wx)
+            JW[3, col] += scale * wx
+            JW[4, col] += scale * wy
+            JW[5, col] += scale * wz
         else:
-            JW[0, col], JW[1, col], JW[2, col] = wx, wy, wz
+            JW[0, col] += scale * wx
+            JW[1, col] += scale * wy
+            JW[2, col] += scale * wz
     for f in range(nj, nj + 2):  # oM_f = oM_joint F_f (tip, shaft end a)
         _pose_times(O, int(T[f, PARENT]), T, f, O, f)
     tool_kinematics_into(JW, O[nj].reshape(3, 4), O[nj + 1].reshape(3, 4), T[0, : 4 + 2 * n], W)

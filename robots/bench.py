@@ -33,11 +33,11 @@ def bench_kinematics(robot: Robot, steps: int = 5000, seed: int = 0, warmup: int
     """Median / p90 / p99 / mean (us) of one ``robot.kinematics(q)`` call over random q
     (with ``every_primitive``: and reading all named primitives of the result).
 
-    q is drawn uniformly within the joint limits; every call is timed on its own
+    q is drawn uniformly within the joint limits (a continuous joint: within +-pi); every call is timed on its own
     with ``time.perf_counter_ns`` (includes about 0.1 us of timer overhead).
     """
     rng = np.random.default_rng(seed)
-    qs = rng.uniform(robot.q_min, robot.q_max, size=(steps + warmup, robot.n))
+    qs = rng.uniform(np.maximum(robot.q_min, -np.pi), np.minimum(robot.q_max, np.pi), size=(steps + warmup, robot.n))
     kin = _every_primitive(robot) if every_primitive else robot.kinematics
     clock = time.perf_counter_ns
     for q in qs[:warmup]:

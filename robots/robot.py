@@ -38,9 +38,12 @@ that carry it:
 
 so the shaft rows have zero columns for the joints between the shaft link and the tip.
 The named primitives of the result are views of its block, made on first access (the
-QP reads the block only; ``python -m robots.bench`` times both). A model
-with a joint type the kernel does not know (anything but pinocchio's RX/RY/RZ, PX/PY/PZ, RevoluteUnaligned,
-PrismaticUnaligned) falls back to pinocchio (``computeJointJacobians`` and two frame
+QP reads the block only; ``python -m robots.bench`` times both). Continuous joints are
+revolute joints without position limits; a mimic joint (x = multiplier q_leader + offset)
+adds its column, times the multiplier, to its leader's; fixed joints are merged into their
+parent bodies (their links stay frames). A model with a joint type the kernel does not know
+(anything but pinocchio's RX/RY/RZ, PX/PY/PZ, RevoluteUnaligned, PrismaticUnaligned and
+mimics of them) falls back to pinocchio (``computeJointJacobians`` and two frame
 placements) followed by the same tool kernel (``Robot.compiled`` is False).
 
 The base pose is folded into the model (the placement of the joints and frames
@@ -61,21 +64,11 @@ import yourdfpy
 from controller.dq import Array, rotation_matrix
 from controller.layout import block_size
 
-from ._kernel import (
-    AXIS,
-    IDX_Q,
-    IDX_V,
-    KIND,
-    PARENT,
-    PLACEMENT,
-    PRISMATIC,
-    REVOLUTE,
-    TREE_WIDTH,
-    robot_kinematics,
-    tool_kinematics,
-)
+from ._kernel import robot_kinematics, tool_kinematics
 from .kinematics import EMPTY, RobotKinematics
 from .loading import RobotModelError, check_home, frame_id, load_models, unit_axis
+from .resources import ResourceError, resolve
+from .tree import columns, mimic_fold, tree_table
 
 __all__ = ["FrameSpec", "Robot", "RobotKinematics", "RobotModelError"]
 
@@ -84,12 +77,6 @@ FrameSpec = str | tuple[str, str, Sequence[float]]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _empty = np.empty
-_E = np.eye(3)
-_JOINT_AXES = {  # pinocchio joint type -> (kind, axis in the joint frame or None: its .axis)
-    "JointModelRX": (REVOLUTE, _E[0]), "JointModelRY": (REVOLUTE, _E[1]), "JointModelRZ": (REVOLUTE, _E[2]),
-    "JointModelPX": (PRISMATIC, _E[0]), "JointModelPY": (PRISMATIC, _E[1]), "JointModelPZ": (PRISMATIC, _E[2]),
-    "JointModelRevoluteUnaligned": (REVOLUTE, None), "JointModelPrismaticUnaligned": (PRISMATIC, None),
-}
 
 
 class Robot:
@@ -98,10 +85,12 @@ class Robot:
     Build with ``Robot.from_urdf`` (or ``robots.psm()`` / ``robots.smartarm()``).
     Attributes: ``name``, ``urdf_path``, ``model`` / ``data`` (pinocchio, QP joints
     only), ``urdf`` (yourdfpy, all joints), ``joint_names`` (QP order), ``n``,
-    ``q_min`` / ``q_max`` (rad or m), ``qd_max`` (rad/s or m/s), ``q_home``,
+    ``q_min`` / ``q_max`` (rad or m; -inf / inf for a continuous joint), ``qd_max`` (rad/s
+    or m/s), ``q_home``,
     ``forceps_mask`` (bool, n), ``display_joints``, ``tip_frame``, ``shaft_frame``,
     ``shaft_axis`` (unit, shaft-frame coordinates, a -> b), ``shaft_ends`` (m along
-    ``shaft_axis`` as declared), ``frame_names``, ``compiled`` (True when
+    ``shaft_axis`` as declared), ``tip_offset`` (m, in the tip frame), ``resources`` (mesh URI
+    -> file), ``package_dirs``, ``frame_names``, ``compiled`` (True when
     ``kinematics`` runs the compiled forward kinematics; set it to False to use the
     pinocchio path, which is what a model with other joint types gets).
 
@@ -123,28 +112,34 @@ class Robot:
         frames: Sequence[FrameSpec] = (),
         name: str | None = None,
         base: tuple[Sequence[float], Sequence[float]] | None = None,
+        tip_offset: Sequence[float] = (0.0, 0.0, 0.0),
+        package_dirs: Sequence[str | Path] = (),
+        velocity_limit: float | None = None,
     ) -> None:
         path = Path(urdf_path)
         self.urdf_path = path
         self.display_joints = tuple(display_joints)
-        _, model, urdf, _ = load_models(path, self.display_joints)
+        self.package_dirs = tuple(Path(d) for d in package_dirs)
+        _, model, urdf, self._joints = load_models(path, self.display_joints, velocity_limit)
         self.urdf: yourdfpy.URDF = urdf
         self.name = name or model.name or path.stem
-        self.joint_names: tuple[str, ...] = tuple(model.names[1:])
+        qp = sorted((model.joints[j].idx_q, model.names[j]) for j in range(1, model.njoints) if model.joints[j].nq)
+        self.joint_names: tuple[str, ...] = tuple(n for _, n in qp)
         self.n = int(model.nq)
         self._q_shape = (self.n,)
         self.q_min = _frozen(model.lowerPositionLimit)
         self.q_max = _frozen(model.upperPositionLimit)
         self.qd_max = _frozen(model.velocityLimit)
-        self._check_limits(path)
-        unknown = [j for j in forceps_joints if j not in self.joint_names]
-        if unknown:
-            raise RobotModelError(f"forceps joints {unknown} are not QP joints of {path}; QP joints: {list(self.joint_names)}")
-        self.forceps_mask = np.array([j in forceps_joints for j in self.joint_names], dtype=bool)
-        self.forceps_mask.flags.writeable = False
-        self.q_home = _frozen(check_home(q_home, self.joint_names, self.q_min, self.q_max, path))
-
-        self._set_tool(model, path, tip_frame, shaft_frame, shaft_axis, shaft_ends)
+        problems: list[tuple[str, str]] = []
+        for check in (lambda: self._check_limits(path), lambda: self._set_forceps(path, forceps_joints),
+                      lambda: self._set_home(path, q_home), lambda: self._set_resources(),
+                      lambda: self._set_tool(model, path, tip_frame, shaft_frame, shaft_axis, shaft_ends, tip_offset)):
+            try:
+                check()
+            except RobotModelError as exc:
+                problems += exc.problems
+        if problems:
+            raise RobotModelError("", problems=problems)
         self._extra = self._extra_frames(model, path, frames)
         self.frame_names = tuple(f for f, _ in self._extra)
         self.model, self.data = model, model.createData()
@@ -155,44 +150,87 @@ class Robot:
         self.base_position = np.zeros(3)
         self.base_wxyz = np.array([1.0, 0.0, 0.0, 0.0])
         self._block_size = block_size(self.n)
-        self._fk = self._fk_table()
+        self._mimic_fold = mimic_fold(model)
+        self._fk = tree_table(self.model, self._joints, self._params, self._fid_tip, self._fid_a)
         self.compiled = self._fk is not None
         if base is not None:
             self.set_base(*base)
         self._check_shaft_direction(path)
 
+    def _set_forceps(self, path: Path, forceps_joints: Sequence[str]) -> None:
+        unknown = [j for j in forceps_joints if j not in self.joint_names]
+        if unknown:
+            raise RobotModelError(f"forceps joints {unknown} are not QP joints of {path}; QP joints: "
+                                  f"{list(self.joint_names)}", key="forceps_joints")
+        self.forceps_mask = np.array([j in forceps_joints for j in self.joint_names], dtype=bool)
+        self.forceps_mask.flags.writeable = False
+
+    def _set_home(self, path: Path, q_home: Sequence[float] | None) -> None:
+        self.q_home = _frozen(check_home(q_home, self.joint_names, self.q_min, self.q_max, path))
+
+    def _set_resources(self) -> None:
+        """``resources``: each mesh URI of the URDF's visuals -> its file (``robots.resources``)."""
+        self.resources: dict[str, Path] = {}
+        problems = []
+        for link in self.urdf.robot.links:
+            for v in link.visuals:
+                mesh = v.geometry.mesh if v.geometry is not None else None
+                if mesh is None or mesh.filename in self.resources:
+                    continue
+                try:
+                    self.resources[mesh.filename] = resolve(mesh.filename, self.urdf_path, self.package_dirs)
+                except ResourceError as exc:
+                    problems.append(("package_dirs", str(exc)))
+        if problems:
+            raise RobotModelError("", problems=problems)
+
     def _check_limits(self, path: Path) -> None:
-        """Every QP joint has finite limits q_min < q_max and a velocity limit qd_max > 0."""
+        """Every QP joint has finite limits q_min < q_max (a continuous joint: none, -inf and +inf)
+        and a velocity limit qd_max > 0."""
         for j, lo, hi, vd in zip(self.joint_names, self.q_min, self.q_max, self.qd_max):
-            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            unlimited = self._joints[j].type == "continuous" and lo == -math.inf and hi == math.inf
+            if not (unlimited or (math.isfinite(lo) and math.isfinite(hi) and lo < hi)):
                 raise RobotModelError(f"joint {j!r} of {path} has limits [{lo:g}, {hi:g}]: need finite lower < upper")
             if not (math.isfinite(vd) and vd > 0.0):
-                raise RobotModelError(f"joint {j!r} of {path} has velocity limit {vd:g}: need a finite value > 0")
+                raise RobotModelError(f"joint {j!r} of {path} has velocity limit {vd:g}: need a finite value > 0",
+                                      key="velocity_limit")
 
     def _set_tool(self, model: pin.Model, path: Path, tip_frame: str, shaft_frame: str,
-                  shaft_axis: str | Sequence[float], shaft_ends: tuple[float, float]) -> None:
-        """The tool tip and the shaft a -> b (a frame added on the shaft link at a; b = a + L l),
-        checked to lie on the tip's chain; the kernel's constant tool parameters."""
+                  shaft_axis: str | Sequence[float], shaft_ends: tuple[float, float],
+                  tip_offset: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
+        """The tool tip (``tip_offset`` m in the tip frame: a frame added there) and the shaft
+        a -> b (a frame added on the shaft link at a; b = a + L l), checked to lie on the tip's
+        chain, which must hold a QP joint; the kernel's constant tool parameters."""
         self.tip_frame, self.shaft_frame = tip_frame, shaft_frame
-        self._fid_tip = frame_id(model, path, tip_frame, "tip")
-        sid = frame_id(model, path, shaft_frame, "shaft")
+        offset = np.asarray(tip_offset, dtype=float).reshape(-1)
+        if offset.shape != (3,) or not np.all(np.isfinite(offset)):
+            raise RobotModelError(f"tip_offset {list(tip_offset)!r} for {path}: need three finite numbers (m)",
+                                  key="tip_offset")
+        self.tip_offset = tuple(offset.tolist())
+        fid_tip = frame_id(model, path, tip_frame, "tip", key="tip_frame")
+        self._fid_tip = self._add_frame(model, f"{self.name}::tip", fid_tip, offset) if offset.any() else fid_tip
+        self._tip_joint = model.frames[self._fid_tip].parentJoint
+        if not any(j != 0 for j in model.supports[self._tip_joint]):
+            raise RobotModelError(
+                f"tip frame {tip_frame!r} of {path} does not move: no QP joint between the root link and it; "
+                f"QP joints: {list(self.joint_names)}", key="tip_frame")
+        sid = frame_id(model, path, shaft_frame, "shaft", key="shaft_frame")
         s_a, s_b = (float(s) for s in shaft_ends)
         if not (math.isfinite(s_a) and math.isfinite(s_b) and abs(s_b - s_a) > 1e-6):
-            raise RobotModelError(f"shaft_ends {shaft_ends!r} for {path}: need two finite offsets (m) that differ")
+            raise RobotModelError(f"shaft_ends {shaft_ends!r} for {path}: need two finite offsets (m) that differ",
+                                  key="shaft_ends")
         axis = unit_axis(shaft_axis, path)
         self.shaft_ends = (s_a, s_b)
         self.shaft_axis = axis * math.copysign(1.0, s_b - s_a)
         self.shaft_length = abs(s_b - s_a)
         self._fid_a = self._add_frame(model, f"{self.name}::shaft_a", sid, axis * s_a)
-        self._tip_joint = model.frames[self._fid_tip].parentJoint
         shaft_joint = model.frames[sid].parentJoint
         if shaft_joint not in list(model.supports[self._tip_joint]):
             raise RobotModelError(
                 f"shaft frame {shaft_frame!r} of {path} is not on the kinematic chain of tip frame "
-                f"{tip_frame!r}: the shaft must be carried by a link between the base and the tip"
-            )
+                f"{tip_frame!r}: the shaft must be carried by a link between the base and the tip", key="shaft_frame")
         self._params = np.concatenate(  # constant kernel parameters, see robots._kernel
-            [self.shaft_axis, [self.shaft_length], self._columns(model, self._tip_joint), self._columns(model, shaft_joint)]
+            [self.shaft_axis, [self.shaft_length], columns(model, self._tip_joint), columns(model, shaft_joint)]
         )
 
     def _extra_frames(self, model: pin.Model, path: Path, frames: Sequence[FrameSpec]) -> list[tuple[str, int]]:
@@ -217,46 +255,14 @@ class Robot:
         frame origin), the second end on the tool-tip side. forceps_joints: QP joints
         of the forceps (Lambda_F). display_joints: joints kept out of the QP (jaws);
         joints mimicking them follow. frames: extra frames to report per step.
-        base: (position m, wxyz) of the model origin in the world.
+        base: (position m, wxyz) of the model origin in the world. tip_offset: the tool
+        tip in tip_frame (m), e.g. the end of a rigid tool carried by a flange.
+        package_dirs: folders where ``package://`` URIs are looked up before
+        ``$ROS_PACKAGE_PATH`` (``robots.resources``). velocity_limit: rad/s or m/s for
+        joints whose URDF gives none. Independent problems are reported together
+        (``RobotModelError.problems``).
         """
         return cls(path, *args, **kwargs)
-
-    @staticmethod
-    def _columns(model: pin.Model, joint: int) -> Array:
-        """1.0 per velocity column whose joint supports (moves) ``joint``, else 0.0."""
-        cols = np.zeros(model.nv)
-        for j in model.supports[joint]:
-            if j != 0:
-                cols[model.idx_vs[j]] = 1.0
-        return cols
-
-    def _fk_table(self) -> Array | None:
-        """The constant tree table T of ``robots._kernel.robot_kinematics``, or None when a
-        joint is of a type the kernel does not know (then ``kinematics`` uses pinocchio).
-
-        Row 0: the tool parameters ``_params``; rows j = 1 .. nj-1: joint placement
-        (3 x 4 row-major), axis, parent, kind, idx_q, idx_v; rows nj, nj + 1: the tip
-        frame and the shaft end a (placement in their joint, parent joint).
-        """
-        model = self.model
-        nj = model.njoints
-        T = np.zeros((nj + 2, max(TREE_WIDTH, len(self._params))))
-        T[0, : len(self._params)] = self._params
-        for j in range(1, nj):
-            jm = model.joints[j]
-            kind_axis = _JOINT_AXES.get(jm.shortname())
-            if kind_axis is None or jm.nq != 1 or jm.nv != 1:
-                return None
-            kind, axis = kind_axis
-            T[j, PLACEMENT:PLACEMENT + 12] = model.jointPlacements[j].homogeneous[:3].reshape(12)
-            T[j, AXIS:AXIS + 3] = jm.extract().axis if axis is None else axis
-            T[j, [PARENT, KIND, IDX_Q, IDX_V]] = (model.parents[j], kind, model.idx_qs[j], model.idx_vs[j])
-        for row, fid in ((nj, self._fid_tip), (nj + 1, self._fid_a)):
-            f = model.frames[fid]
-            T[row, PLACEMENT:PLACEMENT + 12] = f.placement.homogeneous[:3].reshape(12)
-            T[row, PARENT] = f.parentJoint
-        T.flags.writeable = False
-        return T
 
     @staticmethod
     def _add_frame(model: pin.Model, name: str, parent: int, offset: np.ndarray) -> int:
@@ -292,7 +298,7 @@ class Robot:
             self.model.frames[i] = f
         self.base_position, self.base_wxyz = p, r
         if self._fk is not None:  # the compiled path reads the placements from its table
-            self._fk = self._fk_table()
+            self._fk = tree_table(self.model, self._joints, self._params, self._fid_tip, self._fid_a)
             self.compiled = self.compiled and self._fk is not None
 
     @property
@@ -328,8 +334,11 @@ class Robot:
         """The block by pinocchio: ``computeJointJacobians``, two frame placements and the
         tool kernel (the path of models the compiled FK does not cover)."""
         model, data = self.model, self.data
+        JW = pin.computeJointJacobians(model, data, q)  # FK + WORLD Jacobian of all joints (a copy)
+        if model.nvExtended != model.nv:  # one column per mimic joint too: add it to its leader's
+            JW = JW @ self._mimic_fold
         return tool_kinematics(
-            pin.computeJointJacobians(model, data, q),  # FK + WORLD Jacobian of all joints (a copy)
+            JW,
             pin.updateFramePlacement(model, data, self._fid_tip).homogeneous,
             pin.updateFramePlacement(model, data, self._fid_a).homogeneous,
             self._params,

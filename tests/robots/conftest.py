@@ -91,9 +91,11 @@ def jacobians_match_fd() -> Callable[..., None]:
 
 
 def random_configurations(robot: Robot, count: int, seed: int, margin: float = 1e-3) -> np.ndarray:
-    """count configurations uniformly within the limits (shrunk by margin, for FD)."""
+    """count configurations uniformly within the limits (shrunk by margin, for FD; a joint
+    without limits, a continuous one, in [-2 pi, 2 pi])."""
     rng = np.random.default_rng(seed)
-    return rng.uniform(robot.q_min + margin, robot.q_max - margin, size=(count, robot.n))
+    lo, hi = np.maximum(robot.q_min, -2 * np.pi), np.minimum(robot.q_max, 2 * np.pi)
+    return rng.uniform(lo + margin, hi - margin, size=(count, robot.n))
 
 
 @pytest.fixture

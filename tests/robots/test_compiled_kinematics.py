@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 import robots
-import robots.robot as robot_module
+import robots.tree as robot_module
 from controller import layout
 from controller.dq import quaternion_from_matrix
 from robots import Robot

@@ -109,7 +109,7 @@ def test_shaft_on_a_link_not_carrying_the_tip_is_rejected():
         psm_from(shaft_frame="jaw_1_link", tip_frame="outer_roll_link")
 
 
-def test_continuous_joint_in_the_qp_is_rejected_with_advice(tmp_path):
+def test_a_joint_without_a_velocity_limit_needs_one_from_the_declaration(tmp_path):
     p = tmp_path / "cont.urdf"
     p.write_text(
         '<robot name="c"><link name="a"/><link name="b"/>'
@@ -117,7 +117,19 @@ def test_continuous_joint_in_the_qp_is_rejected_with_advice(tmp_path):
     )
     with pytest.raises(RobotModelError) as e:
         Robot.from_urdf(p, "b", "b", "z", (0.0, 0.1))
-    assert "'spin'" in str(e.value) and "continuous" in str(e.value) and "display_joints" in str(e.value)
+    assert "'spin'" in str(e.value) and "velocity_limit" in str(e.value) and e.value.key == "velocity_limit"
+    assert Robot.from_urdf(p, "b", "b", "z", (-0.1, 0.0), velocity_limit=1.5).qd_max.tolist() == [1.5]
+
+
+def test_a_floating_joint_in_the_qp_is_rejected_with_advice(tmp_path):
+    p = tmp_path / "float.urdf"
+    p.write_text(
+        '<robot name="c"><link name="a"/><link name="b"/>'
+        '<joint name="free" type="floating"><parent link="a"/><child link="b"/></joint></robot>'
+    )
+    with pytest.raises(RobotModelError) as e:
+        Robot.from_urdf(p, "b", "b", "z", (0.0, 0.1))
+    assert "'free'" in str(e.value) and "floating" in str(e.value) and "display_joints" in str(e.value)
 
 
 def test_extra_frame_with_unknown_parent_is_named():
