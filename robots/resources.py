@@ -52,7 +52,13 @@ def package_candidates(name: str, rest: str, package_dirs: Sequence[Path]) -> li
 
 
 def resolve(uri: str, urdf_path: Path, package_dirs: Sequence[Path] = ()) -> Path:
-    """The existing file ``uri`` names (see the module docstring), or ResourceError."""
+    """The existing file ``uri`` of the URDF ``urdf_path`` names (see the module docstring; a
+    plain path is relative to the URDF's folder), or ResourceError."""
+    return resolve_from(uri, urdf_path.parent, package_dirs, f" of {urdf_path}")
+
+
+def resolve_from(uri: str, folder: Path, package_dirs: Sequence[Path] = (), referrer: str = "") -> Path:
+    """The existing file ``uri`` names, a plain path being relative to ``folder``."""
     if uri.startswith("package://"):
         name, _, rest = uri.removeprefix("package://").partition("/")
         places = package_candidates(name, rest, package_dirs)
@@ -60,11 +66,11 @@ def resolve(uri: str, urdf_path: Path, package_dirs: Sequence[Path] = ()) -> Pat
             if p.is_file():
                 return p
         searched = ", ".join(str(p) for p in places) or "(nowhere: no package_dirs and no $ROS_PACKAGE_PATH)"
-        raise ResourceError(f"cannot resolve {uri!r} of {urdf_path}: package {name!r} not found; searched {searched}; "
+        raise ResourceError(f"cannot resolve {uri!r}{referrer}: package {name!r} not found; searched {searched}; "
                             f"add the folder that holds {name}/ to package_dirs (or $ROS_PACKAGE_PATH)")
     path = Path(uri.removeprefix("file://"))
     if not path.is_absolute():
-        path = urdf_path.parent / path
+        path = folder / path
     if not path.is_file():
-        raise ResourceError(f"cannot resolve {uri!r} of {urdf_path}: no file {path}")
+        raise ResourceError(f"cannot resolve {uri!r}{referrer}: no file {path}")
     return path

@@ -5,7 +5,13 @@ from __future__ import annotations
 
 
 class SceneError(ValueError):
-    """A scene file (or scene data) that does not validate: ``file: key.path: problem``."""
+    """A scene file (or scene data) that does not validate: one ``file:key.path: problem`` line
+    per problem (``problem_line``)."""
+
+
+def problem_line(source: str, key: str, problem: str) -> str:
+    """``file:key: problem`` (``file: problem`` without a key), as compilers print them."""
+    return f"{source}:{key}: {problem}" if key else f"{source}: {problem}"
 
 
 class InputError(ValueError):

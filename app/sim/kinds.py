@@ -22,7 +22,7 @@ from controller import (ConstraintReport, Cuboid, JointLimits, LineToPoint, Poin
                         TipToTip)
 from controller.dq import rotation_matrix
 
-from .errors import SceneError
+from .errors import SceneError, problem_line
 from .schema import Name, NonNegative, Strict, Vec3, WorldSpec
 from .shapes import BoxEdges, PlaneQuad, Shape, Sphere, TipBall, ToolCapsule
 
@@ -88,8 +88,10 @@ class ShaftShaft(ConstraintKind):
         idx = [self._index(rig, 0), self._index(rig, 1)]
         for i, seg in zip(idx, self.segments):
             if seg == "wrist" and rig.wrist_length(i) < 1e-3:
-                raise SceneError(f"{rig.source}: constraint {self.id!r}: robot {rig.robots[i].name!r} has no wrist "
-                                 f"beyond its shaft (its shaft ends at the tool tip); use segments 'shaft' for it")
+                k = [c.id for c in rig.scene.constraints].index(self.id)
+                raise SceneError(problem_line(rig.source, f"constraints[{k}].segments", f"robot {rig.robots[i].name!r} "
+                                              f"has no wrist beyond its shaft (its shaft ends at the tool tip); use "
+                                              f"'shaft' for it"))
         return ShaftToShaft(self.id, idx[0], idx[1], self.d_safe, enabled=self.enabled, segments=tuple(self.segments))
 
     def shapes(self, rig):

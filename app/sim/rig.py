@@ -11,9 +11,10 @@ from functools import cached_property
 
 import numpy as np
 
-from robots import MODELS, Robot
+from robots import Robot
 
-from .errors import SceneError
+from .errors import SceneError, problem_line
+from .robot_spec import build_robot
 from .shapes import Shape
 
 
@@ -23,29 +24,35 @@ def checked_home(robot: Robot, q_home, source: str, i: int) -> np.ndarray:
         return np.array(robot.q_home, dtype=float)
     q = np.asarray(q_home, dtype=float)
     if q.shape != (robot.n,):
-        raise SceneError(f"{source}: robots[{i}].q_home: expected {robot.n} values, one per joint "
-                         f"({', '.join(robot.joint_names)}), got {q.size}")
+        raise SceneError(problem_line(source, f"robots[{i}].q_home", f"expected {robot.n} values, one per joint "
+                                      f"({', '.join(robot.joint_names)}), got {q.size}"))
     bad = np.flatnonzero((q < robot.q_min) | (q > robot.q_max))
     if bad.size:
         j = int(bad[0])
-        raise SceneError(f"{source}: robots[{i}].q_home[{j}] ({robot.joint_names[j]}) = {q[j]} is outside "
-                         f"its limits [{robot.q_min[j]}, {robot.q_max[j]}]")
+        raise SceneError(problem_line(source, f"robots[{i}].q_home[{j}]", f"{robot.joint_names[j]} = {q[j]} is "
+                                      f"outside its limits [{robot.q_min[j]}, {robot.q_max[j]}]"))
     return q
 
 
 class Rig:
-    """The robots of ``scene`` (in scene order) and their home configurations ``q_home``."""
+    """The robots of ``scene`` (in scene order) and their home configurations ``q_home``;
+    ``source`` (the scene's file, default its id) starts every problem's line."""
 
-    def __init__(self, scene):
+    def __init__(self, scene, source: str | None = None):
         self.scene = scene
-        self.source = scene.id
+        self.source = source or scene.id
         self.robots: list[Robot] = []
         self.q_home: list[np.ndarray] = []
-        for i, spec in enumerate(scene.robots):
-            robot = MODELS[spec.model](name=spec.name)
-            robot.set_base(spec.base.position, spec.base.wxyz)
-            self.q_home.append(checked_home(robot, spec.q_home, self.source, i))
-            self.robots.append(robot)
+        problems = []
+        for i, spec in enumerate(scene.robots):  # every robot's problems, not only the first one's
+            try:
+                robot = build_robot(spec, self.source, i)
+                self.q_home.append(checked_home(robot, spec.q_home, self.source, i))
+                self.robots.append(robot)
+            except SceneError as exc:
+                problems.append(str(exc))
+        if problems:
+            raise SceneError("\n".join(problems))
         for q in self.q_home:
             q.flags.writeable = False
 

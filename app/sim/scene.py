@@ -15,8 +15,10 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BeforeValidator, Field, ValidationError, ValidationInfo, field_validator, model_validator
 
-from .errors import SceneError
+from .catalog import SceneCatalog, SceneEntry
+from .errors import SceneError, problem_line
 from .kinds import KIND_NAMES, KINDS, ConstraintSpec
+from .robot_spec import RobotSpec
 from .schema import Finite, Name, NonNegative, Pose, Positive, Quat, Strict, Unit, WorldSpec, _number, unit_quaternion
 
 if sys.version_info >= (3, 11):
@@ -27,22 +29,6 @@ else:  # pragma: no cover - Python 3.10
 SCENES_DIR = Path(__file__).resolve().parents[2] / "scenes"
 DEFAULT_SCENE = "dvrk_peg_transfer"
 DEFAULT_SOLVER = "daqp"
-
-
-class RobotSpec(Strict):
-    name: Name
-    model: str
-    base: Pose
-    q_home: list[Finite] | None = None
-
-    @field_validator("model")
-    @classmethod
-    def _known_model(cls, v: str) -> str:
-        from robots import MODELS
-
-        if v not in MODELS:
-            raise ValueError(f"unknown robot model {v!r}; allowed: {', '.join(sorted(MODELS))}")
-        return v
 
 
 class MasterSpec(Strict):
@@ -102,6 +88,7 @@ class Scene(Strict):
     id: Name
     title: str
     description: str = ""
+    install: str = ""  # how to get what the scene needs (an optional package), shown while it is unavailable
     robots: list[RobotSpec] = Field(min_length=1)
     masters: list[MasterSpec] = []
     controller: ControllerSpec
@@ -185,35 +172,50 @@ def _format(exc: ValidationError, source: str) -> str:
         got = f" (got {err['input']!r})" if where and err["type"] not in ("missing", "union_tag_not_found") else ""
         if err["type"] == "union_tag_invalid":
             got = f" (got {err['ctx']['tag']!r})"
-        lines.append(f"{source}: {where + ': ' if where else ''}{msg}{got}")
+        lines.append(problem_line(source, where, f"{msg}{got}"))
     return "\n".join(lines)
 
 
-def parse_scene(data: dict[str, Any], source: str = "<scene>") -> Scene:
-    """Validate a scene mapping; raise SceneError naming ``source`` and the key path."""
+def parse_scene(data: dict[str, Any], source: str = "<scene>", folder: Path | None = None) -> Scene:
+    """Validate a scene mapping; raise SceneError naming ``source`` and the key path. Relative
+    paths in it (URDFs, package folders) are from ``folder`` (default: the working directory)."""
     try:
-        return Scene.model_validate(data)
+        return Scene.model_validate(data, context={"folder": folder or Path.cwd()})
     except ValidationError as exc:
         raise SceneError(_format(exc, source)) from None
 
 
-def load_scene_file(path: str | Path) -> Scene:
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """A scene file's data, or SceneError ``file: problem``."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except (FileNotFoundError, IsADirectoryError):
         raise SceneError(f"{path}: no such scene file") from None
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise SceneError(f"{path}: not valid TOML: {exc}") from None
-    return parse_scene(data, str(path))
+
+
+def load_scene_file(path: str | Path) -> Scene:
+    path = Path(path)
+    return parse_scene(read_toml(path), str(path), path.resolve().parent)
+
+
+CATALOG = SceneCatalog(load_scene_file, read_toml, [SCENES_DIR])
+"""The scenes this process knows: the built-in folder, plus any folder or file added to it
+(``vfi-teleop serve --scenes-dir DIR --scene PATH.toml``). Every lookup by id goes through it."""
 
 
 def scene_ids() -> list[str]:
-    return sorted(p.stem for p in SCENES_DIR.glob("*.toml"))
+    """The ids of the scenes that can be loaded (an unavailable one is in ``scene_entries``)."""
+    return CATALOG.ids()
+
+
+def scene_entries() -> list[SceneEntry]:
+    """Every scene of the catalog, available or not (with the problem and how to fix it)."""
+    return CATALOG.entries()
 
 
 def load_scene(scene_id: str) -> Scene:
-    """A scene of scenes/ by id (the file name without .toml)."""
-    if scene_id not in scene_ids():
-        raise SceneError(f"unknown scene {scene_id!r}; allowed: {', '.join(scene_ids())}")
-    return load_scene_file(SCENES_DIR / f"{scene_id}.toml")
+    """A scene of the catalog by id; SceneError for an unknown or unavailable one."""
+    return CATALOG.load(scene_id)

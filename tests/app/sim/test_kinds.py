@@ -53,7 +53,7 @@ def test_a_key_of_another_kind_names_the_kind_it_belongs_to(dvrk_dict):
     d["constraints"][1]["box"] = "workspace"
     with pytest.raises(SceneError) as info:
         parse_scene(d, "s.toml")
-    assert str(info.value) == ("s.toml: constraints[1].box: only for kind 'workspace-cuboid', not for kind "
+    assert str(info.value) == ("s.toml:constraints[1].box: only for kind 'workspace-cuboid', not for kind "
                                "'tip-plane' (got 'workspace')")
 
 

@@ -46,7 +46,7 @@ def _one_error(msg: str) -> str:
     """Exactly one error line, which names the file."""
     lines = msg.splitlines()
     assert len(lines) == 1, msg
-    assert lines[0].startswith(f"{SRC}: "), msg
+    assert lines[0].startswith(f"{SRC}:"), msg
     return lines[0]
 
 
@@ -288,7 +288,7 @@ def test_q_home_outside_the_joint_limits_names_the_joint_and_limits(dvrk_dict):
     with pytest.raises(SceneError) as info:
         Session(parse_scene(d, SRC))
     msg = str(info.value)
-    assert "robots[1].q_home[2] (outer_insertion) = 0.5" in msg
+    assert "robots[1].q_home[2]: outer_insertion = 0.5" in msg
     assert "outside its limits [0.0, 0.24]" in msg
 
 
@@ -299,7 +299,7 @@ def test_nan_value_in_toml_file(tmp_path):
     with pytest.raises(SceneError) as info:
         load_scene_file(path)
     msg = str(info.value)
-    assert msg.splitlines() == [f"{path}: controller.eta: Input should be a finite number (no NaN or infinity) (got nan)"]
+    assert msg.splitlines() == [f"{path}:controller.eta: Input should be a finite number (no NaN or infinity) (got nan)"]
 
 
 def test_infinite_value_names_the_element(dvrk_dict):
@@ -322,7 +322,7 @@ def test_unknown_extra_key(dvrk_dict, where, key):
         where(d)[key] = 1.0
     line = _one_error(_error(dvrk_dict, mutate))
     prefix = {"colour": "", "gamma": "controller.", "radius": "constraints[1]."}[key]
-    assert f"{SRC}: {prefix}{key}: unknown key" in line
+    assert f"{SRC}:{prefix}{key}: unknown key" in line
     assert "(got 1.0)" in line
 
 
@@ -358,7 +358,7 @@ def test_bad_file_on_disk_names_its_path_and_key(tmp_path):
     path.write_text(DVRK.read_text(encoding="utf-8").replace("beta = 0.5", "beta = 1.5", 1), encoding="utf-8")
     with pytest.raises(SceneError) as info:
         load_scene_file(path)
-    assert str(info.value) == f"{path}: controller.beta: Input should be less than or equal to 1 (got 1.5)"
+    assert str(info.value) == f"{path}:controller.beta: Input should be less than or equal to 1 (got 1.5)"
 
 
 def test_unknown_solver_lists_the_solvers(dvrk_dict):
@@ -386,5 +386,5 @@ def test_default_source_is_named_when_none_given(dvrk_dict):
     d["controller"]["beta"] = 2.0
     with pytest.raises(SceneError) as info:
         parse_scene(d)
-    assert str(info.value).startswith("<scene>: controller.beta")
+    assert str(info.value).startswith("<scene>:controller.beta")
 
