@@ -39,12 +39,18 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--report", metavar="FILE", default=None,
                    help="run every benchmark and write the markdown report FILE (make bench: BENCHMARKS.md)")
     s = sub.add_parser("serve", help="run the console, the HTTP API (/docs) and the landing page")
-    s.add_argument("--scene", default=None, help="scene of the start-up session (default dvrk_peg_transfer; "
-                   "see `vfi-teleop scenes`)")
+    s.add_argument("--scene", default=None, help="scene of the start-up session: an id (default dvrk_peg_transfer; "
+                   "see `vfi-teleop scenes`) or a scene file PATH.toml")
+    s.add_argument("--scenes-dir", action="append", default=[], metavar="DIR",
+                   help="add every *.toml of DIR to the scene list (repeatable)")
     s.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1, this machine only)")
     s.add_argument("--port", type=_port, default=8080, help="port of the API and landing page (default 8080); "
                    "each console gets a free port of its own")
-    sub.add_parser("scenes", help="list the scenes: id, title, description")
+    sc = sub.add_parser("scenes", help="list the scenes: id, title, description (and why one is unavailable)")
+    sc.add_argument("--scenes-dir", action="append", default=[], metavar="DIR", help="also list the scenes of DIR")
+    c = sub.add_parser("check", help="validate a scene file without serving it (exit 1 and file:key: problem lines "
+                       "if it is bad; a summary if it is good)")
+    c.add_argument("path", metavar="PATH.toml", help="the scene file")
     e = sub.add_parser("experiment", help="reproduce the paper's experiments in simulation (Sec. V)")
     e.add_argument("name", choices=["dvrk-beta", "infant"], help="dvrk-beta: Sec. V-A; infant: Sec. V-B")
     e.add_argument("--json", action="store_true", help="print the results as one JSON object")
@@ -72,13 +78,33 @@ def _console_factory():
     return Console
 
 
+def _catalog(dirs: list[str], scene: str | None = None) -> str | None:
+    """Add the scene folders and a scene file (``scene`` given as a path) to the catalog; the
+    start-up scene's id (None: the default)."""
+    from pathlib import Path
+
+    from .sim.scene import CATALOG
+
+    for d in dirs:
+        CATALOG.add_dir(d)
+    if scene is not None and (scene.endswith(".toml") or Path(scene).is_file()):
+        return CATALOG.add_file(scene)
+    return scene
+
+
 def _serve(args) -> int:
     from .service.serve import ServeError, serve
+    from .sim.errors import SceneError
     from .sim.scene import DEFAULT_SCENE
     from .web.app import create_app
 
     try:
-        return serve(create_app, _console_factory(), args.scene or DEFAULT_SCENE, host=args.host, port=args.port)
+        scene = _catalog(args.scenes_dir, args.scene)
+    except SceneError as exc:
+        print(f"vfi-teleop serve: {exc}", file=sys.stderr)
+        return 2
+    try:
+        return serve(create_app, _console_factory(), scene or DEFAULT_SCENE, host=args.host, port=args.port)
     except ServeError as exc:
         print(f"vfi-teleop serve: {exc}", file=sys.stderr)
         return 2
@@ -87,14 +113,30 @@ def _serve(args) -> int:
 
 
 def _scenes(args) -> int:
-    from .sim.scene import load_scene, scene_ids
+    from .sim.scene import scene_entries
 
-    for sid in scene_ids():
-        sc = load_scene(sid)
-        words = " ".join(sc.description.split())
-        first = words.split(". ")[0].rstrip(".") + "." if words else ""
-        print(f"{sid:<24} {sc.title}\n{'':<24} {first}")
+    _catalog(args.scenes_dir)
+    for e in scene_entries():
+        first = e.description.split(". ")[0].rstrip(".") + "." if e.description else ""
+        print(f"{e.id:<24} {e.title}\n{'':<24} {first}")
+        if not e.available:
+            print(f"{'':<24} UNAVAILABLE: {e.problem.splitlines()[0]}")
+            if e.install:
+                print(f"{'':<24} to make it available: {e.install}")
     return 0
+
+
+def _check(args) -> int:
+    from .sim.check import check_scene
+
+    result = check_scene(args.path)
+    for line in result.problems:
+        print(line)
+    for line in result.summary + result.warnings:
+        print(line)
+    if result.ok:
+        print(f"{args.path}: ok" + (f" ({len(result.warnings)} warning(s))" if result.warnings else ""))
+    return 0 if result.ok else 1
 
 
 def _experiment(args) -> int:
@@ -150,7 +192,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     try:
-        return {"bench": _bench, "serve": _serve, "scenes": _scenes, "experiment": _experiment}[args.command](args)
+        return {"bench": _bench, "serve": _serve, "scenes": _scenes, "experiment": _experiment,
+                "check": _check}[args.command](args)
     except (ValueError, OSError) as exc:
         print(f"vfi-teleop {args.command}: {exc}", file=sys.stderr)
         return 2

@@ -19,6 +19,14 @@ async function showScenes() {
   try {
     const scenes = await getJSON("/api/scenes");
     box.replaceChildren(...scenes.map((s) => {
+      if (!s.available) {
+        return el("article", { class: "card unavailable" },
+          el("h3", {}, `${s.title} (unavailable)`),
+          el("p", {}, s.description),
+          el("p", { class: "error" }, (s.problem || "").split("\n")[0]),
+          s.install ? el("p", {}, "To make it available: ", el("code", {}, s.install)) : "",
+          el("p", {}, el("code", {}, s.id)));
+      }
       const constraints = s.constraints.map((c) => c.id).join(", ");
       return el("article", { class: "card" },
         el("a", { href: s.demo_url, title: `Open ${s.title}` },

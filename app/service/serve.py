@@ -16,7 +16,7 @@ from collections.abc import Callable
 from typing import Any
 
 from ..sim.errors import SceneError
-from ..sim.scene import DEFAULT_SCENE, scene_ids
+from ..sim.scene import DEFAULT_SCENE, load_scene, scene_ids
 from .registry import ConsoleFactory, Registry
 
 STARTUP_SESSION_ID = "default"
@@ -110,8 +110,10 @@ def serve(app_factory: Callable[[Registry], Any], console_factory: ConsoleFactor
     """Run the server until interrupted. Raises ServeError for an unknown scene or a busy port."""
     import uvicorn
 
-    if scene_id not in scene_ids():
-        raise ServeError(f"unknown scene {scene_id!r}; allowed: {', '.join(scene_ids())}")
+    try:
+        load_scene(scene_id)  # unknown or unavailable: say which and why
+    except SceneError as exc:
+        raise ServeError(str(exc)) from None
     sock = bind_socket(host, port)  # before anything slow, so a busy port fails at once
     warm_up(scene_ids())
     registry = Registry(console_factory=console_factory, host=host, control_process=control_process_wanted())

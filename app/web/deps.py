@@ -9,7 +9,8 @@ from typing import Annotated
 from fastapi import Depends, Request
 
 from ..service.registry import LiveSession, Registry
-from ..sim.scene import load_scene
+from ..sim.robot_spec import describe as describe_robot
+from ..sim.scene import CATALOG, load_scene
 from .errors import ApiError
 
 STATIC_DIR = Path(__file__).resolve().parents[2] / "static"
@@ -75,10 +76,17 @@ Operator = Annotated[LiveSession, Depends(operator_session)]
 
 
 def scene_info(scene_id: str) -> dict:
+    """A scene as the API lists it; an unavailable one with ``available: false``, its problem and
+    how to make it available (``install``), and nothing that would need it loaded."""
+    e = CATALOG.entry(scene_id)
+    head = {"available": e.available, "problem": e.problem, "install": e.install or None}
+    if not e.available:
+        return {"id": e.id, "title": e.title, "description": e.description, **head, "robots": [], "masters": [],
+                "constraints": [], "params": {}, "picture_url": None, "demo_url": None}
     sc = load_scene(scene_id)
     return {
-        "id": sc.id, "title": sc.title, "description": " ".join(sc.description.split()),
-        "robots": [{"name": r.name, "model": r.model, "base": r.base.model_dump()} for r in sc.robots],
+        "id": sc.id, "title": sc.title, "description": " ".join(sc.description.split()), **head,
+        "robots": [describe_robot(r) for r in sc.robots],
         "masters": [{"name": m.name, "robot": m.robot, "motion_scale": m.motion_scale} for m in sc.masters],
         "constraints": [{"id": c.id, "kind": c.kind, "robots": c.robots, "d_safe": c.d_safe, "enabled": c.enabled}
                         for c in sc.constraints],

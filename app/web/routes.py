@@ -20,7 +20,7 @@ from fastapi.responses import Response, StreamingResponse
 from ..service.config import overrides_to_query
 from ..service.registry import LiveSession
 from ..sim import commands
-from ..sim.scene import scene_ids
+from ..sim.scene import CATALOG, scene_entries, scene_ids
 from ..sim.snapshot import Snapshot
 from .deps import Live, Operator, base_url, describe, registry_of, scene_info, session_links
 from .errors import ApiError, finite
@@ -32,9 +32,14 @@ MAX_STREAM_RATE = 60.0
 router = APIRouter(prefix="/api")
 
 
-def _known_scene(scene_id: str) -> None:
-    if scene_id not in scene_ids():
-        raise ApiError(404, f"unknown scene {scene_id!r}", "scene_id", scene_ids())
+def _known_scene(scene_id: str, available: bool = True) -> None:
+    """404 for an id the catalog does not know (or, with ``available``, cannot load now)."""
+    known = [e.id for e in scene_entries()]
+    if scene_id not in known:
+        raise ApiError(404, f"unknown scene {scene_id!r}", "scene_id", known)
+    if available and scene_id not in scene_ids():
+        raise ApiError(404, f"scene {scene_id!r} is unavailable: {CATALOG.entry(scene_id).problem}", "scene_id",
+                       scene_ids())
 
 
 def _known_master(live: LiveSession, name: str) -> None:
@@ -58,14 +63,16 @@ def _params_of(snap: Snapshot) -> dict:
     return snap.params.to_json() | {"solver": snap.solver.name, "motion_scale": [m.motion_scale for m in snap.masters]}
 
 
-@router.get("/scenes", summary="The scenes: id, title, description, robots, masters, constraints")
+@router.get("/scenes", summary="The scenes: id, title, description, robots, masters, constraints",
+            description="Every scene of the server's catalog; one that cannot be loaded now has available: false, "
+            "its problem and how to make it available (install).")
 def list_scenes() -> list[dict]:
-    return [scene_info(s) for s in scene_ids()]
+    return [scene_info(e.id) for e in scene_entries() if not (e.problem or "").startswith("duplicate id")]
 
 
 @router.get("/scenes/{scene_id}", summary="One scene")
 def get_scene(scene_id: str) -> dict:
-    _known_scene(scene_id)
+    _known_scene(scene_id, available=False)
     return scene_info(scene_id)
 
 
