@@ -181,10 +181,16 @@ class Cuboid(VFI):
                  R: Array | None = None, d_safe: float = 0.0, enabled: bool = True):
         super().__init__(id, d_safe, "restricted", enabled)
         self.robots = (robot,)
+        self.set_box(center, half_extents, R)
+
+    def set_box(self, center: Array, half_extents: Array, R: Array | None = None) -> None:
+        """Move or resize the box: centre (m), half extents (m, > 0), axes R (columns; None: I).
+        The six walls follow (a new ``version``: a QP holding this rebuilds its program)."""
+        half = np.asarray(half_extents, dtype=float)
+        if np.any(half <= 0.0):
+            raise ValueError(f"constraint {self.id!r}: half_extents must be > 0 m, got {half_extents!r}")
         self.center = np.asarray(center, dtype=float)
-        self.half_extents = np.asarray(half_extents, dtype=float)
-        if np.any(self.half_extents <= 0.0):
-            raise ValueError(f"constraint {id!r}: half_extents must be > 0 m, got {half_extents!r}")
+        self.half_extents = half
         self.R = np.eye(3) if R is None else np.asarray(R, dtype=float)
         # inward normals of the faces +x, -x, +y, -y, +z, -z and their offsets
         axes = self.R.T

@@ -2,13 +2,14 @@
 
 A configuration is ``{"scene": id, "overrides": {...}}``. Overrides name any of the
 controller parameters of Problem (6) and eq. (7) (alpha, beta, eta, eta_d, motion_scale,
-eta_f, eta_V, solver), constraint toggles ``{"constraints": {id: bool}}`` and master poses
+eta_f, eta_V, solver), constraint toggles ``{"constraints": {id: bool}}``, constraint geometry
+``{"geometry": {id: {key: value}}}`` (a kind's live keys: ``kinds``) and master poses
 ``{"masters": {name: {"position", "wxyz"}}}``.
 
-Parameters and toggles are folded into a copy of the scene (so that a reset, from the API or
-from the console, returns to the configured start); master poses are applied to the new
-session after its reset (``commands.reset``). Demo links carry the same configuration in a
-query string (``/demo/dvrk_peg_transfer?beta=0.99``).
+Parameters, toggles and geometry are folded into a copy of the scene (so that a reset, from
+the API or from the console, returns to the configured start); master poses are applied to
+the new session after its reset (``commands.reset``). Demo links carry the same configuration
+in a query string (``/demo/dvrk_peg_transfer?beta=0.99&geometry.floor.point=0,0,0.01``).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field, StrictBool, ValidationError
 
 from controller.solvers import available_solvers
 
-from ..sim.commands import PARAM_NAMES, PARAM_RANGES, check_param
+from ..sim.commands import PARAM_NAMES, PARAM_RANGES, check_param, constraint_geometry
 from ..sim.errors import InputError
 from ..sim.scene import Scene, parse_scene
 from ..sim.snapshot import Snapshot
@@ -74,14 +75,19 @@ class Overrides(Params):
     """Parameters plus constraint toggles and master poses for a new session."""
 
     constraints: dict[str, StrictBool] = Field(default_factory=dict, description="constraint id -> enabled")
+    geometry: dict[str, dict[str, FiniteFloat | list[FiniteFloat]]] = Field(
+        default_factory=dict, description="constraint id -> live values (d_safe, point, normal, center, radius, "
+        "half_extents, wxyz: what the constraint's kind allows), m")
     masters: dict[str, MasterPose] = Field(default_factory=dict, description="master name -> pose")
 
     def normalized(self) -> dict[str, Any]:
         out: dict[str, Any] = self.given()
-        out.pop("constraints", None)
-        out.pop("masters", None)
+        for key in ("constraints", "geometry", "masters"):
+            out.pop(key, None)
         if self.constraints:
             out["constraints"] = dict(self.constraints)
+        if self.geometry:
+            out["geometry"] = {cid: dict(v) for cid, v in self.geometry.items()}
         if self.masters:
             out["masters"] = {k: v.model_dump() for k, v in self.masters.items()}
         return out
@@ -99,6 +105,9 @@ def check_overrides(scene: Scene, overrides: dict[str, Any]) -> dict[str, Any]:
                     raise InputError(f"constraints.{cid}: unknown constraint; allowed: {', '.join(known)}")
                 if not isinstance(enabled, bool):
                     raise InputError(f"constraints.{cid}: expected true or false, got {enabled!r}")
+        elif key == "geometry":
+            for cid, values in value.items():
+                constraint_geometry(scene, cid, values)
         elif key == "masters":
             known = [m.name for m in scene.masters]
             for name, pose in value.items():
@@ -107,7 +116,7 @@ def check_overrides(scene: Scene, overrides: dict[str, Any]) -> dict[str, Any]:
                 if math.sqrt(sum(x * x for x in pose["wxyz"])) < 1e-12:
                     raise InputError(f"masters.{name}.wxyz: a rotation [w, x, y, z] must have a non-zero norm")
         else:
-            allowed = ", ".join((*PARAM_NAMES, "solver", "constraints", "masters"))
+            allowed = ", ".join((*PARAM_NAMES, "solver", "constraints", "geometry", "masters"))
             raise InputError(f"{key}: unknown override; allowed: {allowed}")
     return overrides
 
@@ -130,6 +139,11 @@ def scene_with_overrides(scene: Scene, overrides: dict[str, Any]) -> Scene:
     for c in d["constraints"]:
         if c["id"] in overrides.get("constraints", {}):
             c["enabled"] = overrides["constraints"][c["id"]]
+    specs = {c.id: c for c in scene.constraints}
+    for i, c in enumerate(d["constraints"]):
+        if c["id"] in overrides.get("geometry", {}):
+            d["constraints"][i] = {**c, **specs[c["id"]].edited(scene.world, overrides["geometry"][c["id"]]).model_dump(
+                include=set(specs[c["id"]].LIVE.values()))}
     return parse_scene(d, f"{scene.id} with overrides")
 
 
@@ -165,6 +179,7 @@ def _numbers(text: str, field: str) -> list[float]:
 
 QUERY_HELP = ("alpha, beta, eta, eta_d, motion_scale, eta_f, eta_V (numbers), solver, "
               "disable=ID[,ID], enable=ID[,ID], constraint.ID=on|off, "
+              "geometry.ID.KEY=v[,v,...] (KEY: d_safe, point, normal, center, radius, half_extents, wxyz), "
               "master.NAME=x,y,z[,w,x,y,z]")
 
 
@@ -172,6 +187,7 @@ def overrides_from_query(items: list[tuple[str, str]]) -> dict[str, Any]:
     """Overrides from a demo link's query string (see QUERY_HELP); raise InputError."""
     raw: dict[str, Any] = {}
     constraints: dict[str, bool] = {}
+    geometry: dict[str, dict[str, Any]] = {}
     masters: dict[str, dict] = {}
     for key, value in items:
         if key in PARAM_NAMES:
@@ -189,6 +205,10 @@ def overrides_from_query(items: list[tuple[str, str]]) -> dict[str, Any]:
                 constraints[cid] = key == "enable"
         elif key.startswith("constraint."):
             constraints[key.removeprefix("constraint.")] = _bool(value, key)
+        elif key.startswith("geometry.") and key.count(".") == 2:
+            _, cid, name = key.split(".")
+            nums = _numbers(value, key)
+            geometry.setdefault(cid, {})[name] = nums[0] if len(nums) == 1 else nums
         elif key.startswith("master."):
             nums = _numbers(value, key)
             if len(nums) not in (3, 7):
@@ -201,6 +221,8 @@ def overrides_from_query(items: list[tuple[str, str]]) -> dict[str, Any]:
             raise InputError(f"{key}: unknown demo-link option; allowed: {QUERY_HELP}")
     if constraints:
         raw["constraints"] = constraints
+    if geometry:
+        raw["geometry"] = geometry
     if masters:
         raw["masters"] = masters
     return parse_overrides(raw)
@@ -219,6 +241,9 @@ def overrides_to_query(overrides: dict[str, Any]) -> str:
         items.append(("disable", ",".join(off)))
     if on:
         items.append(("enable", ",".join(on)))
+    for cid, values in overrides.get("geometry", {}).items():
+        for name, v in values.items():
+            items.append((f"geometry.{cid}.{name}", ",".join(repr(float(x)) for x in (v if isinstance(v, list) else [v]))))
     for name, pose in overrides.get("masters", {}).items():
         items.append((f"master.{name}", ",".join(repr(float(x)) for x in (*pose["position"], *pose["wxyz"]))))
     return urlencode(items, safe=",")
@@ -243,4 +268,13 @@ def current_overrides(base: Scene, snap: Snapshot) -> dict[str, Any]:
     toggles = {x.id: x.enabled for x in snap.constraints if x.id in enabled and x.enabled != enabled[x.id]}
     if toggles:
         out["constraints"] = toggles
+    specs = {cs.id: cs for cs in base.constraints}
+    geometry = {}
+    for x in snap.constraints:
+        start = specs[x.id].geometry(base.world) if x.id in specs else {}
+        moved = {k: v for k, v in x.geometry.items() if k in start and v != start[k]}
+        if moved:
+            geometry[x.id] = moved
+    if geometry:
+        out["geometry"] = geometry
     return out

@@ -9,7 +9,7 @@ applies them again (``from_json``), bit for bit.
 
 ``CommandMethods`` gives any object with ``scene`` and ``apply(command)`` (the Session, the
 control loops) the familiar methods ``set_master_pose``, ``set_clutch``, ``set_params``,
-``set_constraint_enabled`` and ``reset``.
+``set_constraint_enabled``, ``set_constraint_geometry`` and ``reset``.
 """
 
 from __future__ import annotations
@@ -82,6 +82,16 @@ class SetConstraintEnabled(Command):
 
 
 @dataclass(frozen=True)
+class SetConstraintGeometry(Command):
+    """New live values of one constraint (``kinds``: a kind's ``LIVE`` keys: d_safe, a plane's
+    point and normal, a sphere's center and radius, a box's center, half_extents and wxyz)."""
+
+    id: str
+    values: dict[str, Any]
+    op: ClassVar[str] = "geometry"
+
+
+@dataclass(frozen=True)
 class Reset(Command):
     """Back to the scene's start; then the masters named here at these poses (name -> pose)."""
 
@@ -100,7 +110,8 @@ class Step(Command):
     op: ClassVar[str] = "step"
 
 
-_BY_OP = {c.op: c for c in (SetMasterPose, SetClutch, SetParams, SetConstraintEnabled, Reset, Step)}
+_BY_OP = {c.op: c for c in (SetMasterPose, SetClutch, SetParams, SetConstraintEnabled, SetConstraintGeometry, Reset,
+                            Step)}
 
 
 def from_json(d: dict) -> Command:
@@ -186,6 +197,22 @@ def constraint_enabled(scene, cid: str, enabled: Any) -> SetConstraintEnabled:
     return SetConstraintEnabled(cid, _bool(enabled, "enabled"))
 
 
+def constraint_geometry(scene, cid: str, values: dict[str, Any]) -> SetConstraintGeometry:
+    """New live values for constraint ``cid``, validated as the scene file is (InputError
+    ``key: problem``; nothing is applied). Numbers are kept as given (SI units)."""
+    specs = {c.id: c for c in scene.constraints}
+    if cid not in specs:
+        raise InputError(f"unknown constraint {cid!r}; constraints: {', '.join(specs)}")
+    if not isinstance(values, dict) or not values:
+        raise InputError(f"geometry: give at least one of {', '.join(specs[cid].LIVE) or '(none for this kind)'}")
+    try:
+        specs[cid].edited(scene.world, values)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    plain = {k: ([float(x) for x in v] if isinstance(v, (list, tuple)) else float(v)) for k, v in values.items()}
+    return SetConstraintGeometry(cid, plain)
+
+
 def reset(scene, masters: dict[str, dict] | None = None) -> Reset:
     """A reset, then each master of ``masters`` (name -> {"position", "wxyz"}) at that pose."""
     return Reset({n: master_pose(scene, n, p["position"], p.get("wxyz", (1.0, 0.0, 0.0, 0.0)))
@@ -217,6 +244,9 @@ class CommandMethods:
 
     def set_constraint_enabled(self, cid: str, enabled: bool) -> None:
         self.apply(constraint_enabled(self.scene, cid, enabled))
+
+    def set_constraint_geometry(self, cid: str, **values: Any) -> None:
+        self.apply(constraint_geometry(self.scene, cid, values))
 
     def reset(self, masters: dict[str, dict] | None = None) -> None:
         self.apply(reset(self.scene, masters))

@@ -9,6 +9,16 @@ discriminated union the scene schema uses; adding a kind is one class here plus 
 
 ``build``, ``shapes`` and ``report`` take the scene's ``Rig`` (``app.sim.rig``): the robots
 placed at their bases, their home configurations and the scene.
+
+Live geometry: ``LIVE`` maps the keys a kind lets a running session change (``PATCH
+/api/sessions/{id}/constraints/{cid}``, the console's fields and gizmos) to the scene key each
+sets; ``geometry(world)`` is their current values (a plane's point and unit normal, a sphere's
+centre and radius, a box's centre, half extents and orientation, d_safe), ``edited(world,
+values)`` the spec with new values, validated as a scene file is (ValueError ``key: problem``),
+and ``update(built, world)`` puts a spec's geometry into its controller object (a VFI
+attribute change gives it a new version: the QP rebuilds its program at the next step).
+Geometry given inline in a constraint (``point``/``normal``, ``center``, ``half_extents``/
+``wxyz``) replaces that of the ``[world]`` entry it names.
 """
 
 from __future__ import annotations
@@ -16,17 +26,24 @@ from __future__ import annotations
 from typing import Annotated, Any, ClassVar, Literal, Union
 
 import numpy as np
-from pydantic import Field, StrictBool, field_validator
+from pydantic import Field, StrictBool, ValidationError, field_validator
 
 from controller import (ConstraintReport, Cuboid, JointLimits, LineToPoint, PointToPlane, PointToPoint, ShaftToShaft,
                         TipToTip)
 from controller.dq import rotation_matrix
 
 from .errors import SceneError, problem_line
-from .schema import Name, NonNegative, Strict, Vec3, WorldSpec
+from .schema import Name, NonNegative, Quat, Strict, Vec3, WorldSpec, unit_quaternion
 from .shapes import BoxEdges, PlaneQuad, Shape, Sphere, TipBall, ToolCapsule
 
 Zone = Literal["restricted", "safe"]
+LIVE_ALLOWED = {
+    "d_safe": "a finite number >= 0 (m)", "point": "3 finite numbers [x, y, z] (m)",
+    "normal": "3 finite numbers [x, y, z], not all zero", "center": "3 finite numbers [x, y, z] (m)",
+    "radius": "a finite number > 0 (m)", "half_extents": "3 finite numbers > 0 (m)",
+    "wxyz": "a unit quaternion [w, x, y, z]",
+}
+"""What each live key takes, in words (error messages)."""
 MIN_DRAWN_RADIUS = 1e-4  # m: a safety volume of d_safe = 0 is still drawn
 
 
@@ -40,6 +57,7 @@ class ConstraintKind(Strict):
     enabled: StrictBool = True
 
     ROBOTS: ClassVar[int] = 1
+    LIVE: ClassVar[dict[str, str]] = {"d_safe": "d_safe"}  # live key -> the scene key it sets
 
     def check(self, world: WorldSpec) -> None:
         """Raise ValueError("key: problem; allowed: ...") for a reference ``world`` lacks."""
@@ -58,6 +76,43 @@ class ConstraintKind(Strict):
 
     def _index(self, rig, k: int = 0) -> int:
         return rig.robot_index(self.robots[k])
+
+    def geometry(self, world: WorldSpec) -> dict[str, Any]:
+        """The current values of the live keys (one key per scene key), SI units."""
+        return {"d_safe": self.d_safe} if self.LIVE else {}
+
+    def edited(self, world: WorldSpec, values: dict[str, Any]) -> ConstraintKind:
+        """This constraint with ``values`` (live keys) set, validated as a scene is; ValueError
+        ``key: problem; allowed: ...`` for a key this kind cannot change or a bad value."""
+        fields: dict[str, Any] = {}
+        for key, v in values.items():
+            if key not in self.LIVE:
+                raise ValueError(f"{key}: cannot be changed live for kind {self.kind!r}; allowed: "
+                                 f"{', '.join(self.LIVE) or '(none)'}")
+            f = self.LIVE[key]
+            if f in fields and fields[f] != v:
+                raise ValueError(f"{key}: is the same value as {next(k for k in values if self.LIVE[k] == f)} for "
+                                 f"kind {self.kind!r}; give one of them")
+            fields[f] = v
+        try:
+            new = type(self).model_validate({**self.model_dump(), **fields})
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            key = next((k for k in values if self.LIVE[k] == err["loc"][0]), err["loc"][0]) if err["loc"] else "value"
+            where = ".".join(str(x) for x in (key, *err["loc"][1:]))
+            raise ValueError(f"{where}: {err['msg'].removeprefix('Value error, ')} (got {err['input']!r}); "
+                             f"allowed: {LIVE_ALLOWED.get(key, key)}") from None
+        try:
+            new.check(world)
+        except ValueError as exc:
+            raise ValueError(f"{exc}; allowed: {LIVE_ALLOWED[next(iter(values))]}" if "allowed" not in str(exc)
+                             else str(exc)) from None
+        return new
+
+    def update(self, built, world: WorldSpec) -> None:
+        """Put this spec's live values into ``built`` (what ``build`` made from an earlier spec)."""
+        if self.LIVE:
+            built.d_safe = self.d_safe
 
 
 def _reference(key: str, value: str | None, known: list[str], kind: str) -> None:
@@ -123,44 +178,91 @@ class TipPlane(ConstraintKind):
 
     kind: Literal["tip-plane"]
     plane: Name | None = None
+    point: Vec3 | None = None  # inline: replaces the named plane's point
+    normal: Vec3 | None = None  # inline: replaces its normal (the allowed side)
     zone: Zone = "restricted"
+    LIVE: ClassVar[dict[str, str]] = {"d_safe": "d_safe", "point": "point", "normal": "normal"}
+
+    @field_validator("normal")
+    @classmethod
+    def _nonzero(cls, v):
+        if v is not None and sum(x * x for x in v) < 1e-18:
+            raise ValueError("the normal must be a non-zero vector")
+        return v
 
     def check(self, world):
-        _reference("plane", self.plane, world.plane_names(), self.kind)
+        if self.point is None or self.normal is None:
+            _reference("plane", self.plane, world.plane_names(), self.kind)
+
+    def _plane(self, world) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
+        """(unit normal, point, drawn size) with the inline values in place of the named plane's."""
+        n, p, size = world.plane(self.plane) if self.plane is not None else (None, None, (0.2, 0.2))
+        n = np.asarray(self.normal if self.normal is not None else n, float)
+        return n / np.linalg.norm(n), np.asarray(self.point if self.point is not None else p, float), size
+
+    def geometry(self, world):
+        n, p, _ = self._plane(world)
+        return {"d_safe": self.d_safe, "point": p.tolist(), "normal": n.tolist()}
 
     def build(self, rig):
-        n, p, _ = rig.scene.world.plane(self.plane)
-        n = np.asarray(n)
-        return PointToPlane(self.id, self._index(rig), n, float(n @ np.asarray(p)), self.d_safe, self.zone,
-                            self.enabled)
+        n, p, _ = self._plane(rig.scene.world)
+        return PointToPlane(self.id, self._index(rig), n, float(n @ p), self.d_safe, self.zone, self.enabled)
+
+    def update(self, built, world):
+        n, p, _ = self._plane(world)
+        built.n, built.d_pi, built.d_safe = n, float(n @ p), self.d_safe
 
     def shapes(self, rig):
-        n, p, size = rig.scene.world.plane(self.plane)
-        return (PlaneQuad(tuple(n), tuple(p), size, self._index(rig)),)
+        n, p, size = self._plane(rig.scene.world)
+        return (PlaneQuad(tuple(n.tolist()), tuple(p.tolist()), size, self._index(rig)),)
 
 
-class EntrySphere(ConstraintKind):
+class _SphereKind(ConstraintKind):
+    """A sphere of radius d_safe (``radius`` live) around a centre (``center`` live)."""
+
+    LIVE: ClassVar[dict[str, str]] = {"center": "center", "radius": "d_safe", "d_safe": "d_safe"}
+
+    def _center(self, world) -> np.ndarray:
+        return np.asarray(self.center, float)
+
+    def check(self, world):
+        if self.d_safe <= 0.0:
+            raise ValueError(f"d_safe: a {self.kind} constraint needs a radius > 0 m, got {self.d_safe}")
+
+    def geometry(self, world):
+        return {"center": self._center(world).tolist(), "radius": self.d_safe}
+
+    def update(self, built, world):
+        built.p, built.d_safe = self._center(world), self.d_safe
+
+    def shapes(self, rig):
+        return (Sphere(tuple(self._center(rig.scene.world).tolist()), self.d_safe),)
+
+
+class EntrySphere(_SphereKind):
     """The tool shaft's line within d_safe (the sphere's radius) of an entry point of
-    ``[world.entry_points]`` (squared line-point distance, safe zone: the paper's eq. 5)."""
+    ``[world.entry_points]`` (or ``center``; squared line-point distance, safe zone: the
+    paper's eq. 5)."""
 
     kind: Literal["entry-sphere"]
     entry_point: Name | None = None
+    center: Vec3 | None = None  # inline: replaces the entry point's position
     zone: Zone = "safe"  # stay in, eq. (5)
 
     def check(self, world):
-        _reference("entry_point", self.entry_point, list(world.entry_points), self.kind)
-        if self.d_safe <= 0.0:
-            raise ValueError(f"d_safe: an entry sphere needs a radius > 0 m, got {self.d_safe}")
+        if self.center is None:
+            _reference("entry_point", self.entry_point, list(world.entry_points), self.kind)
+        super().check(world)
+
+    def _center(self, world):
+        return np.asarray(self.center if self.center is not None else world.entry_points[self.entry_point], float)
 
     def build(self, rig):
-        p = np.asarray(rig.scene.world.entry_points[self.entry_point], float)
-        return LineToPoint(self.id, self._index(rig), p, self.d_safe, self.zone, self.enabled)
-
-    def shapes(self, rig):
-        return (Sphere(tuple(rig.scene.world.entry_points[self.entry_point]), self.d_safe),)
+        return LineToPoint(self.id, self._index(rig), self._center(rig.scene.world), self.d_safe, self.zone,
+                           self.enabled)
 
 
-class TipSphere(ConstraintKind):
+class TipSphere(_SphereKind):
     """The tool tip outside (restricted: a keep-out ball, e.g. around an organ) or inside (safe:
     a spherical workspace) a sphere of radius d_safe around ``center`` (squared point-point
     distance)."""
@@ -169,16 +271,9 @@ class TipSphere(ConstraintKind):
     center: Vec3
     zone: Zone = "restricted"
 
-    def check(self, world):
-        if self.d_safe <= 0.0:
-            raise ValueError(f"d_safe: a tip sphere needs a radius > 0 m, got {self.d_safe}")
-
     def build(self, rig):
-        return PointToPoint(self.id, self._index(rig), np.asarray(self.center, float), self.d_safe, self.zone,
+        return PointToPoint(self.id, self._index(rig), self._center(rig.scene.world), self.d_safe, self.zone,
                             self.enabled)
-
-    def shapes(self, rig):
-        return (Sphere(tuple(self.center), self.d_safe),)
 
 
 class WorkspaceCuboid(ConstraintKind):
@@ -186,25 +281,59 @@ class WorkspaceCuboid(ConstraintKind):
 
     kind: Literal["workspace-cuboid"]
     box: Name | None = None
+    center: Vec3 | None = None  # inline: replace the named box's centre, half extents, orientation
+    half_extents: Vec3 | None = None
+    wxyz: Quat | None = None
+    LIVE: ClassVar[dict[str, str]] = {"d_safe": "d_safe", "center": "center", "half_extents": "half_extents",
+                                      "wxyz": "wxyz"}
+
+    @field_validator("half_extents")
+    @classmethod
+    def _positive(cls, v):
+        if v is not None and min(v) <= 0.0:
+            raise ValueError("every half extent must be > 0 m")
+        return v
+
+    @field_validator("wxyz")
+    @classmethod
+    def _unit(cls, v):
+        return None if v is None else unit_quaternion(v)
 
     def check(self, world):
-        _reference("box", self.box, list(world.boxes), self.kind)
+        if self.center is None or self.half_extents is None:
+            _reference("box", self.box, list(world.boxes), self.kind)
+
+    def _box(self, world) -> tuple[list[float], list[float], list[float]]:
+        """(centre, half extents, wxyz) with the inline values in place of the named box's."""
+        b = world.boxes.get(self.box) if self.box is not None else None
+        pick = lambda mine, key, default: mine if mine is not None else (getattr(b, key) if b else default)  # noqa: E731
+        return (list(pick(self.center, "center", None)), list(pick(self.half_extents, "half_extents", None)),
+                list(pick(self.wxyz, "wxyz", [1.0, 0.0, 0.0, 0.0])))
+
+    def geometry(self, world):
+        c, h, q = self._box(world)
+        return {"d_safe": self.d_safe, "center": c, "half_extents": h, "wxyz": q}
 
     def build(self, rig):
-        b = rig.scene.world.boxes[self.box]
-        return Cuboid(self.id, self._index(rig), b.center, b.half_extents, rotation_matrix(np.asarray(b.wxyz)),
-                      self.d_safe, self.enabled)
+        c, h, q = self._box(rig.scene.world)
+        return Cuboid(self.id, self._index(rig), c, h, rotation_matrix(np.asarray(q)), self.d_safe, self.enabled)
+
+    def update(self, built, world):
+        c, h, q = self._box(world)
+        built.set_box(c, h, rotation_matrix(np.asarray(q)))
+        built.d_safe = self.d_safe
 
     def shapes(self, rig):
-        b = rig.scene.world.boxes[self.box]
-        R = rotation_matrix(np.asarray(b.wxyz))
-        return (BoxEdges(tuple(b.center), tuple(b.half_extents), tuple(map(tuple, R.tolist()))),)
+        c, h, q = self._box(rig.scene.world)
+        R = rotation_matrix(np.asarray(q))
+        return (BoxEdges(tuple(c), tuple(h), tuple(map(tuple, R.tolist()))),)
 
 
 class JointLimitsKind(ConstraintKind):
     """The robot's joint position limits (velocity dampers) and velocity limits, from its model."""
 
     kind: Literal["joint-limits"]
+    LIVE: ClassVar[dict[str, str]] = {}
 
     def build(self, rig):
         r = rig.robots[self._index(rig)]

@@ -92,6 +92,9 @@ class Session(cmd.CommandMethods):
         self.enabled = {cs.id: cs.enabled for cs in sc.constraints}
         for v in self.constraints:
             v.enabled = self.enabled[v.id]
+        self.specs = {cs.id: cs for cs in sc.constraints}  # as the scene says; live edits replace them
+        for cs in sc.constraints:
+            cs.update(self.built[cs.id], sc.world)
         self._set_limits()
         ctl = sc.controller
         self._set_qp_params(alpha=ctl.alpha, beta=ctl.beta, eta=ctl.eta, eta_d=ctl.eta_d)
@@ -142,6 +145,11 @@ class Session(cmd.CommandMethods):
             built.enabled = c.enabled
         self._set_limits()
 
+    def _geometry(self, c: cmd.SetConstraintGeometry) -> None:
+        spec = self.specs[c.id].edited(self.scene.world, c.values)
+        spec.update(self.built[c.id], self.scene.world)
+        self.specs[c.id] = spec
+
     def _set_limits(self) -> None:
         limits = [None] * len(self.robots)
         for cs in self.scene.constraints:
@@ -154,7 +162,7 @@ class Session(cmd.CommandMethods):
             self._step_once()
 
     _HANDLERS = {cmd.Reset: _reset, cmd.SetMasterPose: _pose, cmd.SetClutch: _clutch, cmd.SetParams: _params,
-                 cmd.SetConstraintEnabled: _constraint, cmd.Step: _steps}
+                 cmd.SetConstraintEnabled: _constraint, cmd.SetConstraintGeometry: _geometry, cmd.Step: _steps}
 
     # ------------------------------------------------------------------ one control period
     def _step_once(self) -> None:
@@ -202,10 +210,12 @@ class Session(cmd.CommandMethods):
                           math.sqrt(float(err @ err)), ang, float(np.min(np.minimum(q - r.q_min, r.q_max - q))))
 
     def _constraint_state(self, cs) -> ConstraintState:
+        cs = self.specs[cs.id]
         i = self.scene.robot_index(cs.robots[0])
         rep = cs.report(self.built[cs.id], self.q[i], self.kins)
         d = rep.distance if math.isfinite(rep.distance) else None
-        return ConstraintState(cs.id, cs.kind, self.enabled[cs.id], d, rep.safe_distance, rep.violation, rep.detail)
+        return ConstraintState(cs.id, cs.kind, self.enabled[cs.id], d, rep.safe_distance, rep.violation, rep.detail,
+                               cs.geometry(self.scene.world))
 
     # ------------------------------------------------------------------ checkpoint and log
     def checkpoint(self) -> dict:
@@ -221,6 +231,7 @@ class Session(cmd.CommandMethods):
                 "params": {k: getattr(self.params, k) for k in ("alpha", "beta", "eta", "eta_d")},
                 "impedance": [self.impedance.eta_f, self.impedance.eta_V],
                 "solver": self.qp.solver, "enabled": dict(self.enabled),
+                "geometry": {cid: cs.geometry(self.scene.world) for cid, cs in self.specs.items()},
                 "prediction": self.qp.prediction_state(), "masters": masters,
             }
 
@@ -237,6 +248,9 @@ class Session(cmd.CommandMethods):
                 self.qp.set_solver(st["solver"])
             for cid, on in st["enabled"].items():
                 self._constraint(cmd.SetConstraintEnabled(cid, on))
+            for cid, values in st.get("geometry", {}).items():
+                if values:
+                    self._geometry(cmd.SetConstraintGeometry(cid, values))
             self.qp.set_prediction_state(st["prediction"])
             for n, ms in st["masters"].items():
                 m = self.masters[n]

@@ -8,7 +8,8 @@ for people, at the edge.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 Vec = tuple[float, ...]
 
@@ -76,12 +77,13 @@ class ConstraintState:
     safe_distance: float
     violation: float  # >= 0: how far past the safe distance
     detail: str  # closest feature, cuboid wall, "joint"
+    geometry: dict[str, Any] = field(default_factory=dict)  # live values now (kinds: LIVE), m and unit vectors
 
     def to_json(self) -> dict:
         return {"id": self.id, "kind": self.kind, "enabled": self.enabled, "distance": self.distance,
                 "safe_distance": self.safe_distance, "violation": self.violation,
                 "distance_mm": _mm(self.distance), "safe_distance_mm": 1e3 * self.safe_distance,
-                "violation_mm": 1e3 * self.violation, "detail": self.detail}
+                "violation_mm": 1e3 * self.violation, "detail": self.detail, "geometry": dict(self.geometry)}
 
 
 @dataclass(frozen=True)

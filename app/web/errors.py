@@ -22,6 +22,7 @@ from ..service.config import param_allowed
 from ..service.registry import SessionLimitError, UnknownSession
 from ..sim.commands import MAX_STEPS_PER_CALL
 from ..sim.errors import InputError, SceneError
+from ..sim.kinds import LIVE_ALLOWED
 from ..sim.scene import scene_ids
 
 log = logging.getLogger("vfi_teleop.api")
@@ -68,6 +69,7 @@ ALLOWED = {
     "rate": "a number of events per second in (0, 60]",
     "count": "a whole number >= 1",
     "body": "a JSON object",
+    **{k: v for k, v in LIVE_ALLOWED.items() if k != "wxyz"},  # constraint geometry (PATCH .../constraints/{cid})
 }
 
 TYPE_ALLOWED = {

@@ -10,7 +10,8 @@ from ..service.config import MasterPose, Overrides, Params
 from ..sim.commands import MAX_STEPS_PER_CALL
 from ..sim.scene import DEFAULT_SCENE
 
-__all__ = ["Clutch", "ConstraintToggle", "CreateSession", "MasterPose", "Overrides", "Params", "Step"]
+__all__ = ["Clutch", "ConstraintEdit", "ConstraintToggle", "CreateSession", "MasterPose", "Overrides", "Params",
+           "Step"]
 
 
 class Strict(BaseModel):
@@ -29,6 +30,28 @@ class Clutch(Strict):
 
 class ConstraintToggle(Strict):
     enabled: StrictBool
+
+
+FiniteFloat = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+Vector = Annotated[list[FiniteFloat], Field(min_length=3, max_length=4)]
+
+
+class ConstraintEdit(Strict):
+    """Any of: enabled; d_safe (m); a plane's point and normal; a sphere's center and radius (m);
+    a cuboid's center, half_extents (m) and wxyz (the keys the constraint's kind allows). All
+    are checked as the scene file is; a bad one changes nothing."""
+
+    enabled: StrictBool | None = None
+    d_safe: FiniteFloat | None = Field(None, description="safe distance (m), >= 0; a sphere's radius")
+    point: Vector | None = Field(None, description="a plane's point [x, y, z] (m)")
+    normal: Vector | None = Field(None, description="a plane's normal [x, y, z], not zero (the allowed side)")
+    center: Vector | None = Field(None, description="a sphere's or cuboid's centre [x, y, z] (m)")
+    radius: FiniteFloat | None = Field(None, description="a sphere's radius (m), > 0")
+    half_extents: Vector | None = Field(None, description="a cuboid's half extents [x, y, z] (m), > 0")
+    wxyz: Vector | None = Field(None, description="a cuboid's orientation, a unit quaternion [w, x, y, z]")
+
+    def geometry(self) -> dict:
+        return {k: v for k, v in self.model_dump().items() if v is not None and k != "enabled"}
 
 
 class Step(Strict):

@@ -24,7 +24,7 @@ from ..sim.scene import CATALOG, scene_entries, scene_ids
 from ..sim.snapshot import Snapshot
 from .deps import Live, Operator, base_url, describe, registry_of, scene_info, session_links
 from .errors import ApiError, finite
-from .models import Clutch, ConstraintToggle, CreateSession, MasterPose, Params, Step
+from .models import Clutch, ConstraintEdit, CreateSession, MasterPose, Params, Step
 from .pictures import scene_svg
 
 MAX_STREAM_RATE = 60.0
@@ -143,11 +143,22 @@ def patch_params(live: Operator, body: Params) -> dict:
     return _params_of(live.state())
 
 
-@router.patch("/sessions/{id}/constraints/{cid}", summary="Enable or disable a constraint (operator)")
-def patch_constraint(live: Operator, cid: str, body: ConstraintToggle) -> dict:
+@router.patch("/sessions/{id}/constraints/{cid}", summary="Enable, disable or move a constraint (operator)",
+              description="enabled, d_safe, a plane's point and normal, a sphere's center and radius, a cuboid's "
+              "center, half_extents and wxyz (SI units). Everything is checked first, as the scene file is: a bad "
+              "value gets 422 and nothing changes. Returns the constraint's state after the change.")
+def patch_constraint(live: Operator, cid: str, body: ConstraintEdit) -> dict:
     _known_constraint(live, cid)
-    live.loop.set_constraint_enabled(cid, body.enabled)
-    return {"id": cid, "enabled": body.enabled}
+    geometry = body.geometry()
+    if body.enabled is None and not geometry:
+        raise ApiError(422, "enabled: give enabled or a value to change (what the constraint's kind allows)", "enabled",
+                       list(ConstraintEdit.model_fields))
+    todo = ([commands.constraint_enabled(live.scene, cid, body.enabled)] if body.enabled is not None else []) + \
+        ([commands.constraint_geometry(live.scene, cid, geometry)] if geometry else [])
+    for c in todo:  # all built (checked) before any is applied
+        live.loop.apply(c)
+    state = live.state().constraint(cid)
+    return {"id": cid, "enabled": state.enabled, "geometry": dict(state.geometry)}
 
 
 @router.post("/sessions/{id}/step", summary="Advance a non-realtime session n control periods (operator)")

@@ -263,7 +263,7 @@ def test_non_finite_params_are_rejected(client, session, text):
 def test_toggle_constraint(client, session):
     sid, h = session
     r = client.patch(f"/api/sessions/{sid}/constraints/shaft_shaft", headers=h, json={"enabled": False})
-    assert r.status_code == 200 and r.json() == {"id": "shaft_shaft", "enabled": False}
+    assert r.status_code == 200 and r.json() == {"id": "shaft_shaft", "enabled": False, "geometry": {"d_safe": 0.01}}
     c = next(c for c in state(client, sid)["constraints"] if c["id"] == "shaft_shaft")
     assert c["enabled"] is False
 
