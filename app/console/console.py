@@ -32,7 +32,8 @@ from ..sim.errors import InputError
 from ..sim.snapshot import MasterState, Snapshot
 from .panel import Panel, PanelActions
 from .plots import Plots
-from .robot import RobotVisual, set_pose
+from .editing import ShapeGizmos
+from .robot import RobotVisual, ToolVisual, set_pose
 from .world import ConstraintVisuals, WorldVisual
 
 log = logging.getLogger("vfi_teleop.console")
@@ -122,7 +123,12 @@ class Console:
                 WorldVisual(scene, loop.scene, f"{root}/world")
                 self.cons = ConstraintVisuals(scene, loop.rig, f"{root}/constraints")
                 self.cons.update_poses(self.robots, [r.tip.position for r in snap.robots], [True] * len(self.robots))
-                actions = PanelActions(self.switch_scene, self.reset, self.notify)
+                self.tools = {i: ToolVisual(scene, f"{root}/tools/{r.name}", spec.tool.radius, r.shaft_length)
+                              for i, (r, spec) in enumerate(zip(loop.rig.robots, loop.scene.robots)) if spec.tool}
+                self.shape_gizmos = None if self.read_only else ShapeGizmos(
+                    scene, loop, snap, f"{root}/shape_gizmos", lambda msg: self.panel.error(msg))
+                actions = PanelActions(self.switch_scene, self.reset, self.notify,
+                                       self.shape_gizmos.show if self.shape_gizmos else None)
                 self.panel = Panel(self.server.gui, loop, snap, self.read_only, self.scene_choices, actions)
                 with self.panel.plots_folder:
                     self.plots = Plots(self.server.gui, snap, dict(self.cons.zone), RENDER_HZ)
@@ -240,6 +246,8 @@ class Console:
         self.panel.remove()  # with the plots folder
         for g in self.gizmos.values():
             g.remove()
+        if self.shape_gizmos is not None:
+            self.shape_gizmos.remove()
         self._root_frame.remove()
 
     # ------------------------------------------------------------------ rendering
@@ -284,9 +292,16 @@ class Console:
         """Robot meshes and the volumes that move with them (at ROBOT_HZ)."""
         moved = [rv.update(r.q) for rv, r in zip(self.robots, snap.robots)]
         self.cons.update_poses(self.robots, [r.tip.position for r in snap.robots], moved)
+        for i, tool in self.tools.items():
+            r = snap.robots[i]
+            tool.update(r.shaft_a, r.shaft_b, r.tip.position)
 
     def _draw(self, snap: Snapshot, now: float) -> None:
-        """Constraint colours, plots, tracking errors, ghosts, forces (at RENDER_HZ)."""
+        """Constraint shapes and colours, plots, tracking errors, ghosts, forces (at RENDER_HZ)."""
+        if self.cons.update_geometry(snap.constraints):
+            self._robots_behind = True  # pose the redrawn shapes at the next robot frame
+        if self.shape_gizmos is not None:
+            self.shape_gizmos.sync(snap.constraints, now)
         self.cons.update_states(snap.constraints)
         self.plots.sample(snap)
         for r in snap.robots:

@@ -32,11 +32,13 @@ ERROR_SHOWN_S = 10.0
 
 @dataclass(frozen=True)
 class PanelActions:
-    """What the panel asks of its console: switch scene (by id), reset, notify(title, body, client)."""
+    """What the panel asks of its console: switch scene (by id), reset, notify(title, body, client),
+    show or hide the gizmos that move constraint shapes."""
 
     switch_scene: Callable[[str], None]
     reset: Callable[[], None]
     notify: Callable[[str, str, Any], None]
+    show_gizmos: Callable[[bool], None] | None = None
 
 
 class Panel:
@@ -98,11 +100,23 @@ class Panel:
         f = gui.add_folder("Constraints")
         self.handles.append(f)
         self.constraints: dict[str, Any] = {}
+        self.safe: dict[str, tuple[str, Any]] = {}  # id -> (live key, number field in mm)
         with f:
             for c in snap.constraints:
                 h = gui.add_checkbox(f"{c.id} ({c.kind})", c.enabled, disabled=self.read_only)
                 h.on_update(self._guarded(c.id, self._constraint_cb(c.id, h)))
                 self.constraints[c.id] = h
+                key = "radius" if "radius" in c.geometry else "d_safe" if "d_safe" in c.geometry else None
+                if key is not None:
+                    n = gui.add_number(f"{c.id} {key} (mm)", round(1e3 * c.geometry[key], 6), min=0.0, step=0.1,
+                                       disabled=self.read_only, hint="the safe distance (a sphere: its radius)")
+                    n.on_update(self._guarded(f"{c.id} {key}", self._safe_cb(c.id, key, n)))
+                    self.safe[c.id] = (key, n)
+            movable = [c.id for c in snap.constraints if {"point", "center"} & set(c.geometry)]
+            if movable and not self.read_only and self.actions.show_gizmos is not None:
+                self.gizmos = gui.add_checkbox("Move shapes (gizmos)", False,
+                                               hint="drag a plane, sphere or box: the constraint moves live")
+                self.gizmos.on_update(self._guarded("gizmos", lambda ev: self.actions.show_gizmos(self.gizmos.value)))
 
     def _masters_folder(self, gui, snap: Snapshot) -> None:
         f = gui.add_folder("Masters")
@@ -143,6 +157,15 @@ class Panel:
 
     def _constraint_cb(self, cid: str, h) -> Callable[[Any], None]:
         return lambda event: self.loop.set_constraint_enabled(cid, bool(h.value))
+
+    def _safe_cb(self, cid: str, key: str, h) -> Callable[[Any], None]:
+        def cb(event: Any) -> None:
+            try:
+                self.loop.set_constraint_geometry(cid, **{key: 1e-3 * float(h.value)})
+            except InputError:
+                self.set_quietly(h, round(1e3 * self.loop.snapshot().constraint(cid).geometry[key], 6))
+                raise
+        return cb
 
     def _toggle_cb(self, name: str, h) -> Callable[[Any], None]:
         def cb(event: Any) -> None:
@@ -211,6 +234,9 @@ class Panel:
             h = self.constraints.get(c.id)
             if h is not None and fresh(c.id):
                 self.set_quietly(h, c.enabled)
+            key, n = self.safe.get(c.id, (None, None))
+            if n is not None and fresh(f"{c.id} {key}") and key in c.geometry:
+                self.set_quietly(n, round(1e3 * c.geometry[key], 6))
         for m in snap.masters:
             h = self.clutch_toggles.get(m.name)
             if h is not None and m.name not in self.holding and fresh(f"clutch {m.name}"):

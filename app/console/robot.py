@@ -28,6 +28,7 @@ import yourdfpy
 from viser import _messages as _viser_messages
 
 from controller.dq import quaternion_from_matrix
+from robots.meshes import link_meshes
 
 POSITION_TOL = 1e-5  # m: smaller moves of a link are not sent
 ROTATION_TOL = 1e-4  # max |delta R| entry (~0.006 deg)
@@ -66,6 +67,22 @@ def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
         [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
         [z * x * C - y * s, z * y * C + x * s, c + z * z * C],
     ])
+
+
+def frame_from_z(z: np.ndarray) -> np.ndarray:
+    """A rotation matrix whose third column is the unit vector z (scalar math: per-frame path)."""
+    zx, zy, zz = (float(v) for v in z)
+    n = math.sqrt(zx * zx + zy * zy + zz * zz)
+    zx, zy, zz = zx / n, zy / n, zz / n
+    if abs(zy) < 0.9:  # x = e_y cross z
+        xx, xy, xz = zz, 0.0, -zx
+    else:  # x = e_x cross z
+        xx, xy, xz = 0.0, -zz, zy
+    m = math.sqrt(xx * xx + xy * xy + xz * xz)
+    xx, xy, xz = xx / m, xy / m, xz / m
+    yx, yy, yz = zy * xz - zz * xy, zz * xx - zx * xz, zx * xy - zy * xx
+    return np.array([[xx, yx, zx], [xy, yy, zy], [xz, yz, zz]])
+
 
 
 class RobotVisual:
@@ -114,9 +131,11 @@ class RobotVisual:
         self._sent_stack = np.stack([self._sent[n] for n in self._names]) if self._names else np.zeros((0, 4, 4))
         self._pin = self._pinocchio_frames()
 
-    def _add_nodes(self, scene, urdf: yourdfpy.URDF, q: np.ndarray, color) -> None:
+    def _link_meshes(self, urdf: yourdfpy.URDF) -> dict[str, list[tuple[trimesh.Trimesh, tuple | None]]]:
+        """link -> [(mesh in the link frame, RGB or None: the mesh's own)]: the URDF's primitives
+        (yourdfpy's scene) and its mesh files (``robots.meshes``: simplified, cached on disk)."""
+        meshes: dict[str, list[tuple[trimesh.Trimesh, tuple | None]]] = {}
         sg = urdf.scene
-        meshes: dict[str, list[trimesh.Trimesh]] = {}
         if sg is not None:
             for gname, mesh in sg.geometry.items():
                 link = sg.graph.transforms.parents.get(gname)
@@ -125,7 +144,16 @@ class RobotVisual:
                 T, _ = sg.graph.get(frame_to=gname, frame_from=link)
                 m = mesh.copy()
                 m.apply_transform(T)
-                meshes.setdefault(link, []).append(m)
+                meshes.setdefault(link, []).append((m, None))
+        for link, parts in link_meshes(self.robot).items():
+            for T, part in parts:
+                m = trimesh.Trimesh(part.vertices, part.faces, process=False)
+                m.apply_transform(T)
+                meshes.setdefault(link, []).append((m, part.rgba[:3]))
+        return meshes
+
+    def _add_nodes(self, scene, urdf: yourdfpy.URDF, q: np.ndarray, color) -> None:
+        meshes = self._link_meshes(urdf)
         world = self.forward(self.robot.display_vector(q))
         # a link hung on a fixed or display-only joint (jaws at their shown value) moves with its
         # parent: its meshes join the parent's node (one pose message less per frame)
@@ -140,9 +168,9 @@ class RobotVisual:
                 node = parent_of[node]
             if node != link:
                 T_node_link = np.linalg.inv(world[node]) @ world[link]
-                for m in meshes.pop(link):
+                for m, rgb in meshes.pop(link):
                     m.apply_transform(T_node_link)
-                    meshes.setdefault(node, []).append(m)
+                    meshes.setdefault(node, []).append((m, rgb))
         for link in self.links:
             if not meshes.get(link):
                 continue  # nothing to show: no node, nothing to send
@@ -150,15 +178,15 @@ class RobotVisual:
             pos, wxyz = T[:3, 3].copy(), quaternion_from_matrix(T[:3, :3])
             self.handles[link] = scene.add_frame(f"{self.root}/{link}", show_axes=False, position=pos, wxyz=wxyz)
             self._sent[link] = T
-            for k, m in enumerate(meshes.get(link, [])):
-                rgb = color
+            for k, (m, own) in enumerate(meshes.get(link, [])):
+                rgb = color or own
                 if rgb is None:
                     try:
                         rgb = tuple(int(c) for c in m.visual.main_color[:3])
                     except Exception:  # noqa: BLE001 - a mesh without colour
                         rgb = (180, 180, 190)
                 scene.add_mesh_simple(f"{self.root}/{link}/g{k}", np.asarray(m.vertices, np.float32),
-                                      np.asarray(m.faces, np.uint32), color=rgb)
+                                      np.asarray(m.faces, np.uint32), color=tuple(int(c) for c in rgb))
 
     def _pinocchio_frames(self):
         """(data, [(link, frame id)]) to pose the links with the robot's own pinocchio model
@@ -242,3 +270,32 @@ class RobotVisual:
         for h in self.handles.values():
             h.remove()
         self.handles.clear()
+
+
+TOOL_COLOR = (60, 62, 70)
+TIP_COLOR = (255, 140, 0)
+
+
+class ToolVisual:
+    """The tool a scene declares for a URDF robot, drawn over its meshes: the shaft a -> b as a
+    cylinder of the tool's radius and the tip as a ball (what the constraints act on)."""
+
+    def __init__(self, scene: viser.SceneApi, root: str, radius: float, length: float):
+        m = trimesh.creation.cylinder(radius=radius, height=length, sections=20)
+        self.shaft = scene.add_mesh_simple(f"{root}/shaft", np.asarray(m.vertices, np.float32),
+                                           np.asarray(m.faces, np.uint32), color=TOOL_COLOR)
+        self.tip = scene.add_icosphere(f"{root}/tip", radius=max(1.2 * radius, 0.0015), color=TIP_COLOR)
+        self._sent: tuple | None = None
+
+    def update(self, a, b, tip) -> None:
+        """Pose the shaft on a -> b and the ball at the tip (m, world)."""
+        key = (tuple(a), tuple(b), tuple(tip))
+        if key == self._sent:
+            return
+        self._sent = key
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        z = b - a
+        n = float(np.linalg.norm(z))
+        R = np.eye(3) if n < 1e-12 else frame_from_z(z)
+        set_pose(self.shaft, 0.5 * (a + b), quaternion_from_matrix(R))
+        set_pose(self.tip, np.asarray(tip, float))

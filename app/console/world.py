@@ -3,7 +3,8 @@
 Static geometry (board, pegs, bodies, entry points, boxes) is sent once. Each constraint is
 drawn from its shapes (``app.sim.shapes``, declared by its kind), one drawing per shape type.
 Per frame only what changed is sent: the pose of a tool's safety volume when its robot moved,
-a colour when a constraint changed state, the normal arrow of a plane under its tool.
+a colour when a constraint changed state, the normal arrow of a plane under its tool, and a
+constraint's shapes again when its live geometry (the snapshot's) changed.
 
 States, from the snapshot's constraint state (distance d, safe distance d_safe):
 margin = d - d_safe in a restricted zone (eq. 4), d_safe - d in a safe zone (eq. 5);
@@ -13,8 +14,6 @@ disabled -> grey, margin < 0 (violated) -> red, margin < max(d_safe, ACTIVE_BAND
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import trimesh
 import viser
@@ -23,7 +22,7 @@ from controller.dq import quaternion_from_matrix, rotation_matrix
 
 from ..sim.shapes import BoxEdges, PlaneQuad, Sphere, TipBall, ToolCapsule
 from ..sim.snapshot import ConstraintState
-from .robot import set_pose
+from .robot import frame_from_z, set_pose
 
 ACTIVE_BAND = 0.005  # m: a constraint closer than this to its limit is "active" even if d_safe is tiny
 COLORS = {
@@ -60,21 +59,6 @@ def constraint_state(c: ConstraintState, zone: str) -> str:
     if m < max(c.safe_distance, ACTIVE_BAND):
         return "active"
     return "inactive"
-
-
-def _frame_from_z(z: np.ndarray) -> np.ndarray:
-    """A rotation matrix whose third column is the unit vector z (scalar math: per-frame path)."""
-    zx, zy, zz = (float(v) for v in z)
-    n = math.sqrt(zx * zx + zy * zy + zz * zz)
-    zx, zy, zz = zx / n, zy / n, zz / n
-    if abs(zy) < 0.9:  # x = e_y cross z
-        xx, xy, xz = zz, 0.0, -zx
-    else:  # x = e_x cross z
-        xx, xy, xz = 0.0, -zz, zy
-    m = math.sqrt(xx * xx + xy * xy + xz * xz)
-    xx, xy, xz = xx / m, xy / m, xz / m
-    yx, yy, yz = zy * xz - zz * xy, zz * xx - zx * xz, zx * xy - zy * xx
-    return np.array([[xx, yx, zx], [xy, yy, zy], [xz, yz, zz]])
 
 
 def _mesh(scene, name, m: trimesh.Trimesh, color, opacity=None, **kw):
@@ -119,29 +103,54 @@ class ConstraintVisuals:
     """The shapes of every constraint, coloured by state; see the module docstring."""
 
     def __init__(self, scene: viser.SceneApi, rig, root: str = "/constraints"):
-        self.scene = scene
+        self.scene, self.rig, self.root = scene, rig, root
         self.zone: dict[str, str] = {}
         self.state: dict[str, str] = {}
         self.tinted: dict[str, list] = {}  # id -> handles whose colour shows the state
-        self.movers: list[tuple] = []  # (shape, handle) posed per frame from its robot
+        self.movers: dict[str, list[tuple]] = {}  # id -> (shape, handle) posed per frame from its robot
+        self.geometry: dict[str, dict] = {}  # id -> the live geometry drawn
+        self._unposed: set[str] = set()  # redrawn: pose their movers at the next update_poses
+        self._drawn = 0
+        world = rig.scene.world
         for cs in rig.scene.constraints:
-            col = COLORS["inactive"] if cs.enabled else COLORS["disabled"]
             self.zone[cs.id] = cs.zone
             self.state[cs.id] = "inactive" if cs.enabled else "disabled"
-            self.tinted[cs.id] = []
-            for k, shape in enumerate(rig.shapes[cs.id]):
-                self.tinted[cs.id] += self._draw(shape, f"{root}/{cs.id}/{k}", col)
+            self.geometry[cs.id] = cs.geometry(world)
+            self._draw_constraint(cs.id, rig.shapes[cs.id])
 
-    def _draw(self, shape, name: str, col) -> list:
+    def _draw_constraint(self, cid: str, shapes) -> None:
+        col = COLORS[self.state[cid]]
+        self._drawn += 1  # fresh scene names: a redrawn shape never reuses a removed node's name
+        self.tinted[cid], self.movers[cid] = [], []
+        for k, shape in enumerate(shapes):
+            self.tinted[cid] += self._draw(shape, f"{self.root}/{cid}/{self._drawn}_{k}", col, self.movers[cid])
+
+    def update_geometry(self, constraints) -> int:
+        """Draw again the constraints whose live geometry changed; returns how many."""
+        changed = 0
+        specs = {cs.id: cs for cs in self.rig.scene.constraints}
+        for c in constraints:
+            if not c.geometry or c.geometry == self.geometry.get(c.id):
+                continue
+            for h in self.tinted.pop(c.id, []):
+                h.remove()
+            shapes = specs[c.id].edited(self.rig.scene.world, dict(c.geometry)).shapes(self.rig)
+            self._draw_constraint(c.id, shapes)
+            self.geometry[c.id] = dict(c.geometry)
+            self._unposed.add(c.id)
+            changed += 1
+        return changed
+
+    def _draw(self, shape, name: str, col, movers: list) -> list:
         scene = self.scene
         if isinstance(shape, ToolCapsule):
             m = trimesh.creation.capsule(height=shape.length, radius=shape.radius, count=[16, 16])
             h = _mesh(scene, name, m, col, opacity=0.35)
-            self.movers.append((shape, h))
+            movers.append((shape, h))
             return [h]
         if isinstance(shape, TipBall):
             h = scene.add_icosphere(name, radius=shape.radius, color=col, opacity=0.3)
-            self.movers.append((shape, h))
+            movers.append((shape, h))
             return [h]
         if isinstance(shape, Sphere):
             return [scene.add_icosphere(name, radius=shape.radius, color=col, opacity=0.25, position=shape.center)]
@@ -150,7 +159,7 @@ class ConstraintVisuals:
                                             thickness=0.0008)]
         if isinstance(shape, PlaneQuad):
             n, p = np.asarray(shape.normal), np.asarray(shape.point)
-            wxyz = tuple(quaternion_from_matrix(_frame_from_z(n)))
+            wxyz = tuple(quaternion_from_matrix(frame_from_z(n)))
             sx, sy = 0.5 * shape.size[0], 0.5 * shape.size[1]
             quad = np.array([[-sx, -sy, 0], [sx, -sy, 0], [sx, sy, 0], [-sx, sy, 0]], np.float32)
             h = scene.add_mesh_simple(f"{name}/plane", quad, np.array([[0, 1, 2], [0, 2, 3]], np.uint32), color=col,
@@ -158,7 +167,7 @@ class ConstraintVisuals:
             arrow = scene.add_arrows(f"{name}/normal", np.array([[[0, 0, 0], [0, 0, 0.012]]], np.float32), col,
                                      shaft_radius=0.0004, head_radius=0.0012, head_length=0.003, wxyz=wxyz,
                                      position=tuple(p))
-            self.movers.append((shape, arrow))
+            movers.append((shape, arrow))
             return [h, arrow]
         raise TypeError(f"no drawing for shape {type(shape).__name__}")
 
@@ -179,21 +188,27 @@ class ConstraintVisuals:
         return changed
 
     def update_poses(self, visuals, tips: list[np.ndarray], moved: list[bool]) -> None:
-        """Pose the moving shapes of robots that moved (visuals: RobotVisual per robot)."""
-        for shape, h in self.movers:
-            i = shape.robot
-            if not moved[i]:
-                continue
-            if isinstance(shape, ToolCapsule):
-                a, b = visuals[i].shaft()
-                if shape.segment == "wrist":  # shaft end b -> tip
-                    a, b = b, np.asarray(tips[i], float)
-                set_pose(h, 0.5 * (a + b), quaternion_from_matrix(_frame_from_z(b - a)))
-            elif isinstance(shape, TipBall):
-                set_pose(h, tips[i])
-            else:  # PlaneQuad: the normal arrow at the tip's foot on the plane
-                n, p, t = np.asarray(shape.normal), np.asarray(shape.point), np.asarray(tips[i], float)
-                set_pose(h, t - float(n @ (t - p)) * n)
+        """Pose the moving shapes of robots that moved, and of constraints drawn again
+        (visuals: RobotVisual per robot)."""
+        fresh, self._unposed = self._unposed, set()
+        for cid, movers in self.movers.items():
+            for shape, h in movers:
+                if moved[shape.robot] or cid in fresh:
+                    self._pose(shape, h, visuals, tips)
+
+    @staticmethod
+    def _pose(shape, h, visuals, tips) -> None:
+        i = shape.robot
+        if isinstance(shape, ToolCapsule):
+            a, b = visuals[i].shaft()
+            if shape.segment == "wrist":  # shaft end b -> tip
+                a, b = b, np.asarray(tips[i], float)
+            set_pose(h, 0.5 * (a + b), quaternion_from_matrix(frame_from_z(b - a)))
+        elif isinstance(shape, TipBall):
+            set_pose(h, tips[i])
+        else:  # PlaneQuad: the normal arrow at the tip's foot on the plane
+            n, p, t = np.asarray(shape.normal), np.asarray(shape.point), np.asarray(tips[i], float)
+            set_pose(h, t - float(n @ (t - p)) * n)
 
     def remove(self) -> None:
         for hs in self.tinted.values():

@@ -331,14 +331,24 @@ def test_robot_visual_poses_links_like_yourdfpy_and_the_shaft_like_the_controlle
 
 
 class _RecordingScene(_NullScene):
-    """Records the scene nodes a drawing adds (name -> kind)."""
+    """Records the scene nodes a drawing adds (name -> kind) and removes."""
+
+    class _Handle(_NullScene._Handle):
+        def __init__(self, scene=None, name=None, **kw):
+            super().__init__(**kw)
+            self._scene, self._name = scene, name
+
+        def remove(self):
+            self._scene.nodes.pop(self._name, None)
 
     def __init__(self):
         self.nodes: dict[str, str] = {}
+        self.handles: dict[str, object] = {}
 
     def _add(self, kind, name, **kw):
         self.nodes[name] = kind
-        return self._Handle(**kw)
+        self.handles[name] = h = self._Handle(self, name, **kw)
+        return h
 
     def add_mesh_simple(self, name, vertices, faces, **kw):
         return self._add("mesh", name, **kw)
@@ -393,11 +403,52 @@ def test_every_constraint_kind_of_a_scene_is_drawn_from_its_shapes():
 
     visuals = [Shaft([0, 0, 0.1], [0, 0, 0.03]), Shaft([0, 0.01, 0.1], [0, 0.01, 0.04])]
     vis.update_poses(visuals, tips, [True, True])
-    assert {type(shape).__name__ for shape, _ in vis.movers} == {"ToolCapsule", "TipBall", "PlaneQuad"}
-    for shape, h in vis.movers:
+    movers = [m for ms in vis.movers.values() for m in ms]
+    assert {type(shape).__name__ for shape, _ in movers} == {"ToolCapsule", "TipBall", "PlaneQuad"}
+    for shape, h in movers:
         if type(shape).__name__ == "TipBall":
             np.testing.assert_allclose(h.position, tips[shape.robot])
         elif type(shape).__name__ == "PlaneQuad":  # the normal arrow at the tip's foot on the board (z = 0)
             np.testing.assert_allclose(h.position, tips[shape.robot] * [1.0, 1.0, 0.0], atol=1e-12)
         elif shape.segment == "shaft":  # the capsule's centre between the shaft ends
             np.testing.assert_allclose(h.position, 0.5 * np.sum(visuals[shape.robot].ends, axis=0))
+
+
+def test_a_constraint_whose_live_geometry_changed_is_drawn_again_where_it_now_is():
+    from app.console.world import ConstraintVisuals
+    from app.sim.rig import Rig
+    from app.sim.scene import load_scene
+
+    s = Session.from_id(SCENE)
+    scene = _RecordingScene()
+    vis = ConstraintVisuals(scene, Rig(load_scene(SCENE)), "/c")
+    before = {n for n in scene.nodes if n.startswith("/c/left_tip_board/")}
+    assert vis.update_geometry(s.snapshot().constraints) == 0  # nothing moved: nothing drawn
+    s.set_constraint_geometry("left_tip_board", point=[0.01, 0.0, 0.02], normal=[0.0, 0.6, 0.8])
+    assert vis.update_geometry(s.snapshot().constraints) == 1
+    now = {n for n in scene.nodes if n.startswith("/c/left_tip_board/")}
+    assert now and not (now & before)  # the old quad and arrow are gone
+    quad = scene.handles[next(n for n in now if n.endswith("/plane"))]
+    np.testing.assert_allclose(quad.position, np.array([0.01, 0.0, 0.02]) + 0.0004 * np.array([0.0, 0.6, 0.8]))
+    z = np.array(quad.wxyz)  # the quad's z axis is the new normal
+    from controller.dq import rotation_matrix
+    np.testing.assert_allclose(rotation_matrix(z)[:, 2], [0.0, 0.6, 0.8], atol=1e-12)
+    assert {n for n in scene.nodes if n.startswith("/c/right_tip_board/")}  # the other plane is still drawn
+
+
+def test_a_shape_gizmo_gives_the_geometry_of_where_it_is_dragged():
+    from app.console.editing import geometry_of, gizmo_pose
+    from controller.dq import quaternion_from_matrix, rotation_matrix
+
+    plane = {"d_safe": 0.001, "point": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0]}
+    p, q = gizmo_pose(plane)
+    assert p.tolist() == [0.0, 0.0, 0.0] and np.allclose(rotation_matrix(q)[:, 2], [0, 0, 1])
+    c, s = np.cos(0.3), np.sin(0.3)
+    tilted = quaternion_from_matrix(np.array([[1, 0, 0], [0, c, -s], [0, s, c]]))  # 0.3 rad about x
+    g = geometry_of(plane, [0.01, 0.02, 0.03], tilted)
+    assert g["point"] == [0.01, 0.02, 0.03]
+    np.testing.assert_allclose(g["normal"], [0.0, -s, c], atol=1e-12)
+    assert geometry_of({"center": [0, 0, 0], "radius": 0.01}, [1, 2, 3], [1, 0, 0, 0]) == {"center": [1.0, 2.0, 3.0]}
+    box = {"center": [0, 0, 0], "half_extents": [1, 1, 1], "wxyz": [1, 0, 0, 0], "d_safe": 0.0}
+    assert geometry_of(box, [0, 0, 1], tilted)["wxyz"] == pytest.approx(list(tilted))
+    assert gizmo_pose({"d_safe": 0.01}) is None  # shaft-shaft: nothing to drag
