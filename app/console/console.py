@@ -116,10 +116,10 @@ class Console:
             snap = loop.snapshot()
             scene = self.server.scene
             with self.server.atomic():
-                self._camera(loop, snap)
                 self._root_frame = scene.add_frame(root, show_axes=False)
                 self.robots = [RobotVisual(scene, r, f"{root}/robots/{r.name}", np.array(rs.q))
                                for r, rs in zip(loop.rig.robots, snap.robots)]
+                self._camera(loop, snap)
                 WorldVisual(scene, loop.scene, f"{root}/world")
                 self.cons = ConstraintVisuals(scene, loop.rig, f"{root}/constraints")
                 self.cons.update_poses(self.robots, [r.tip.position for r in snap.robots], [True] * len(self.robots))
@@ -182,6 +182,9 @@ class Console:
         if w.board is not None:
             work.append(np.asarray(w.board.center))
         work += [np.asarray(b.center) for b in w.bodies.values()] + [np.asarray(b.center) for b in w.boxes.values()]
+        for rv, spec in zip(self.robots, loop.scene.robots):  # a URDF arm with its tool: show all of it
+            if spec.tool:
+                work += [T[:3, 3] for T in rv.world.values()]
         pts = work + [np.asarray(m.position) for m in snap.masters]
         c = np.mean(work, axis=0)
         span = float(np.max(np.ptp(np.array(pts), axis=0))) if len(pts) > 1 else 0.2

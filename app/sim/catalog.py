@@ -56,18 +56,25 @@ class SceneCatalog:
         folder = Path(folder).resolve()
         if not folder.is_dir():
             raise SceneError(f"{folder}: no such folder of scenes")
-        return self._configure([*self._dirs, folder], self._files)
+        return self.use([*self._dirs, folder], self._files)
 
     def add_file(self, path: str | Path) -> str:
         """Add one scene file; returns its id (SceneError if it is missing or its id is taken)."""
         path = Path(path).resolve()
         if not path.is_file():
             raise SceneError(f"{path}: no such scene file")
-        self._configure(self._dirs, [*self._files, path])
+        self.use(self._dirs, [*self._files, path])
         return self._entry(path, False).id
 
-    def _configure(self, dirs: list[Path], files: list[Path]) -> list[str]:
-        """Use these folders and files, unless an id would repeat (SceneError; nothing changes)."""
+    @property
+    def added(self) -> tuple[list[Path], list[Path]]:
+        """The folders and files added to the built-in scenes."""
+        return list(self._dirs), list(self._files)
+
+    def use(self, dirs: list[Path], files: list[Path]) -> list[str]:
+        """Use these folders and files besides the built-in ones, unless an id would repeat
+        (SceneError; nothing changes); returns the ids that are new."""
+        dirs, files = [Path(d).resolve() for d in dirs], [Path(f).resolve() for f in files]
         before, old = {e.id for e in self.entries()}, (self._dirs, self._files)
         self._dirs, self._files = dirs, files
         entries = self.entries()
