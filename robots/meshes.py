@@ -3,8 +3,8 @@
 ``link_meshes(robot)`` gives, per link, the parts to draw: vertices (float32, m, in the link
 frame), triangles (uint32) and a colour (RGBA, uint8): the URDF visual's material colour where
 it gives one, else each sub-mesh's own material colour (a DAE's), else grey. A mesh file is
-split by colour, each part simplified (quadric decimation) so that a file has at most
-``MAX_FACES`` triangles, and the result is cached on disk under ``cache_dir()``, keyed by the
+split by colour, each part simplified (quadric decimation) to its share of ``MAX_FACES``
+triangles per file (a part keeps at least 12), and the result is cached on disk under ``cache_dir()``, keyed by the
 file's content hash and the simplification settings: the first open of a robot pays for
 loading and simplifying, every later one reads a few arrays.
 """
@@ -21,7 +21,7 @@ import numpy as np
 import trimesh
 
 MAX_FACES = 8000
-"""Triangles per mesh file after simplification (a 7-link arm: about 60 000 in all)."""
+"""Triangles per mesh file after simplification, about (a 7-link arm: about 60 000 in all)."""
 CACHE_VERSION = 1  # bump when the cached format or the simplification changes
 DEFAULT_RGBA = (180, 180, 190, 255)
 
