@@ -94,12 +94,29 @@ def scene_steps() -> str:
             + "\n".join(rows))
 
 
+def _urdf_robots() -> list:
+    """The robot of the built-in panda_laparoscopy scene and of the README's example (both from
+    example-robot-data), when that package is installed."""
+    import tempfile
+
+    from ..sim.rig import Rig
+    from ..sim.scene import load_scene, load_scene_file, scene_ids
+    from .bench_meshes import readme_example
+
+    if "panda_laparoscopy" not in scene_ids():
+        return []
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "my_scene.toml"
+        path.write_text(readme_example(), encoding="utf-8")
+        return [Rig(load_scene("panda_laparoscopy")).robots[0], Rig(load_scene_file(path)).robots[0]]
+
+
 def kinematics() -> str:
     from robots import psm, smartarm
     from robots.bench import bench_kinematics
 
     rows = []
-    for make in (psm, smartarm):
+    for make in (psm, smartarm, *(lambda r=r: r for r in _urdf_robots())):
         for compiled in (True, False):
             robot = make()
             robot.compiled = robot.compiled and compiled
@@ -110,7 +127,9 @@ def kinematics() -> str:
             f"`python -m robots.bench --steps {STEPS}` (and `--pinocchio`): one `Robot.kinematics(q)` call (tip, "
             "rotation, shaft and their Jacobians as one flat block) at random q. Times in us. The compiled "
             "forward kinematics is ours: it is the per-step robot cost of every control period, and pinocchio's "
-            "path (the fallback for joint types the kernel does not know) is the comparison.\n\n"
+            "path (the fallback for joint types the kernel does not know) is the comparison. The URDF robots of "
+            "example-robot-data (the Panda of `panda_laparoscopy`, the xArm 7 of the README's own-robot example, "
+            "each with a tool declared in its scene) run the same compiled kernel.\n\n"
             "| robot | joints | path | median | p99 |\n|---|---|---|---|---|\n" + "\n".join(rows))
 
 
@@ -152,7 +171,35 @@ def served_console() -> str:
             "|---|---|---|---|---|---|---|\n" + "\n".join(rows))
 
 
-SECTIONS: tuple[Callable[[], str], ...] = (control_step, scene_steps, kinematics, served_console)
+def mesh_open() -> str:
+    import tempfile
+
+    from .bench_meshes import REOPENS, bench_open, readme_example
+
+    rows = []
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "my_scene.toml"
+        path.write_text(readme_example(), encoding="utf-8")
+        for ref in ("panda_laparoscopy", str(path), "dvrk_peg_transfer"):
+            try:
+                r = bench_open(ref)
+            except ValueError as exc:  # the scene is unavailable (example-robot-data not installed)
+                rows.append(f"| {Path(ref).stem} | unavailable: {str(exc).splitlines()[0]} | | | | | |")
+                continue
+            rows.append(f"| {r['scene']} | {', '.join(r['robots'])} | {r['mesh_files']} | {r['mesh_mb']:.1f} | "
+                        f"{r['triangles_drawn']} | {r['first_s']:.2f} | {r['reopen_s']:.2f} |")
+    return ("## Opening a console on URDF meshes\n\n"
+            "`python -m app.tools.bench_meshes SCENE`: building the scene's robots and a console on them (viser "
+            "server, robots with their meshes, world, panel). First: an empty mesh cache, every mesh file parsed "
+            "(trimesh) and simplified once; reopen: the cache filled (median of "
+            f"{REOPENS}). `my_arm` is the README's own-robot example (the xArm 7, STL meshes), "
+            "`panda_laparoscopy` the built-in Panda (DAE meshes); the dVRK scene's primitives for comparison. "
+            "Floors: first open under 3 s, reopen under 0.5 s.\n\n"
+            "| scene | robots | mesh files | MB | triangles drawn | first open s | reopen s |\n"
+            "|---|---|---|---|---|---|---|\n" + "\n".join(rows))
+
+
+SECTIONS: tuple[Callable[[], str], ...] = (control_step, scene_steps, kinematics, mesh_open, served_console)
 
 
 def write_report(path: str | Path, command: str = "make bench") -> Path:

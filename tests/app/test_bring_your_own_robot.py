@@ -21,6 +21,7 @@ from fastapi.testclient import TestClient
 
 from app.service.registry import Registry
 from app.sim.scene import CATALOG
+from app.tools.bench_meshes import readme_example
 from app.web.app import create_app
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -29,9 +30,7 @@ STEPS = 1000  # 1 s at dt = 1 ms
 
 def readme_scene() -> str:
     """The TOML example of the README's "Bring your own robot" section."""
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
-    section = text.split("### Bring your own robot", 1)[1]
-    return re.search(r"```toml\n(.*?)```", section, re.S).group(1)
+    return readme_example()
 
 
 @pytest.fixture(scope="module")
