@@ -91,8 +91,9 @@ class ConstraintKind(Strict):
                                  f"{', '.join(self.LIVE) or '(none)'}")
             f = self.LIVE[key]
             if f in fields and fields[f] != v:
-                raise ValueError(f"{key}: is the same value as {next(k for k in values if self.LIVE[k] == f)} for "
-                                 f"kind {self.kind!r}; give one of them")
+                other = next(k for k in values if self.LIVE[k] == f)
+                raise ValueError(f"{key}: {key} and {other} are one value for kind {self.kind!r} (both set {f}) "
+                                 f"and differ; allowed: one of them")
             fields[f] = v
         try:
             new = type(self).model_validate({**self.model_dump(), **fields})
@@ -105,8 +106,9 @@ class ConstraintKind(Strict):
         try:
             new.check(world)
         except ValueError as exc:
-            raise ValueError(f"{exc}; allowed: {LIVE_ALLOWED[next(iter(values))]}" if "allowed" not in str(exc)
-                             else str(exc)) from None
+            text = str(exc)
+            key = text.split(":", 1)[0]
+            raise ValueError(text if "allowed" in text else f"{text}; allowed: {LIVE_ALLOWED.get(key, key)}") from None
         return new
 
     def update(self, built, world: WorldSpec) -> None:
