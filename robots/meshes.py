@@ -22,7 +22,7 @@ import trimesh
 
 MAX_FACES = 8000
 """Triangles per mesh file after simplification, about (a 7-link arm: about 60 000 in all)."""
-CACHE_VERSION = 1  # bump when the cached format or the simplification changes
+CACHE_VERSION = 2  # bump when the cached format or the simplification changes
 DEFAULT_RGBA = (180, 180, 190, 255)
 
 
@@ -85,7 +85,9 @@ def _simplified(parts: list[MeshPart], max_faces: int) -> list[MeshPart]:
         if len(p.faces) <= target:
             out.append(p)
             continue
-        m = trimesh.Trimesh(p.vertices, p.faces, process=False).simplify_quadric_decimation(face_count=target)
+        m = trimesh.Trimesh(p.vertices, p.faces, process=False)
+        m.merge_vertices()  # a DAE's triangles often share no vertices: decimating those tears the surface
+        m = m.simplify_quadric_decimation(face_count=target)
         out.append(MeshPart(np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.uint32), p.rgba))
     return out
 

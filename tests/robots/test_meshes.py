@@ -116,3 +116,15 @@ def test_a_collada_file_of_a_real_robot_loads_with_its_colours(cache):
     assert sum(len(p.faces) for p in parts) <= 1.02 * MAX_FACES  # small parts keep 12 triangles
     lo, hi = np.min([p.vertices.min(axis=0) for p in parts], axis=0), np.max([p.vertices.max(axis=0) for p in parts], axis=0)
     assert 0.1 < np.max(hi - lo) < 0.3  # metres: a 15 cm link, not millimetres
+
+
+def test_a_mesh_whose_triangles_share_no_vertices_is_simplified_without_tearing():
+    """As in many DAE files: every triangle with vertices of its own. Decimated as it is, such a
+    surface falls apart into holes; merged first, it stays closed."""
+    ball = trimesh.creation.icosphere(subdivisions=6, radius=0.05)
+    ball.unmerge_vertices()
+    part = meshes.MeshPart(np.asarray(ball.vertices, np.float32), np.asarray(ball.faces, np.uint32), (1, 2, 3, 255))
+    [small] = meshes._simplified([part], 4000)
+    m = trimesh.Trimesh(small.vertices, small.faces)
+    assert len(m.faces) <= 4000 and m.is_watertight
+    assert m.volume == pytest.approx(4 / 3 * np.pi * 0.05**3, rel=0.02)
