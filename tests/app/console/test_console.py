@@ -452,3 +452,37 @@ def test_a_shape_gizmo_gives_the_geometry_of_where_it_is_dragged():
     box = {"center": [0, 0, 0], "half_extents": [1, 1, 1], "wxyz": [1, 0, 0, 0], "d_safe": 0.0}
     assert geometry_of(box, [0, 0, 1], tilted)["wxyz"] == pytest.approx(list(tilted))
     assert gizmo_pose({"d_safe": 0.01}) is None  # shaft-shaft: nothing to drag
+
+
+def test_the_safe_distance_field_and_a_plane_gizmo_change_the_constraint_live(console):
+    from types import SimpleNamespace
+
+    from controller.dq import quaternion_from_matrix
+
+    c, rt = console
+    key, field = c.panel.safe["shaft_shaft"]
+    assert key == "d_safe" and field.value == pytest.approx(10.0)  # mm
+    try:
+        field.value = 14.0  # fires on_update, like typing in the field
+        assert rt.snapshot().constraint("shaft_shaft").safe_distance == pytest.approx(0.014)
+        field.value = -3.0  # refused: the session keeps 14 mm and the field shows it
+        assert rt.snapshot().constraint("shaft_shaft").safe_distance == pytest.approx(0.014)
+        assert field.value == pytest.approx(14.0)
+    finally:
+        field.value = 10.0
+    gizmo = c.shape_gizmos.handles["left_tip_board"]
+    assert set(c.shape_gizmos.handles) == {"left_tip_board", "right_tip_board"}  # shaft-shaft, limits: no shape
+    c.panel.gizmos.value = True
+    assert gizmo.visible
+    tilt = quaternion_from_matrix(np.array([[1, 0, 0], [0, 0.8, -0.6], [0, 0.6, 0.8]]))
+    drag = c.shape_gizmos._callback("left_tip_board", dict(rt.snapshot().constraint("left_tip_board").geometry))
+    try:
+        drag(SimpleNamespace(target=SimpleNamespace(position=(0.0, 0.0, 0.004), wxyz=tilt)))
+        g = rt.snapshot().constraint("left_tip_board").geometry
+        assert g["point"] == [0.0, 0.0, 0.004] and g["normal"] == pytest.approx([0.0, -0.6, 0.8])
+        assert wait_for(lambda: c.cons.geometry["left_tip_board"]["point"] == [0.0, 0.0, 0.004], timeout=5.0)
+    finally:
+        c.panel.gizmos.value = False
+        c.reset()
+    assert not gizmo.visible
+    assert wait_for(lambda: c.cons.geometry["left_tip_board"]["point"] == [0.0, 0.0, 0.0], timeout=5.0)
