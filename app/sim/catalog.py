@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .errors import SceneError
+from .errors import SceneError, problem_line
 from .rig import Rig
 
 
@@ -32,6 +32,7 @@ class SceneEntry:
     install: str  # how to make an unavailable scene available ("" when the scene does not say)
     builtin: bool
     problem: str | None  # why the scene cannot be loaded; None when it can
+    duplicate_of: Path | None = None  # an earlier file with the same id (this one is not used)
 
     @property
     def available(self) -> bool:
@@ -78,10 +79,10 @@ class SceneCatalog:
         before, old = {e.id for e in self.entries()}, (self._dirs, self._files)
         self._dirs, self._files = dirs, files
         entries = self.entries()
-        dup = [e for e in entries if (e.problem or "").startswith("duplicate id")]
+        dup = [e for e in entries if e.duplicate_of is not None]
         if dup:
             self._dirs, self._files = old
-            raise SceneError("\n".join(f"{e.path}: id: {e.problem}" for e in dup))
+            raise SceneError("\n".join(problem_line(str(e.path), "id", e.problem) for e in dup))
         return sorted({e.id for e in entries} - before)
 
     # ------------------------------------------------------------------ lookups
@@ -99,7 +100,8 @@ class SceneCatalog:
             e = self._entry(path, builtin)
             if e.id in first:
                 e = SceneEntry(e.id, e.path, e.title, e.description, e.install, builtin,
-                               f"duplicate id {e.id!r}: {first[e.id]} has it too; give this scene another id")
+                               f"duplicate id {e.id!r}: {first[e.id]} has it too; give this scene another id",
+                               first[e.id])
             else:
                 first[e.id] = path
             out.append(e)
@@ -111,7 +113,7 @@ class SceneCatalog:
 
     def entry(self, scene_id: str) -> SceneEntry:
         for e in self.entries():
-            if e.id == scene_id and not (e.problem or "").startswith("duplicate id"):
+            if e.id == scene_id and e.duplicate_of is None:
                 return e
         raise SceneError(f"unknown scene {scene_id!r}; allowed: {', '.join(self.ids())}")
 

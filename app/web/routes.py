@@ -67,7 +67,7 @@ def _params_of(snap: Snapshot) -> dict:
             description="Every scene of the server's catalog; one that cannot be loaded now has available: false, "
             "its problem and how to make it available (install).")
 def list_scenes() -> list[dict]:
-    return [scene_info(e.id) for e in scene_entries() if not (e.problem or "").startswith("duplicate id")]
+    return [scene_info(e.id) for e in scene_entries() if e.duplicate_of is None]
 
 
 @router.get("/scenes/{scene_id}", summary="One scene")
