@@ -89,18 +89,27 @@ def test_console_draws_the_urdf_meshes_where_the_links_are(browser, scene_file, 
         img = _rgb(pg.screenshot(path=str(artifacts / "own_robot_meshes.png"), timeout=60_000))
         cam = next(iter(c.server.get_clients().values())).camera
         visual = c.robots[0]
-        # each link's mesh centre (in the world, as drawn), projected: a lit mesh there, not the background
+        # the box the links' mesh centres project into (in the world as drawn), with a margin
+        uv = []
+        for link, parts in meshes.items():
+            T = visual.world.get(link, visual.world[visual.root_link])  # link_base is fixed to the root
+            uv += [_project(cam, (T @ Tp)[:3, :3] @ p.vertices.mean(axis=0) + (T @ Tp)[:3, 3]) for Tp, p in parts]
+        (u0, v0), (u1, v1) = np.min(uv, axis=0) - 20, np.max(uv, axis=0) + 20
+        assert 0 <= u0 < u1 <= 0.68 * VIEWPORT["width"] and 0 <= v0 < v1 <= VIEWPORT["height"], (u0, v0, u1, v1)
+        box = (slice(int(v0), int(v1)), slice(int(u0), int(u1)))
+        # the same view without the robot's meshes: what they covered changes back to the background
+        for h in visual.handles.values():
+            h.visible = False
+        time.sleep(3.0)
+        _settle(pg, min_s=2.0)
+        hidden = _rgb(pg.screenshot(timeout=60_000))
+        for h in visual.handles.values():
+            h.visible = True
+        changed = np.abs(img[box] - hidden[box]).max(axis=2) > 4.0
         background = np.median(img[:40, :40].reshape(-1, 3), axis=0)
-        hits = 0
-        for link in ("link1", "link2", "link3", "link4", "link5", "link6"):
-            T = visual.world[link]
-            centre = np.mean([(T @ Tp)[:3, :3] @ p.vertices.mean(axis=0) + (T @ Tp)[:3, 3]
-                              for Tp, p in meshes[link]], axis=0)
-            u, v = _project(cam, centre)
-            patch = img[int(v) - 2:int(v) + 3, int(u) - 2:int(u) + 3].reshape(-1, 3)
-            if patch.size and np.abs(patch.mean(axis=0) - background).max() > 25.0:
-                hits += 1
-        assert hits >= 5, f"only {hits} of 6 links drawn where they are"
+        covered = np.abs(img[box] - background).max(axis=2) > 4.0
+        assert changed.mean() > 0.2, f"only {changed.mean():.0%} of the arm's box is drawn by its meshes"
+        assert (covered & ~changed).mean() < 0.1  # what stays is the tool, the plane, the gizmo: little
     finally:
         pg.close()
         c.stop()
