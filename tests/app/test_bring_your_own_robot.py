@@ -28,16 +28,11 @@ ROOT = Path(__file__).resolve().parents[2]
 STEPS = 1000  # 1 s at dt = 1 ms
 
 
-def readme_scene() -> str:
-    """The TOML example of the README's "Bring your own robot" section."""
-    return readme_example()
-
-
 @pytest.fixture(scope="module")
 def scene_file(tmp_path_factory) -> Path:
     pytest.importorskip("cmeel")  # example-robot-data is a cmeel package: the test extra installs it
     path = tmp_path_factory.mktemp("byo") / "my_scene.toml"
-    path.write_text(readme_scene(), encoding="utf-8")
+    path.write_text(readme_example(), encoding="utf-8")
     return path
 
 

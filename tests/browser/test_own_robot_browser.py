@@ -14,7 +14,8 @@ import time
 import numpy as np
 import pytest
 
-from tests.app.test_bring_your_own_robot import ROOT, readme_scene
+from app.tools.bench_meshes import readme_example
+from tests.app.test_bring_your_own_robot import ROOT
 from tests.browser.test_console_browser import VIEWPORT, _project, _rgb, _settle
 from tests.polling import wait_for
 
@@ -25,7 +26,7 @@ TITLE = "My arm through a trocar"
 def scene_file(tmp_path_factory):
     pytest.importorskip("cmeel")  # example-robot-data (a cmeel package) comes with the test extra
     path = tmp_path_factory.mktemp("byo") / "my_scene.toml"
-    path.write_text(readme_scene(), encoding="utf-8")
+    path.write_text(readme_example(), encoding="utf-8")
     return path
 
 
