@@ -18,7 +18,7 @@ from collections.abc import Callable
 from typing import Any
 
 from ..sim.errors import SceneError
-from ..sim.scene import DEFAULT_SCENE, scene_ids
+from ..sim.scene import DEFAULT_SCENE, load_scene, scene_ids
 from .registry import ConsoleFactory, Registry
 
 STARTUP_SESSION_ID = "default"
@@ -175,8 +175,10 @@ def serve(app_factory: Callable[..., Any], console_factory: ConsoleFactory | Non
     or an unusable certificate. ``app_options`` go to ``app_factory(registry, **app_options)``."""
     import uvicorn
 
-    if scene_id not in scene_ids():
-        raise ServeError(f"unknown scene {scene_id!r}; allowed: {', '.join(scene_ids())}")
+    try:
+        load_scene(scene_id)  # unknown or unavailable: say which and why
+    except SceneError as exc:
+        raise ServeError(str(exc)) from None
     check_certificate(certfile, keyfile)
     sock = bind_socket(host, port)  # before anything slow, so a busy port fails at once
     registry = None

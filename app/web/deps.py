@@ -10,7 +10,8 @@ from fastapi import Depends, Request
 from starlette.requests import HTTPConnection
 
 from ..service.registry import LiveSession, Registry
-from ..sim.scene import load_scene
+from ..sim.robot_spec import describe as describe_robot
+from ..sim.scene import CATALOG, load_scene
 from .errors import ApiError
 
 STATIC_DIR = Path(__file__).resolve().parents[2] / "static"
@@ -104,10 +105,18 @@ NewSession = Depends(session_budget)
 
 
 def scene_info(scene_id: str, root: str = "") -> dict:
+    """A scene as the API lists it; an unavailable one with ``available: false``, its problem and
+    how to make it available (``install``), and nothing that would need it loaded. ``root``: the
+    server's path prefix (``--root-path``) for the links."""
+    e = CATALOG.entry(scene_id)
+    head = {"available": e.available, "problem": e.problem, "install": e.install or None}
+    if not e.available:
+        return {"id": e.id, "title": e.title, "description": e.description, **head, "robots": [], "masters": [],
+                "constraints": [], "params": {}, "picture_url": None, "demo_url": None}
     sc = load_scene(scene_id)
     return {
-        "id": sc.id, "title": sc.title, "description": " ".join(sc.description.split()),
-        "robots": [{"name": r.name, "model": r.model, "base": r.base.model_dump()} for r in sc.robots],
+        "id": sc.id, "title": sc.title, "description": " ".join(sc.description.split()), **head,
+        "robots": [describe_robot(r) for r in sc.robots],
         "masters": [{"name": m.name, "robot": m.robot, "motion_scale": m.motion_scale} for m in sc.masters],
         "constraints": [{"id": c.id, "kind": c.kind, "robots": c.robots, "d_safe": c.d_safe, "enabled": c.enabled}
                         for c in sc.constraints],

@@ -20,12 +20,12 @@ from fastapi.responses import Response, StreamingResponse
 from ..service.config import overrides_to_query
 from ..service.registry import LiveSession
 from ..sim import commands
-from ..sim.scene import scene_ids
+from ..sim.scene import CATALOG, scene_entries, scene_ids
 from ..sim.snapshot import Snapshot
 from .deps import (Live, NewSession, Operator, base_url, describe, prefix, registry_of, scene_info, session_links,
                    state_json)
 from .errors import ApiError, finite
-from .models import Clutch, ConstraintToggle, CreateSession, MasterPose, Params, Step
+from .models import Clutch, ConstraintEdit, CreateSession, MasterPose, Params, Step
 from .pictures import scene_svg
 
 MAX_STREAM_RATE = 60.0
@@ -33,9 +33,14 @@ MAX_STREAM_RATE = 60.0
 router = APIRouter(prefix="/api")
 
 
-def _known_scene(scene_id: str) -> None:
-    if scene_id not in scene_ids():
-        raise ApiError(404, f"unknown scene {scene_id!r}", "scene_id", scene_ids())
+def _known_scene(scene_id: str, available: bool = True) -> None:
+    """404 for an id the catalog does not know (or, with ``available``, cannot load now)."""
+    known = [e.id for e in scene_entries()]
+    if scene_id not in known:
+        raise ApiError(404, f"unknown scene {scene_id!r}", "scene_id", known)
+    if available and scene_id not in scene_ids():
+        raise ApiError(404, f"scene {scene_id!r} is unavailable: {CATALOG.entry(scene_id).problem}", "scene_id",
+                       scene_ids())
 
 
 def _known_master(live: LiveSession, name: str) -> None:
@@ -59,14 +64,16 @@ def _params_of(snap: Snapshot) -> dict:
     return snap.params.to_json() | {"solver": snap.solver.name, "motion_scale": [m.motion_scale for m in snap.masters]}
 
 
-@router.get("/scenes", summary="The scenes: id, title, description, robots, masters, constraints")
+@router.get("/scenes", summary="The scenes: id, title, description, robots, masters, constraints",
+            description="Every scene of the server's catalog; one that cannot be loaded now has available: false, "
+            "its problem and how to make it available (install).")
 def list_scenes(request: Request) -> list[dict]:
-    return [scene_info(s, prefix(request)) for s in scene_ids()]
+    return [scene_info(e.id, prefix(request)) for e in scene_entries() if e.duplicate_of is None]
 
 
 @router.get("/scenes/{scene_id}", summary="One scene")
 def get_scene(scene_id: str, request: Request) -> dict:
-    _known_scene(scene_id)
+    _known_scene(scene_id, available=False)
     return scene_info(scene_id, prefix(request))
 
 
@@ -140,11 +147,22 @@ def patch_params(live: Operator, body: Params) -> dict:
     return _params_of(live.state())
 
 
-@router.patch("/sessions/{id}/constraints/{cid}", summary="Enable or disable a constraint (operator)")
-def patch_constraint(live: Operator, cid: str, body: ConstraintToggle) -> dict:
+@router.patch("/sessions/{id}/constraints/{cid}", summary="Enable, disable or move a constraint (operator)",
+              description="enabled, d_safe, a plane's point and normal, a sphere's center and radius, a cuboid's "
+              "center, half_extents and wxyz (SI units). Everything is checked first, as the scene file is: a bad "
+              "value gets 422 and nothing changes. Returns the constraint's state after the change.")
+def patch_constraint(live: Operator, cid: str, body: ConstraintEdit) -> dict:
     _known_constraint(live, cid)
-    live.loop.set_constraint_enabled(cid, body.enabled)
-    return {"id": cid, "enabled": body.enabled}
+    geometry = body.geometry()
+    if body.enabled is None and not geometry:
+        raise ApiError(422, "enabled: give enabled or a value to change (what the constraint's kind allows)", "enabled",
+                       list(ConstraintEdit.model_fields))
+    todo = ([commands.constraint_enabled(live.scene, cid, body.enabled)] if body.enabled is not None else []) + \
+        ([commands.constraint_geometry(live.scene, cid, geometry)] if geometry else [])
+    for c in todo:  # all built (checked) before any is applied
+        live.loop.apply(c)
+    state = live.state().constraint(cid)
+    return {"id": cid, "enabled": state.enabled, "geometry": dict(state.geometry)}
 
 
 @router.post("/sessions/{id}/step", summary="Advance a non-realtime session n control periods (operator)")
