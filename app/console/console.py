@@ -17,6 +17,8 @@ tool pose.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import logging
 import threading
 import time
@@ -73,7 +75,8 @@ class Console:
         self.gate = Gate(read_only)
         self.on_switch_scene = on_switch_scene
         self.scene_choices = list(scene_choices) if scene_choices is not None and on_switch_scene else None
-        self.server = viser.ViserServer(host=host, port=port, label="vfi-teleop", verbose=False)
+        with contextlib.redirect_stdout(io.StringIO()):  # viser's banner names its loopback port: not for users
+            self.server = viser.ViserServer(host=host, port=port, label="vfi-teleop", verbose=False)
         self.server.scene.set_up_direction("+z")
         self.server.scene.configure_default_lights(True, cast_shadow=False)  # shadows: slow, and no help here
         self.server.gui.configure_theme(control_width="large", show_share_button=False)

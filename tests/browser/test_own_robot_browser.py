@@ -43,7 +43,7 @@ def test_serve_scene_path_opens_its_console_in_chromium(browser, scene_file, art
                 break
             lines.append(line)
         out = "".join(lines)
-        console = re.search(r"console:\s+(http://\S+)\s+\(scene my_arm\)", out)
+        console = re.search(r"operator:\s+(http://\S+)\s+\(scene my_arm\)", out)  # the console, through the one port
         assert console, out
         pg = browser.new_page(viewport=VIEWPORT)
         try:
