@@ -90,7 +90,7 @@ def line_line_gradient(
     u = np.cross(l1, l2)
     c = float(u @ u)
     if c >= tolerance:
-        s = float(l1 @ m2 + m1 @ l2)
+        s = (l1[0] * m2[0] + l1[1] * m2[1] + l1[2] * m2[2]) + (m1[0] * l2[0] + m1[1] * l2[1] + m1[2] * l2[2])
         k = 2.0 * s / c
         k2 = 2.0 * s * s / (c * c)
         return (
