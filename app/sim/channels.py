@@ -1,0 +1,233 @@
+"""The channels of a recording: CRTK names and ROS 2 types, filled from period rows.
+
+    /{robot}/measured_js    sensor_msgs/msg/JointState       q (position), q_dot (velocity)
+    /{robot}/measured_cp    geometry_msgs/msg/PoseStamped    tool tip pose
+    /{robot}/setpoint_cp    geometry_msgs/msg/PoseStamped    desired tool pose of Problem (6)
+    /{master}/measured_cp   geometry_msgs/msg/PoseStamped    master handle pose
+    /{master}/servo_cf      geometry_msgs/msg/WrenchStamped  the force Gamma of eq. (7) (N; torque 0)
+    /{master}/state         std_msgs/msg/String              follow state, when it changes
+    /constraints            vfi_teleop_msgs/msg/Constraints  per constraint: id, kind, enabled,
+                                                             distance, safe distance, violation
+    /controller             vfi_teleop_msgs/msg/ControllerState  solver, ok, solve time, failures,
+                                                             alpha, beta, eta, eta_d, eta_f, eta_V
+
+Every message of a period has the period's simulated time (header stamp and log time, ns) and
+its step (the MCAP sequence). Poses are in the world frame (m, unit quaternions in ROS order
+x, y, z, w). ``ChannelSet.encode`` turns a block of period rows into messages; ``decode`` turns
+a channel's messages back into the period fields they came from (``app.sim.period`` names).
+Names that ROS does not allow in a topic (``-``) become ``_``.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controller.solvers import available_solvers
+
+from . import ros2
+from .period import PeriodLayout
+
+FOLLOW_STATES = ("disabled", "aligning", "following", "clutched")
+"""Follow states of a master; a layout with a ``master/<name>/state`` field holds an index
+into this tuple, one without it has only the clutch (following or clutched)."""
+WORLD = "world"
+
+
+def topic_name(name: str) -> str:
+    """``name`` as a ROS 2 topic token (letters, digits, underscores; not starting with a digit)."""
+    out = re.sub(r"[^A-Za-z0-9_]", "_", name)
+    return out if out[:1].isalpha() else f"_{out}"
+
+
+@dataclass
+class Channel:
+    """One topic: its type, its message template and which period fields fill which slots
+    (``slots``: slot -> (field, how): "f" numbers, "q" a wxyz quaternion, "b" a flag)."""
+
+    topic: str
+    type: str
+    template: ros2.CdrTemplate | None
+    slots: dict[str, tuple[str, str]] = field(default_factory=dict)
+
+    def fill(self, layout: PeriodLayout, rows: np.ndarray, ns: np.ndarray) -> list:
+        block = self.template.block(rows.shape[0])
+        ros2.stamp(block, ns)
+        for slot, (name, how) in self.slots.items():
+            v = layout.field(rows, name)
+            if how == "q":
+                v = ros2.wxyz_to_xyzw(v)
+            elif how == "b":
+                v = v[:, 0] != 0.0
+            elif v.shape[1] == 1:
+                v = v[:, 0]
+            block[slot] = v
+        return ros2.messages(block)
+
+    def unfill(self, data: list[bytes]) -> dict[str, np.ndarray]:
+        """The period fields of a list of this channel's messages: name -> (k, width)."""
+        block = np.frombuffer(b"".join(data), self.template.dtype())
+        out = {}
+        for slot, (name, how) in self.slots.items():
+            v = np.asarray(block[slot], float)
+            if how == "q":
+                v = ros2.xyzw_to_wxyz(v)
+            out[name] = v.reshape(len(data), -1)
+        return out
+
+
+def _pose(topic: str, position: str, wxyz: str) -> Channel:
+    t = ros2.pose_slots(ros2.CdrTemplate().header(WORLD))
+    return Channel(topic, "geometry_msgs/msg/PoseStamped", t, {"position": (position, "f"), "xyzw": (wxyz, "q")})
+
+
+def _joint_state(topic: str, robot: str, joints: tuple[str, ...]) -> Channel:
+    n = len(joints)
+    t = ros2.CdrTemplate().header("").strings(joints).count(n).value("position", "float64", n)
+    t.count(n).value("velocity", "float64", n).count(0)
+    return Channel(topic, "sensor_msgs/msg/JointState", t,
+                   {"position": (f"robot/{robot}/q", "f"), "velocity": (f"robot/{robot}/q_dot", "f")})
+
+
+def _wrench(topic: str, master: str) -> Channel:
+    t = ros2.CdrTemplate().header(WORLD).value("force", "float64", 3).value("torque", "float64", 3)
+    return Channel(topic, "geometry_msgs/msg/WrenchStamped", t, {"force": (f"master/{master}/force", "f")})
+
+
+def _constraints(ids: tuple[str, ...], kinds: tuple[str, ...]) -> Channel:
+    t = ros2.CdrTemplate().header("").count(len(ids))
+    slots = {}
+    for i, (cid, kind) in enumerate(zip(ids, kinds)):
+        t.string(cid).string(kind)
+        for name, how in (("enabled", "b"), ("distance", "f"), ("safe_distance", "f"), ("violation", "f")):
+            t.value(f"{i}_{name}", "bool" if how == "b" else "float64")
+            slots[f"{i}_{name}"] = (f"constraint/{cid}/{name}", how)
+    return Channel("/constraints", "vfi_teleop_msgs/msg/Constraints", t, slots)
+
+
+PARAMETERS = ("alpha", "beta", "eta", "eta_d", "eta_f", "eta_V")
+CONTROLLER_SLOTS = {"ok": ("ok", "b"), "solve_time": ("solve_time", "f"), "failed_solves": ("failed_solves", "f"),
+                    **{k.lower(): (k, "f") for k in PARAMETERS}}
+"""Slot (the ROS field: lower case) -> period field."""
+
+
+def controller_template(solver: str) -> ros2.CdrTemplate:
+    t = ros2.CdrTemplate().header("").string(solver).value("ok", "bool").value("solve_time", "float64")
+    t.value("failed_solves", "uint64")
+    for k in PARAMETERS:
+        t.value(k.lower(), "float64")
+    return t
+
+
+class ChannelSet:
+    """The channels of one scene's recording and the encoding of its period rows.
+
+    ``encode`` keeps what it last sent of each follow state (a state is a message when it
+    changes, and at the first period encoded), so one ChannelSet encodes one recording, in order.
+    """
+
+    def __init__(self, layout: PeriodLayout, joints: dict[str, tuple[str, ...]], kinds: dict[str, str]):
+        self.layout = layout
+        self.channels: list[Channel] = []
+        for r in layout.robots:
+            p = f"/{topic_name(r)}"
+            self.channels += [_joint_state(f"{p}/measured_js", r, joints[r]),
+                              _pose(f"{p}/measured_cp", f"robot/{r}/tip_position", f"robot/{r}/tip_wxyz"),
+                              _pose(f"{p}/setpoint_cp", f"robot/{r}/desired_position", f"robot/{r}/desired_wxyz")]
+        self.state_channels: dict[int, str] = {}  # channel index -> master
+        for m in layout.masters:
+            p = f"/{topic_name(m)}"
+            self.channels += [_pose(f"{p}/measured_cp", f"master/{m}/position", f"master/{m}/wxyz"),
+                              _wrench(f"{p}/servo_cf", m)]
+            self.state_channels[len(self.channels)] = m
+            self.channels.append(Channel(f"{p}/state", "std_msgs/msg/String", None))
+        self.channels.append(_constraints(layout.constraints, tuple(kinds[c] for c in layout.constraints)))
+        self.controller = len(self.channels)
+        self.channels.append(Channel("/controller", "vfi_teleop_msgs/msg/ControllerState", None,
+                                     dict(CONTROLLER_SLOTS)))
+        self._controller_templates: dict[str, ros2.CdrTemplate] = {}
+        self._last_state: dict[str, str] = {}
+
+    @classmethod
+    def for_robots(cls, layout: PeriodLayout, robots, scene) -> ChannelSet:
+        """The channels of a scene whose Robot objects are ``robots``."""
+        return cls(layout, {r.name: tuple(r.joint_names) for r in robots}, {c.id: c.kind for c in scene.constraints})
+
+    def follow_states(self, rows: np.ndarray, master: str) -> list[str]:
+        name = f"master/{master}/state"
+        if name in self.layout.slices:
+            return [FOLLOW_STATES[int(i)] for i in self.layout.field(rows, name)[:, 0]]
+        return ["clutched" if c else "following" for c in self.layout.field(rows, f"master/{master}/clutch")[:, 0]]
+
+    def encode(self, rows: np.ndarray) -> list[tuple[int, int, int, object]]:
+        """(channel index, log time ns, sequence = step, CDR bytes) of every message of a block
+        of period rows (k, layout.size), period by period, channels in ``channels`` order."""
+        k = rows.shape[0]
+        if k == 0:
+            return []
+        ns = np.rint(self.layout.field(rows, "time")[:, 0] * 1e9).astype(np.int64)
+        steps = self.layout.field(rows, "steps")[:, 0].astype(np.int64)
+        per: list[list | None] = []
+        for i, ch in enumerate(self.channels):
+            if i in self.state_channels:
+                per.append(self._states(rows, self.state_channels[i]))
+            elif i == self.controller:
+                per.append(self._controller(rows, ns))
+            else:
+                per.append(ch.fill(self.layout, rows, ns))
+        out = []
+        ns_l, steps_l = ns.tolist(), steps.tolist()
+        for j in range(k):
+            for i, msgs in enumerate(per):
+                m = msgs[j]
+                if m is not None:
+                    out.append((i, ns_l[j], steps_l[j], m))
+        return out
+
+    def _states(self, rows: np.ndarray, master: str) -> list:
+        out = []
+        last = self._last_state.get(master)
+        for s in self.follow_states(rows, master):
+            out.append(ros2.string_message(s) if s != last else None)
+            last = s
+        self._last_state[master] = last
+        return out
+
+    def controller_channel(self, solver: str) -> Channel:
+        """The /controller channel's template while ``solver`` runs (its name is in the message)."""
+        t = self._controller_templates.get(solver)
+        if t is None:
+            t = self._controller_templates[solver] = controller_template(solver)
+        return Channel("/controller", "vfi_teleop_msgs/msg/ControllerState", t, dict(CONTROLLER_SLOTS))
+
+    def _controller(self, rows: np.ndarray, ns: np.ndarray) -> list:
+        index = self.layout.field(rows, "solver")[:, 0].astype(int)
+        names = available_solvers()
+        out: list = [None] * rows.shape[0]
+        for s in np.unique(index):
+            pick = np.flatnonzero(index == s)
+            name = names[s] if 0 <= s < len(names) else "unknown"
+            for j, m in zip(pick, self.controller_channel(name).fill(self.layout, rows[pick], ns[pick])):
+                out[j] = m
+        return out
+
+    def decode_controller(self, data: list) -> tuple[list[str], dict[str, np.ndarray]]:
+        """Solver names and the period fields of /controller messages."""
+        names = [_controller_solver(d) for d in data]
+        out = {name: np.empty((len(data), 1)) for name, _ in CONTROLLER_SLOTS.values()}
+        for s in sorted(set(names)):
+            pick = [j for j, n in enumerate(names) if n == s]
+            for name, v in self.controller_channel(s).unfill([data[j] for j in pick]).items():
+                out[name][pick] = v
+        return names, out
+
+
+_SOLVER_AT = len(ros2.ENCAPSULATION) + len(ros2.CdrTemplate().header("").count(0)._buf) - 4
+"""Byte offset of the solver name's length in a /controller message (right after its header)."""
+
+
+def _controller_solver(data) -> str:
+    """The solver name of a /controller message."""
+    return ros2.read_string(bytes(data[_SOLVER_AT - 4:]))

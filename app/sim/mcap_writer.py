@@ -1,0 +1,183 @@
+"""Writing a recording as MCAP (the ``mcap`` library, ROS 2 profile), complete after every flush.
+
+MCAP ends with a footer; a file whose writer was killed has none, and most readers then
+refuse it. So each ``flush`` ends the chunk in progress (the ``mcap`` writer's own flush) and
+writes, after it, a provisional end: a DataEnd, a Footer without a summary and the closing
+magic bytes. The next flush writes its data over that end and a new end after it, in one
+``pwrite``. Between flushes the file on disk is therefore a complete, unindexed MCAP that
+``mcap.reader.make_reader`` reads (it falls back to reading the records in order) and that
+ends at the last flush: a process killed at any moment loses at most the data since then. A
+kill during the write itself can leave a partial chunk after the last complete one, which
+``mcap_reader`` (mcap's stream reader) reads up to. ``close`` writes the real summary and
+footer (indexed: seeking readers, Foxglove, ros2 bag).
+
+A write the disk refuses (ENOSPC, a quota) puts the previous end back and truncates the file
+to it, so the file stays the complete MCAP of the last flush, and raises ``DiskFull``.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+from mcap.data_stream import RecordBuilder
+from mcap.records import DataEnd, Footer
+from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.writer import LIBRARY_IDENTIFIER, MCAP0_MAGIC, CompressionType, Writer
+
+from . import ros2
+from .channels import ChannelSet
+
+CHUNK_BYTES = 8 * 1024 * 1024  # a chunk is closed by ``flush`` (at least once a second), not by its size
+METADATA = "vfi_teleop"  # the metadata record of the start (scene, overrides, versions, layout)
+END_METADATA = "vfi_teleop_end"  # the one of the end (why it stopped, rows, losses)
+INPUT_LOG = "input_log.json"  # the attachment: the commands and the checkpoint they start from
+
+
+def project_version() -> str:
+    try:
+        return version("vfi-teleop")
+    except PackageNotFoundError:  # pragma: no cover - run from a source tree without installing
+        return "unknown"
+
+
+def _provisional_end() -> bytes:
+    rb = RecordBuilder()
+    DataEnd(data_section_crc=0).write(rb)
+    Footer(summary_start=0, summary_offset_start=0, summary_crc=0).write(rb)
+    return rb.end() + MCAP0_MAGIC
+
+
+PROVISIONAL_END = _provisional_end()
+
+
+class DiskFull(OSError):
+    """The disk (or a quota) refused a write; the file is the complete MCAP of the last flush."""
+
+
+class SealedFile:
+    """The stream the ``mcap`` writer writes to: bytes are kept in memory until ``seal`` writes
+    them, with an end after them, where the previous end was (see the module docstring)."""
+
+    def __init__(self, path: Path):
+        self.fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
+        self.pos = 0  # bytes of data on disk (the end written after them is not counted)
+        self.end = b""
+        self._buf = bytearray()
+
+    def write(self, data) -> int:
+        self._buf += data
+        return len(data)
+
+    def tell(self) -> int:
+        return self.pos + len(self._buf)
+
+    def flush(self) -> None:
+        """The ``mcap`` writer's flush of its stream; ``seal`` is what writes."""
+
+    @property
+    def size(self) -> int:
+        """Bytes of the file on disk now."""
+        return self.pos + len(self.end)
+
+    def seal(self, end: bytes = PROVISIONAL_END) -> None:
+        """Write the buffered bytes and ``end`` after them, over the previous end."""
+        data = bytes(self._buf) + end
+        try:
+            n = os.pwrite(self.fd, data, self.pos)
+            if n != len(data):
+                raise OSError(errno.ENOSPC, "short write")
+            os.fdatasync(self.fd)
+        except OSError as exc:
+            self._restore()
+            if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
+                raise DiskFull(exc.errno, f"the disk refused the recording's data ({os.strerror(exc.errno)})") from None
+            raise
+        self.pos += len(self._buf)
+        self._buf.clear()
+        self.end = end
+
+    def _restore(self) -> None:
+        """The file as of the last seal (a failed write may have overwritten its end)."""
+        self._buf.clear()
+        try:
+            os.pwrite(self.fd, self.end, self.pos)
+            os.ftruncate(self.fd, self.pos + len(self.end))
+        except OSError:
+            os.ftruncate(self.fd, self.pos)  # shrinking needs no space; the data ends at the last chunk
+
+    def close(self) -> None:
+        os.close(self.fd)
+
+
+class RecordingWriter:
+    """An MCAP recording of one scene's channels: ``write_rows`` period rows, ``flush`` at least
+    once a second, ``close`` with the input log. ``metadata``: the start's metadata record (str
+    values; dicts and lists are written as JSON)."""
+
+    def __init__(self, path: str | Path, channels: ChannelSet, metadata: dict):
+        self.path = Path(path)
+        self.channels = channels
+        self.file = SealedFile(self.path)
+        self.mcap = Writer(self.file, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
+        self.mcap.start(profile="ros2", library=f"vfi-teleop/{project_version()} {LIBRARY_IDENTIFIER}")
+        schemas = {t: self.mcap.register_schema(t, SchemaEncoding.ROS2, ros2.definition(t).encode())
+                   for t in dict.fromkeys(c.type for c in channels.channels)}
+        self.ids = [self.mcap.register_channel(c.topic, MessageEncoding.CDR, schemas[c.type])
+                    for c in channels.channels]
+        self.mcap.add_metadata(METADATA, _strings(metadata))
+        self.messages = 0
+        self.rows = 0
+        self.last_time = None  # s: simulated time of the last row written
+        self.closed = False
+        self.file.seal()
+
+    @property
+    def size(self) -> int:
+        """Bytes on disk."""
+        return self.file.size
+
+    def write_rows(self, rows) -> None:
+        """Period rows (k, layout.size), in order of their steps."""
+        add, ids = self.mcap.add_message, self.ids
+        messages = self.channels.encode(rows)
+        for i, ns, seq, data in messages:
+            add(ids[i], ns, data, ns, seq)
+        self.messages += len(messages)
+        if rows.shape[0]:
+            self.rows += rows.shape[0]
+            self.last_time = float(self.channels.layout.field(rows[-1], "time")[0])
+
+    def flush(self) -> None:
+        """Close the chunk in progress and make the file on disk end here (DiskFull if it cannot)."""
+        self.mcap.flush()
+        self.file.seal()
+
+    def close(self, input_log: dict | None, end: dict) -> None:
+        """The input log as an attachment, the end's metadata, the summary and footer. On a full
+        disk the file stays as of the last flush (DiskFull)."""
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self.mcap.flush()
+            if input_log is not None:
+                self.mcap.add_attachment(0, 0, INPUT_LOG, "application/json", json.dumps(input_log).encode())
+            self.mcap.add_metadata(END_METADATA, _strings(end))
+            self.mcap.finish()
+            self.file.seal(b"")
+        finally:
+            self.file.close()
+
+    def abandon(self) -> None:
+        """Close the file as it is on disk (after a DiskFull: complete as of the last flush)."""
+        if not self.closed:
+            self.closed = True
+            self.file.close()
+
+
+def _strings(data: dict) -> dict[str, str]:
+    return {k: v if isinstance(v, str) else json.dumps(v) for k, v in data.items()}
