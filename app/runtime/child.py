@@ -31,7 +31,8 @@ class ChildLoop:
         self._outbox: Snapshot | None = None
         self._stats: tuple[float, LoopStats] = (-1e9, LoopStats())
         self._sent = time.perf_counter()
-        self._send(("state", session.snapshot(), self.stats(), session.checkpoint()))  # ready
+        self._stopped_log: list[dict] | None = None  # the end of a log stopped by "stop_log", to send
+        self._send(("state", session.snapshot(), self.stats(), session.checkpoint(), self._log_out()))  # ready
 
     def publish(self, snapshot: Snapshot) -> None:
         self._outbox = snapshot
@@ -53,7 +54,7 @@ class ChildLoop:
 
     def inbox(self, timeout: float) -> None:
         if self._outbox is not None:  # no step since the snapshot: the checkpoint is its state
-            self._send(("state", self._outbox, self.stats(), self.session.checkpoint()))
+            self._send(("state", self._outbox, self.stats(), self.session.checkpoint(), self._log_out()))
             self._outbox = None
         elif time.perf_counter() - self._sent > BEAT_PERIOD:
             self._send(("beat", self.stats()))
@@ -64,9 +65,16 @@ class ChildLoop:
             error = self._do(op)
             if rid:
                 s = self.session
-                self._send(("answer", rid, error, s.snapshot(), self.stats(), s.checkpoint()))
+                self._send(("answer", rid, error, s.snapshot(), self.stats(), s.checkpoint(), self._log_out()))
             elif error is not None:
                 self._send(("error", error))
+
+    def _log_out(self) -> list[dict] | None:
+        """The commands logged since the last message (None: not logging), sent with each
+        state and answer, whose checkpoint is the step they reach."""
+        out, self._stopped_log = self._stopped_log, None
+        more = self.session.take_log()
+        return out if more is None else (out or []) + more
 
     def _do(self, op: Any) -> str | None:
         try:
@@ -76,6 +84,10 @@ class ChildLoop:
                 self.loop.paused = False
             elif op == "stop":
                 self.loop.stopping.set()
+            elif op == "start_log":
+                self.session.start_log()
+            elif op == "stop_log":
+                self._stopped_log = self.session.stop_log() or []
             else:
                 self.session.apply(op)
         except Exception as exc:  # noqa: BLE001 - say what failed, keep the loop running
@@ -84,10 +96,11 @@ class ChildLoop:
 
 
 def child_main(conn, scene: dict, initial: Sequence[Command], snapshot_period: float,
-               checkpoint: dict | None, paused: bool, priority: int, ring: tuple[str, int, int] | None = None) -> None:
+               checkpoint: dict | None, paused: bool, priority: int, ring: tuple[str, int, int] | None = None,
+               log: bool = False) -> None:
     """The child process: the session (restored from ``checkpoint`` if given, then the
-    commands ``initial``), stepped in real time, writing its period rows to the parent's ring
-    ``ring`` (name, row size, capacity). Ctrl-C in a terminal reaches the whole process
+    commands ``initial``, logged when ``log``: a recording goes on), stepped in real time,
+    writing its period rows to the parent's ring ``ring`` (name, row size, capacity). Ctrl-C in a terminal reaches the whole process
     group; the parent stops the child (or the child ends when the pipe closes), so the child
     ignores it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -95,6 +108,8 @@ def child_main(conn, scene: dict, initial: Sequence[Command], snapshot_period: f
         session = Session(parse_scene(scene, "control process"))
         if checkpoint is not None:
             session.restore(checkpoint)
+        if log:
+            session.start_log()
         for c in initial:
             session.apply(c)
         rows = None if ring is None else PeriodRing.attach(*ring)

@@ -16,6 +16,7 @@ from ..sim.period import PeriodLayout
 from ..sim.rig import Rig
 from ..sim.scene import Scene
 from ..sim.snapshot import Snapshot
+from .inputlog import LogTake
 from .loop import LoopStats
 from .stream import PeriodRing
 
@@ -58,6 +59,10 @@ class ControlLoop(Protocol):
     latest published state (at least 30 Hz while running). The ``CommandMethods`` names
     (``set_master_pose`` ...) are on every implementation. While ``control().state`` is not
     ``running``, ``apply`` raises LoopUnavailable (a reset of a failed loop starts it again).
+
+    ``start_log`` / ``take_log`` / ``stop_log``: the input log of a recording (``inputlog``):
+    the checkpoint it starts from, then the commands piece by piece with the step they cover;
+    a reset or ``stop`` ends it.
     """
 
     scene: Scene
@@ -84,3 +89,9 @@ class ControlLoop(Protocol):
     def start(self) -> ControlLoop: ...
 
     def stop(self) -> None: ...
+
+    def start_log(self) -> dict: ...
+
+    def take_log(self) -> LogTake: ...
+
+    def stop_log(self) -> LogTake: ...

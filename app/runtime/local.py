@@ -10,6 +10,7 @@ from ..sim.commands import Command, CommandMethods, Reset, SetMasterPose, step
 from ..sim.session import Session
 from ..sim.snapshot import Snapshot
 from .client import ControlStatus, LoopUnavailable
+from .inputlog import LogTake, SessionLog
 from .loop import LoopStats, RealtimeLoop
 from .stream import PeriodRing
 
@@ -29,9 +30,25 @@ class SteppedLoop(CommandMethods):
         self.scene, self.rig = session.scene, session.rig
         self.period_layout = session.period_layout
         self.period_ring = PeriodRing(self.period_layout.size)
+        self._input_log = SessionLog(session, self.period_ring)
 
     def apply(self, command: Command) -> None:
+        self._before(command)
         self.session.apply(command)
+
+    def _before(self, command: Command) -> None:
+        if isinstance(command, Reset):
+            self._input_log.end("the session was reset")
+
+    def start_log(self) -> dict:
+        """Log every command from now on (a recording); the checkpoint the log starts from."""
+        return self._input_log.start()
+
+    def take_log(self) -> LogTake:
+        return self._input_log.take()
+
+    def stop_log(self) -> LogTake:
+        return self._input_log.stop()
 
     def step(self, n: int = 1) -> None:
         """n control periods (each one's row to the ring while it has readers)."""
@@ -68,7 +85,8 @@ class SteppedLoop(CommandMethods):
         return self
 
     def stop(self) -> None:
-        """Nothing runs."""
+        """Nothing runs (a log being recorded ends)."""
+        self._input_log.end("the session's control loop stopped")
 
 
 class ThreadLoop(SteppedLoop):
@@ -94,6 +112,7 @@ class ThreadLoop(SteppedLoop):
         return self
 
     def stop(self) -> None:
+        self._input_log.end("the session's control loop stopped")
         self._loop.stopping.set()
         self._wake.set()
         if self._thread is not None:
@@ -105,6 +124,7 @@ class ThreadLoop(SteppedLoop):
         if status.state == "failed" and not isinstance(command, Reset):
             raise LoopUnavailable(f"the control loop of {self.scene.id!r} failed: {status.last_error}; "
                                   "a reset starts it again from the scene's start", status, None)
+        self._before(command)
         self.session.apply(command)
         if not isinstance(command, SetMasterPose):
             self._publish(self.session.snapshot())

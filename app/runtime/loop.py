@@ -109,10 +109,11 @@ class RealtimeLoop:
                 deadline = time.perf_counter()
                 continue
             t0 = time.perf_counter()
-            self.session.step(1)
-            if self.ring is not None and self.ring.wanted:
-                self.session.period_row(self.ring.slot())
-                self.ring.commit()
+            with self.session.lock:  # a step and its row together (an input log's steps have their rows)
+                self.session.step(1)
+                if self.ring is not None and self.ring.wanted:
+                    self.session.period_row(self.ring.slot())
+                    self.ring.commit()
             t1 = time.perf_counter()
             self._step_times.append(t1 - t0)
             self._solve_times.append((t1, self.session.last.solve_time))

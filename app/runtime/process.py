@@ -23,10 +23,12 @@ The pipe (the parent has threads, so a child is never forked from it):
 * parent -> child: ``(rid, command)``, a ``commands.Command`` or "pause", "resume", "stop".
   rid 0 (master poses, 20 Hz and up) is not answered; any other rid is answered once the
   child has applied it, between two control periods.
-* child -> parent: ``("state", snapshot, stats, checkpoint)`` at the snapshot rate, sent at
-  the start of the period after the one that built the snapshot, before any input is applied
-  (so the checkpoint is the snapshot's state, and no period carries both costs);
-  ``("answer", rid, error, snapshot, stats, checkpoint)`` with the state after the command;
+* child -> parent: ``("state", snapshot, stats, checkpoint, log)`` at the snapshot rate, sent
+  at the start of the period after the one that built the snapshot, before any input is
+  applied (so the checkpoint is the snapshot's state, and no period carries both costs);
+  ``("answer", rid, error, snapshot, stats, checkpoint, log)`` with the state after the
+  command. ``log``: while an input log is recorded (``start_log``), the commands applied
+  since the last message, up to the checkpoint's step (None otherwise; see ``inputlog``);
   ``("beat", stats)`` every ``BEAT_PERIOD`` s when nothing else was sent (paused);
   ``("error", text)`` for an unanswered command that failed; ``("crash", text)`` before the
   child exits on an exception.
@@ -53,6 +55,7 @@ from ..sim.scene import Scene
 from ..sim.snapshot import Snapshot
 from .child import child_main
 from .client import ControlStatus, LoopUnavailable
+from .inputlog import InputLog, LogTake
 from .loop import LoopStats, priority_wanted
 from .stream import PeriodRing
 
@@ -125,6 +128,7 @@ class ProcessLoop(CommandMethods):
         self._running = threading.Condition(self._lock)
         self._stopping = False
         self._supervisor: threading.Thread | None = None
+        self._input_log: InputLog | None = None
 
     # ------------------------------------------------------------------ ControlLoop
     def start(self) -> ProcessLoop:
@@ -141,6 +145,7 @@ class ProcessLoop(CommandMethods):
     def stop(self) -> None:
         if self._supervisor is None:
             return
+        self._end_log("the session's control loop stopped")
         self._stopping = True
         self._revive.set()
         try:
@@ -157,6 +162,8 @@ class ProcessLoop(CommandMethods):
         self.period_ring.close(unlink=True)
 
     def apply(self, command: Command) -> None:
+        if isinstance(command, Reset):
+            self._end_log("the session was reset")
         if isinstance(command, Reset) and self._status.state == "failed":
             self._start_fresh(command)
         elif isinstance(command, SetMasterPose):
@@ -193,6 +200,41 @@ class ProcessLoop(CommandMethods):
     def pid(self) -> int | None:
         return self._status.pid
 
+    # ------------------------------------------------------------------ input log
+    def start_log(self) -> dict:
+        """Log every command in the child from now on (a recording); the checkpoint it starts from."""
+        with self._lock:
+            if self._input_log is not None and self._input_log.ended is None:
+                raise RuntimeError("the input log is already being recorded")
+            log = self._input_log = InputLog(-1)  # takes the commands of the answer on
+        try:
+            start = self._ask("start_log")
+        except BaseException:
+            log.end("it did not start", self.period_ring.count)
+            raise
+        return start
+
+    def take_log(self) -> LogTake:
+        if self._input_log is None:
+            raise RuntimeError("no input log was started")
+        return self._input_log.take()
+
+    def stop_log(self) -> LogTake:
+        self._end_log("the recording was stopped")
+        return self.take_log()
+
+    def _end_log(self, reason: str) -> None:
+        """The child's last commands (or, while it is down, those up to the last checkpoint),
+        then the log ends."""
+        log = self._input_log
+        if log is None or log.ended is not None:
+            return
+        try:
+            self._ask("stop_log", timeout=5.0)
+        except (InputError, LoopUnavailable):
+            pass
+        log.end(reason, self.period_ring.count)
+
     # ------------------------------------------------------------------ starting
     def _launch(self, initial: Sequence[Command], checkpoint: dict | None, paused: bool) -> None:
         """Fork a child (from ``checkpoint`` if given, then ``initial``) and wait for its first state."""
@@ -201,7 +243,8 @@ class ProcessLoop(CommandMethods):
         proc = ctx.Process(target=child_main, name=f"control-{self.scene.id}", daemon=True,
                            args=(child, self.scene.model_dump(), list(initial), self.snapshot_period, checkpoint,
                                  paused, priority_wanted(),
-                                 (self.period_ring.name, self.period_ring.size, self.period_ring.capacity)))
+                                 (self.period_ring.name, self.period_ring.size, self.period_ring.capacity),
+                                 self._input_log is not None and self._input_log.ended is None))
         proc.start()
         child.close()
         answered = conn.poll(START_TIMEOUT)
@@ -221,7 +264,7 @@ class ProcessLoop(CommandMethods):
             old = self._conn
             with self._send_lock:
                 self._proc, self._conn = proc, conn
-            self._take_state(msg[1], msg[2], msg[3])
+            self._take_state(*msg[1:5])
         if old is not None:
             old.close()
 
@@ -261,13 +304,13 @@ class ProcessLoop(CommandMethods):
     def _receive(self, msg: tuple) -> None:
         kind = msg[0]
         if kind == "state":
-            self._take_state(msg[1], msg[2], msg[3])
+            self._take_state(*msg[1:5])
         elif kind == "answer":
-            _, rid, error, snap, stats, checkpoint = msg
-            self._take_state(snap, stats, checkpoint)
+            _, rid, error, snap, stats, checkpoint, log = msg
+            self._take_state(snap, stats, checkpoint, log)
             slot = self._answers.get(rid)
             if slot is not None:
-                slot[1] = error
+                slot[1], slot[2] = error, checkpoint
                 slot[0].set()
         elif kind == "beat":
             self._stats, self._heard = msg[1], time.monotonic()
@@ -276,9 +319,11 @@ class ProcessLoop(CommandMethods):
         else:
             self.command_error = msg[1]
 
-    def _take_state(self, snap: Snapshot, stats: LoopStats, checkpoint: dict) -> None:
+    def _take_state(self, snap: Snapshot, stats: LoopStats, checkpoint: dict, log: list | None = None) -> None:
         self._snapshot, self._stats, self._checkpoint = snap, stats, checkpoint
         self._heard = time.monotonic()
+        if log is not None and self._input_log is not None:
+            self._input_log.add(log, checkpoint["steps"])
 
     def _died(self, reason: str) -> None:
         now = time.monotonic()
@@ -349,12 +394,13 @@ class ProcessLoop(CommandMethods):
         except (BrokenPipeError, OSError):
             raise self._unavailable() from None
 
-    def _ask(self, op: Any, timeout: float = ANSWER_TIMEOUT) -> None:
-        """Send one command or loop operation and wait until the child has applied it."""
+    def _ask(self, op: Any, timeout: float = ANSWER_TIMEOUT) -> dict:
+        """Send one command or loop operation and wait until the child has applied it; the
+        checkpoint of its answer (the state right after it)."""
         rid = next(self._ids)
         with self._lock:
             self._check(op)
-            slot = self._answers[rid] = [threading.Event(), False]  # False: no answer (yet)
+            slot = self._answers[rid] = [threading.Event(), False, None]  # False: no answer (yet)
         try:
             self._send(rid, op)
             if not slot[0].wait(timeout):
@@ -366,3 +412,4 @@ class ProcessLoop(CommandMethods):
             raise self._unavailable(f"; {getattr(op, 'op', op)} may not have been applied")
         if slot[1] is not None:
             raise InputError(slot[1])
+        return slot[2]

@@ -20,6 +20,7 @@ Names that ROS does not allow in a topic (``-``) become ``_``.
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field
 
@@ -119,6 +120,15 @@ def controller_template(solver: str) -> ros2.CdrTemplate:
     for k in PARAMETERS:
         t.value(k.lower(), "float64")
     return t
+
+
+def keep_step(step: int, dt: float, rate_hz: float | None) -> bool:
+    """Is the row of ``step`` part of a recording at ``rate_hz`` (None: every period)? The
+    first period of each 1/rate_hz interval of simulated time (deterministic: a
+    re-simulation keeps the same steps)."""
+    if rate_hz is None:
+        return True
+    return math.floor(step * dt * rate_hz + 1e-9) != math.floor((step - 1) * dt * rate_hz + 1e-9)
 
 
 class ChannelSet:

@@ -334,6 +334,21 @@ class Session(cmd.CommandMethods):
         with self.lock:
             return None if self._log is None else [dict(e) for e in self._log]
 
+    def take_log(self) -> list[dict] | None:
+        """The commands applied since ``start_log`` or the last take, and log on (None when not
+        logging): a recording collects its log piece by piece."""
+        with self.lock:
+            if self._log is None:
+                return None
+            out, self._log = self._log, []
+            return out
+
+    def stop_log(self) -> list[dict] | None:
+        """The commands not taken yet; logging stops (None when it was not logging)."""
+        with self.lock:
+            out, self._log = self._log, None
+            return out
+
     def _log_event(self, command: cmd.Command) -> None:
         last = self._log[-1] if self._log else None
         if isinstance(command, cmd.Step) and last is not None and last["op"] == "step":

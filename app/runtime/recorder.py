@@ -1,0 +1,211 @@
+"""Recording a control loop's periods to MCAP, in a thread of the server, off the control loop.
+
+The control loop (thread or process) writes every period's row to its period ring while the
+ring has a reader; this thread takes the rows every ``POLL`` s, keeps those of the recording
+(steps after the start, subsampled to ``rate_hz`` by step, deterministically), and writes
+them (``mcap_writer``) once the input log covers them (``inputlog``: a control process that
+restarts from its checkpoint makes the steps after it again; its rows replace the dead
+one's). The file is flushed every ``FLUSH_PERIOD`` s, so it is a complete MCAP up to then.
+
+It stops when asked, when the loop's log ends (a reset, the loop stopped), when the loop has
+failed, at the per-recording cap (``max_bytes``), when ``room()`` says there is no room
+(the store's total cap, a disk near full) or when the disk refuses a write; ``reason`` says
+which. The input log goes into the file as an attachment when it closes.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+from ..sim.channels import ChannelSet, keep_step
+from ..sim.mcap_writer import DiskFull, RecordingWriter, project_version
+from .client import ControlLoop
+from .inputlog import LogTake
+
+log = logging.getLogger("vfi_teleop.recorder")
+
+POLL = 0.05  # s between two takes of the ring (50 rows at 1 kHz; the ring holds 4 s)
+FLUSH_PERIOD = 0.5  # s: the file is complete on disk at least this often
+INPUT_LOG_FORMAT = 1
+
+
+class Recorder:
+    """Records ``loop`` to ``path``; ``start`` it, ``stop`` it, read ``state``, ``reason`` and
+    ``info``. ``metadata``: what the caller knows (scene file, overrides, ids); ``on_end``
+    is called once the file is closed."""
+
+    def __init__(self, loop: ControlLoop, path: str | Path, metadata: dict, rate_hz: float | None = None,
+                 max_bytes: int | None = None, room: Callable[[], str | None] | None = None,
+                 on_end: Callable[[Recorder], None] | None = None):
+        self.loop, self.path, self.rate_hz = loop, Path(path), rate_hz
+        self.max_bytes, self.room, self.on_end = max_bytes, room, on_end
+        self.metadata = dict(metadata)
+        self.layout = loop.period_layout
+        self.dt = loop.scene.controller.dt
+        self.state = "recording"  # then "stopped" (see reason) or "failed" (the file could not be finished)
+        self.reason: str | None = None
+        self.started = time.time()
+        self.ended: float | None = None
+        self._stop = threading.Event()
+        self._stop_reason = "the recording was stopped"
+        self._thread: threading.Thread | None = None
+        self._pending: list[np.ndarray] = []
+        self._events: list[dict] = []
+        self.rows_lost = 0
+
+    # ------------------------------------------------------------------ control
+    def start(self) -> Recorder:
+        """Open the file and start logging and taking rows (raises, with nothing left open, if it cannot)."""
+        self.reader = self.loop.period_ring.reader()
+        try:
+            self.start_checkpoint = self.loop.start_log()
+        except BaseException:
+            self.reader.close()
+            raise
+        self.start_step = self.written_step = int(self.start_checkpoint["steps"])
+        self.start_time = float(self.start_checkpoint["t"])
+        try:
+            channels = ChannelSet.for_robots(self.layout, self.loop.rig.robots, self.loop.scene)
+            self.writer = RecordingWriter(self.path, channels, self._start_metadata())
+        except BaseException:
+            self.loop.stop_log()
+            self.reader.close()
+            raise
+        self._thread = threading.Thread(target=self._run, name=f"recorder-{self.path.stem}", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self, reason: str = "the recording was stopped", timeout: float = 10.0) -> None:
+        """Stop and close the file (returns once it is closed, or after ``timeout`` s)."""
+        if not self._stop.is_set():
+            self._stop_reason = reason
+            self._stop.set()
+        if self._thread is not None and threading.current_thread() is not self._thread:
+            self._thread.join(timeout)
+
+    @property
+    def duration(self) -> float:
+        """s of simulated time recorded."""
+        t = self.writer.last_time
+        return 0.0 if t is None else max(0.0, t - self.start_time)
+
+    @property
+    def size(self) -> int:
+        return self.writer.size
+
+    def sealed(self) -> tuple[int, bytes]:
+        """(bytes of data on disk, the end written after them): the file as of its last flush."""
+        f = self.writer.file
+        return f.pos, f.end
+
+    def info(self) -> dict:
+        return {"state": self.state, "reason": self.reason, "start": _iso(self.started),
+                "start_unix": self.started, "duration": self.duration, "size": self.size, "rows": self.writer.rows,
+                "messages": self.writer.messages, "rate_hz": self.rate_hz, "rows_lost": self.rows_lost}
+
+    # ------------------------------------------------------------------ the thread
+    def _run(self) -> None:
+        last_flush = time.monotonic()
+        try:
+            while not self._stop.wait(POLL):
+                why = self._pump()
+                if why is None and time.monotonic() - last_flush >= FLUSH_PERIOD:
+                    self.writer.flush()
+                    last_flush = time.monotonic()
+                    why = self.room() if self.room is not None else None
+                if why is not None:
+                    self._stop_reason = why
+                    break
+            self._finish(self._stop_reason)
+        except DiskFull as exc:
+            self._abandon(f"the disk is full ({exc.strerror}); the file holds the data up to its last flush, "
+                          f"t = {self.start_time + self.duration:.3f} s, without the input log")
+        except Exception as exc:  # noqa: BLE001 - a recording that breaks says why and leaves the session alone
+            log.exception("recording %s failed", self.path)
+            self._abandon(f"the recording failed: {type(exc).__name__}: {exc}")
+        finally:
+            self.reader.close()
+            self.ended = time.time()
+            if self.on_end is not None:
+                self.on_end(self)
+
+    def _pump(self) -> str | None:
+        """Take the log and the rows, write what the log covers; why to stop, or None."""
+        take = self.loop.take_log()
+        self._take(take)
+        if take.ended is not None:
+            return take.ended
+        status = self.loop.control()
+        if status.state == "failed":
+            return f"the control loop failed: {status.last_error}"
+        if self.max_bytes is not None and self.writer.file.tell() >= self.max_bytes:
+            return f"it reached the per-recording cap of {self.max_bytes / 2**20:g} MiB"
+        return None
+
+    def _take(self, take: LogTake) -> None:
+        self._events += take.events
+        rows = self.reader.take()
+        self.rows_lost = self.reader.lost
+        first = self.reader.position - rows.shape[0]
+        if take.ring_end is not None:
+            rows = rows[:max(0, take.ring_end - first)]
+        steps = self.layout.field(rows, "steps")[:, 0].astype(np.int64).tolist()
+        for row, step in zip(rows, steps):
+            if step <= self.written_step:
+                continue  # before the start
+            while self._pending and self._pending[-1][0] >= step:
+                self._pending.pop()  # a restarted control process makes these steps again
+            if keep_step(step, self.dt, self.rate_hz):
+                self._pending.append((step, row))
+        ready = [r for s, r in self._pending if s <= take.confirmed]
+        if ready:
+            self._pending = self._pending[len(ready):]
+            self.writer.write_rows(np.array(ready))
+        self.written_step = max(self.written_step, take.confirmed)  # every row up to it was in this take
+
+    def _finish(self, reason: str) -> None:
+        take = self.loop.stop_log()
+        self._take(take)
+        self.writer.close(self._input_log(), self._end_metadata(reason))
+        self.state, self.reason = "stopped", reason
+
+    def _abandon(self, reason: str) -> None:
+        try:
+            self.loop.stop_log()
+        except Exception:  # noqa: BLE001 - the loop may be gone
+            pass
+        self.writer.abandon()
+        self.state, self.reason = "failed", reason
+
+    # ------------------------------------------------------------------ what the file says
+    def _start_metadata(self) -> dict:
+        sc = self.loop.scene
+        return {"format": "vfi-teleop recording", "format_version": str(INPUT_LOG_FORMAT),
+                "project_version": project_version(), "scene_id": sc.id, "scene": sc.model_dump(),
+                "solver": self.loop.snapshot().solver.name, "dt": repr(self.dt),
+                "rate_hz": "null" if self.rate_hz is None else repr(float(self.rate_hz)),
+                "wall_clock_start": _iso(self.started), "wall_clock_start_unix_ns": str(int(self.started * 1e9)),
+                "start_step": str(self.start_step), "start_time": repr(self.start_time),
+                "time": "header stamps and log times are the session's simulated time (ns); the MCAP sequence is the step",
+                **self.metadata}
+
+    def _end_metadata(self, reason: str) -> dict:
+        return {"reason": reason, "wall_clock_end": _iso(time.time()), "rows": str(self.writer.rows),
+                "messages": str(self.writer.messages), "rows_lost": str(self.rows_lost),
+                "end_step": str(self.written_step), "duration": repr(self.duration)}
+
+    def _input_log(self) -> dict:
+        return {"format_version": INPUT_LOG_FORMAT, "scene": self.loop.scene.model_dump(),
+                "start": self.start_checkpoint, "events": self._events, "rate_hz": self.rate_hz,
+                "end_step": self.written_step}
+
+
+def _iso(t: float) -> str:
+    return datetime.fromtimestamp(t, timezone.utc).isoformat(timespec="milliseconds")

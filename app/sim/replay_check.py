@@ -1,0 +1,133 @@
+"""``vfi-teleop replay --check``: re-simulate a recording from its input log and compare.
+
+The input log attachment holds the scene (as recorded, overrides applied), the checkpoint
+the recording started from and every command and step after it. A fresh Session restored
+from that checkpoint and given the same commands makes the same periods bit for bit
+(``Session``'s determinism), so its period rows, encoded by the same channels at the same
+rate, must be the recorded messages byte for byte: same topics, times, steps and bytes, in
+the same order. The one exception is the solve time of /controller (wall clock), which is
+not compared. The first message that differs is reported with the field and both values.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import commands, ros2
+from .channels import ChannelSet, keep_step
+from .mcap_reader import RecordingFile
+from .scene import parse_scene
+from .session import Session
+
+NOT_COMPARED = ("solve_time",)
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    ok: bool
+    messages: int  # compared
+    steps: int  # re-simulated
+    difference: str | None  # the first, in words
+
+    def text(self, path) -> str:
+        if self.ok:
+            return (f"{path}: bit for bit the same: {self.messages} messages of {self.steps} re-simulated control "
+                    f"periods (the solve time of /controller, wall clock, is not compared)")
+        return f"{path}: differs: {self.difference}"
+
+
+def resimulate(log: dict, path: str = "<recording>") -> tuple[ChannelSet, Iterator[tuple[int, int, int, bytes]]]:
+    """The channels of the log's scene and the messages the re-simulation makes, in order."""
+    session = Session(parse_scene(log["scene"], f"{path} (input log scene)"))
+    session.restore(log["start"])
+    channels = ChannelSet.for_robots(session.period_layout, session.robots, session.scene)
+    return channels, _messages(session, channels, log)
+
+
+def _messages(session: Session, channels: ChannelSet, log: dict):
+    dt, rate, end = session.params.dt, log.get("rate_hz"), log.get("end_step")
+    row = np.empty((1, session.period_layout.size))
+    for ev in log["events"]:
+        ev = {k: v for k, v in ev.items() if k != "step"}
+        if ev["op"] != "step":
+            session.apply(commands.from_json(ev))
+            continue
+        for _ in range(ev["n"]):
+            if end is not None and session.steps >= end:
+                return
+            session.step(1)
+            if keep_step(session.steps, dt, rate):
+                session.period_row(row[0])
+                for i, ns, seq, data in channels.encode(row):
+                    yield i, ns, seq, bytes(data)
+
+
+def check_recording(path) -> CheckResult:
+    """Re-simulate the recording at ``path`` and compare (RecordingFileError for a file that
+    is not a complete vfi-teleop recording with its input log)."""
+    rf = RecordingFile(path)
+    rf.require_ours("replay --check")
+    log = rf.input_log()
+    channels, made = resimulate(log, str(path))
+    index = {c.topic: i for i, c in enumerate(channels.channels)}
+    n = 0
+    for ch, msg in rf.messages():
+        if ch.topic not in index:
+            return CheckResult(False, n, _steps(log), f"channel {ch.topic} is not one of the scene's channels")
+        got = next(made, None)
+        if got is None:
+            return CheckResult(False, n, _steps(log), f"the recording goes on after its input log ends, at step "
+                               f"{msg.sequence} on {ch.topic}")
+        diff = _difference(channels, index[ch.topic], msg, got)
+        if diff is not None:
+            return CheckResult(False, n, _steps(log), diff)
+        n += 1
+    extra = next(made, None)
+    if extra is not None:
+        return CheckResult(False, n, _steps(log), f"the recording ends before its input log: the re-simulation "
+                           f"goes on at step {extra[2]} on {channels.channels[extra[0]].topic}"
+                           + (f" ({rf.truncated})" if rf.truncated else ""))
+    return CheckResult(True, n, _steps(log), None)
+
+
+def _steps(log: dict) -> int:
+    return sum(ev["n"] for ev in log["events"] if ev["op"] == "step")
+
+
+def _difference(channels: ChannelSet, i: int, msg, got) -> str | None:
+    """The first difference between a recorded message and a re-simulated one, in words."""
+    gi, ns, seq, data = got
+    topic = channels.channels[i].topic
+    where = f"step {msg.sequence} (t = {msg.log_time * 1e-9:.6f} s) on {topic}"
+    if gi != i or seq != msg.sequence or ns != msg.log_time:
+        return (f"at {where}: the re-simulation has {channels.channels[gi].topic} at step {seq} "
+                f"(t = {ns * 1e-9:.6f} s) here")
+    rec = bytes(msg.data)
+    if i == channels.controller:
+        names, a = channels.decode_controller([rec])
+        names_b, b = channels.decode_controller([data])
+        if names != names_b:
+            return f"at {where}: solver recorded {names[0]!r}, re-simulated {names_b[0]!r}"
+        return _fields(where, {k: v for k, v in a.items() if k not in NOT_COMPARED},
+                       {k: v for k, v in b.items() if k not in NOT_COMPARED})
+    if rec == data:
+        return None
+    ch = channels.channels[i]
+    if ch.template is None:
+        return f"at {where}: recorded {ros2.read_string(rec)!r}, re-simulated {ros2.read_string(data)!r}"
+    if len(rec) != len(data):
+        return f"at {where}: the message has {len(rec)} bytes, re-simulated {len(data)}"
+    return _fields(where, ch.unfill([rec]), ch.unfill([data])) or f"at {where}: the bytes differ"
+
+
+def _fields(where: str, a: dict, b: dict) -> str | None:
+    for name, va in a.items():
+        vb = b[name]
+        if va.tobytes() != vb.tobytes():
+            j = int(np.flatnonzero(va.reshape(-1).view(np.uint64) != vb.reshape(-1).view(np.uint64))[0])
+            x, y = va.reshape(-1)[j], vb.reshape(-1)[j]
+            return f"at {where}: {name}[{j}] recorded {x!r}, re-simulated {y!r} (differs by {abs(x - y):.3g})"
+    return None
