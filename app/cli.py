@@ -58,6 +58,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--sessions-per-minute", type=_positive_int, default=30, metavar="N",
                    help="new sessions one client address may open a minute (API, demo and share links; "
                    "default 30)")
+    s.add_argument("--recordings-dir", default=None, metavar="DIR",
+                   help="where sessions' MCAP recordings are kept (default ~/.local/share/vfi-teleop/recordings, "
+                   "or $VFI_TELEOP_DATA_DIR/recordings)")
+    s.add_argument("--recording-max-mb", type=_positive_int, default=1024, metavar="MB",
+                   help="a recording stops at this size (default 1024 MiB)")
+    s.add_argument("--recordings-max-mb", type=_positive_int, default=10240, metavar="MB",
+                   help="recordings stop, and none starts, once the folder holds this much (default 10240 MiB)")
     sc = sub.add_parser("scenes", help="list the scenes: id, title, description (and why one is unavailable)")
     sc.add_argument("--scenes-dir", action="append", default=[], metavar="DIR", help="also list the scenes of DIR")
     c = sub.add_parser("check", help="validate a scene file without serving it (exit 1 and file:key: problem lines "
@@ -112,6 +119,7 @@ def _catalog(dirs: list[str], scene: str | None = None) -> str | None:
 
 
 def _serve(args) -> int:
+    from .service.recordings import RecordingStore
     from .service.serve import ServeError, serve
     from .sim.errors import SceneError
     from .sim.scene import DEFAULT_SCENE
@@ -125,7 +133,9 @@ def _serve(args) -> int:
     try:
         return serve(create_app, _console_factory(), scene or DEFAULT_SCENE, host=args.host, port=args.port,
                      root_path=args.root_path, certfile=args.certfile, keyfile=args.keyfile,
-                     app_options={"sessions_per_minute": args.sessions_per_minute})
+                     app_options={"sessions_per_minute": args.sessions_per_minute},
+                     recordings=RecordingStore(args.recordings_dir, args.recording_max_mb * 2**20,
+                                               args.recordings_max_mb * 2**20))
     except ServeError as exc:
         print(f"vfi-teleop serve: {exc}", file=sys.stderr)
         return 2

@@ -69,8 +69,9 @@ class Console:
 
     def __init__(self, loop: ControlLoop, host: str = "127.0.0.1", port: int = 0, read_only: bool = False,
                  scene_choices: list[str] | None = None,
-                 on_switch_scene: Callable[[str], ControlLoop] | None = None):
+                 on_switch_scene: Callable[[str], ControlLoop] | None = None, recordings: Any = None):
         self.read_only = read_only
+        self.recordings = None if read_only else recordings  # the session's (registry.SessionRecordings)
         self.render_hz, self.robot_hz = (WATCH_RENDER_HZ, WATCH_ROBOT_HZ) if read_only else (RENDER_HZ, ROBOT_HZ)
         self.gate = Gate(read_only)
         self.on_switch_scene = on_switch_scene

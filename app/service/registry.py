@@ -32,6 +32,7 @@ from ..sim.errors import InputError
 from ..sim.scene import Scene, load_scene, scene_ids
 from ..sim.snapshot import Snapshot
 from .config import check_overrides, current_overrides, scene_with_overrides
+from .recordings import RecordingStore
 
 MAX_SESSIONS = 8
 MAX_LINKS = 10_000
@@ -42,7 +43,7 @@ console clients, when the console can tell) is closed to make room."""
 CONSOLE_HOST = "127.0.0.1"
 
 ConsoleFactory = Callable[..., Any]
-"""(loop, host=, port=, read_only=, scene_choices=, on_switch_scene=) -> a console with
+"""(loop, host=, port=, read_only=, scene_choices=, on_switch_scene=, recordings=) -> a console with
 ``host`` and ``port`` (where it listens), ``admit(raw) -> (pass on, reason to close or None)``
 for each message a browser sends, ``attach(loop)``, ``client_count()`` and ``stop()``."""
 
@@ -125,8 +126,10 @@ class Registry:
     """The live sessions of one server."""
 
     def __init__(self, console_factory: ConsoleFactory | None = None, max_sessions: int = MAX_SESSIONS,
-                 evict_idle_after: float = EVICT_IDLE_AFTER, control_process: bool = False):
+                 evict_idle_after: float = EVICT_IDLE_AFTER, control_process: bool = False,
+                 recordings: RecordingStore | None = None):
         self.console_factory = console_factory
+        self.recordings = recordings if recordings is not None else RecordingStore()
         self.control_process = control_process  # realtime loops in processes of their own
         self.max_sessions = max_sessions
         self.evict_idle_after = evict_idle_after
@@ -158,7 +161,8 @@ class Registry:
             if realtime and self.console_factory is not None:
                 live.console = self.console_factory(
                     loop, host=CONSOLE_HOST, port=0, read_only=False, scene_choices=scene_ids(),
-                    on_switch_scene=lambda new_scene, _id=sid: self.switch_scene(_id, new_scene))
+                    on_switch_scene=lambda new_scene, _id=sid: self.switch_scene(_id, new_scene),
+                    recordings=SessionRecordings(self.recordings, lambda _id=sid: self.get(_id)))
         except BaseException:
             if loop is not None:
                 loop.stop()
@@ -210,8 +214,8 @@ class Registry:
                 raise UnknownSession(sid, list(self._sessions))
         self._close(live)
 
-    @staticmethod
-    def _close(live: LiveSession) -> None:
+    def _close(self, live: LiveSession) -> None:
+        self.recordings.stop_session(live.id, "the session was closed")
         for c in (live.watch_console, live.console):
             if c is not None:
                 try:
@@ -250,6 +254,7 @@ class Registry:
             raise InputError(f"session {sid!r} is not realtime; it has no console to switch")
         base = load_scene(scene_id)
         loop = start_loop(base, True, self.control_process)
+        self.recordings.stop_session(sid, f"the session switched to scene {scene_id!r}")
         old = live.loop
         with self._lock:
             live.base, live.loop, live.overrides = base, loop, {}
@@ -273,3 +278,21 @@ class Registry:
     def link(self, code: str) -> dict[str, Any] | None:
         with self._lock:
             return self._links.get(code)
+
+
+class SessionRecordings:
+    """One session's recordings for its console: start, stop, the latest (``RecordingStore``)."""
+
+    def __init__(self, store: RecordingStore, live: Callable[[], LiveSession]):
+        self.store, self._live = store, live
+
+    def start(self, rate_hz: float | None = None) -> dict:
+        return self.store.start(self._live(), rate_hz)
+
+    def stop(self, rid: str) -> dict:
+        return self.store.stop(self._live().id, rid)
+
+    def latest(self) -> dict | None:
+        """The session's newest recording (None: none yet)."""
+        items = self.store.list(self._live().id)
+        return items[-1] if items else None

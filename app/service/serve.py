@@ -19,6 +19,7 @@ from typing import Any
 
 from ..sim.errors import SceneError
 from ..sim.scene import DEFAULT_SCENE, load_scene, scene_ids
+from .recordings import RecordingStore
 from .registry import ConsoleFactory, Registry
 
 STARTUP_SESSION_ID = "default"
@@ -170,9 +171,11 @@ def exposure_warning(host: str, port: int, tls: bool) -> str | None:
 
 def serve(app_factory: Callable[..., Any], console_factory: ConsoleFactory | None,
           scene_id: str = DEFAULT_SCENE, host: str = "127.0.0.1", port: int = 8080, root_path: str = "",
-          certfile: str | None = None, keyfile: str | None = None, app_options: dict | None = None) -> int:
+          certfile: str | None = None, keyfile: str | None = None, app_options: dict | None = None,
+          recordings: RecordingStore | None = None) -> int:
     """Run the server until interrupted. Raises ServeError for an unknown scene, a busy port
-    or an unusable certificate. ``app_options`` go to ``app_factory(registry, **app_options)``."""
+    or an unusable certificate. ``app_options`` go to ``app_factory(registry, **app_options)``;
+    ``recordings``: where and how much sessions record (default: ``RecordingStore()``)."""
     import uvicorn
 
     try:
@@ -184,7 +187,8 @@ def serve(app_factory: Callable[..., Any], console_factory: ConsoleFactory | Non
     registry = None
     try:
         warm_up(scene_ids())
-        registry = Registry(console_factory=console_factory, control_process=control_process_wanted())
+        registry = Registry(console_factory=console_factory, control_process=control_process_wanted(),
+                            recordings=recordings)
         try:
             live = registry.create(scene_id, realtime=True, pinned=True, origin="startup",
                                    session_id=STARTUP_SESSION_ID)
@@ -196,6 +200,7 @@ def serve(app_factory: Callable[..., Any], console_factory: ConsoleFactory | Non
             print(warning, file=sys.stderr)
         base = f"{'https' if certfile else 'http'}://{display_host(host)}:{bound}{root_path}"
         print("\n".join(startup_lines(base, live, scene_id)))
+        print(f"recordings: {registry.recordings.root}")
         sys.stdout.flush()
         server = uvicorn.Server(uvicorn_config(app_factory(registry, **(app_options or {})), root_path, certfile,
                                                keyfile))

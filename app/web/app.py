@@ -18,6 +18,7 @@ from .deps import STATIC_DIR, TOKEN_HELP, prefix
 from .errors import FiniteJSONResponse, install_error_handlers
 from .limits import SESSIONS_PER_MINUTE, BodyLimit, RateLimit
 from .links import router as links_router
+from .recordings import router as recordings_router
 from .routes import router as api_router
 
 
@@ -33,6 +34,7 @@ def create_app(registry: Registry, sessions_per_minute: int = SESSIONS_PER_MINUT
     app.add_middleware(BodyLimit)
     install_error_handlers(app)
     app.include_router(api_router)
+    app.include_router(recordings_router)
     app.include_router(links_router)
     app.include_router(consoles_router)
     if STATIC_DIR.is_dir():

@@ -37,7 +37,7 @@ class FakeConsole:
     made: list[FakeConsole] = []
 
     def __init__(self, loop, host="127.0.0.1", port=0, read_only=False, scene_choices=None,
-                 on_switch_scene=None):
+                 on_switch_scene=None, recordings=None):
         self.loop, self.host, self.read_only = loop, host, read_only
         self.scene_choices, self.on_switch_scene = scene_choices, on_switch_scene
         self.http = ThreadingHTTPServer((host, port), _Page)
