@@ -74,6 +74,15 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("name", choices=["dvrk-beta", "infant"], help="dvrk-beta: Sec. V-A; infant: Sec. V-B")
     e.add_argument("--json", action="store_true", help="print the results as one JSON object")
     e.add_argument("--out", default=None, help="write CSV time series and PNG plots into this folder")
+    r = sub.add_parser("replay", help="serve a recording (.mcap) in the console on a timeline, or --check it")
+    r.add_argument("path", metavar="FILE.mcap", help="a recording (GET /api/sessions/{id}/recordings/{rid})")
+    r.add_argument("--check", action="store_true", help="re-simulate from the input log and compare with the "
+                   "recorded channels: exit 0 when bit for bit the same, 1 with the first difference")
+    r.add_argument("--host", default="127.0.0.1", help="address of the replay console (default 127.0.0.1)")
+    r.add_argument("--port", type=_port, default=8090, help="port of the replay console (default 8090)")
+    x = sub.add_parser("export", help="write a recording's channels as CSV files (one per channel)")
+    x.add_argument("path", metavar="FILE.mcap", help="an MCAP file (a recording of ours, or any ROS 2 MCAP)")
+    x.add_argument("--csv", required=True, metavar="DIR", help="the folder for the CSV files")
     return p
 
 
@@ -170,6 +179,12 @@ def _check(args) -> int:
     return 0 if result.ok else 1
 
 
+def _replay(args) -> int:
+    from .tools.replay_cli import run
+
+    return run(args)
+
+
 def _experiment(args) -> int:
     from .tools.experiment_cli import run
 
@@ -224,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         return {"bench": _bench, "serve": _serve, "scenes": _scenes, "experiment": _experiment,
-                "check": _check}[args.command](args)
+                "check": _check, "replay": _replay, "export": _replay}[args.command](args)
     except (ValueError, OSError) as exc:
         print(f"vfi-teleop {args.command}: {exc}", file=sys.stderr)
         return 2

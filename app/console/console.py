@@ -34,7 +34,8 @@ from ..sim.errors import InputError
 from ..sim.snapshot import MasterState, Snapshot
 from .gate import Gate
 from .panel import Panel, PanelActions
-from .plots import Plots
+from .plots import WINDOW, Plots
+from .recording import RecordControls, TimelineControls
 from .editing import ShapeGizmos
 from .robot import RobotVisual, ToolVisual, set_pose
 from .world import ConstraintVisuals, WorldVisual
@@ -69,9 +70,12 @@ class Console:
 
     def __init__(self, loop: ControlLoop, host: str = "127.0.0.1", port: int = 0, read_only: bool = False,
                  scene_choices: list[str] | None = None,
-                 on_switch_scene: Callable[[str], ControlLoop] | None = None, recordings: Any = None):
-        self.read_only = read_only
-        self.recordings = None if read_only else recordings  # the session's (registry.SessionRecordings)
+                 on_switch_scene: Callable[[str], ControlLoop] | None = None, recordings: Any = None,
+                 timeline: Any = None):
+        self.read_only = read_only or timeline is not None
+        self.recordings = None if self.read_only else recordings  # the session's (registry.SessionRecordings)
+        self.timeline = timeline  # a replay (runtime.playback.ReplayLoop, also the loop shown)
+        read_only = self.read_only
         self.render_hz, self.robot_hz = (WATCH_RENDER_HZ, WATCH_ROBOT_HZ) if read_only else (RENDER_HZ, ROBOT_HZ)
         self.gate = Gate(read_only)
         self.on_switch_scene = on_switch_scene
@@ -149,6 +153,7 @@ class Console:
                 actions = PanelActions(self.switch_scene, self.reset, self.notify,
                                        self.shape_gizmos.show if self.shape_gizmos else None)
                 self.panel = Panel(self.server.gui, loop, snap, self.read_only, self.scene_choices, actions)
+                self._recording_controls(loop)
                 with self.panel.plots_folder:
                     self.plots = Plots(self.server.gui, snap, dict(self.cons.zone), self.render_hz)
                 self._add_masters(scene, snap, root)
@@ -264,7 +269,20 @@ class Console:
             }
             scene.add_icosphere(f"{root}/ghost/{n}/ball", radius=0.0025, color=GHOST_COLOR, opacity=0.3)
 
+    def _recording_controls(self, loop: ControlLoop) -> None:
+        """Record / Stop on an operator console with recordings; the timeline of a replay."""
+        self.record = self.timeline_controls = None
+        if self.recordings is not None:
+            self.record = RecordControls(self.server.gui, self.recordings, self.panel.error)
+        if self.timeline is not None:
+            name = getattr(loop, "name", loop.scene.id)
+            self.panel.title = f"{loop.scene.title} (replay)"
+            self.timeline_controls = TimelineControls(self.server.gui, self.timeline, name)
+
     def _teardown(self) -> None:
+        for c in (self.record, self.timeline_controls):
+            if c is not None:
+                c.remove()
         self.panel.remove()  # with the plots folder
         for g in self.gizmos.values():
             g.remove()
@@ -306,6 +324,9 @@ class Console:
             if new:
                 self._draw(snap, now)
             self.plots.send(now)
+            for c in (self.record, self.timeline_controls):
+                if c is not None:
+                    c.sync(now)
             if now - self._last_control >= 1.0 / CONTROL_HZ:
                 self._last_control = now
                 self.panel.show_control(self.loop.control(), now)
@@ -328,7 +349,7 @@ class Console:
         if self.shape_gizmos is not None:
             self.shape_gizmos.sync(snap.constraints, now)
         self.cons.update_states(snap.constraints)
-        self.plots.sample(snap)
+        self._sample_plots(snap)
         for r in snap.robots:
             mk = self.marks.get(r.name)
             key = (r.tip.position, r.desired.position, r.desired.wxyz)
@@ -349,6 +370,16 @@ class Console:
             set_pose(mk["ghost"], des, key[2])
         for m in snap.masters:
             self._draw_master(m, now)
+
+    def _sample_plots(self, snap: Snapshot) -> None:
+        """A new instant to the plots; a replay that jumped (a seek) fills them with the recorded window."""
+        last = self.plots.last_time
+        if self.timeline is not None and last is not None:
+            frame = 4.0 * max(1.0, self.timeline.speed) / self.render_hz  # s of session time between two frames
+            if not 0.0 <= snap.time - last <= frame:
+                self.plots.refill(self.timeline.history(snap.time - WINDOW, snap.time, self.render_hz))
+                return
+        self.plots.sample(snap)
 
     def _draw_master(self, m: MasterState, now: float) -> None:
         g = self.gizmos[m.name]

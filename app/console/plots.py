@@ -109,6 +109,20 @@ class Plots:
         self.samples += 1
         return True
 
+    @property
+    def last_time(self) -> float | None:
+        """The time of the last instant sampled (None: none since the start or a reset)."""
+        return self._last_t
+
+    def refill(self, snapshots: list[Snapshot]) -> None:
+        """Start over with these instants, oldest first (a replay's window after a seek)."""
+        for r in self.rings.values():
+            r.clear()
+        self._last_t = None
+        for snap in snapshots:
+            self.sample(snap)
+        self._last_send = -1e9  # re-send at the next frame
+
     def send(self, now: float, force: bool = False) -> bool:
         """Re-send the windows at most PLOT_HZ times a second."""
         if not force and now - self._last_send < 1.0 / PLOT_HZ:

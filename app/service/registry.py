@@ -162,7 +162,7 @@ class Registry:
                 live.console = self.console_factory(
                     loop, host=CONSOLE_HOST, port=0, read_only=False, scene_choices=scene_ids(),
                     on_switch_scene=lambda new_scene, _id=sid: self.switch_scene(_id, new_scene),
-                    recordings=SessionRecordings(self.recordings, lambda _id=sid: self.get(_id)))
+                    recordings=SessionRecordings(self.recordings, sid, lambda _id=sid: self.get(_id)))
         except BaseException:
             if loop is not None:
                 loop.stop()
@@ -283,8 +283,8 @@ class Registry:
 class SessionRecordings:
     """One session's recordings for its console: start, stop, the latest (``RecordingStore``)."""
 
-    def __init__(self, store: RecordingStore, live: Callable[[], LiveSession]):
-        self.store, self._live = store, live
+    def __init__(self, store: RecordingStore, session_id: str, live: Callable[[], LiveSession]):
+        self.store, self.session_id, self._live = store, session_id, live
 
     def start(self, rate_hz: float | None = None) -> dict:
         return self.store.start(self._live(), rate_hz)

@@ -139,7 +139,7 @@ class ChannelSet:
     """
 
     def __init__(self, layout: PeriodLayout, joints: dict[str, tuple[str, ...]], kinds: dict[str, str]):
-        self.layout = layout
+        self.layout, self.joints = layout, joints
         self.channels: list[Channel] = []
         for r in layout.robots:
             p = f"/{topic_name(r)}"

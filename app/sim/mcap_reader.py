@@ -52,6 +52,7 @@ class RecordingFile:
             raise RecordingFileError(f"{self.path}: not an MCAP file (it does not begin with the MCAP magic bytes"
                                      f"{', it is empty' if not head else ''})")
         self.channels: dict[int, ChannelInfo] = {}
+        self.schemas: dict[str, Schema] = {}  # topic -> its schema record
         self.metadata: dict[str, dict[str, str]] = {}
         self.attachments: dict[str, bytes] = {}
         self.truncated: str | None = None  # where and why reading stopped early
@@ -105,6 +106,12 @@ class RecordingFile:
                 if ch is not None:
                     yield ch, record
 
+    def schema_of(self, topic: str) -> Schema | None:
+        return self.schemas.get(topic)
+
+    def channel_encoding(self, topic: str) -> str | None:
+        return next((c.encoding for c in self.channels.values() if c.topic == topic), None)
+
     def _read_summary(self) -> bool:
         try:
             with self.path.open("rb") as f:
@@ -144,6 +151,8 @@ class RecordingFile:
             return
         schema = schemas.get(ch.schema_id)
         self.channels[ch.id] = ChannelInfo(ch.topic, schema.name if schema else "", ch.message_encoding)
+        if schema is not None:
+            self.schemas[ch.topic] = schema
 
     def _records(self, emit_chunks: bool):
         size = self.path.stat().st_size
