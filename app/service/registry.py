@@ -290,9 +290,9 @@ class SessionRecordings:
         return self.store.start(self._live(), rate_hz)
 
     def stop(self, rid: str) -> dict:
-        return self.store.stop(self._live().id, rid)
+        return self.store.stop(self.session_id, rid)
 
     def latest(self) -> dict | None:
         """The session's newest recording (None: none yet)."""
-        items = self.store.list(self._live().id)
+        items = self.store.list(self.session_id)
         return items[-1] if items else None
