@@ -30,7 +30,7 @@ from app.sim.scene import load_scene
 from app.sim.session import Session
 
 
-def record(path: Path, rate_hz=None, scene="dvrk_peg_transfer") -> Path:
+def record(path: Path, rate_hz=None, scene="dvrk_peg_transfer", step_m: float = 0.0004) -> Path:
     """A recording of a stepped session in which the masters move, beta changes, a constraint
     is toggled and moved, and a clutch is pressed and released."""
     loop = SteppedLoop(Session(load_scene(scene)))
@@ -39,8 +39,8 @@ def record(path: Path, rate_hz=None, scene="dvrk_peg_transfer") -> Path:
     for i in range(40):
         for j, m in enumerate(sc.masters):
             p = list(m.start.position)
-            p[0] += 0.0004 * i * (1 if j else -1)
-            p[2] -= 0.0002 * i
+            p[0] += step_m * i * (1 if j else -1)
+            p[2] -= 0.5 * step_m * i
             loop.set_master_pose(m.name, p, m.start.wxyz)
         if i == 10:
             loop.set_params(beta=0.25)
