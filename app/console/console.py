@@ -273,7 +273,8 @@ class Console:
         """Record / Stop on an operator console with recordings; the timeline of a replay."""
         self.record = self.timeline_controls = None
         if self.recordings is not None:
-            self.record = RecordControls(self.server.gui, self.recordings, self.panel.error)
+            self.record = RecordControls(self.server.gui, self.recordings, self.panel.error,
+                                         order=self.panel.plots_folder.order - 0.5)  # above the plots
         if self.timeline is not None:
             name = getattr(loop, "name", loop.scene.id)
             self.panel.title = f"{loop.scene.title} (replay)"

@@ -25,9 +25,10 @@ SYNC_HZ = 4.0
 class RecordControls:
     """Record / Stop for one session (``recordings``: start(), stop(rid), latest(), session_id)."""
 
-    def __init__(self, gui: viser.GuiApi, recordings: Any, error: Callable[[str, Any], None]):
+    def __init__(self, gui: viser.GuiApi, recordings: Any, error: Callable[[str, Any], None],
+                 order: float | None = None):
         self.recordings, self.error = recordings, error
-        self.folder = gui.add_folder("Record (MCAP)")
+        self.folder = gui.add_folder("Record (MCAP)", order=order)
         with self.folder:
             self.button = gui.add_button("Record", icon=None, color="red",
                                          hint="record every control period as MCAP (ROS 2 messages, CRTK names)")
