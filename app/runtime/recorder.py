@@ -19,13 +19,12 @@ import logging
 import threading
 import time
 from collections.abc import Callable
-from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
 
 from ..sim.channels import ChannelSet, keep_step
-from ..sim.mcap_writer import DiskFull, RecordingWriter, project_version
+from ..sim.mcap_writer import DiskFull, RecordingWriter, end_metadata, input_log, iso, start_metadata
 from .client import ControlLoop
 from .inputlog import LogTake
 
@@ -33,7 +32,6 @@ log = logging.getLogger("vfi_teleop.recorder")
 
 POLL = 0.05  # s between two takes of the ring (50 rows at 1 kHz; the ring holds 4 s)
 FLUSH_PERIOD = 0.5  # s: the file is complete on disk at least this often
-INPUT_LOG_FORMAT = 1
 
 
 class Recorder:
@@ -106,7 +104,7 @@ class Recorder:
         return f.pos, f.end
 
     def info(self) -> dict:
-        return {"state": self.state, "reason": self.reason, "start": _iso(self.started),
+        return {"state": self.state, "reason": self.reason, "start": iso(self.started),
                 "start_unix": self.started, "duration": self.duration, "size": self.size, "rows": self.writer.rows,
                 "messages": self.writer.messages, "rate_hz": self.rate_hz, "rows_lost": self.rows_lost}
 
@@ -186,26 +184,11 @@ class Recorder:
 
     # ------------------------------------------------------------------ what the file says
     def _start_metadata(self) -> dict:
-        sc = self.loop.scene
-        return {"format": "vfi-teleop recording", "format_version": str(INPUT_LOG_FORMAT),
-                "project_version": project_version(), "scene_id": sc.id, "scene": sc.model_dump(),
-                "solver": self.loop.snapshot().solver.name, "dt": repr(self.dt),
-                "rate_hz": "null" if self.rate_hz is None else repr(float(self.rate_hz)),
-                "wall_clock_start": _iso(self.started), "wall_clock_start_unix_ns": str(int(self.started * 1e9)),
-                "start_step": str(self.start_step), "start_time": repr(self.start_time),
-                "time": "header stamps and log times are the session's simulated time (ns); the MCAP sequence is the step",
-                **self.metadata}
+        return start_metadata(self.loop.scene, self.loop.snapshot().solver.name, self.rate_hz, self.start_checkpoint,
+                              self.started, self.metadata)
 
     def _end_metadata(self, reason: str) -> dict:
-        return {"reason": reason, "wall_clock_end": _iso(time.time()), "rows": str(self.writer.rows),
-                "messages": str(self.writer.messages), "rows_lost": str(self.rows_lost),
-                "end_step": str(self.written_step), "duration": repr(self.duration)}
+        return end_metadata(self.writer, reason, self.written_step, self.duration, self.rows_lost)
 
     def _input_log(self) -> dict:
-        return {"format_version": INPUT_LOG_FORMAT, "scene": self.loop.scene.model_dump(),
-                "start": self.start_checkpoint, "events": self._events, "rate_hz": self.rate_hz,
-                "end_step": self.written_step}
-
-
-def _iso(t: float) -> str:
-    return datetime.fromtimestamp(t, timezone.utc).isoformat(timespec="milliseconds")
+        return input_log(self.loop.scene, self.start_checkpoint, self._events, self.rate_hz, self.written_step)

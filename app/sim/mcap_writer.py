@@ -20,6 +20,8 @@ from __future__ import annotations
 import errno
 import json
 import os
+import time
+from datetime import datetime, timezone
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
@@ -35,6 +37,7 @@ CHUNK_BYTES = 8 * 1024 * 1024  # a chunk is closed by ``flush`` (at least once a
 METADATA = "vfi_teleop"  # the metadata record of the start (scene, overrides, versions, layout)
 END_METADATA = "vfi_teleop_end"  # the one of the end (why it stopped, rows, losses)
 INPUT_LOG = "input_log.json"  # the attachment: the commands and the checkpoint they start from
+FORMAT_VERSION = 1
 
 
 def project_version() -> str:
@@ -177,6 +180,38 @@ class RecordingWriter:
         if not self.closed:
             self.closed = True
             self.file.close()
+
+
+def start_metadata(scene, solver: str, rate_hz: float | None, start: dict, started: float, extra: dict) -> dict:
+    """The start's metadata record: the scene as run (JSON), the solver, the rate, the wall
+    clock at the start, the step and time the recording starts from, and ``extra`` (the scene
+    file's text, overrides, ids: what the caller knows)."""
+    return {"format": "vfi-teleop recording", "format_version": str(FORMAT_VERSION),
+            "project_version": project_version(), "scene_id": scene.id, "scene": scene.model_dump(),
+            "solver": solver, "dt": repr(scene.controller.dt),
+            "rate_hz": "null" if rate_hz is None else repr(float(rate_hz)),
+            "wall_clock_start": iso(started), "wall_clock_start_unix_ns": str(int(started * 1e9)),
+            "start_step": str(start["steps"]), "start_time": repr(float(start["t"])),
+            "time": "header stamps and log times are the session's simulated time (ns); the MCAP sequence is the step",
+            **extra}
+
+
+def end_metadata(writer: RecordingWriter, reason: str, end_step: int, duration: float, rows_lost: int = 0) -> dict:
+    return {"reason": reason, "wall_clock_end": iso(time.time()), "rows": str(writer.rows),
+            "messages": str(writer.messages), "rows_lost": str(rows_lost), "end_step": str(end_step),
+            "duration": repr(duration)}
+
+
+def input_log(scene, start: dict, events: list[dict], rate_hz: float | None, end_step: int) -> dict:
+    """The input log attachment: what ``replay_check`` re-simulates (the scene, the checkpoint
+    at the start, every command and step after it, the rate and the last step recorded)."""
+    return {"format_version": FORMAT_VERSION, "scene": scene.model_dump(), "start": start, "events": events,
+            "rate_hz": rate_hz, "end_step": end_step}
+
+
+def iso(t: float) -> str:
+    """A wall-clock time (s since the epoch) in ISO 8601, UTC."""
+    return datetime.fromtimestamp(t, timezone.utc).isoformat(timespec="milliseconds")
 
 
 def _strings(data: dict) -> dict[str, str]:

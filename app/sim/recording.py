@@ -7,14 +7,23 @@
 
 Bit for bit with a stateless QP backend (daqp, the default, gi or quadprog; PIQP keeps
 solver state between steps).
+
+``McapRecording`` records a session stepped in this thread (experiments, scripts) as the
+server's recordings are (``mcap_writer``: CRTK channels, metadata, the input log attached):
+call ``period()`` after each step.
 """
 
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
+import numpy as np
+
 from . import commands
+from .channels import ChannelSet, keep_step
+from .mcap_writer import RecordingWriter, end_metadata, input_log, start_metadata
 from .errors import InputError
 from .scene import parse_scene
 from .session import Session
@@ -44,3 +53,42 @@ def replay(path: str | Path) -> Session:
         ev = {k: v for k, v in ev.items() if k != "step"}
         s.apply(commands.from_json(ev))
     return s
+
+
+class McapRecording:
+    """An MCAP recording of ``session`` from now on, one row per ``period()`` call (made right
+    after a step), at ``rate_hz`` (None: every period); ``close`` attaches the input log."""
+
+    BLOCK = 200  # rows encoded together
+
+    def __init__(self, session: Session, path: str | Path, metadata: dict | None = None,
+                 rate_hz: float | None = None):
+        self.session, self.rate_hz = session, rate_hz
+        self.start = session.start_log()
+        channels = ChannelSet.for_robots(session.period_layout, session.robots, session.scene)
+        self.writer = RecordingWriter(path, channels, start_metadata(session.scene, session.qp.solver, rate_hz,
+                                                                     self.start, time.time(), metadata or {}))
+        self._rows = np.empty((self.BLOCK, session.period_layout.size))
+        self._n = 0
+        self._events: list[dict] = []
+
+    def period(self) -> None:
+        s = self.session
+        if not keep_step(s.steps, s.params.dt, self.rate_hz):
+            return
+        s.period_row(self._rows[self._n])
+        self._n += 1
+        if self._n == self.BLOCK:
+            self._write()
+
+    def _write(self) -> None:
+        self.writer.write_rows(self._rows[:self._n])
+        self._n = 0
+        self._events += self.session.take_log() or []
+
+    def close(self, reason: str = "the run ended") -> None:
+        self._write()
+        self._events += self.session.stop_log() or []
+        s = self.session
+        log = input_log(s.scene, self.start, self._events, self.rate_hz, s.steps)
+        self.writer.close(log, end_metadata(self.writer, reason, s.steps, s.t - float(self.start["t"])))

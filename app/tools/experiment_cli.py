@@ -39,5 +39,5 @@ def run(name: str, as_json: bool, out: str | None) -> int:
         print(f"  cuboid planes (12): worst violation {p['max_violation_mm']:.5f} mm ({p['worst']})")
         print(f"  smallest joint-limit margin {result['joint_limit_margin_min']:.4f} rad")
     if out_dir is not None:
-        print(f"CSV and PNG files in {out_dir}")
+        print(f"CSV, PNG and MCAP files in {out_dir}")
     return 0

@@ -13,7 +13,8 @@ infant (Sec. V-B): a scripted bimanual peg transfer inside the safety cuboid tha
 also presses each tool tip against cuboid walls and each shaft against its entry
 sphere.
 
-Both write CSV time series and PNG plots like the paper's figures with --out.
+Both write CSV time series and PNG plots like the paper's figures with --out, and each run
+as an MCAP recording (``vfi-teleop replay`` / ``replay --check`` / ``export`` open it).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import numpy as np
 
 from controller.distances import segment_to_segment_pair
 
+from ..sim.recording import McapRecording
 from ..sim.scene import load_scene
 from ..sim.session import Session
 
@@ -90,10 +92,11 @@ def _master_for_slave_target(session: Session, master: str, t_slave: np.ndarray)
 
 def drive(session: Session, waypoints: dict[str, list[np.ndarray]], speed: float, hold: float,
           sample: Callable[[], None], progress: Callable[[], None] | None = None,
-          sample_every: int = 10) -> list[int]:
+          sample_every: int = 10, recording: McapRecording | None = None) -> list[int]:
     """Move masters so their slaves' targets go through ``waypoints[master]`` (m, slave
     frame) together, at ``speed`` (m/s, slave side, the longest move sets the pace),
-    holding ``hold`` s at each; returns the step index at the end of each hold."""
+    holding ``hold`` s at each; returns the step index at the end of each hold. Each period
+    goes to ``recording`` when given."""
     dt = session.params.dt
     names = list(waypoints)
     starts = {n: session.masters[n].mapping.desired(session.masters[n].position, session.masters[n].wxyz)[0]
@@ -110,6 +113,8 @@ def drive(session: Session, waypoints: dict[str, list[np.ndarray]], speed: float
                 target = starts[n] + a * (goals[n] - starts[n])
                 session.set_master_pose(n, _master_for_slave_target(session, n, target), session.masters[n].wxyz)
             session.step(1)
+            if recording is not None:
+                recording.period()
             if session.steps % sample_every == 0:
                 sample()
             if progress is not None:
@@ -117,6 +122,14 @@ def drive(session: Session, waypoints: dict[str, list[np.ndarray]], speed: float
         ends.append(session.steps)
         starts = goals
     return ends
+
+
+def _recording(session: Session, out: Path | None, name: str, what: dict) -> McapRecording | None:
+    """The run as MCAP in ``out`` (every period; replay and check it like a served recording)."""
+    if out is None:
+        return None
+    (out / name).unlink(missing_ok=True)
+    return McapRecording(session, out / name, {"scene_file": f"(the built-in scene {session.scene.id!r})", **what})
 
 
 def path_steps(session: Session, waypoints: dict[str, list[np.ndarray]], speed: float, hold: float) -> int:
@@ -216,7 +229,10 @@ def run_dvrk_beta(betas=(0.5, 0.99, 0.01), out: Path | None = None, speed: float
             trace.add([s.t, *sn_left, *sn_right, e_l, e_r, float(np.linalg.norm(s.masters["left"].force)), d])
 
         bar = Progress(path_steps(s, {"left": path}, speed, hold), f"dvrk-beta beta={b}")
-        ends = drive(s, {"left": path}, speed, hold, sample, _ticker(bar))
+        rec = _recording(s, out, f"dvrk_beta_{b}.mcap", {"experiment": "dvrk-beta", "beta": b})
+        ends = drive(s, {"left": path}, speed, hold, sample, _ticker(bar), recording=rec)
+        if rec is not None:
+            rec.close()
         bar.close()
         total += s.steps
         # the hold ends at each target (every third waypoint after the first)
@@ -316,7 +332,10 @@ def run_infant(out: Path | None = None, speed: float = 0.03, hold: float = 0.8) 
             margin = min(margin, float(np.min(np.minimum(s.q[i] - s.robots[i].q_min, s.robots[i].q_max - s.q[i]))))
 
     bar = Progress(path_steps(s, waypoints, speed, hold), "infant")
-    drive(s, waypoints, speed, hold, sample, _ticker(bar), sample_every=1)
+    rec = _recording(s, out, "infant.mcap", {"experiment": "infant"})
+    drive(s, waypoints, speed, hold, sample, _ticker(bar), sample_every=1, recording=rec)
+    if rec is not None:
+        rec.close()
     bar.close()
     result = {
         "experiment": "infant",

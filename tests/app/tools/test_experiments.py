@@ -130,3 +130,25 @@ def test_experiment_cli_rejects_an_unusable_out_folder(tmp_path, capsys):
     blocker.write_text("not a folder")
     assert main(["experiment", "infant", "--out", str(blocker / "sub")]) == 2
     assert "--out" in capsys.readouterr().err
+
+
+def test_experiments_write_their_runs_as_mcap_that_replays_bit_for_bit(dvrk, infant):
+    from mcap.reader import make_reader
+
+    from app.sim.replay import RecordedRun
+    from app.sim.replay_check import check_recording
+
+    result, out = infant
+    run = RecordedRun(out / "infant.mcap", max_rate_hz=1000.0)
+    assert len(run.steps) == result["steps"]  # every control period
+    for r in result["entry_sphere"]:  # the recorded distances are the experiment's (one period apart)
+        cid = next(c.id for c in run.scene.constraints if c.id.endswith("entry_sphere") and r["robot"] in c.robots)
+        recorded = 1e3 * np.nanmax(run.layout.field(run.rows, f"constraint/{cid}/distance"))
+        assert recorded == pytest.approx(r["max_distance_mm"], abs=0.01)
+    assert check_recording(out / "infant.mcap").ok
+    _, dout = dvrk
+    for b in (0.5, 0.99, 0.01):
+        with (dout / f"dvrk_beta_{b}.mcap").open("rb") as f:
+            meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+        assert meta["vfi_teleop"]["experiment"] == "dvrk-beta" and meta["vfi_teleop"]["beta"] == repr(b)
+    assert check_recording(dout / "dvrk_beta_0.99.mcap").ok
