@@ -39,7 +39,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--clients", type=_positive_int, default=4,
                    help="with --serve: websocket clients, the first the operator dragging at 20 Hz, the others "
                    "watchers (default 4)")
-    b.add_argument("--seconds", type=_positive_int, default=10, help="with --serve: how long to measure (s)")
+    b.add_argument("--seconds", type=_positive_int, default=10, help="with --serve or --record: how long to measure (s)")
+    b.add_argument("--record", action="store_true",
+                   help="measure recording instead: control periods on time without and while recording every "
+                   "period as MCAP (--scene, --seconds), file size per minute, the recorder's CPU, bit-for-bit check")
     b.add_argument("--report", metavar="FILE", default=None,
                    help="run every benchmark and write the markdown report FILE (make bench: BENCHMARKS.md)")
     s = sub.add_parser("serve", help="run the console, the HTTP API (/docs) and the landing page")
@@ -200,6 +203,13 @@ def _bench(args) -> int:
         from .tools.report import write_report
 
         print(f"wrote {write_report(args.report)}")
+        return 0
+    if args.record:
+        from .sim.scene import DEFAULT_SCENE, load_scene
+        from .tools.bench_record import bench_record
+
+        load_scene(args.scene or DEFAULT_SCENE)
+        print(json.dumps(bench_record(args.scene or DEFAULT_SCENE, seconds=args.seconds)))
         return 0
     if args.serve:
         from .sim.scene import DEFAULT_SCENE, load_scene

@@ -57,6 +57,7 @@ class Recorder:
         self._pending: list[np.ndarray] = []
         self._events: list[dict] = []
         self.rows_lost = 0
+        self.cpu_seconds: float | None = None
 
     # ------------------------------------------------------------------ control
     def start(self) -> Recorder:
@@ -130,6 +131,7 @@ class Recorder:
             self._abandon(f"the recording failed: {type(exc).__name__}: {exc}")
         finally:
             self.reader.close()
+            self.cpu_seconds = time.thread_time()  # this thread's CPU time: what recording cost the server
             self.ended = time.time()
             if self.on_end is not None:
                 self.on_end(self)

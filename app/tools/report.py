@@ -281,6 +281,44 @@ def many_watchers() -> str:
             "latency median | latency p99 |\n|---|---|---|---|---|---|---|\n" + "\n".join(rows))
 
 
+RECORD_SECONDS = 60
+
+
+def recording() -> str:
+    from ..sim.scene import DEFAULT_SCENE
+    from .bench_record import bench_record, encoder_costs
+
+    rows = []
+    for priority in ("10", "0"):
+        with _env(VFI_TELEOP_RT_PRIORITY=priority), contextlib.redirect_stdout(sys.stderr):
+            r = bench_record(DEFAULT_SCENE, seconds=RECORD_SECONDS)
+        w, c = r["without_recording"], r["recording"]
+        rows.append(f"| {'yes' if c['realtime_priority'] else 'no'} | {w['on_time_pct']:.2f} | {c['on_time_pct']:.2f} | "
+                    f"{r['mb_per_minute']:.1f} | {r['recorder_cpu_pct']:.1f} | {r['rows_lost']} | "
+                    f"{'yes' if r['bit_for_bit'] else 'NO'} |")
+    e = encoder_costs()
+    return ("## Recording
+
+"
+            f"`vfi-teleop bench --record --seconds {RECORD_SECONDS}` on the {DEFAULT_SCENE} scene: the served "
+            "session's control loop in its process, an operator's master poses at 20 Hz, first "
+            f"{RECORD_SECONDS} s without a recording, then {RECORD_SECONDS} s recording every control period "
+            f"(1 kHz, {e['messages_per_period']} messages a period: the CRTK channels, /constraints, /controller) "
+            "as MCAP (zstd chunks, flushed every 0.5 s) by the server's recorder thread. Size: MB per minute of "
+            "recording. Recorder CPU: its thread's CPU time per second of recording (in the server's process, "
+            "not the control process). Bit for bit: `vfi-teleop replay --check` on the file. Floor: >= 99 % on "
+            "time while recording, with priority.\n\n"
+            "| real-time priority | on time % without | on time % recording | MB / min | recorder CPU % | rows lost | "
+            "bit for bit |\n|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n\n"
+            f"Encoding one period's {e['messages_per_period']} messages (us): our block CDR encoder "
+            f"(`app/sim/ros2.py`) {e['ours_us']:.0f}, the same messages through mcap-ros2-support's encoder "
+            f"{e['mcap_ros2_us']:.0f} (its encoder and the writer), the `mcap` writer's add_message alone "
+            f"{e['add_message_us']:.0f}. At 1 kHz mcap-ros2-support's per-message Python cost alone would be "
+            f"{e['mcap_ros2_us'] / 10:.0f} % of a core, so the recorder encodes CDR itself, a block of periods at "
+            "a time, from the ROS 2 definitions it writes as schemas; the tests check its bytes against "
+            "mcap-ros2-support's encoder and decode the files with mcap-ros2-support and rosbags.")
+
+
 def own_code() -> str:
     return ("## Our own code where a library exists\n\n"
             "- `gi` (`controller/gi.py`): a Goldfarb-Idnani QP solver, opt-in only (`--solver gi`); DAQP is the "
@@ -290,11 +328,13 @@ def own_code() -> str:
             "costs what the step with gi costs (above). It checks itself against `daqp.solve` at import and "
             "falls back to it.\n"
             "- Compiled forward kinematics (`robots/_kernel.py`) instead of pinocchio per step: see Robot kinematics.\n"
-            "- The console's link poses (`app/console/robot.py`) instead of yourdfpy's scene graph: see above.")
+            "- The console's link poses (`app/console/robot.py`) instead of yourdfpy's scene graph: see above.\n"
+            "- The CDR encoding of recordings (`app/sim/ros2.py`) instead of mcap-ros2-support's encoder: see "
+            "Recording (the files are still written by the `mcap` library, decoded by mcap-ros2-support).")
 
 
 SECTIONS: tuple[Callable[[], str], ...] = (control_step, scene_steps, kinematics, robot_visuals, mesh_open,
-                                            served_console, many_watchers, own_code)
+                                            served_console, many_watchers, recording, own_code)
 
 
 def write_report(path: str | Path, command: str = "make bench") -> Path:
