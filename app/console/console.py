@@ -276,9 +276,8 @@ class Console:
             self.record = RecordControls(self.server.gui, self.recordings, self.panel.error,
                                          order=self.panel.plots_folder.order - 0.5)  # above the plots
         if self.timeline is not None:
-            name = getattr(loop, "name", loop.scene.id)
             self.panel.title = f"{loop.scene.title} (replay)"
-            self.timeline_controls = TimelineControls(self.server.gui, self.timeline, name)
+            self.timeline_controls = TimelineControls(self.server.gui, self.timeline, self.timeline.name)
 
     def _teardown(self) -> None:
         for c in (self.record, self.timeline_controls):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import threading
 import time
+from pathlib import Path
 
 from ..sim.commands import Command, CommandMethods
 from ..sim.errors import InputError
@@ -27,8 +28,8 @@ class ReplayLoop(CommandMethods):
 
     realtime = True
 
-    def __init__(self, run: RecordedRun):
-        self.run = run
+    def __init__(self, run: RecordedRun, name: str = "recording"):
+        self.run, self.name = run, name
         self.scene, self.rig, self.period_layout = run.scene, run.rig, run.layout
         self.period_ring = PeriodRing(run.layout.size, capacity=1)  # never written: a replay makes no periods
         self.start_time = float(run.times[0])
@@ -39,7 +40,7 @@ class ReplayLoop(CommandMethods):
 
     @classmethod
     def open(cls, path) -> ReplayLoop:
-        return cls(RecordedRun(path))
+        return cls(RecordedRun(path), Path(path).name)
 
     # ------------------------------------------------------------------ the timeline
     @property

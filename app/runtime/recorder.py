@@ -101,8 +101,7 @@ class Recorder:
 
     def sealed(self) -> tuple[int, bytes]:
         """(bytes of data on disk, the end written after them): the file as of its last flush."""
-        f = self.writer.file
-        return f.pos, f.end
+        return self.writer.file.sealed()
 
     def info(self) -> dict:
         return {"state": self.state, "reason": self.reason, "start": iso(self.started),

@@ -20,6 +20,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import threading
 import time
 from datetime import datetime, timezone
 from importlib.metadata import PackageNotFoundError, version
@@ -70,6 +71,7 @@ class SealedFile:
         self.pos = 0  # bytes of data on disk (the end written after them is not counted)
         self.end = b""
         self._buf = bytearray()
+        self._lock = threading.Lock()  # pos and end change together (``sealed`` reads them from another thread)
 
     def write(self, data) -> int:
         self._buf += data
@@ -86,6 +88,12 @@ class SealedFile:
         """Bytes of the file on disk now."""
         return self.pos + len(self.end)
 
+    def sealed(self) -> tuple[int, bytes]:
+        """(bytes of data on disk, the end written after them): the file as of the last seal
+        (the data bytes never change; the end is overwritten by the next seal)."""
+        with self._lock:
+            return self.pos, self.end
+
     def seal(self, end: bytes = PROVISIONAL_END) -> None:
         """Write the buffered bytes and ``end`` after them, over the previous end."""
         data = bytes(self._buf) + end
@@ -99,9 +107,10 @@ class SealedFile:
             if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
                 raise DiskFull(exc.errno, f"the disk refused the recording's data ({os.strerror(exc.errno)})") from None
             raise
-        self.pos += len(self._buf)
+        with self._lock:
+            self.pos += len(self._buf)
+            self.end = end
         self._buf.clear()
-        self.end = end
 
     def _restore(self) -> None:
         """The file as of the last seal (a failed write may have overwritten its end)."""

@@ -94,7 +94,10 @@ def check_recording(path) -> CheckResult:
 
 
 def _steps(log: dict) -> int:
-    return sum(ev["n"] for ev in log["events"] if ev["op"] == "step")
+    """Control periods the log re-simulates."""
+    n = sum(ev["n"] for ev in log["events"] if ev["op"] == "step")
+    end = log.get("end_step")
+    return n if end is None else min(n, end - int(log["start"]["steps"]))
 
 
 def _difference(channels: ChannelSet, i: int, msg, got) -> str | None:

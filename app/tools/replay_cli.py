@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import sys
 import threading
-from pathlib import Path
 
 from ..sim.errors import InputError, SceneError
 
@@ -25,7 +24,6 @@ def serve_replay(path: str, host: str, port: int, ready: threading.Event | None 
     from ..runtime.playback import ReplayLoop
 
     loop = ReplayLoop.open(path)
-    loop.name = Path(path).name
     console = Console(loop, host=host, port=port, timeline=loop)
     truncated = loop.run.file.truncated
     print(f"replay of {path}: {loop.end_time - loop.start_time:.2f} s of scene {loop.scene.id!r}"

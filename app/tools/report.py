@@ -297,9 +297,7 @@ def recording() -> str:
                     f"{r['mb_per_minute']:.1f} | {r['recorder_cpu_pct']:.1f} | {r['rows_lost']} | "
                     f"{'yes' if r['bit_for_bit'] else 'NO'} |")
     e = encoder_costs()
-    return ("## Recording
-
-"
+    return ("## Recording\n\n"
             f"`vfi-teleop bench --record --seconds {RECORD_SECONDS}` on the {DEFAULT_SCENE} scene: the served "
             "session's control loop in its process, an operator's master poses at 20 Hz, first "
             f"{RECORD_SECONDS} s without a recording, then {RECORD_SECONDS} s recording every control period "

@@ -17,14 +17,14 @@ from pydantic import Field
 from ..service.recordings import RecordingProblem
 from .deps import Live, Operator, base_url, registry_of
 from .errors import ApiError
-from .models import Strict
+from .models import FiniteFloat, Strict
 
 router = APIRouter(prefix="/api")
 MEDIA_TYPE = "application/octet-stream"
 
 
 class StartRecording(Strict):
-    rate_hz: float | None = Field(None, description="rows per second of simulated time; null: every control period")
+    rate_hz: FiniteFloat | None = Field(None, description="rows per second of simulated time; null: every control period")
 
 
 def _store(request: Request):
