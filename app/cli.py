@@ -182,7 +182,7 @@ def _check(args) -> int:
     return 0 if result.ok else 1
 
 
-def _replay(args) -> int:
+def _replay_or_export(args) -> int:
     from .tools.replay_cli import run
 
     return run(args)
@@ -249,7 +249,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         return {"bench": _bench, "serve": _serve, "scenes": _scenes, "experiment": _experiment,
-                "check": _check, "replay": _replay, "export": _replay}[args.command](args)
+                "check": _check, "replay": _replay_or_export,
+                "export": _replay_or_export}[args.command](args)
     except (ValueError, OSError) as exc:
         print(f"vfi-teleop {args.command}: {exc}", file=sys.stderr)
         return 2

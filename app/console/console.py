@@ -65,7 +65,9 @@ class Console:
     the console then shows; without it the scene menu is disabled. The server listens on
     ``host`` (the registry passes 127.0.0.1: browsers reach it through the web server's relay,
     which asks ``admit`` about every message a browser sends). A watch view (``read_only``)
-    renders at ``WATCH_RENDER_HZ``.
+    renders at ``WATCH_RENDER_HZ``. ``recordings`` (the registry's ``SessionRecordings``) adds
+    Record / Stop to an operator console; ``timeline`` (a ``ReplayLoop``, also ``loop``) makes
+    it a replay: read only, with the recording's timeline.
     """
 
     def __init__(self, loop: ControlLoop, host: str = "127.0.0.1", port: int = 0, read_only: bool = False,
@@ -75,9 +77,8 @@ class Console:
         self.read_only = read_only or timeline is not None
         self.recordings = None if self.read_only else recordings  # the session's (registry.SessionRecordings)
         self.timeline = timeline  # a replay (runtime.playback.ReplayLoop, also the loop shown)
-        read_only = self.read_only
-        self.render_hz, self.robot_hz = (WATCH_RENDER_HZ, WATCH_ROBOT_HZ) if read_only else (RENDER_HZ, ROBOT_HZ)
-        self.gate = Gate(read_only)
+        self.render_hz, self.robot_hz = (WATCH_RENDER_HZ, WATCH_ROBOT_HZ) if self.read_only else (RENDER_HZ, ROBOT_HZ)
+        self.gate = Gate(self.read_only)
         self.on_switch_scene = on_switch_scene
         self.scene_choices = list(scene_choices) if scene_choices is not None and on_switch_scene else None
         with contextlib.redirect_stdout(io.StringIO()):  # viser's banner names its loopback port: not for users

@@ -176,13 +176,14 @@ def test_a_full_disk_refusing_a_write_leaves_the_file_complete_up_to_its_last_fl
         info = reg.recordings.start(live)
         time.sleep(1.5)
         filler = small_disk / "filler"
-        with filler.open("wb") as f:  # another program takes all the space left
-            try:
-                while True:
-                    f.write(b"\0" * 65536)
-                    f.flush()
-            except OSError:
-                pass
+        fd = os.open(filler, os.O_WRONLY | os.O_CREAT)  # another program takes all the space left
+        try:
+            while True:
+                os.write(fd, b"\0" * 65536)
+        except OSError:
+            pass
+        finally:
+            os.close(fd)
         assert wait_for(lambda: reg.recordings.info(live.id, info["id"])["state"] != "recording", 30.0)
         done = reg.recordings.info(live.id, info["id"])
         assert done["state"] == "failed" and done["reason"].startswith("the disk is full")

@@ -144,3 +144,34 @@ def test_bad_requests_get_clear_errors_and_change_nothing(api):
     assert client.get(f"/api/sessions/{sid}/recordings").json() == []
     assert client.get(f"/api/sessions/{sid}/recordings/{rid}").status_code == 404
     assert client.get("/api/sessions/nosuch/recordings").status_code == 404
+
+
+def test_a_recording_through_the_api_of_moved_masters_beta_and_a_toggled_constraint_checks_bit_for_bit(
+        api, tmp_path, capsys):
+    from app.cli import main
+
+    client, reg, _ = api
+    sid, tok = _session(client)
+    live = reg.get(sid)
+    m, cid = live.scene.masters[0], live.scene.constraints[0].id
+    rid = client.post(f"/api/sessions/{sid}/recordings", headers=tok).json()["id"]
+    for i in range(40):
+        p = list(m.start.position)
+        p[0] += 0.0005 * i
+        assert client.put(f"/api/sessions/{sid}/masters/{m.name}/pose", headers=tok,
+                          json={"position": p, "wxyz": list(m.start.wxyz)}).status_code == 200
+        if i == 10:
+            assert client.patch(f"/api/sessions/{sid}/params", headers=tok, json={"beta": 0.2}).status_code == 200
+        if i == 20:
+            assert client.patch(f"/api/sessions/{sid}/constraints/{cid}", headers=tok,
+                                json={"enabled": False}).status_code == 200
+        if i == 30:
+            assert client.patch(f"/api/sessions/{sid}/constraints/{cid}", headers=tok,
+                                json={"enabled": True}).status_code == 200
+        time.sleep(0.04)
+    client.post(f"/api/sessions/{sid}/recordings/{rid}/stop", headers=tok)
+    path = tmp_path / "api.mcap"
+    path.write_bytes(client.get(f"/api/sessions/{sid}/recordings/{rid}").content)
+    assert main(["replay", "--check", str(path)]) == 0, capsys.readouterr().out
+    ops = [e["op"] for e in json.loads(next(a.data for a in make_reader(path.open("rb")).iter_attachments()))["events"]]
+    assert ops.count("pose") >= 30 and "params" in ops and ops.count("constraint") == 2
