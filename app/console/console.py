@@ -34,7 +34,7 @@ from ..sim.errors import InputError
 from ..sim.snapshot import MasterState, Snapshot
 from .gate import Gate
 from .panel import Panel, PanelActions
-from .plots import WINDOW, Plots
+from .plots import Plots
 from .recording import RecordControls, TimelineControls
 from .editing import ShapeGizmos
 from .robot import RobotVisual, ToolVisual, set_pose
@@ -350,7 +350,7 @@ class Console:
         if self.shape_gizmos is not None:
             self.shape_gizmos.sync(snap.constraints, now)
         self.cons.update_states(snap.constraints)
-        self._sample_plots(snap)
+        self.plots.follow(snap, self.timeline)
         for r in snap.robots:
             mk = self.marks.get(r.name)
             key = (r.tip.position, r.desired.position, r.desired.wxyz)
@@ -371,16 +371,6 @@ class Console:
             set_pose(mk["ghost"], des, key[2])
         for m in snap.masters:
             self._draw_master(m, now)
-
-    def _sample_plots(self, snap: Snapshot) -> None:
-        """A new instant to the plots; a replay that jumped (a seek) fills them with the recorded window."""
-        last = self.plots.last_time
-        if self.timeline is not None and last is not None:
-            frame = 4.0 * max(1.0, self.timeline.speed) / self.render_hz  # s of session time between two frames
-            if not 0.0 <= snap.time - last <= frame:
-                self.plots.refill(self.timeline.history(snap.time - WINDOW, snap.time, self.render_hz))
-                return
-        self.plots.sample(snap)
 
     def _draw_master(self, m: MasterState, now: float) -> None:
         g = self.gizmos[m.name]

@@ -60,6 +60,7 @@ class Plots:
         self.tools = [r.name for r in snapshot.robots if r.name in driven] or [r.name for r in snapshot.robots]
         self.constraints = [(c.id, c.kind) for c in snapshot.constraints]
         self.zone = zone  # constraint id -> "restricted" | "safe"
+        self.capacity_hz = capacity_hz  # samples a second (the console's render rate)
         n = int(WINDOW * capacity_hz * 1.5)
         self.rings = {
             "error": Ring(n, len(self.tools)),
@@ -109,10 +110,16 @@ class Plots:
         self.samples += 1
         return True
 
-    @property
-    def last_time(self) -> float | None:
-        """The time of the last instant sampled (None: none since the start or a reset)."""
-        return self._last_t
+    def follow(self, snap: Snapshot, timeline=None) -> None:
+        """Sample a new instant; a replay's ``timeline`` that jumped (a seek) refills the
+        window from the recording instead."""
+        last = self._last_t
+        if timeline is not None and last is not None:
+            frame = 4.0 * max(1.0, timeline.speed) / self.capacity_hz  # s of session time between two frames
+            if not 0.0 <= snap.time - last <= frame:
+                self.refill(timeline.history(snap.time - WINDOW, snap.time, self.capacity_hz))
+                return
+        self.sample(snap)
 
     def refill(self, snapshots: list[Snapshot]) -> None:
         """Start over with these instants, oldest first (a replay's window after a seek)."""
