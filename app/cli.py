@@ -39,7 +39,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--clients", type=_positive_int, default=4,
                    help="with --serve: websocket clients, the first the operator dragging at 20 Hz, the others "
                    "watchers (default 4)")
-    b.add_argument("--seconds", type=_positive_int, default=10, help="with --serve: how long to measure (s)")
+    b.add_argument("--seconds", type=_positive_int, default=10, help="with --serve or --record: how long to measure (s)")
+    b.add_argument("--record", action="store_true",
+                   help="measure recording instead: control periods on time without and while recording every "
+                   "period as MCAP (--scene, --seconds), file size per minute, the recorder's CPU, bit-for-bit check")
     b.add_argument("--report", metavar="FILE", default=None,
                    help="run every benchmark and write the markdown report FILE (make bench: BENCHMARKS.md)")
     s = sub.add_parser("serve", help="run the console, the HTTP API (/docs) and the landing page")
@@ -58,6 +61,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--sessions-per-minute", type=_positive_int, default=30, metavar="N",
                    help="new sessions one client address may open a minute (API, demo and share links; "
                    "default 30)")
+    s.add_argument("--recordings-dir", default=None, metavar="DIR",
+                   help="where sessions' MCAP recordings are kept (default ~/.local/share/vfi-teleop/recordings, "
+                   "or $VFI_TELEOP_DATA_DIR/recordings)")
+    s.add_argument("--recording-max-mb", type=_positive_int, default=1024, metavar="MB",
+                   help="a recording stops at this size (default 1024 MiB)")
+    s.add_argument("--recordings-max-mb", type=_positive_int, default=10240, metavar="MB",
+                   help="recordings stop, and none starts, once the folder holds this much (default 10240 MiB)")
     sc = sub.add_parser("scenes", help="list the scenes: id, title, description (and why one is unavailable)")
     sc.add_argument("--scenes-dir", action="append", default=[], metavar="DIR", help="also list the scenes of DIR")
     c = sub.add_parser("check", help="validate a scene file without serving it (exit 1 and file:key: problem lines "
@@ -67,6 +77,15 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("name", choices=["dvrk-beta", "infant"], help="dvrk-beta: Sec. V-A; infant: Sec. V-B")
     e.add_argument("--json", action="store_true", help="print the results as one JSON object")
     e.add_argument("--out", default=None, help="write CSV time series and PNG plots into this folder")
+    r = sub.add_parser("replay", help="serve a recording (.mcap) in the console on a timeline, or --check it")
+    r.add_argument("path", metavar="FILE.mcap", help="a recording (GET /api/sessions/{id}/recordings/{rid})")
+    r.add_argument("--check", action="store_true", help="re-simulate from the input log and compare with the "
+                   "recorded channels: exit 0 when bit for bit the same, 1 with the first difference")
+    r.add_argument("--host", default="127.0.0.1", help="address of the replay console (default 127.0.0.1)")
+    r.add_argument("--port", type=_port, default=8090, help="port of the replay console (default 8090)")
+    x = sub.add_parser("export", help="write a recording's channels as CSV files (one per channel)")
+    x.add_argument("path", metavar="FILE.mcap", help="an MCAP file (a recording of ours, or any ROS 2 MCAP)")
+    x.add_argument("--csv", required=True, metavar="DIR", help="the folder for the CSV files")
     return p
 
 
@@ -112,6 +131,7 @@ def _catalog(dirs: list[str], scene: str | None = None) -> str | None:
 
 
 def _serve(args) -> int:
+    from .service.recordings import RecordingStore
     from .service.serve import ServeError, serve
     from .sim.errors import SceneError
     from .sim.scene import DEFAULT_SCENE
@@ -125,7 +145,9 @@ def _serve(args) -> int:
     try:
         return serve(create_app, _console_factory(), scene or DEFAULT_SCENE, host=args.host, port=args.port,
                      root_path=args.root_path, certfile=args.certfile, keyfile=args.keyfile,
-                     app_options={"sessions_per_minute": args.sessions_per_minute})
+                     app_options={"sessions_per_minute": args.sessions_per_minute},
+                     recordings=RecordingStore(args.recordings_dir, args.recording_max_mb * 2**20,
+                                               args.recordings_max_mb * 2**20))
     except ServeError as exc:
         print(f"vfi-teleop serve: {exc}", file=sys.stderr)
         return 2
@@ -160,6 +182,12 @@ def _check(args) -> int:
     return 0 if result.ok else 1
 
 
+def _replay_or_export(args) -> int:
+    from .tools.replay_cli import run
+
+    return run(args)
+
+
 def _experiment(args) -> int:
     from .tools.experiment_cli import run
 
@@ -175,6 +203,13 @@ def _bench(args) -> int:
         from .tools.report import write_report
 
         print(f"wrote {write_report(args.report)}")
+        return 0
+    if args.record:
+        from .sim.scene import DEFAULT_SCENE, load_scene
+        from .tools.bench_record import bench_record
+
+        load_scene(args.scene or DEFAULT_SCENE)
+        print(json.dumps(bench_record(args.scene or DEFAULT_SCENE, seconds=args.seconds)))
         return 0
     if args.serve:
         from .sim.scene import DEFAULT_SCENE, load_scene
@@ -214,7 +249,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         return {"bench": _bench, "serve": _serve, "scenes": _scenes, "experiment": _experiment,
-                "check": _check}[args.command](args)
+                "check": _check, "replay": _replay_or_export,
+                "export": _replay_or_export}[args.command](args)
     except (ValueError, OSError) as exc:
         print(f"vfi-teleop {args.command}: {exc}", file=sys.stderr)
         return 2

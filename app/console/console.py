@@ -35,6 +35,7 @@ from ..sim.snapshot import MasterState, Snapshot
 from .gate import Gate
 from .panel import Panel, PanelActions
 from .plots import Plots
+from .recording import RecordControls, TimelineControls
 from .editing import ShapeGizmos
 from .robot import RobotVisual, ToolVisual, set_pose
 from .world import ConstraintVisuals, WorldVisual
@@ -64,15 +65,20 @@ class Console:
     the console then shows; without it the scene menu is disabled. The server listens on
     ``host`` (the registry passes 127.0.0.1: browsers reach it through the web server's relay,
     which asks ``admit`` about every message a browser sends). A watch view (``read_only``)
-    renders at ``WATCH_RENDER_HZ``.
+    renders at ``WATCH_RENDER_HZ``. ``recordings`` (the registry's ``SessionRecordings``) adds
+    Record / Stop to an operator console; ``timeline`` (a ``ReplayLoop``, also ``loop``) makes
+    it a replay: read only, with the recording's timeline.
     """
 
     def __init__(self, loop: ControlLoop, host: str = "127.0.0.1", port: int = 0, read_only: bool = False,
                  scene_choices: list[str] | None = None,
-                 on_switch_scene: Callable[[str], ControlLoop] | None = None):
-        self.read_only = read_only
-        self.render_hz, self.robot_hz = (WATCH_RENDER_HZ, WATCH_ROBOT_HZ) if read_only else (RENDER_HZ, ROBOT_HZ)
-        self.gate = Gate(read_only)
+                 on_switch_scene: Callable[[str], ControlLoop] | None = None, recordings: Any = None,
+                 timeline: Any = None):
+        self.read_only = read_only or timeline is not None
+        self.recordings = None if self.read_only else recordings  # the session's (registry.SessionRecordings)
+        self.timeline = timeline  # a replay (runtime.playback.ReplayLoop, also the loop shown)
+        self.render_hz, self.robot_hz = (WATCH_RENDER_HZ, WATCH_ROBOT_HZ) if self.read_only else (RENDER_HZ, ROBOT_HZ)
+        self.gate = Gate(self.read_only)
         self.on_switch_scene = on_switch_scene
         self.scene_choices = list(scene_choices) if scene_choices is not None and on_switch_scene else None
         with contextlib.redirect_stdout(io.StringIO()):  # viser's banner names its loopback port: not for users
@@ -148,6 +154,7 @@ class Console:
                 actions = PanelActions(self.switch_scene, self.reset, self.notify,
                                        self.shape_gizmos.show if self.shape_gizmos else None)
                 self.panel = Panel(self.server.gui, loop, snap, self.read_only, self.scene_choices, actions)
+                self._recording_controls(loop)
                 with self.panel.plots_folder:
                     self.plots = Plots(self.server.gui, snap, dict(self.cons.zone), self.render_hz)
                 self._add_masters(scene, snap, root)
@@ -263,7 +270,20 @@ class Console:
             }
             scene.add_icosphere(f"{root}/ghost/{n}/ball", radius=0.0025, color=GHOST_COLOR, opacity=0.3)
 
+    def _recording_controls(self, loop: ControlLoop) -> None:
+        """Record / Stop on an operator console with recordings; the timeline of a replay."""
+        self.record = self.timeline_controls = None
+        if self.recordings is not None:
+            self.record = RecordControls(self.server.gui, self.recordings, self.panel.error,
+                                         order=self.panel.plots_folder.order - 0.5)  # above the plots
+        if self.timeline is not None:
+            self.panel.title = f"{loop.scene.title} (replay)"
+            self.timeline_controls = TimelineControls(self.server.gui, self.timeline, self.timeline.name)
+
     def _teardown(self) -> None:
+        for c in (self.record, self.timeline_controls):
+            if c is not None:
+                c.remove()
         self.panel.remove()  # with the plots folder
         for g in self.gizmos.values():
             g.remove()
@@ -305,6 +325,9 @@ class Console:
             if new:
                 self._draw(snap, now)
             self.plots.send(now)
+            for c in (self.record, self.timeline_controls):
+                if c is not None:
+                    c.sync(now)
             if now - self._last_control >= 1.0 / CONTROL_HZ:
                 self._last_control = now
                 self.panel.show_control(self.loop.control(), now)
@@ -327,7 +350,7 @@ class Console:
         if self.shape_gizmos is not None:
             self.shape_gizmos.sync(snap.constraints, now)
         self.cons.update_states(snap.constraints)
-        self.plots.sample(snap)
+        self.plots.follow(snap, self.timeline)
         for r in snap.robots:
             mk = self.marks.get(r.name)
             key = (r.tip.position, r.desired.position, r.desired.wxyz)
