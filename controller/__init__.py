@@ -14,6 +14,7 @@ from .constraints import (
     ShaftToShaft,
     TipToTip,
 )
+from .follow import FOLLOW_STATES, FollowMachine
 from .primitives import Line, Plane, Point, Rotation, Segment
 from .qp import QPParameters, StepResult, Target, TeleopQP
 from .teleop import CartesianImpedance, MasterSlaveMapping, normalize_quaternion
@@ -22,5 +23,5 @@ __all__ = [
     "VFI", "ConstraintReport", "Cuboid", "JointLimits", "LineToPoint", "PointToPlane",
     "PointToPoint", "ShaftToShaft", "TipToTip", "Line", "Plane", "Point", "Rotation",
     "Segment", "QPParameters", "StepResult", "Target", "TeleopQP", "CartesianImpedance",
-    "MasterSlaveMapping", "normalize_quaternion",
+    "MasterSlaveMapping", "normalize_quaternion", "FOLLOW_STATES", "FollowMachine",
 ]

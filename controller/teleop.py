@@ -7,8 +7,13 @@ Mapping (Sec. V, Table II "MS"; dVRK teleoperation, reference.md sec. 6):
 
 with (t_m0, r_m0) the master pose and (t_s0, r_s0) the slave's desired pose
 captured at engage, r_reg the registration rotation from master to slave
-coordinates. While the clutch is pressed the desired pose holds and the master
-moves freely; on release the anchors are captured again so nothing jumps.
+coordinates. While the mapping holds (clutch pressed, operator away, aligning:
+``follow``) the desired pose holds and the master moves freely; when it follows
+again the anchors are captured again so nothing jumps. Locks (the dVRK's
+``lock_translation`` / ``lock_orientation``) hold the translation t_d or the
+rotation r_d at their value at the moment of locking; unlocking re-anchors, so
+neither a lock nor an unlock moves the desired pose. A new r_reg (another
+registration, a camera that moved) re-anchors too.
 
 Impedance, eq. (7): Gamma = -eta_f t_tilde^master - eta_V t_dot_master, with
 t_tilde^master = R_reg^T (t_d - t) / s the slave's tracking error seen from the
@@ -69,22 +74,46 @@ def normalize_quaternion(r: Array) -> Array:
 
 
 class MasterSlaveMapping:
-    """Registration, motion scaling, orientation offset and clutch for one master-slave pair."""
+    """Registration, motion scaling, orientation offset, holding and locks for one master-slave pair.
+
+    ``holding``: the desired pose holds (what a pressed clutch does); ``locks``: (translation,
+    rotation) locked. Every change of scale, registration, locks or holding re-anchors at the
+    last master pose and desired pose, so the desired pose never jumps."""
 
     def __init__(self, motion_scale: float, r_reg: Array = (1.0, 0.0, 0.0, 0.0)):
         self.r_reg = normalize_quaternion(r_reg)
-        self.clutched = False
+        self.holding = False
+        self.locks = (False, False)
         self._anchor: tuple[Array, Array, Array] | None = None
         self._held: tuple[Array, Array] | None = None
         self._master: tuple[Array, Array] | None = None
         self.set_motion_scale(motion_scale)
+
+    @property
+    def clutched(self) -> bool:
+        """The desired pose holds (the name of the first cause of holding: a pressed clutch)."""
+        return self.holding
 
     def set_motion_scale(self, s: float) -> None:
         """Change s; when engaged, re-anchor at the last master pose so nothing jumps."""
         if not (np.isfinite(s) and s > 0.0):
             raise ValueError(f"motion_scale must be finite and > 0, got {s!r}")
         self.motion_scale = float(s)
-        if self._anchor is not None and not self.clutched:
+        self._reanchor()
+
+    def set_registration(self, r_reg: Array) -> None:
+        """A new registration rotation (master -> slave coordinates), re-anchored: from now on
+        master motion maps through it, and the desired pose does not jump."""
+        self.r_reg = normalize_quaternion(r_reg)
+        self._reanchor()
+
+    def set_locks(self, translation: bool, rotation: bool) -> None:
+        """Lock (hold at its present value) or unlock the desired translation and rotation."""
+        self.locks = (bool(translation), bool(rotation))
+        self._reanchor()
+
+    def _reanchor(self) -> None:
+        if self._anchor is not None and not self.holding:
             self.engage(*self._master, *self._held)
 
     def engage(self, t_m: Array, r_m: Array, t_s: Array, r_s: Array) -> None:
@@ -96,13 +125,24 @@ class MasterSlaveMapping:
         self._held = (t_s.copy(), r_s.copy())
         self._master = (t_m.copy(), r_m.copy())
 
+    def hold(self) -> None:
+        """Hold the desired pose (the master moves freely)."""
+        self.holding = True
+
+    def follow(self, t_m: Array, r_m: Array) -> None:
+        """Follow again from the master pose (t_m, r_m): re-anchored at the held desired pose."""
+        self.holding = False
+        if self._held is not None:
+            self.engage(t_m, r_m, *self._held)
+
     def set_clutch(self, pressed: bool, t_m: Array, r_m: Array) -> None:
         """Press: hold the desired pose. Release: re-anchor at the current master pose."""
-        if pressed == self.clutched:
+        if pressed == self.holding:
             return
-        self.clutched = pressed
-        if not pressed and self._held is not None:
-            self.engage(t_m, r_m, *self._held)
+        if pressed:
+            self.hold()
+        else:
+            self.follow(t_m, r_m)
 
     def desired(self, t_m: Array, r_m: Array) -> tuple[Array, Array]:
         """Desired slave pose (t_d, r_d) for the master pose (t_m, r_m); r_m must be unit
@@ -110,23 +150,30 @@ class MasterSlaveMapping:
         if self._anchor is None:
             raise RuntimeError("mapping not engaged: call engage() with the starting poses first")
         self._master = (t_m, r_m)
-        if self.clutched:
+        if self.holding:
             return self._held
         t_m0, t_s0, r_off = self._anchor
-        self._held = _follow(t_s0, self.motion_scale, self.r_reg, np.asarray(t_m, dtype=float), t_m0,
-                             np.asarray(r_m, dtype=float), r_off)
+        t_d, r_d = _follow(t_s0, self.motion_scale, self.r_reg, np.asarray(t_m, dtype=float), t_m0,
+                           np.asarray(r_m, dtype=float), r_off)
+        lock_t, lock_r = self.locks
+        if lock_t or lock_r:
+            t_d = self._held[0] if lock_t else t_d
+            r_d = self._held[1] if lock_r else r_d
+        self._held = (t_d, r_d)
         return self._held
 
     def state(self) -> dict:
         """The mapping's state as plain lists (for checkpoints)."""
         lst = lambda xs: None if xs is None else [list(map(float, x)) for x in xs]  # noqa: E731
-        return {"clutched": self.clutched, "motion_scale": self.motion_scale, "r_reg": self.r_reg.tolist(),
-                "anchor": lst(self._anchor), "held": lst(self._held), "master": lst(self._master)}
+        return {"clutched": self.holding, "motion_scale": self.motion_scale, "r_reg": self.r_reg.tolist(),
+                "locks": list(self.locks), "anchor": lst(self._anchor), "held": lst(self._held),
+                "master": lst(self._master)}
 
     def set_state(self, st: dict) -> None:
         arr = lambda xs: None if xs is None else tuple(np.array(x) for x in xs)  # noqa: E731
-        self.clutched, self.motion_scale = st["clutched"], st["motion_scale"]
+        self.holding, self.motion_scale = st["clutched"], st["motion_scale"]
         self.r_reg = np.array(st["r_reg"])
+        self.locks = tuple(st.get("locks", (False, False)))
         self._anchor, self._held, self._master = arr(st["anchor"]), arr(st["held"]), arr(st["master"])
 
     def to_master(self, v_slave: Array) -> Array:

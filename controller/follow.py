@@ -1,0 +1,118 @@
+"""Teleoperation states of one master, as on the dVRK (sawIntuitiveResearchKit mtsTeleOperationPSM).
+
+    disabled   no operator present: the master drives nothing, its robot holds its desired pose
+    aligning   (absolute alignment only) present, clutch released, but the master's orientation
+               r_reg r_m is more than ``tolerance`` from the tool's r: the robot holds
+    following  the desired pose follows the master (``MasterSlaveMapping``)
+    clutched   present, clutch pressed: the robot holds, the master moves freely
+
+Transitions are evaluated every control period (``FollowMachine.update``):
+
+    not present            -> disabled
+    present, clutch        -> clutched
+    following              -> following   (alignment is checked on entry only, as on the dVRK)
+    absolute, not aligned  -> aligning
+    otherwise              -> following
+
+Entering ``following`` re-anchors the mapping at the held desired pose (``follow``); leaving it
+holds the desired pose (``hold``): the desired pose is continuous across every transition.
+With ``"offset"`` alignment (the dVRK's ``align_mtm`` off) the orientation offset of entry is
+kept, whatever it is; with ``"absolute"`` the master must first come within ``tolerance`` (rad)
+of the tool's orientation in the registration frame, and the small residual becomes the offset
+(the dVRK's rotation offset), so following starts without a jump. Unlocking the rotation in
+absolute alignment sends the master back to aligning (as the dVRK forces a re-alignment).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .dq import Array
+from .tasks import _qmul
+from .teleop import MasterSlaveMapping
+
+FOLLOW_STATES = ("disabled", "aligning", "following", "clutched")
+DISABLED, ALIGNING, FOLLOWING, CLUTCHED = FOLLOW_STATES
+ALIGNMENTS = ("offset", "absolute")
+DEFAULT_TOLERANCE = math.radians(5.0)  # rad: the dVRK's orientation tolerance for engaging
+
+
+def rotation_angle(a: Array, b: Array) -> float:
+    """The angle (rad, in [0, pi]) of the rotation between unit quaternions a and b:
+    2 acos |<a, b>| (either sign of a quaternion is the same rotation)."""
+    return 2.0 * math.acos(min(1.0, abs(float(np.dot(a, b)))))
+
+
+def next_state(state: str, present: bool, clutch: bool, absolute: bool, aligned: bool) -> str:
+    """The state of the next period (see the module docstring)."""
+    if not present:
+        return DISABLED
+    if clutch:
+        return CLUTCHED
+    if state == FOLLOWING or not absolute or aligned:
+        return FOLLOWING
+    return ALIGNING
+
+
+def rate_limited(value: float, target: float, rate: float, dt: float) -> float:
+    """``value`` moved toward ``target`` by at most ``rate`` dt (a jaw at ``rate`` rad/s)."""
+    step = rate * dt
+    return value + min(step, max(-step, target - value))
+
+
+class FollowMachine:
+    """One master's state over its mapping: ``update`` each period, ``set_locks`` and
+    ``set_alignment`` when the operator changes them. ``state`` starts ``disabled`` with the
+    mapping holding; the first ``update`` engages it (or leaves it aligning)."""
+
+    def __init__(self, mapping: MasterSlaveMapping, alignment: str = "offset",
+                 tolerance: float = DEFAULT_TOLERANCE):
+        self.mapping = mapping
+        self.state = DISABLED
+        self.set_alignment(alignment, tolerance)
+        mapping.hold()
+
+    def set_alignment(self, alignment: str, tolerance: float) -> None:
+        """``"offset"`` or ``"absolute"``, with the tolerance (rad) an absolute alignment needs."""
+        if alignment not in ALIGNMENTS:
+            raise ValueError(f"alignment must be one of {ALIGNMENTS}, got {alignment!r}")
+        if not (math.isfinite(tolerance) and 0.0 < tolerance <= math.pi):
+            raise ValueError(f"alignment tolerance must be in (0, pi] rad, got {tolerance!r}")
+        self.alignment, self.tolerance = alignment, float(tolerance)
+
+    def alignment_error(self, r_m: Array, r_tool: Array) -> float:
+        """Angle (rad) between the master's orientation in slave coordinates, r_reg r_m, and the
+        tool's r: what an absolute alignment must bring under ``tolerance``."""
+        return rotation_angle(_qmul(self.mapping.r_reg, np.asarray(r_m, dtype=float)), np.asarray(r_tool, dtype=float))
+
+    def update(self, present: bool, clutch: bool, t_m: Array, r_m: Array, r_tool: Array) -> str:
+        """This period's state for the inputs (operator present, clutch pressed), the master
+        pose and the tool's orientation; re-anchors or holds the mapping on a change."""
+        absolute = self.alignment == "absolute"
+        aligned = absolute and self.state != FOLLOWING and self.alignment_error(r_m, r_tool) <= self.tolerance
+        new = next_state(self.state, present, clutch, absolute, aligned)
+        if new != self.state:
+            if new == FOLLOWING:
+                self.mapping.follow(t_m, r_m)
+            elif self.state == FOLLOWING:
+                self.mapping.hold()
+            self.state = new
+        return new
+
+    def set_locks(self, translation: bool, rotation: bool) -> None:
+        """Lock or unlock the desired translation and rotation (``MasterSlaveMapping.set_locks``);
+        unlocking the rotation in absolute alignment holds the robot until the master is aligned."""
+        unlocking_rotation = self.mapping.locks[1] and not rotation
+        self.mapping.set_locks(translation, rotation)
+        if unlocking_rotation and self.alignment == "absolute" and self.state == FOLLOWING:
+            self.mapping.hold()
+            self.state = ALIGNING
+
+    def state_dict(self) -> dict:
+        return {"state": self.state, "alignment": self.alignment, "tolerance": self.tolerance}
+
+    def set_state(self, st: dict) -> None:
+        self.state = st["state"]
+        self.set_alignment(st["alignment"], st["tolerance"])
