@@ -51,6 +51,9 @@ from .workspace import Workspace
 HESSIAN_REGULARIZATION = 1e-9
 """Added to the Hessian diagonal so it is positive definite even for a weight of 0."""
 NON_FINITE = "non-finite input (q, target or kinematics): holding still"
+ACTIVE_TOL = 1e-6
+"""A VFI row binds the solution when its slack w - W q_dot is at most this (rows have unit
+norm, so it is a rate: m/s or rad/s; an active-set solver leaves ~1e-15 on binding rows)."""
 
 
 class Target(NamedTuple):
@@ -215,6 +218,14 @@ class TeleopQP:
         """Copies of the last step's (H, f, W, w, lb, ub): Problem (6) as the solver got it,
         with W, w the row-normalised VFI rows (eqs. 4, 5); None before the first step."""
         return None if self._ws is None else self._ws.problem()
+
+    def active_rows(self, tol: float = ACTIVE_TOL) -> Array:
+        """Which VFI rows bind the last step's solution (w - W q_dot <= tol), in the order of the
+        step's rows (``StepResult.spans``); meaningful after a step that was ok."""
+        ws = self._ws
+        if ws is None:
+            return np.zeros(0, dtype=bool)
+        return ws.w - ws.W @ ws.x <= tol
 
     def _workspace(self, m: int) -> Workspace:
         """The step's buffers for m VFI rows (kept while m stays the same)."""

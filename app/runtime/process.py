@@ -160,7 +160,9 @@ class ProcessLoop(CommandMethods):
         if isinstance(command, Reset) and self._status.state == "failed":
             self._start_fresh(command)
         elif isinstance(command, SetMasterPose):
-            self._poses[command.name] = command
+            # a restart resends the pose only: the clutch and jaw of a device sample are in the checkpoint
+            plain = command.jaw is None and command.clutch is None
+            self._poses[command.name] = command if plain else dataclasses.replace(command, jaw=None, clutch=None)
             self._send(0, command)
         else:
             if isinstance(command, Reset):

@@ -7,9 +7,10 @@ learns of bad input at once, and the control loop applies commands between two p
 without failing. Commands are plain data: a recording logs them (``to_json``) and a replay
 applies them again (``from_json``), bit for bit.
 
-``CommandMethods`` gives any object with ``scene`` and ``apply(command)`` (the Session, the
-control loops) the familiar methods ``set_master_pose``, ``set_clutch``, ``set_params``,
-``set_constraint_enabled``, ``set_constraint_geometry`` and ``reset``.
+``CommandMethods`` gives any object with ``scene``, ``rig`` and ``apply(command)`` (the Session,
+the control loops) the familiar methods ``set_master_pose``, ``set_clutch``, ``set_params``,
+``set_constraint_enabled``, ``set_constraint_geometry``, ``reset`` and the teleoperation ones
+``set_jaw``, ``set_operator_present``, ``set_locks``, ``set_alignment``, ``set_registration``.
 """
 
 from __future__ import annotations
@@ -50,12 +51,16 @@ class Command:
 @dataclass(frozen=True)
 class SetMasterPose(Command):
     """A master handle's pose: position (m) and unit quaternion wxyz; ``t``, the input's own
-    time stamp (s, the sender's clock), is echoed in the period rows for round-trip timing."""
+    time stamp (s, the sender's clock), is echoed in the period rows for round-trip timing.
+    A device reports its gripper and clutch pedal with the pose: ``jaw`` (the jaw command,
+    as ``SetJaw``) and ``clutch`` (as ``SetClutch``), None when the sample has none."""
 
     name: str
     position: tuple[float, float, float]
     wxyz: tuple[float, float, float, float]
     t: float | None = None
+    jaw: float | None = None
+    clutch: bool | None = None
     op: ClassVar[str] = "pose"
 
 
@@ -66,6 +71,54 @@ class SetClutch(Command):
     name: str
     engaged: bool
     op: ClassVar[str] = "clutch"
+
+
+@dataclass(frozen=True)
+class SetJaw(Command):
+    """The jaw command of a master: the opening its robot's jaw moves to (rad; m for a
+    prismatic gripper joint), within the jaw joint's limits, at the scene's ``jaw_rate``."""
+
+    name: str
+    angle: float
+    op: ClassVar[str] = "jaw"
+
+
+@dataclass(frozen=True)
+class SetOperatorPresent(Command):
+    """The operator is present (True) or away (False: no master drives its robot)."""
+
+    present: bool
+    op: ClassVar[str] = "operator"
+
+
+@dataclass(frozen=True)
+class SetLocks(Command):
+    """Lock (True) or unlock (False) a master's translation and rotation; None: unchanged."""
+
+    name: str
+    translation: bool | None = None
+    rotation: bool | None = None
+    op: ClassVar[str] = "lock"
+
+
+@dataclass(frozen=True)
+class SetAlignment(Command):
+    """A master's orientation alignment, ``"offset"`` or ``"absolute"``, and the tolerance (rad)
+    an absolute alignment needs; None: unchanged."""
+
+    name: str
+    mode: str | None = None
+    tolerance: float | None = None
+    op: ClassVar[str] = "alignment"
+
+
+@dataclass(frozen=True)
+class SetRegistration(Command):
+    """The frame a master's motion is expressed in: ``"world"`` or ``"camera"``."""
+
+    name: str
+    frame: str
+    op: ClassVar[str] = "registration"
 
 
 @dataclass(frozen=True)
@@ -113,7 +166,7 @@ class Step(Command):
 
 
 _BY_OP = {c.op: c for c in (SetMasterPose, SetClutch, SetParams, SetConstraintEnabled, SetConstraintGeometry, Reset,
-                            Step)}
+                            Step, SetJaw, SetOperatorPresent, SetLocks, SetAlignment, SetRegistration)}
 
 
 def from_json(d: dict) -> Command:
@@ -123,7 +176,8 @@ def from_json(d: dict) -> Command:
     if cls is Reset:
         return Reset({n: from_json(p) for n, p in d.get("masters", {}).items()})
     if cls is SetMasterPose:
-        return SetMasterPose(d["name"], tuple(d["position"]), tuple(d["wxyz"]), d.get("t"))
+        return SetMasterPose(d["name"], tuple(d["position"]), tuple(d["wxyz"]), d.get("t"), d.get("jaw"),
+                             d.get("clutch"))
     return cls(**d)
 
 
@@ -182,6 +236,82 @@ def master_pose(scene, name: str, position: Any, wxyz: Any, t: Any = None) -> Se
 def clutch(scene, name: str, engaged: Any) -> SetClutch:
     _known([m.name for m in scene.masters], name, "master")
     return SetClutch(name, _bool(engaged, "engaged"))
+
+
+def _number(value: Any, field: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise InputError(f"{field}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+def jaw_angle(rig, name: str, angle: Any, field: str = "angle") -> float:
+    """``angle`` if it is a finite number within the jaw joint's limits of the robot master
+    ``name`` drives, else InputError naming ``field`` and the range."""
+    scene = rig.scene
+    _known([m.name for m in scene.masters], name, "master")
+    i = scene.robot_index(next(m.robot for m in scene.masters if m.name == name))
+    a = _number(angle, field)
+    rng = rig.jaw_range(i)
+    if rng is None:
+        raise InputError(f"{field}: robot {scene.robots[i].name!r} of master {name!r} has no jaw (no display "
+                         "joint); allowed: none")
+    lo, hi = rng
+    if not lo <= a <= hi:
+        raise InputError(f"{field}: {a:g} is outside the jaw's range of robot {scene.robots[i].name!r} "
+                         f"(joint {rig.jaw_joint(i)!r}); allowed: a number in [{lo:g}, {hi:g}] rad")
+    return a
+
+
+def jaw(rig, name: str, angle: Any) -> SetJaw:
+    return SetJaw(name, jaw_angle(rig, name, angle))
+
+
+def device_sample(rig, name: str, position: Any, wxyz: Any, t: Any, jaw: Any = None, clutch: Any = None) -> SetMasterPose:
+    """One sample of an input device: the master pose (``master_pose``, with its time stamp
+    ``t``), and optionally the jaw command and the clutch pedal, all checked."""
+    c = master_pose(rig.scene, name, position, wxyz, t)
+    j = None if jaw is None else jaw_angle(rig, name, jaw, "jaw")
+    k = None if clutch is None else _bool(clutch, "clutch")
+    return SetMasterPose(c.name, c.position, c.wxyz, c.t, j, k)
+
+
+def operator_present(present: Any) -> SetOperatorPresent:
+    return SetOperatorPresent(_bool(present, "present"))
+
+
+def locks(scene, name: str, translation: Any = None, rotation: Any = None) -> SetLocks:
+    _known([m.name for m in scene.masters], name, "master")
+    if translation is None and rotation is None:
+        raise InputError("lock: give translation or rotation (true: lock, false: unlock); allowed: translation, rotation")
+    return SetLocks(name, None if translation is None else _bool(translation, "translation"),
+                    None if rotation is None else _bool(rotation, "rotation"))
+
+
+ALIGNMENT_MODES = ("offset", "absolute")
+
+
+def alignment(scene, name: str, mode: Any = None, tolerance: Any = None) -> SetAlignment:
+    """Alignment ``mode`` (offset, absolute) and ``tolerance`` (rad, in (0, pi]); at least one."""
+    _known([m.name for m in scene.masters], name, "master")
+    if mode is None and tolerance is None:
+        raise InputError("alignment: give mode or tolerance; allowed: mode, tolerance")
+    if mode is not None and mode not in ALIGNMENT_MODES:
+        raise InputError(f"mode: unknown alignment {mode!r}; allowed: {', '.join(ALIGNMENT_MODES)}")
+    tol = None if tolerance is None else _number(tolerance, "tolerance")
+    if tol is not None and not 0.0 < tol <= math.pi:
+        raise InputError(f"tolerance: must be in (0, pi] rad, got {tol!r}")
+    return SetAlignment(name, mode, tol)
+
+
+def registration(scene, name: str, frame: Any) -> SetRegistration:
+    """``frame``: world, or camera when the scene declares one."""
+    _known([m.name for m in scene.masters], name, "master")
+    frames = ["world"] + (["camera"] if scene.camera is not None else [])
+    if frame not in frames:
+        why = " (the scene declares no camera)" if frame == "camera" else ""
+        raise InputError(f"frame: {frame!r} is not a registration frame of scene {scene.id!r}{why}; "
+                         f"allowed: {', '.join(frames)}")
+    return SetRegistration(name, frame)
 
 
 def check_param(key: str, value: Any, dt: float) -> Any:
@@ -243,9 +373,10 @@ def step(n: Any) -> Step:
 
 
 class CommandMethods:
-    """Named methods for the commands, on anything with ``scene`` and ``apply(command)``."""
+    """Named methods for the commands, on anything with ``scene``, ``rig`` and ``apply(command)``."""
 
     scene: Any
+    rig: Any
 
     def apply(self, command: Command) -> None:
         raise NotImplementedError
@@ -267,3 +398,18 @@ class CommandMethods:
 
     def reset(self, masters: dict[str, dict] | None = None) -> None:
         self.apply(reset(self.scene, masters))
+
+    def set_jaw(self, name: str, angle: float) -> None:
+        self.apply(jaw(self.rig, name, angle))
+
+    def set_operator_present(self, present: bool) -> None:
+        self.apply(operator_present(present))
+
+    def set_locks(self, name: str, translation: bool | None = None, rotation: bool | None = None) -> None:
+        self.apply(locks(self.scene, name, translation, rotation))
+
+    def set_alignment(self, name: str, mode: str | None = None, tolerance: float | None = None) -> None:
+        self.apply(alignment(self.scene, name, mode, tolerance))
+
+    def set_registration(self, name: str, frame: str) -> None:
+        self.apply(registration(self.scene, name, frame))

@@ -7,9 +7,12 @@ sits in a row, ``Session.period_row`` fills one row after each step, and ``field
 them back by name (views into the row, or into a block of rows).
 
 Row: time, steps, solver (ok, solve time, failed solves, index into ``available_solvers``),
-parameters; per robot q, q_dot, tip pose, desired pose; per master pose, force, clutch and
-the stamp of the last pose input (its ``t``, NaN when none came with one); per constraint
-enabled, distance, safe distance, violation (NaN distance when not measured). SI units.
+parameters, operator present; per robot q, q_dot, tip pose, desired pose; per master pose,
+force, clutch and the stamp of the last pose input (its ``t``, NaN when none came with one),
+teleoperation state (index into ``FOLLOW_STATES``), jaw command and jaw (NaN without a jaw),
+pose inputs applied so far; per constraint enabled, distance, safe distance, violation (NaN
+distance when not measured) and active (1 when one of its rows binds the step's solution).
+SI units.
 """
 
 from __future__ import annotations
@@ -19,11 +22,13 @@ from dataclasses import dataclass
 import numpy as np
 
 GLOBAL_FIELDS = (("time", 1), ("steps", 1), ("ok", 1), ("solve_time", 1), ("failed_solves", 1), ("solver", 1),
-                 ("alpha", 1), ("beta", 1), ("eta", 1), ("eta_d", 1), ("eta_f", 1), ("eta_V", 1))
+                 ("alpha", 1), ("beta", 1), ("eta", 1), ("eta_d", 1), ("eta_f", 1), ("eta_V", 1),
+                 ("operator_present", 1))
 ROBOT_FIELDS = (("q", "n"), ("q_dot", "n"), ("tip_position", 3), ("tip_wxyz", 4), ("desired_position", 3),
                 ("desired_wxyz", 4))
-MASTER_FIELDS = (("position", 3), ("wxyz", 4), ("force", 3), ("clutch", 1), ("stamp", 1))
-CONSTRAINT_FIELDS = (("enabled", 1), ("distance", 1), ("safe_distance", 1), ("violation", 1))
+MASTER_FIELDS = (("position", 3), ("wxyz", 4), ("force", 3), ("clutch", 1), ("stamp", 1), ("state", 1),
+                 ("jaw_command", 1), ("jaw", 1), ("poses", 1))
+CONSTRAINT_FIELDS = (("enabled", 1), ("distance", 1), ("safe_distance", 1), ("violation", 1), ("active", 1))
 
 
 @dataclass(frozen=True)

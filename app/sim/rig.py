@@ -7,6 +7,7 @@ Session steps on it, and a console draws it (robots, constraint shapes) without 
 
 from __future__ import annotations
 
+import math
 from functools import cached_property
 
 import numpy as np
@@ -51,6 +52,13 @@ class Rig:
                 self.robots.append(robot)
             except SceneError as exc:
                 problems.append(str(exc))
+        cam = scene.camera
+        if not problems and cam is not None and cam.robot is not None:
+            robot = self.robots[scene.robot_index(cam.robot)]
+            if not robot.model.existFrame(cam.frame):
+                frames = [f.name for f in robot.model.frames if f.name != "universe"]
+                problems.append(problem_line(self.source, "camera.frame", f"unknown frame {cam.frame!r} of robot "
+                                             f"{cam.robot!r}; allowed: {', '.join(frames)}"))
         if problems:
             raise SceneError("\n".join(problems))
         for q in self.q_home:
@@ -58,6 +66,28 @@ class Rig:
 
     def robot_index(self, name: str) -> int:
         return self.scene.robot_index(name)
+
+    def jaw_joint(self, i: int) -> str | None:
+        """Robot i's jaw: its first display joint (the PSM's ``jaw``, the SmartArm's ``grasp``),
+        or None when it has none."""
+        joints = self.robots[i].display_joints
+        return joints[0] if joints else None
+
+    def jaw_range(self, i: int) -> tuple[float, float] | None:
+        """(lowest, highest) value of robot i's jaw joint (rad; m for a prismatic gripper), from
+        its URDF limits (unbounded without them); None without a jaw."""
+        j = self.jaw_joint(i)
+        if j is None:
+            return None
+        lim = self.robots[i].urdf.joint_map[j].limit
+        lo = -math.inf if lim is None or lim.lower is None else float(lim.lower)
+        hi = math.inf if lim is None or lim.upper is None else float(lim.upper)
+        return lo, hi
+
+    def jaw_home(self, i: int) -> float:
+        """Robot i's jaw value at the start (its drawn default: 0 within its limits); NaN without a jaw."""
+        j = self.jaw_joint(i)
+        return math.nan if j is None else self.robots[i].display_cfg(self.q_home[i])[j]
 
     def wrist_length(self, i: int) -> float:
         """Distance (m) from robot i's shaft end b to its tool tip at home."""

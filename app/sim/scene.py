@@ -9,12 +9,14 @@ wrists) is checked when the scene is built (``rig.Rig``).
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BeforeValidator, Field, ValidationError, ValidationInfo, field_validator, model_validator
+from pydantic import BeforeValidator, Field, StrictBool, ValidationError, ValidationInfo, field_validator, model_validator
 
+from .camera import CameraSpec
 from .catalog import SceneCatalog, SceneEntry
 from .errors import SceneError, problem_line
 from .kinds import KIND_NAMES, KINDS, ConstraintSpec
@@ -31,11 +33,25 @@ DEFAULT_SCENE = "dvrk_peg_transfer"
 DEFAULT_SOLVER = "daqp"
 
 
+DEFAULT_ALIGNMENT_TOLERANCE = math.radians(5.0)  # rad
+DEFAULT_JAW_RATE = 2.0 * math.pi  # rad/s: the dVRK's jaw rate
+Tolerance = Annotated[float, BeforeValidator(_number), Field(gt=0.0, le=math.pi, allow_inf_nan=False)]
+
+
 class MasterSpec(Strict):
+    """A master handle driving ``robot``. ``registration``: the frame its motion is expressed in,
+    ``"world"`` or ``"camera"`` (the scene's camera: a step along master +x moves the tool right in
+    the image); ``registration_wxyz`` turns master axes into that frame's. ``alignment``:
+    ``"offset"`` (the orientation offset of engaging is kept) or ``"absolute"`` (the master must
+    come within ``alignment_tolerance`` rad of the tool's orientation before it drives it)."""
+
     name: Name
     robot: Name
     motion_scale: Positive
+    registration: Literal["world", "camera"] = "world"
     registration_wxyz: Quat = [1.0, 0.0, 0.0, 0.0]
+    alignment: Literal["offset", "absolute"] = "offset"
+    alignment_tolerance: Tolerance = DEFAULT_ALIGNMENT_TOLERANCE
     start: Pose
 
     @field_validator("registration_wxyz")
@@ -95,6 +111,9 @@ class Scene(Strict):
     impedance: ImpedanceSpec
     world: WorldSpec = WorldSpec()
     constraints: list[ConstraintSpec] = []
+    camera: CameraSpec | None = None
+    require_operator: StrictBool = False  # true: sessions start without an operator (nothing follows)
+    jaw_rate: Positive = DEFAULT_JAW_RATE  # rad/s: how fast a jaw moves toward its command
 
     @model_validator(mode="after")
     def _references(self):
@@ -102,9 +121,14 @@ class Scene(Strict):
         _unique("robots", robots)
         _unique("masters", [m.name for m in self.masters])
         _unique("constraints", [c.id for c in self.constraints])
+        if self.camera is not None and self.camera.robot is not None and self.camera.robot not in robots:
+            raise _ref_error("camera.robot", self.camera.robot, "robot", robots)
         for i, m in enumerate(self.masters):
             if m.robot not in robots:
                 raise _ref_error(f"masters[{i}].robot", m.robot, "robot", robots)
+            if m.registration == "camera" and self.camera is None:
+                raise ValueError(f"masters[{i}].registration: 'camera' needs a [camera] in the scene; "
+                                 "allowed: world (or declare a camera)")
             if sum(x * x for x in m.start.position) > self.world.workspace_radius ** 2:
                 raise ValueError(f"masters[{i}].start.position: outside the workspace bound "
                                  f"world.workspace_radius = {self.world.workspace_radius:g} m")

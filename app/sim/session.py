@@ -1,11 +1,14 @@
 """Session: one scene's simulated teleoperation, stepped deterministically.
 
-A Session owns the robots' q, the masters' poses and clutches, the parameters, the
-constraints and time. ``step()`` advances one control period:
+A Session owns the robots' q, the masters (``masters``: poses, inputs, teleoperation states,
+jaws), the operator's presence, the parameters, the constraints, the camera and time.
+``step()`` advances one control period:
 
-    master pose -> mapping (registration, motion scale, clutch) -> desired tool poses
+    camera pose (a camera carried by a robot) -> registration of the camera-registered masters
+    operator present, clutch, alignment -> each master's state (controller.follow)
+    master pose -> mapping (registration, motion scale, holding, locks) -> desired tool poses
     q -> kinematics -> Problem (6) -> q_dot -> q += q_dot dt
-    impedance, eq. (7) -> force per master
+    impedance, eq. (7) -> force per following master; its jaw toward its command at jaw_rate
 
 Inputs are ``commands`` (checked against the scene when they are built) given to ``apply``;
 the same scene, commands and number of steps give the same q bit for bit. ``apply`` and
@@ -22,38 +25,23 @@ from functools import lru_cache
 
 import numpy as np
 
-from controller import VFI, CartesianImpedance, MasterSlaveMapping, QPParameters, Target, TeleopQP
+from controller import FOLLOW_STATES, VFI, CartesianImpedance, QPParameters, Target, TeleopQP
 from controller import layout as lay
+from controller.dq import qmul
 from controller.solvers import available_solvers
 
 from . import commands as cmd
+from .camera import scene_camera_pose
+from .masters import Master, build_masters
 from .period import PeriodLayout
 from .rig import Rig
 from .scene import Scene, load_scene
-from .snapshot import ConstraintState, MasterState, Params, Pose, RobotState, Snapshot, SolverState
+from .snapshot import CameraState, ConstraintState, Params, Pose, RobotState, Snapshot, SolverState
+from .snapshot import as_tuple as _tuple
 
 MASTER_VELOCITY_TIME_CONSTANT = 0.02
 """s: low-pass filter on the master velocity used by the viscosity term of eq. (7)
 (the browser sends poses at <= 20 Hz; a raw difference would spike)."""
-
-
-def _tuple(a) -> tuple[float, ...]:
-    return tuple(a.tolist()) if hasattr(a, "tolist") else tuple(map(float, a))
-
-
-@dataclass
-class Master:
-    """A master handle driving robot ``robot``: its pose, filtered velocity and force (eq. 7)."""
-
-    name: str
-    robot: int
-    mapping: MasterSlaveMapping
-    position: np.ndarray
-    wxyz: np.ndarray
-    velocity: np.ndarray
-    force: np.ndarray
-    prev_position: np.ndarray
-    stamp: float = math.nan  # the t of the last pose input that came with one (echoed to devices)
 
 
 class Session(cmd.CommandMethods):
@@ -110,27 +98,77 @@ class Session(cmd.CommandMethods):
             self.qp.set_solver(ctl.solver)
         self.qp.reset()
         self.kins = [r.kinematics(q) for r, q in zip(self.robots, self.q)]
-        self.masters: dict[str, Master] = {}
-        for ms in sc.masters:
-            i = sc.robot_index(ms.robot)
-            mapping = MasterSlaveMapping(ms.motion_scale, ms.registration_wxyz)
-            pos, r = np.array(ms.start.position), np.array(ms.start.wxyz)
-            mapping.engage(pos, r, self.kins[i].tip.t, self.kins[i].rotation.r)
-            self.masters[ms.name] = Master(ms.name, i, mapping, pos, r, np.zeros(3), np.zeros(3), pos.copy())
+        self._camera_pose()
+        self.masters: dict[str, Master] = build_masters(sc, self.rig, self.kins, self._frame_rotation)
+        self.operator_present = not sc.require_operator
         self.targets = [Target(k.tip.t.copy(), k.rotation.r.copy()) for k in self.kins]  # masterless robots hold
         self.last = None
+        self._refresh()  # engaged at the scene's start poses: the reset's poses below move the tools
         for pose in c.masters.values():
             self._pose(pose)
+
+    # ------------------------------------------------------------------ teleoperation
+    def _camera_pose(self) -> None:
+        """The camera's world pose now (``camera``: (position, wxyz), None without a camera)."""
+        self.camera = scene_camera_pose(self.scene, self.robots, self.q)
+
+    def _frame_rotation(self, frame: str) -> np.ndarray:
+        """World rotation of a registration frame: the world's (identity) or the camera's."""
+        return self.camera[1] if frame == "camera" else np.array([1.0, 0.0, 0.0, 0.0])
+
+    def _follow_camera(self) -> None:
+        """A camera carried by a robot moved: camera-registered masters map through its new pose."""
+        old = self.camera[1]
+        self._camera_pose()
+        if not np.array_equal(old, self.camera[1]):
+            for m in self.masters.values():
+                if m.registration == "camera":
+                    m.mapping.set_registration(qmul(self.camera[1], m.r_frame))
+
+    def _refresh(self, m: Master | None = None) -> None:
+        """Each master's (or ``m``'s) teleoperation state for the inputs now."""
+        for x in ([m] if m is not None else self.masters.values()):
+            x.follow.update(self.operator_present, x.clutch, x.position, x.wxyz, self.kins[x.robot].block[lay_R])
 
     def _pose(self, c: cmd.SetMasterPose) -> None:
         m = self.masters[c.name]
         m.position, m.wxyz = np.array(c.position), np.array(c.wxyz)
+        m.poses += 1
         if c.t is not None:
             m.stamp = c.t
+        if c.jaw is not None:
+            m.jaw_command = c.jaw
+        if c.clutch is not None and c.clutch != m.clutch:
+            self._clutch(cmd.SetClutch(c.name, c.clutch))
 
     def _clutch(self, c: cmd.SetClutch) -> None:
         m = self.masters[c.name]
-        m.mapping.set_clutch(c.engaged, m.position, m.wxyz)
+        m.clutch = c.engaged
+        self._refresh(m)
+
+    def _jaw(self, c: cmd.SetJaw) -> None:
+        self.masters[c.name].jaw_command = c.angle
+
+    def _operator(self, c: cmd.SetOperatorPresent) -> None:
+        self.operator_present = c.present
+        self._refresh()
+
+    def _locks(self, c: cmd.SetLocks) -> None:
+        m = self.masters[c.name]
+        t, r = m.mapping.locks
+        m.follow.set_locks(t if c.translation is None else c.translation, r if c.rotation is None else c.rotation)
+        self._refresh(m)
+
+    def _alignment(self, c: cmd.SetAlignment) -> None:
+        m = self.masters[c.name]
+        f = m.follow
+        f.set_alignment(c.mode or f.alignment, f.tolerance if c.tolerance is None else c.tolerance)
+        self._refresh(m)
+
+    def _registration(self, c: cmd.SetRegistration) -> None:
+        m = self.masters[c.name]
+        m.registration = c.frame
+        m.mapping.set_registration(qmul(self._frame_rotation(c.frame), m.r_frame))
 
     def _params(self, c: cmd.SetParams) -> None:
         for key, v in c.values.items():
@@ -171,14 +209,20 @@ class Session(cmd.CommandMethods):
             self._step_once()
 
     _HANDLERS = {cmd.Reset: _reset, cmd.SetMasterPose: _pose, cmd.SetClutch: _clutch, cmd.SetParams: _params,
-                 cmd.SetConstraintEnabled: _constraint, cmd.SetConstraintGeometry: _geometry, cmd.Step: _steps}
+                 cmd.SetConstraintEnabled: _constraint, cmd.SetConstraintGeometry: _geometry, cmd.Step: _steps,
+                 cmd.SetJaw: _jaw, cmd.SetOperatorPresent: _operator, cmd.SetLocks: _locks,
+                 cmd.SetAlignment: _alignment, cmd.SetRegistration: _registration}
 
     # ------------------------------------------------------------------ one control period
     def _step_once(self) -> None:
         dt = self.params.dt
+        if self.camera is not None and self.scene.camera.robot is not None:
+            self._follow_camera()
+        self._refresh()
         for m in self.masters.values():
             t_d, r_d = m.mapping.desired(m.position, m.wxyz)
             self.targets[m.robot] = Target(t_d, r_d)
+            m.move_jaw(self.scene.jaw_rate, dt)
         res = self.qp.step(self.q, self.kins, self.targets)
         if not res.ok:
             self.failed_solves += 1
@@ -189,8 +233,11 @@ class Session(cmd.CommandMethods):
             raw = (m.position - m.prev_position) / dt
             m.velocity = m.velocity + a * (raw - m.velocity)
             m.prev_position = m.position.copy()
-            t = self.kins[m.robot].block[lay.T:lay.T + 3]  # tip position: no primitive views built per step
-            m.force = self.impedance.master_force(m.mapping, t, self.targets[m.robot].t_d, m.velocity)
+            if m.following:
+                t = self.kins[m.robot].block[lay_T]  # tip position: no primitive views built per step
+                m.force = self.impedance.master_force(m.mapping, t, self.targets[m.robot].t_d, m.velocity)
+            else:  # the hand is free: nothing couples it to the tool (the dVRK frees the MTM)
+                m.force = np.zeros(3)
         self.last = res
         self.steps += 1
         self.t = self.steps * dt
@@ -200,15 +247,18 @@ class Session(cmd.CommandMethods):
         """The state now, as typed immutable values (SI units)."""
         with self.lock:
             robots = tuple(self._robot_state(i) for i in range(len(self.robots)))
-            masters = tuple(MasterState(m.name, self.robots[m.robot].name, _tuple(m.position), _tuple(m.wxyz),
-                                        m.mapping.clutched, m.mapping.motion_scale, _tuple(m.force))
+            masters = tuple(m.state(self.robots[m.robot].name, self.kins[m.robot].rotation.r)
                             for m in self.masters.values())
             constraints = tuple(self._constraint_state(cs) for cs in self.scene.constraints)
             res, p = self.last, self.params
             solver = SolverState(self.qp.solver, res.ok if res else True, res.status if res else "not stepped yet",
                                  res.solve_time if res else 0.0, self.failed_solves)
             params = Params(p.alpha, p.beta, p.eta, p.eta_d, p.dt, self.impedance.eta_f, self.impedance.eta_V)
-            return Snapshot(self.scene.id, self.t, self.steps, robots, masters, constraints, solver, params)
+            cam = self.scene.camera
+            camera = None if cam is None else CameraState(_tuple(self.camera[0]), _tuple(self.camera[1]), cam.fov,
+                                                         cam.aspect)
+            return Snapshot(self.scene.id, self.t, self.steps, robots, masters, constraints, solver, params,
+                            self.operator_present, camera)
 
     def _robot_state(self, i: int) -> RobotState:
         r, k, tgt, q = self.robots[i], self.kins[i], self.targets[i], self.q[i]
@@ -240,29 +290,33 @@ class Session(cmd.CommandMethods):
         res, p = self.last, self.params
         parts = [np.array((self.t, self.steps, 1.0 if res is None or res.ok else 0.0, res.solve_time if res else 0.0,
                            self.failed_solves, _solver_index(self.qp.solver), p.alpha, p.beta, p.eta, p.eta_d,
-                           self.impedance.eta_f, self.impedance.eta_V))]
+                           self.impedance.eta_f, self.impedance.eta_V, 1.0 if self.operator_present else 0.0))]
         for i, (q, k, tgt) in enumerate(zip(self.q, self.kins, self.targets)):  # period.ROBOT_FIELDS
             parts += (q, res.q_dot[i] if res is not None else np.zeros(q.shape), k.block[lay_T], k.block[lay_R],
                       tgt.t_d, tgt.r_d)
         for m in self.masters.values():  # period.MASTER_FIELDS
-            parts += (m.position, m.wxyz, m.force, (1.0 if m.mapping.clutched else 0.0, m.stamp))
+            parts += (m.position, m.wxyz, m.force, (1.0 if m.clutch else 0.0, m.stamp,
+                                                    float(FOLLOW_STATES.index(m.follow.state)), m.jaw_command, m.jaw,
+                                                    float(m.poses)))
         parts.append(np.array(self._period_constraints(res)))
         np.concatenate(parts, out=out)
 
     def _period_constraints(self, res) -> list[float]:
-        """(enabled, distance, safe distance, violation) of every constraint (period.CONSTRAINT_FIELDS):
-        from the step's rows (joint limits: the smallest margin); NaN distance when it has no rows."""
+        """(enabled, distance, safe distance, violation, active) of every constraint
+        (period.CONSTRAINT_FIELDS): from the step's rows (joint limits: the smallest margin, active
+        at a limit); NaN distance when it has no rows; active when one of its rows binds."""
         out: list[float] = []
         D = res.D.tolist() if res is not None else []
+        binding = self.qp.active_rows().tolist() if res is not None and res.ok else []
         for cs, built, k in self._period_plan():
             out.append(1.0 if self.enabled[cs.id] else 0.0)
             if k is None:  # joint limits of robot i
                 margin = built.margin(self.q[self.scene.robot_index(cs.robots[0])])
-                out += (margin, 0.0, max(0.0, -margin))
+                out += (margin, 0.0, max(0.0, -margin), 1.0 if self.enabled[cs.id] and margin <= 0.0 else 0.0)
                 continue
             span = res.spans[k] if res is not None else None
             if span is None or not span.enabled or span.rows == 0:
-                out += (math.nan, built.d_safe, 0.0)
+                out += (math.nan, built.d_safe, 0.0, 0.0)
                 continue
             worst_v, worst_d = -math.inf, math.nan
             for Dr in D[span.start:span.start + span.rows]:
@@ -270,7 +324,8 @@ class Session(cmd.CommandMethods):
                 v = -span.sign * (span.d_safe - d)
                 if v > worst_v:
                     worst_v, worst_d = v, d
-            out += (worst_d, span.d_safe, max(worst_v, 0.0))
+            active = any(binding[span.start:span.start + span.rows])
+            out += (worst_d, span.d_safe, max(worst_v, 0.0), 1.0 if active else 0.0)
         return out
 
     def _period_plan(self) -> list[tuple]:
@@ -285,9 +340,7 @@ class Session(cmd.CommandMethods):
     def checkpoint(self) -> dict:
         """Everything ``step`` depends on, as JSON-exact data (floats round-trip through repr)."""
         with self.lock:
-            masters = {n: {"position": m.position.tolist(), "wxyz": m.wxyz.tolist(), "velocity": m.velocity.tolist(),
-                           "prev_position": m.prev_position.tolist(), "force": m.force.tolist(),
-                           "mapping": m.mapping.state()} for n, m in self.masters.items()}
+            masters = {n: m.dump() for n, m in self.masters.items()}
             return {
                 "t": self.t, "steps": self.steps, "failed_solves": self.failed_solves,
                 "q": [q.tolist() for q in self.q],
@@ -297,6 +350,7 @@ class Session(cmd.CommandMethods):
                 "solver": self.qp.solver, "enabled": dict(self.enabled),
                 "geometry": {cid: cs.geometry(self.scene.world) for cid, cs in self.specs.items()},
                 "prediction": self.qp.prediction_state(), "masters": masters,
+                "operator_present": self.operator_present,
             }
 
     def restore(self, st: dict) -> None:
@@ -316,12 +370,10 @@ class Session(cmd.CommandMethods):
                 if values:
                     self._geometry(cmd.SetConstraintGeometry(cid, values))
             self.qp.set_prediction_state(st["prediction"])
+            self.operator_present = st.get("operator_present", self.operator_present)
+            self._camera_pose()
             for n, ms in st["masters"].items():
-                m = self.masters[n]
-                m.position, m.wxyz = np.array(ms["position"]), np.array(ms["wxyz"])
-                m.velocity, m.prev_position = np.array(ms["velocity"]), np.array(ms["prev_position"])
-                m.force = np.array(ms["force"])
-                m.mapping.set_state(ms["mapping"])
+                self.masters[n].load(ms)
 
     def start_log(self) -> dict:
         """Log every command from now on; returns the checkpoint the log starts from."""

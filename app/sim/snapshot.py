@@ -14,6 +14,11 @@ from typing import Any
 Vec = tuple[float, ...]
 
 
+def as_tuple(a) -> tuple[float, ...]:
+    """An array or sequence of numbers as a tuple of floats (what the frozen values hold)."""
+    return tuple(a.tolist()) if hasattr(a, "tolist") else tuple(map(float, a))
+
+
 def _mm(x: float | None) -> float | None:
     return None if x is None else 1e3 * x
 
@@ -52,11 +57,23 @@ class RobotState:
 class MasterState:
     name: str
     robot: str  # the robot it drives
-    position: Vec  # m
+    position: Vec  # m, master coordinates
     wxyz: Vec
-    clutch: bool  # pressed: the tool holds still
+    clutch: bool  # the clutch pedal is pressed
     motion_scale: float
-    force: Vec  # Gamma of eq. (7), N
+    force: Vec  # Gamma of eq. (7), N, master coordinates (0 unless following)
+    state: str = "following"  # controller.follow: disabled, aligning, following, clutched
+    jaw_command: float | None = None  # rad (m for a prismatic gripper); None: the robot has no jaw
+    jaw: float | None = None  # the jaw's value now (moves toward jaw_command at the scene's jaw_rate)
+    alignment: str = "offset"  # offset or absolute
+    alignment_tolerance: float = 0.0  # rad
+    alignment_error: float = 0.0  # rad between the registered master orientation and the tool's
+    align_wxyz: Vec = (1.0, 0.0, 0.0, 0.0)  # the master orientation that matches the tool's (aligned)
+    translation_locked: bool = False
+    rotation_locked: bool = False
+    registration: str = "world"  # world or camera: the frame master motion is expressed in
+    registration_wxyz: Vec = (1.0, 0.0, 0.0, 0.0)  # master -> world rotation now
+    poses: int = 0  # pose inputs applied since the start
 
     @property
     def force_n(self) -> float:
@@ -65,7 +82,27 @@ class MasterState:
     def to_json(self) -> dict:
         return {"name": self.name, "robot": self.robot, "position": list(self.position), "wxyz": list(self.wxyz),
                 "clutch": self.clutch, "motion_scale": self.motion_scale, "force": list(self.force),
-                "force_n": self.force_n}
+                "force_n": self.force_n, "state": self.state, "jaw_command": self.jaw_command, "jaw": self.jaw,
+                "alignment": {"mode": self.alignment, "tolerance": self.alignment_tolerance,
+                              "error": self.alignment_error, "error_deg": math.degrees(self.alignment_error),
+                              "aligned_wxyz": list(self.align_wxyz)},
+                "locks": {"translation": self.translation_locked, "rotation": self.rotation_locked},
+                "registration": {"frame": self.registration, "wxyz": list(self.registration_wxyz)},
+                "poses": self.poses}
+
+
+@dataclass(frozen=True)
+class CameraState:
+    """The scene's camera now: pose in the world (OpenCV convention: +z the view direction, +x
+    right, +y down in the image), vertical field of view (rad), aspect (width / height)."""
+
+    position: Vec
+    wxyz: Vec
+    fov: float
+    aspect: float
+
+    def to_json(self) -> dict:
+        return {"position": list(self.position), "wxyz": list(self.wxyz), "fov": self.fov, "aspect": self.aspect}
 
 
 @dataclass(frozen=True)
@@ -123,6 +160,8 @@ class Snapshot:
     constraints: tuple[ConstraintState, ...]
     solver: SolverState
     params: Params
+    operator_present: bool = True  # without an operator no master drives its robot
+    camera: CameraState | None = None
 
     def robot(self, name: str) -> RobotState:
         return next(r for r in self.robots if r.name == name)
@@ -137,4 +176,5 @@ class Snapshot:
         return {"scene": self.scene, "time": self.time, "steps": self.steps,
                 "robots": [r.to_json() for r in self.robots], "masters": [m.to_json() for m in self.masters],
                 "constraints": [c.to_json() for c in self.constraints], "solver": self.solver.to_json(),
-                "params": self.params.to_json()}
+                "params": self.params.to_json(), "operator_present": self.operator_present,
+                "camera": None if self.camera is None else self.camera.to_json()}
