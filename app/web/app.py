@@ -14,6 +14,7 @@ from fastapi.staticfiles import StaticFiles
 from ..service.registry import Registry
 from ..service.serve import ServerThread, bind_socket
 from .consoles import router as consoles_router
+from .device import router as device_router
 from .deps import STATIC_DIR, TOKEN_HELP, prefix
 from .errors import FiniteJSONResponse, install_error_handlers
 from .limits import SESSIONS_PER_MINUTE, BodyLimit, RateLimit
@@ -35,6 +36,7 @@ def create_app(registry: Registry, sessions_per_minute: int = SESSIONS_PER_MINUT
     app.include_router(api_router)
     app.include_router(links_router)
     app.include_router(consoles_router)
+    app.include_router(device_router)
     if STATIC_DIR.is_dir():
         app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
     _offline_docs(app)

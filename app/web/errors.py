@@ -72,6 +72,13 @@ ALLOWED = {
     "rate": "a number of events per second in (0, 60]",
     "count": "a whole number >= 1",
     "body": "a JSON object",
+    "angle": "a finite number within the jaw joint's limits (rad; m for a prismatic gripper)",
+    "present": "true or false",
+    "translation": "true or false",
+    "rotation": "true or false",
+    "mode": "offset or absolute",
+    "tolerance": "a number in (0, pi] rad",
+    "frame": "world, or camera when the scene declares a camera",
     **{k: v for k, v in LIVE_ALLOWED.items() if k != "wxyz"},  # constraint geometry (PATCH .../constraints/{cid})
 }
 
@@ -113,7 +120,7 @@ def _fields_at(request: Request, path: list[str]) -> list[str] | None:
 _FIELD = re.compile(r"^([A-Za-z_][\w.\[\]]*): (.*)$", re.S)
 
 
-def _from_message(msg: str) -> tuple[str | None, Any]:
+def field_and_allowed(msg: str) -> tuple[str | None, Any]:
     """(field, allowed) from a message of the form 'field: ...; allowed: ...' or '...must be X...'."""
     m = _FIELD.match(msg)
     field = m.group(1) if m else None
@@ -169,7 +176,7 @@ def install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(InputError)
     async def _input(request: Request, exc: InputError):
-        field, allowed = _from_message(str(exc))
+        field, allowed = field_and_allowed(str(exc))
         return FiniteJSONResponse(error_body(str(exc), field, allowed), status_code=422)
 
     @app.exception_handler(SceneError)

@@ -10,8 +10,8 @@ from ..service.config import MasterPose, Overrides, Params
 from ..sim.commands import MAX_STEPS_PER_CALL
 from ..sim.scene import DEFAULT_SCENE
 
-__all__ = ["Clutch", "ConstraintEdit", "ConstraintToggle", "CreateSession", "MasterPose", "Overrides", "Params",
-           "Step"]
+__all__ = ["Alignment", "Clutch", "ConstraintEdit", "ConstraintToggle", "CreateSession", "Jaw", "Locks", "MasterPose",
+           "OperatorPresence", "Overrides", "Params", "Registration", "Step"]
 
 
 class Strict(BaseModel):
@@ -56,3 +56,31 @@ class ConstraintEdit(Strict):
 
 class Step(Strict):
     steps: Annotated[StrictInt, Field(ge=1, le=MAX_STEPS_PER_CALL)] = 1
+
+
+class Jaw(Strict):
+    angle: FiniteFloat = Field(description="the jaw opening (rad; m for a prismatic gripper), within the jaw "
+                               "joint's limits")
+
+
+class OperatorPresence(Strict):
+    present: StrictBool = Field(description="false: no master drives its robot (the robots hold)")
+
+
+class Locks(Strict):
+    """Lock (true) or unlock (false) a master's translation and rotation; a missing one is unchanged."""
+
+    translation: StrictBool | None = None
+    rotation: StrictBool | None = None
+
+
+class Alignment(Strict):
+    """A master's orientation alignment; a missing field is unchanged."""
+
+    mode: str | None = Field(None, description="offset (keep the orientation offset of engaging) or absolute (the "
+                             "master must first match the tool's orientation)")
+    tolerance: FiniteFloat | None = Field(None, description="rad, in (0, pi]: how close an absolute alignment must be")
+
+
+class Registration(Strict):
+    frame: str = Field(description="world, or camera (the scene's camera: master +x is right in the image)")

@@ -25,7 +25,8 @@ from ..sim.snapshot import Snapshot
 from .deps import (Live, NewSession, Operator, base_url, describe, prefix, registry_of, scene_info, session_links,
                    state_json)
 from .errors import ApiError, finite
-from .models import Clutch, ConstraintEdit, CreateSession, MasterPose, Params, Step
+from .models import (Alignment, Clutch, ConstraintEdit, CreateSession, Jaw, Locks, MasterPose, OperatorPresence, Params,
+                     Registration, Step)
 from .pictures import scene_svg
 
 MAX_STREAM_RATE = 60.0
@@ -136,6 +137,59 @@ def put_clutch(live: Operator, name: str, body: Clutch) -> dict:
     _known_master(live, name)
     live.loop.set_clutch(name, body.engaged)
     return {"name": name, "engaged": body.engaged}
+
+
+@router.put("/sessions/{id}/masters/{name}/jaw", summary="Set a master's jaw command (operator)",
+            description="angle: the jaw opening, within the jaw joint's limits (rad; m for a prismatic gripper). "
+            "The jaw moves to it at the scene's jaw_rate while the master follows. Returns the command and the jaw "
+            "now.")
+def put_jaw(live: Operator, name: str, body: Jaw) -> dict:
+    _known_master(live, name)
+    live.loop.apply(commands.jaw(live.loop.rig, name, body.angle))
+    m = live.state().master(name)
+    return {"name": name, "jaw_command": m.jaw_command, "jaw": m.jaw}
+
+
+@router.put("/sessions/{id}/operator", summary="The operator is present, or away (operator)",
+            description="present: false and no master drives its robot (each is disabled, its robot holds under its "
+            "constraints); true and each follows again from where it is (absolute alignment: once aligned). "
+            "A scene with require_operator = true starts without an operator.")
+def put_operator(live: Operator, body: OperatorPresence) -> dict:
+    live.loop.apply(commands.operator_present(body.present))
+    snap = live.state()
+    return {"present": snap.operator_present, "masters": {m.name: m.state for m in snap.masters}}
+
+
+@router.put("/sessions/{id}/masters/{name}/lock", summary="Lock or unlock a master's translation and rotation "
+            "(operator)", description="A locked part of the desired pose holds its value at the moment of locking; "
+            "unlocking follows again from there (an unlocked rotation in absolute alignment realigns first).")
+def put_lock(live: Operator, name: str, body: Locks) -> dict:
+    _known_master(live, name)
+    live.loop.apply(commands.locks(live.scene, name, body.translation, body.rotation))
+    m = live.state().master(name)
+    return {"name": name, "translation": m.translation_locked, "rotation": m.rotation_locked, "state": m.state}
+
+
+@router.put("/sessions/{id}/masters/{name}/alignment", summary="A master's orientation alignment (operator)",
+            description="mode offset: the orientation offset of engaging is kept; absolute: after engaging (operator "
+            "present, clutch released) the master must come within tolerance (rad) of its tool's orientation in "
+            "its registration frame before it drives the tool (state aligning until then).")
+def put_alignment(live: Operator, name: str, body: Alignment) -> dict:
+    _known_master(live, name)
+    live.loop.apply(commands.alignment(live.scene, name, body.mode, body.tolerance))
+    m = live.state().master(name)
+    return {"name": name, "mode": m.alignment, "tolerance": m.alignment_tolerance, "state": m.state,
+            "error": m.alignment_error, "aligned_wxyz": list(m.align_wxyz)}
+
+
+@router.put("/sessions/{id}/masters/{name}/registration", summary="The frame a master moves in (operator)",
+            description="world, or camera: master motion in the scene camera's frame (+x right, +y down in the "
+            "image, +z the view direction). Changing it does not move the tool.")
+def put_registration(live: Operator, name: str, body: Registration) -> dict:
+    _known_master(live, name)
+    live.loop.apply(commands.registration(live.scene, name, body.frame))
+    m = live.state().master(name)
+    return {"name": name, "frame": m.registration, "wxyz": list(m.registration_wxyz)}
 
 
 @router.patch("/sessions/{id}/params", summary="Change parameters, any subset, all or nothing (operator)")

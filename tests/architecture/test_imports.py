@@ -17,6 +17,7 @@ PACKAGES = ("controller", "robots", "app")
 LAYERS = {  # a module may import modules of its own layer or of lower ones
     "controller": 0, "robots": 1, "app.sim": 2, "app.runtime": 3, "app.service": 4, "app.web": 5,
     "app.console": 5, "app.tools": 6, "app.cli": 7, "app.__main__": 8, "app": 8,
+    "app.device": 0,  # the device client: it talks to a server over a socket (see the test below)
 }
 SIBLINGS_APART = {("app.web", "app.console"), ("app.console", "app.web")}
 
@@ -121,3 +122,10 @@ def test_dependencies_point_one_way(graph):
 def test_app_holds_at_most_three_modules_directly():
     direct = sorted(p.name for p in (ROOT / "app").glob("*.py"))
     assert len(direct) <= 3, direct
+
+
+def test_the_device_client_imports_nothing_of_the_server(graph):
+    """app.device runs next to a device's driver: it may import only itself (and libraries)."""
+    outside = {f"{n} imports {d}" for n, deps in graph.items() if n.startswith("app.device")
+               for d in deps if not d.startswith("app.device")}
+    assert not outside, "\n".join(sorted(outside))

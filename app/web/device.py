@@ -1,0 +1,269 @@
+"""Input devices: a websocket per master with the force of eq. (7) sent back, and the gamepad page.
+
+    ws(s)://HOST/api/sessions/{id}/masters/{name}/device?token=TOKEN[&rate=HZ]
+
+The operator token as on every changing route (``?token=``, ``X-Operator-Token`` or
+``Authorization: Bearer``); without it the handshake gets 403, an unknown session or master
+404 (JSON bodies, as the API's). Messages are JSON text frames, SI units:
+
+* server -> client first: ``{"type": "hello", "session", "master", "robot", "dt", "rate",
+  "registration", "position", "wxyz", "state", "jaw": {"min", "max"} or null, "limits"}``
+  (the master's pose now: a device starts from it);
+* client -> server, up to 1 kHz: ``{"position": [x, y, z], "wxyz": [w, x, y, z], "t": s,
+  "jaw": rad (optional), "clutch": bool (optional)}``: one device sample, applied before the
+  next control period (``commands.device_sample``); ``t`` is the client's own clock;
+* server -> client, every control period (or at most ``rate`` a second): ``{"type": "period",
+  "t": the t of the last sample applied, "time", "steps", "force": [N, master coordinates],
+  "state", "tip": {"position", "wxyz"}, "jaw", "active": [constraint ids binding this
+  period], "poses": samples applied so far}``. ``t`` echoed lets the client time round trips;
+* a bad message gets ``{"type": "error", "error", "field", "allowed"}`` and changes nothing;
+  the socket stays open. More than ``MAX_STRIKES`` bad messages (one forgiven a second), or
+  samples above ``MAX_RATE`` a second, close it (1008, the reason).
+
+Replies come from the control loop's period ring (``runtime.stream``): each period's row
+carries the force, the tip pose, the constraints and the echoed stamp of the sample it used.
+
+``/device/{id}/{name}?token=TOKEN`` is the browser page for gamepads and 3D mice
+(``static/device.html``), which speaks this protocol.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import sys
+import time
+from html import escape
+
+from fastapi import APIRouter, Request, WebSocket
+from fastapi.responses import HTMLResponse, JSONResponse
+from starlette.websockets import WebSocketDisconnect
+
+from controller.follow import FOLLOW_STATES
+
+from ..runtime import LoopUnavailable
+from ..runtime.local import SWITCH_INTERVAL
+from ..service.registry import LiveSession
+from ..sim import commands
+from ..sim.errors import InputError
+from .deps import STATIC_DIR, TOKEN_HELP, prefix, registry_of
+from .errors import error_body, field_and_allowed
+
+router = APIRouter()
+
+MAX_MESSAGE = 4096  # bytes: a sample is ~150
+MAX_RATE = 2000.0  # samples / s (a device sends at most 1000)
+RATE_BURST = 500
+MAX_STRIKES = 20
+POLL = 0.0005  # s between looks at the period ring (the event loop's timer resolution is 1 ms)
+SAMPLE_KEYS = ("position", "wxyz", "t", "jaw", "clutch")
+REQUIRED = ("position", "wxyz", "t")
+
+
+def _deny(status: int, error: str, field: str, allowed) -> JSONResponse:
+    return JSONResponse(error_body(error, field, allowed), status_code=status)
+
+
+def _token(ws: WebSocket) -> str | None:
+    tok = ws.query_params.get("token") or ws.headers.get("x-operator-token")
+    auth = ws.headers.get("authorization", "")
+    return tok or (auth[7:].strip() if auth.lower().startswith("bearer ") else None)
+
+
+def _rate(text: str | None, dt: float) -> float | None:
+    """The requested reply rate (Hz), None for every period; ValueError when it is not a number in (0, 1/dt]."""
+    if text is None:
+        return None
+    r = float(text)
+    if not (math.isfinite(r) and 0.0 < r <= 1.0 / dt):
+        raise ValueError(r)
+    return r
+
+
+@router.websocket("/api/sessions/{id}/masters/{name}/device")
+async def device_socket(ws: WebSocket, id: str, name: str) -> None:
+    live = registry_of(ws).peek(id)
+    if live is None:
+        return await ws.send_denial_response(_deny(404, f"unknown session {id!r}", "id", None))
+    names = [m.name for m in live.scene.masters]
+    if name not in names:
+        return await ws.send_denial_response(_deny(404, f"unknown master {name!r} in session {id!r}", "name", names))
+    if not live.check_token(_token(ws)):
+        return await ws.send_denial_response(_deny(403, f"driving a master of session {id!r} needs its operator "
+                                                   "token", "token", TOKEN_HELP))
+    dt = live.scene.controller.dt
+    try:
+        rate = _rate(ws.query_params.get("rate"), dt)
+    except ValueError:
+        return await ws.send_denial_response(_deny(422, f"rate: {ws.query_params.get('rate')!r} is not a reply rate",
+                                                   "rate", f"a number of replies per second in (0, {1.0 / dt:g}]"))
+    await ws.accept()
+    live.touch()
+    sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL))  # a real-time path in this process
+    await DeviceStream(live, name, rate, registry_of(ws)).run(ws)
+
+
+class DeviceStream:
+    """One device socket: samples in (``receive``), period rows out (``send``)."""
+
+    def __init__(self, live: LiveSession, name: str, rate: float | None, registry):
+        self.live, self.loop, self.name, self.rate, self.registry = live, live.loop, name, rate, registry
+        self.errors: list[dict] = []
+        self.close_reason: str | None = None
+        self.strikes, self._strike_t = 0.0, time.monotonic()
+        self.tokens, self._token_t = float(RATE_BURST), time.monotonic()
+        self._fields = self._row_fields()
+
+    def _row_fields(self) -> tuple:
+        """Where this master's reply values sit in a period row."""
+        lay, scene = self.loop.period_layout, self.loop.scene
+        robot = next(m.robot for m in scene.masters if m.name == self.name)
+        at = lambda key: lay.slices[key].start  # noqa: E731
+        m, r = f"master/{self.name}/", f"robot/{robot}/"
+        return (at("time"), at("steps"), at(m + "stamp"), lay.slices[m + "force"], at(m + "state"), at(m + "jaw"),
+                at(m + "poses"), lay.slices[r + "tip_position"], lay.slices[r + "tip_wxyz"],
+                [(c.id, at(f"constraint/{c.id}/active")) for c in scene.constraints])
+
+    def hello(self) -> dict:
+        rig, scene, snap = self.loop.rig, self.loop.scene, self.loop.snapshot()
+        m = snap.master(self.name)
+        rng = rig.jaw_range(scene.robot_index(m.robot))
+        return {"type": "hello", "session": self.live.id, "master": self.name, "robot": m.robot,
+                "dt": scene.controller.dt, "rate": self.rate or 1.0 / scene.controller.dt,
+                "registration": m.registration, "position": list(m.position), "wxyz": list(m.wxyz), "state": m.state,
+                "jaw": None if rng is None else {"min": _finite(rng[0]), "max": _finite(rng[1])},
+                "limits": {"max_message_bytes": MAX_MESSAGE, "max_rate_hz": MAX_RATE, "strikes": MAX_STRIKES}}
+
+    async def run(self, ws: WebSocket) -> None:
+        await ws.send_text(json.dumps(self.hello()))
+        tasks = [asyncio.create_task(self.receive(ws)), asyncio.create_task(self.send(ws))]
+        try:
+            await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            for t in tasks:
+                t.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+            try:
+                await ws.close(1008 if self.close_reason else 1000, (self.close_reason or "")[:120])
+            except Exception:  # noqa: BLE001 - the client closed it already
+                pass
+
+    # ------------------------------------------------------------------ in
+    async def receive(self, ws: WebSocket) -> None:
+        while self.close_reason is None:
+            try:
+                msg = await ws.receive()
+            except WebSocketDisconnect:
+                return
+            if msg["type"] == "websocket.disconnect":
+                return
+            raw = msg.get("text") if msg.get("text") is not None else msg.get("bytes") or b""
+            self.sample(raw)
+
+    def sample(self, raw: str | bytes) -> None:
+        """Check one message and apply it, or queue an error (and count a strike)."""
+        if not self._take_token():
+            return self.strike(f"more than {MAX_RATE:g} samples a second", "rate", f"at most {MAX_RATE:g} a second")
+        if len(raw) > MAX_MESSAGE:
+            return self.strike(f"message of {len(raw)} bytes", "message", f"at most {MAX_MESSAGE} bytes")
+        try:
+            d = json.loads(raw)
+        except (ValueError, UnicodeDecodeError):
+            return self.strike("the message is not JSON", "message", "a JSON object: " + ", ".join(SAMPLE_KEYS))
+        if not isinstance(d, dict) or not all(k in d for k in REQUIRED) or not set(d) <= set(SAMPLE_KEYS):
+            got = sorted(d) if isinstance(d, dict) else type(d).__name__
+            return self.strike(f"a sample needs {', '.join(REQUIRED)} (and may have jaw, clutch), got {got}",
+                               "message", ", ".join(SAMPLE_KEYS))
+        try:
+            c = commands.device_sample(self.loop.rig, self.name, d["position"], d["wxyz"], d["t"], d.get("jaw"),
+                                       d.get("clutch"))
+        except InputError as exc:
+            field, allowed = field_and_allowed(str(exc))
+            return self.strike(str(exc), field, allowed)
+        try:
+            self.loop.apply(c)
+        except LoopUnavailable as exc:  # not the client's fault: no strike
+            self.errors.append(error_body(str(exc), "control", "retry after a second", type="error"))
+
+    def _take_token(self) -> bool:
+        now = time.monotonic()
+        self.tokens = min(RATE_BURST, self.tokens + (now - self._token_t) * MAX_RATE)
+        self._token_t = now
+        if self.tokens < 1.0:
+            return False
+        self.tokens -= 1.0
+        return True
+
+    def strike(self, error: str, field: str | None, allowed) -> None:
+        now = time.monotonic()
+        self.strikes = max(0.0, self.strikes - (now - self._strike_t)) + 1.0
+        self._strike_t = now
+        self.errors.append(error_body(error, field, allowed, type="error"))
+        if self.strikes > MAX_STRIKES:
+            self.close_reason = f"more than {MAX_STRIKES} bad messages; the last: {error}"
+
+    # ------------------------------------------------------------------ out
+    async def send(self, ws: WebSocket) -> None:
+        ring = self.loop.period_ring
+        with ring.reader() as reader:
+            last_time = -math.inf
+            while self.close_reason is None:
+                if self.errors:
+                    errors, self.errors = self.errors, []
+                    for e in errors:
+                        await ws.send_text(json.dumps(e))
+                gone = self._gone()
+                if gone:
+                    self.close_reason = gone
+                    return
+                for row in reader.take():
+                    t = float(row[self._fields[0]])
+                    if self.rate is None or t - last_time >= 0.999 / self.rate:  # simulated time: stepped ones too
+                        last_time = t
+                        await ws.send_text(self.reply(row.tolist()))
+                await asyncio.sleep(POLL)
+
+    def _gone(self) -> str | None:
+        live = self.registry.peek(self.live.id)
+        if live is not self.live:
+            return "the session was deleted"
+        if live.loop is not self.loop:
+            return "the session switched to another scene: reconnect"
+        return None
+
+    def reply(self, row: list[float]) -> str:
+        """One period row as the reply message (module docstring)."""
+        t_i, n_i, stamp_i, force, state_i, jaw_i, poses_i, tip_p, tip_r, active = self._fields
+        stamp, jaw = row[stamp_i], row[jaw_i]
+        return json.dumps({
+            "type": "period", "t": None if stamp != stamp else stamp, "time": row[t_i], "steps": int(row[n_i]),
+            "force": row[force], "state": FOLLOW_STATES[int(row[state_i])],
+            "tip": {"position": row[tip_p], "wxyz": row[tip_r]}, "jaw": None if jaw != jaw else jaw,
+            "active": [cid for cid, k in active if row[k] > 0.5], "poses": int(row[poses_i])})
+
+
+def _finite(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
+# ---------------------------------------------------------------------------- the page
+@router.get("/device/{id}/{name}", summary="The gamepad and 3D-mouse page of a master (needs the token)",
+            tags=["links"], response_class=HTMLResponse)
+def device_page(id: str, name: str, request: Request) -> HTMLResponse:
+    live = registry_of(request).get(id)
+    names = [m.name for m in live.scene.masters]
+    if name not in names:
+        return HTMLResponse(f"<p>unknown master {escape(name)!s}; masters: {escape(', '.join(names))}</p>",
+                            status_code=404)
+    if not live.check_token(request.query_params.get("token")):
+        return HTMLResponse(f"""<!doctype html><html lang="en"><meta charset="utf-8"><title>Operator access needed</title>
+<body style="font-family:system-ui,sans-serif;max-width:44em;margin:3em auto"><h1>This page needs the operator link</h1>
+<p>Driving master <code>{escape(name)}</code> of session <code>{escape(id)}</code> needs the session's operator
+token: open the link from the operator console's Teleoperation panel (it ends in <code>?token=...</code>).</p>
+</body></html>""", status_code=403, headers={"Cache-Control": "no-store"})
+    page = (STATIC_DIR / "device.html").read_text(encoding="utf-8")
+    head = (f'<base href="{escape(prefix(request))}/">\n<meta name="vfi-session" content="{escape(id)}">\n'
+            f'<meta name="vfi-master" content="{escape(name)}">')
+    return HTMLResponse(page.replace("<head>", "<head>\n" + head, 1),
+                        headers={"Cache-Control": "no-store", "Referrer-Policy": "no-referrer"})
