@@ -84,10 +84,12 @@ class ChildLoop:
 
 
 def child_main(conn, scene: dict, initial: Sequence[Command], snapshot_period: float,
-               checkpoint: dict | None, paused: bool, priority: int, ring: tuple[str, int, int] | None = None) -> None:
+               checkpoint: dict | None, paused: bool, priority: int, ring: tuple[str, int, int] | None = None,
+               ring_signal=None) -> None:
     """The child process: the session (restored from ``checkpoint`` if given, then the
     commands ``initial``), stepped in real time, writing its period rows to the parent's ring
-    ``ring`` (name, row size, capacity). Ctrl-C in a terminal reaches the whole process
+    ``ring`` (name, row size, capacity) and signalling them on ``ring_signal`` (the write end of the
+    ring's commit pipe, a Connection). Ctrl-C in a terminal reaches the whole process
     group; the parent stops the child (or the child ends when the pipe closes), so the child
     ignores it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -97,7 +99,7 @@ def child_main(conn, scene: dict, initial: Sequence[Command], snapshot_period: f
             session.restore(checkpoint)
         for c in initial:
             session.apply(c)
-        rows = None if ring is None else PeriodRing.attach(*ring)
+        rows = None if ring is None else PeriodRing.attach(*ring, signal=None if ring_signal is None else ring_signal.fileno())
         ChildLoop(session, conn, snapshot_period, paused, priority, rows).loop.run()
     except (BrokenPipeError, EOFError, ConnectionError):  # the parent went away
         pass

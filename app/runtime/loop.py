@@ -59,6 +59,15 @@ def raise_priority(prio: int) -> bool:
     return True
 
 
+def drop_priority() -> None:
+    """The calling thread back to the normal scheduling policy (after ``raise_priority``)."""
+    if hasattr(os, "sched_setscheduler"):
+        try:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        except OSError:
+            pass
+
+
 def _median(values) -> float:
     s = sorted(values)
     return s[len(s) // 2] if s else 0.0

@@ -38,6 +38,7 @@ import dataclasses
 import itertools
 import logging
 import multiprocessing as mp
+import os
 import signal
 import threading
 import time
@@ -103,7 +104,11 @@ class ProcessLoop(CommandMethods):
     def __init__(self, scene: Scene, initial: Sequence[Command] = (), snapshot_period: float = 1.0 / 60.0):
         self.scene, self.rig = scene, Rig(scene)
         self.period_layout = PeriodLayout.for_scene(scene, self.rig.robots)
-        self.period_ring = PeriodRing.shared(self.period_layout.size)  # every child writes here, restarts too
+        # every child writes here, restarts too; each commit signalled on a pipe whose write end the child gets
+        self._signal = control_context().Pipe(duplex=False)
+        for c in self._signal:
+            os.set_blocking(c.fileno(), False)
+        self.period_ring = PeriodRing.shared(self.period_layout.size, signal_fd=self._signal[0].fileno())
         self.snapshot_period = snapshot_period
         self.command_error: str | None = None  # the last unanswered command that failed
         self._initial = list(initial)
@@ -155,6 +160,8 @@ class ProcessLoop(CommandMethods):
             if proc.is_alive():
                 proc.kill()
         self.period_ring.close(unlink=True)
+        for c in self._signal:
+            c.close()
 
     def apply(self, command: Command) -> None:
         if isinstance(command, Reset) and self._status.state == "failed":
@@ -203,7 +210,8 @@ class ProcessLoop(CommandMethods):
         proc = ctx.Process(target=child_main, name=f"control-{self.scene.id}", daemon=True,
                            args=(child, self.scene.model_dump(), list(initial), self.snapshot_period, checkpoint,
                                  paused, priority_wanted(),
-                                 (self.period_ring.name, self.period_ring.size, self.period_ring.capacity)))
+                                 (self.period_ring.name, self.period_ring.size, self.period_ring.capacity),
+                                 self._signal[1]))
         proc.start()
         child.close()
         answered = conn.poll(START_TIMEOUT)
@@ -311,7 +319,7 @@ class ProcessLoop(CommandMethods):
                 if fresh is not None:
                     self._launch(fresh, None, False)
                 else:
-                    self._launch(list(self._poses.values()), self._checkpoint, self._stats.paused)
+                    self._launch(self._unseen_poses(), self._checkpoint, self._stats.paused)
             except (RuntimeError, OSError) as exc:
                 self._died(f"could not be restarted: {exc}")
                 if self._status.state == "failed":
@@ -322,6 +330,13 @@ class ProcessLoop(CommandMethods):
                                                    pid=self._proc.pid)
             self._settle_fresh()
             return
+
+    def _unseen_poses(self) -> list[SetMasterPose]:
+        """The latest pose of each master that the last checkpoint does not hold already (sent
+        after it: the dead child applied it, its successor must too; the others would count twice)."""
+        held = (self._checkpoint or {}).get("masters", {})
+        return [c for n, c in self._poses.items()
+                if n not in held or (list(c.position), list(c.wxyz)) != (held[n]["position"], held[n]["wxyz"])]
 
     def _settle_fresh(self) -> None:
         with self._lock:

@@ -10,23 +10,41 @@ so a row overwritten while it was copied is counted as lost, never returned torn
 the server's process reads it (the pipe carries commands and snapshots, not 1 kHz rows).
 The loop writes rows only while the ring has a reader (``wanted``): nobody pays for them
 otherwise. Readers live in the process that made the ring.
+
+A reader that must answer as soon as a row is there (a device stream: the force goes back
+within the period) waits on ``signal_fd`` instead of polling: while the ring has a ``waiter``,
+every commit writes one byte to a pipe (non-blocking: a full pipe is skipped, never waited
+for), so the reader's event loop wakes when the row is committed. The ring of a control
+process gets the pipe's write end in the child (``attach(..., signal=fd)``).
 """
 
 from __future__ import annotations
 
+import os
 import threading
 from multiprocessing import shared_memory
 
 import numpy as np
 
 CAPACITY = 4096  # rows: 4 s of periods at 1 kHz
-HEADER = 3  # float64 words: count, row size, readers
+HEADER = 4  # float64 words: count, row size, readers, waiters
+
+
+def signal_pipe() -> tuple[int, int]:
+    """A pipe (read fd, write fd), both ends non-blocking."""
+    r, w = os.pipe()
+    os.set_blocking(r, False)
+    os.set_blocking(w, False)
+    return r, w
 
 
 class PeriodRing:
-    """``capacity`` rows of ``size`` floats (in shared memory when built by ``shared``/``attach``)."""
+    """``capacity`` rows of ``size`` floats (in shared memory when built by ``shared``/``attach``).
+    ``signal``: (read fd, write fd) of the commit signal; None: a pipe of its own (in-process);
+    either end may be None where it is not used (the write end lives in the control process)."""
 
-    def __init__(self, size: int, capacity: int = CAPACITY, buffer=None, shm: shared_memory.SharedMemory | None = None):
+    def __init__(self, size: int, capacity: int = CAPACITY, buffer=None, shm: shared_memory.SharedMemory | None = None,
+                 signal: tuple[int | None, int | None] | None = None):
         slots = capacity + 1  # one more than the readable rows: the slot being written
         words = HEADER + slots * size
         self._shm = shm
@@ -34,21 +52,26 @@ class PeriodRing:
         self._count = mem[0:1]  # float64 holds counts exactly up to 2**53 periods (285 000 years at 1 kHz)
         mem[1] = size
         self._readers = mem[2:3]
+        self._waiters = mem[3:4]
+        self._own_signal = signal is None
+        self.signal_fd, self._signal_w = signal_pipe() if signal is None else signal
         self._lock = threading.Lock()  # readers come and go in several threads of one process
         self.rows = mem[HEADER:].reshape(slots, size)
         self.size, self.capacity, self.slots = size, capacity, slots
 
     @classmethod
-    def shared(cls, size: int, capacity: int = CAPACITY) -> PeriodRing:
-        """A new ring in shared memory (its ``name`` lets another process ``attach``)."""
+    def shared(cls, size: int, capacity: int = CAPACITY, signal_fd: int | None = None) -> PeriodRing:
+        """A new ring in shared memory (its ``name`` lets another process ``attach``), read here,
+        its commits signalled on ``signal_fd`` by the process that writes it."""
         shm = shared_memory.SharedMemory(create=True, size=8 * (HEADER + (capacity + 1) * size))
-        return cls(size, capacity, shm.buf, shm)
+        return cls(size, capacity, shm.buf, shm, (signal_fd, None))
 
     @classmethod
-    def attach(cls, name: str, size: int, capacity: int = CAPACITY) -> PeriodRing:
-        """The ring ``name`` made by another process (which owns it and unlinks it)."""
+    def attach(cls, name: str, size: int, capacity: int = CAPACITY, signal: int | None = None) -> PeriodRing:
+        """The ring ``name`` made by another process (which owns it and unlinks it), written
+        here; ``signal``: the write end of its commit signal."""
         shm = shared_memory.SharedMemory(name=name)  # a child shares its parent's resource tracker
-        return cls(size, capacity, shm.buf, shm)
+        return cls(size, capacity, shm.buf, shm, (None, signal))
 
     @property
     def name(self) -> str | None:
@@ -70,6 +93,21 @@ class PeriodRing:
 
     def commit(self) -> None:
         self._count[0] += 1
+        if self._waiters[0] > 0.0 and self._signal_w is not None:
+            try:
+                os.write(self._signal_w, b"\1")
+            except (BlockingIOError, OSError):  # a full pipe: the waiter is behind and will take all rows
+                pass
+
+    def wait(self) -> None:
+        """Signal commits on ``signal_fd`` from now on (until ``unwait``): for a reader that
+        waits on that fd (and drains it) rather than polling."""
+        with self._lock:
+            self._waiters[0] += 1.0
+
+    def unwait(self) -> None:
+        with self._lock:
+            self._waiters[0] = max(0.0, self._waiters[0] - 1.0)
 
     def reader(self, from_start: bool = False) -> PeriodReader:
         """A reader of the rows written from now on (or of those still in the ring); close it
@@ -83,8 +121,12 @@ class PeriodRing:
             self._readers[0] = max(0.0, self._readers[0] - 1.0)
 
     def close(self, unlink: bool = False) -> None:
+        if self._own_signal and self.signal_fd is not None:
+            os.close(self.signal_fd)
+            os.close(self._signal_w)
+            self.signal_fd = self._signal_w = None
         if self._shm is not None:
-            self.rows = self._count = self._readers = None
+            self.rows = self._count = self._readers = self._waiters = None
             self._shm.close()
             if unlink:
                 self._shm.unlink()

@@ -21,7 +21,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from controller import normalize_quaternion
 from controller.solvers import available_solvers
 
 from .errors import InputError
@@ -186,13 +185,26 @@ def vector(value: Any, n: int, field: str) -> np.ndarray:
     """n finite numbers, or InputError naming ``field``."""
     try:
         a = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputError(f"{field}: expected {n} numbers, got {value!r}") from None
     if a.shape != (n,):
         raise InputError(f"{field}: expected {n} numbers, got {a.size}")
     if not np.all(np.isfinite(a)):
         raise InputError(f"{field}: every value must be finite (no NaN or infinity), got {a.tolist()}")
     return a
+
+
+def numbers(value: Any, n: int, field: str) -> tuple[float, ...]:
+    """``vector`` as a tuple; the common input (a list of n finite plain numbers, e.g. a device's
+    1 kHz samples) without numpy."""
+    if type(value) in (list, tuple) and len(value) == n and all(type(x) in (int, float) for x in value):
+        try:
+            out = tuple(map(float, value))
+        except OverflowError:
+            out = ()
+        if out and all(map(math.isfinite, out)):
+            return out
+    return tuple(vector(value, n, field).tolist())
 
 
 def _known(names: list[str], name: str, what: str) -> None:
@@ -206,12 +218,11 @@ def _bool(value: Any, field: str) -> bool:
     return value
 
 
-def within_workspace(scene, p: np.ndarray, field: str = "position") -> np.ndarray:
-    """``p`` (m) if it is within the scene's workspace bound (``world.workspace_radius`` from
-    the world origin), else InputError naming the bound."""
+def within_workspace(scene, p, field: str = "position"):
+    """``p`` (m, 3 finite numbers) if it is within the scene's workspace bound
+    (``world.workspace_radius`` from the world origin), else InputError naming the bound."""
     bound = scene.world.workspace_radius
-    big = float(np.max(np.abs(p)))
-    dist = big * float(np.linalg.norm(p / big)) if big > 0.0 else 0.0  # scaled: no overflow near 1e308
+    dist = math.hypot(*p)  # scaled inside: no overflow near 1e308
     if not dist <= bound:
         raise InputError(f"{field}: {dist:.6g} m from the world origin is outside the workspace bound of "
                          f"{bound:g} m (world.workspace_radius of scene {scene.id!r}); "
@@ -223,14 +234,13 @@ def master_pose(scene, name: str, position: Any, wxyz: Any, t: Any = None) -> Se
     """A master pose within the workspace bound; a non-unit quaternion is normalised (it must
     not be zero); ``t`` an optional finite time stamp of the input (s)."""
     _known([m.name for m in scene.masters], name, "master")
-    p = within_workspace(scene, vector(position, 3, "position"))
-    r = vector(wxyz, 4, "wxyz")
-    try:
-        r = normalize_quaternion(r)
-    except ValueError:
-        raise InputError(f"wxyz: a rotation [w, x, y, z] must have a non-zero norm, got {r.tolist()}") from None
-    stamp = None if t is None else float(vector(t, 1, "t")[0])
-    return SetMasterPose(name, tuple(p.tolist()), tuple(r.tolist()), stamp)
+    p = within_workspace(scene, numbers(position, 3, "position"))
+    r = numbers(wxyz, 4, "wxyz")
+    norm = math.hypot(*r)
+    if not norm >= 1e-9:
+        raise InputError(f"wxyz: a rotation [w, x, y, z] must have a non-zero norm, got {list(r)}")
+    stamp = None if t is None else (t if type(t) is float and math.isfinite(t) else float(vector(t, 1, "t")[0]))
+    return SetMasterPose(name, p, tuple(x / norm for x in r), stamp)
 
 
 def clutch(scene, name: str, engaged: Any) -> SetClutch:

@@ -22,6 +22,11 @@ The operator token as on every changing route (``?token=``, ``X-Operator-Token``
 
 Replies come from the control loop's period ring (``runtime.stream``): each period's row
 carries the force, the tip pose, the constraints and the echoed stamp of the sample it used.
+The event loop reads the ring when its commit signal says a row is there (``RowSignal``: one
+reader of the ring's pipe per ring, fanned out to the streams on it), not by polling; while a
+stream is open the event loop's thread runs at a real-time priority just below the control
+loop's (where the OS allows it; ``VFI_TELEOP_RT_PRIORITY=0`` turns both off), so a sample and
+its reply are not kept waiting behind the other processes of a busy machine.
 
 ``/device/{id}/{name}?token=TOKEN`` is the browser page for gamepads and 3D mice
 (``static/device.html``), which speaks this protocol.
@@ -32,6 +37,7 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+import os
 import sys
 import time
 from html import escape
@@ -44,6 +50,8 @@ from controller.follow import FOLLOW_STATES
 
 from ..runtime import LoopUnavailable
 from ..runtime.local import SWITCH_INTERVAL
+from ..runtime.loop import drop_priority, priority_wanted, raise_priority
+from ..runtime.stream import PeriodRing
 from ..service.registry import LiveSession
 from ..sim import commands
 from ..sim.errors import InputError
@@ -56,7 +64,7 @@ MAX_MESSAGE = 4096  # bytes: a sample is ~150
 MAX_RATE = 2000.0  # samples / s (a device sends at most 1000)
 RATE_BURST = 500
 MAX_STRIKES = 20
-POLL = 0.0005  # s between looks at the period ring (the event loop's timer resolution is 1 ms)
+TICK = 0.05  # s: how often a stream checks that its session is still there
 SAMPLE_KEYS = ("position", "wxyz", "t", "jaw", "clutch")
 REQUIRED = ("position", "wxyz", "t")
 
@@ -101,7 +109,64 @@ async def device_socket(ws: WebSocket, id: str, name: str) -> None:
     await ws.accept()
     live.touch()
     sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL))  # a real-time path in this process
-    await DeviceStream(live, name, rate, registry_of(ws)).run(ws)
+    _realtime_streams(+1)
+    try:
+        await DeviceStream(live, name, rate, registry_of(ws)).run(ws)
+    finally:
+        _realtime_streams(-1)
+
+
+_open_streams = 0
+
+
+def _realtime_streams(change: int) -> None:
+    """Count the open streams; the first raises the event loop thread's priority, the last drops it."""
+    global _open_streams
+    _open_streams += change
+    prio = priority_wanted() - 1  # below the control loop's: a period is never late for a reply
+    if change > 0 and _open_streams == 1 and prio > 0:
+        raise_priority(prio)
+    elif change < 0 and _open_streams == 0 and prio > 0:
+        drop_priority()
+
+
+class RowSignal:
+    """A ring's commit signal in this event loop, shared by the streams reading that ring: one
+    reader of the pipe sets each subscriber's event."""
+
+    _open: dict[int, RowSignal] = {}
+
+    def __init__(self, ring: PeriodRing):
+        self.ring, self.events = ring, set()
+        ring.wait()
+        asyncio.get_running_loop().add_reader(ring.signal_fd, self._ready)
+
+    def _ready(self) -> None:
+        try:
+            while os.read(self.ring.signal_fd, 65536):
+                pass
+        except (BlockingIOError, OSError):
+            pass
+        for e in self.events:
+            e.set()
+
+    @classmethod
+    def subscribe(cls, ring: PeriodRing, event: asyncio.Event) -> None:
+        sig = cls._open.get(id(ring))
+        if sig is None:
+            sig = cls._open[id(ring)] = cls(ring)
+        sig.events.add(event)
+
+    @classmethod
+    def unsubscribe(cls, ring: PeriodRing, event: asyncio.Event) -> None:
+        sig = cls._open.get(id(ring))
+        if sig is None:
+            return
+        sig.events.discard(event)
+        if not sig.events:
+            del cls._open[id(ring)]
+            asyncio.get_running_loop().remove_reader(ring.signal_fd)
+            ring.unwait()
 
 
 class DeviceStream:
@@ -137,7 +202,9 @@ class DeviceStream:
 
     async def run(self, ws: WebSocket) -> None:
         await ws.send_text(json.dumps(self.hello()))
-        tasks = [asyncio.create_task(self.receive(ws)), asyncio.create_task(self.send(ws))]
+        self.wake = asyncio.Event()
+        tasks = [asyncio.create_task(self.receive(ws)), asyncio.create_task(self.send(ws)),
+                 asyncio.create_task(self.tick())]
         try:
             await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
         finally:
@@ -185,6 +252,7 @@ class DeviceStream:
             self.loop.apply(c)
         except LoopUnavailable as exc:  # not the client's fault: no strike
             self.errors.append(error_body(str(exc), "control", "retry after a second", type="error"))
+            self.wake.set()
 
     def _take_token(self) -> bool:
         now = time.monotonic()
@@ -202,27 +270,39 @@ class DeviceStream:
         self.errors.append(error_body(error, field, allowed, type="error"))
         if self.strikes > MAX_STRIKES:
             self.close_reason = f"more than {MAX_STRIKES} bad messages; the last: {error}"
+        self.wake.set()
 
     # ------------------------------------------------------------------ out
+    async def tick(self) -> None:
+        """Wake the sender now and then: the session may be gone while no row comes."""
+        while True:
+            await asyncio.sleep(TICK)
+            self.wake.set()
+
     async def send(self, ws: WebSocket) -> None:
         ring = self.loop.period_ring
-        with ring.reader() as reader:
-            last_time = -math.inf
-            while self.close_reason is None:
-                if self.errors:
-                    errors, self.errors = self.errors, []
-                    for e in errors:
-                        await ws.send_text(json.dumps(e))
-                gone = self._gone()
-                if gone:
-                    self.close_reason = gone
-                    return
-                for row in reader.take():
-                    t = float(row[self._fields[0]])
-                    if self.rate is None or t - last_time >= 0.999 / self.rate:  # simulated time: stepped ones too
-                        last_time = t
-                        await ws.send_text(self.reply(row.tolist()))
-                await asyncio.sleep(POLL)
+        RowSignal.subscribe(ring, self.wake)
+        try:
+            with ring.reader() as reader:
+                last_time = -math.inf
+                while self.close_reason is None:
+                    await self.wake.wait()
+                    self.wake.clear()
+                    if self.errors:
+                        errors, self.errors = self.errors, []
+                        for e in errors:
+                            await ws.send_text(json.dumps(e))
+                    gone = self._gone()
+                    if gone:
+                        self.close_reason = gone
+                        return
+                    for row in reader.take():
+                        t = float(row[self._fields[0]])
+                        if self.rate is None or t - last_time >= 0.999 / self.rate:  # simulated time: stepped too
+                            last_time = t
+                            await ws.send_text(self.reply(row.tolist()))
+        finally:
+            RowSignal.unsubscribe(ring, self.wake)
 
     def _gone(self) -> str | None:
         live = self.registry.peek(self.live.id)

@@ -64,3 +64,50 @@ def test_rows_written_by_another_process_arrive_whole():
         assert len(seen) + reader.lost == n and seen[-1] == n - 1
     finally:
         ring.close(unlink=True)
+
+
+def _drain(fd: int) -> int:
+    import os
+    try:
+        return len(os.read(fd, 65536))
+    except BlockingIOError:
+        return 0
+
+
+def test_commits_are_signalled_only_while_someone_waits():
+    ring = PeriodRing(2, capacity=8)
+    try:
+        ring.commit()
+        assert _drain(ring.signal_fd) == 0  # nobody waits: no byte written
+        ring.wait()
+        for _ in range(3):
+            ring.commit()
+        assert _drain(ring.signal_fd) == 3
+        ring.unwait()
+        ring.commit()
+        assert _drain(ring.signal_fd) == 0
+    finally:
+        ring.close()
+
+
+def test_a_control_process_signals_its_rows_to_the_parent():
+    """The ProcessLoop's ring: the child writes, the parent's fd becomes readable per row."""
+    import select
+
+    from app.runtime import ProcessLoop
+    from app.sim.scene import load_scene
+
+    loop = ProcessLoop(load_scene("dvrk_peg_transfer")).start()
+    try:
+        ring = loop.period_ring
+        with ring.reader() as reader:
+            ring.wait()
+            got = 0
+            for _ in range(50):  # each wake-up brings the rows the child committed meanwhile
+                assert select.select([ring.signal_fd], [], [], 1.0)[0], "no signal within 1 s"
+                _drain(ring.signal_fd)
+                got += len(reader.take())
+            ring.unwait()
+        assert got >= 50
+    finally:
+        loop.stop()
