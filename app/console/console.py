@@ -9,10 +9,11 @@ this module's render thread reads ``loop.snapshot()`` at ``RENDER_HZ`` and sends
 changed, inside ``server.atomic()``. GUI widgets send commands likewise (``panel``). Every
 viser client sees the same scene and panel.
 
-Shown per frame (see ``world`` for geometry and colours): the robots, the force Gamma of
-eq. (7) as an arrow at each master gizmo (``ARROW_M_PER_N``) with a label in N, the tracking
-error as a line tool tip -> desired position with a label in mm, a faint ghost of the desired
-tool pose.
+Shown per frame (see ``world`` for geometry and colours): the robots with their jaws, the
+master handles in their registration frames with the force Gamma of eq. (7) as an arrow
+(``masters``), the tracking error as a line tool tip -> desired position with a label in mm, a
+faint ghost of the desired tool pose, and the scene's camera (``endoscope``: its frustum, or
+the browsers' view through it).
 """
 
 from __future__ import annotations
@@ -31,8 +32,10 @@ import viser
 
 from ..runtime import ControlLoop, LoopUnavailable
 from ..sim.errors import InputError
-from ..sim.snapshot import MasterState, Snapshot
+from ..sim.snapshot import Snapshot
+from .endoscope import Endoscope
 from .gate import Gate
+from .masters import MasterHandles
 from .panel import Panel, PanelActions
 from .plots import Plots
 from .editing import ShapeGizmos
@@ -47,12 +50,8 @@ WATCH_RENDER_HZ = 20.0  # a watch view (many tabs, each frame encoded per tab) a
 WATCH_ROBOT_HZ = 10.0
 STATUS_HZ = 2.0
 CONTROL_HZ = 10.0  # how often the banner checks the control loop
-ARROW_M_PER_N = 0.01  # force arrow length: 1 cm per newton
-ARROW_MIN_N = 0.01  # smaller forces hide the arrow
 ERROR_MIN_MM = 0.3  # smaller tracking errors hide their line and label
 DRIVE_HOLD_S = 0.5  # a gizmo driven less than this ago is not moved to the snapshot's master pose
-GIZMO_SCALE = 0.04
-FORCE_COLOR = (230, 90, 20)
 ERROR_COLOR = (200, 30, 160)
 GHOST_COLOR = (120, 200, 120)
 
@@ -64,13 +63,16 @@ class Console:
     the console then shows; without it the scene menu is disabled. The server listens on
     ``host`` (the registry passes 127.0.0.1: browsers reach it through the web server's relay,
     which asks ``admit`` about every message a browser sends). A watch view (``read_only``)
-    renders at ``WATCH_RENDER_HZ``.
+    renders at ``WATCH_RENDER_HZ``. ``device_link(master)``: the URL of a master's gamepad page
+    (relative to the console's page), linked from the panel.
     """
 
     def __init__(self, loop: ControlLoop, host: str = "127.0.0.1", port: int = 0, read_only: bool = False,
                  scene_choices: list[str] | None = None,
-                 on_switch_scene: Callable[[str], ControlLoop] | None = None):
+                 on_switch_scene: Callable[[str], ControlLoop] | None = None,
+                 device_link: Callable[[str], str] | None = None):
         self.read_only = read_only
+        self.device_link = device_link
         self.render_hz, self.robot_hz = (WATCH_RENDER_HZ, WATCH_ROBOT_HZ) if read_only else (RENDER_HZ, ROBOT_HZ)
         self.gate = Gate(read_only)
         self.on_switch_scene = on_switch_scene
@@ -87,6 +89,8 @@ class Console:
         self._lock = threading.RLock()  # render frame vs attach
         self._gen = 0
         self._built = False
+        self.endoscope: Endoscope | None = None
+        self.server.on_client_connect(self._connected)
         self.attach(loop)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._render_loop, name="console-render", daemon=True)
@@ -123,6 +127,25 @@ class Console:
             self._driven.pop(name, None)  # the gizmo goes back to the master's pose
             self.panel.error(str(exc))
 
+    def align(self, name: str) -> None:
+        """Turn master ``name``'s handle to its tool's orientation (in its registration frame), as
+        the dVRK's motors turn the MTM: what an absolute alignment waits for."""
+        m = self.loop.snapshot().master(name)
+        g = self.gizmos[name]
+        self.drive_master(name, np.asarray(g.position), np.asarray(m.align_wxyz))
+        set_pose(g, wxyz=m.align_wxyz)
+
+    def set_endoscope(self, on: bool) -> None:
+        """The endoscope view on (every browser looks through the scene's camera) or off."""
+        if self.endoscope is None:
+            raise InputError("endoscope: this scene declares no camera")
+        with self._lock:
+            self.endoscope.set_view(on)
+
+    def _connected(self, client) -> None:
+        if self.endoscope is not None and self.endoscope.on:
+            self.endoscope.apply(client)
+
     def attach(self, loop: ControlLoop) -> None:
         """Show ``loop`` (after a scene switch): rebuild robots, constraint shapes, GUI."""
         with self._lock:
@@ -145,12 +168,17 @@ class Console:
                               for i, (r, spec) in enumerate(zip(loop.rig.robots, loop.scene.robots)) if spec.tool}
                 self.shape_gizmos = None if self.read_only else ShapeGizmos(
                     scene, loop, snap, f"{root}/shape_gizmos", lambda msg: self.panel.error(msg))
+                self.endoscope = None if snap.camera is None else Endoscope(self.server, snap.camera, root)
                 actions = PanelActions(self.switch_scene, self.reset, self.notify,
-                                       self.shape_gizmos.show if self.shape_gizmos else None)
+                                       self.shape_gizmos.show if self.shape_gizmos else None,
+                                       None if self.read_only else self.align, self.set_endoscope,
+                                       None if self.read_only else self.device_link)
                 self.panel = Panel(self.server.gui, loop, snap, self.read_only, self.scene_choices, actions)
                 with self.panel.plots_folder:
                     self.plots = Plots(self.server.gui, snap, dict(self.cons.zone), self.render_hz)
-                self._add_masters(scene, snap, root)
+                self.handles = MasterHandles(scene, snap, root, self.read_only, self._dragged)
+                self.gizmos, self.arrows, self.force_labels = self.handles.gizmos, self.handles.arrows, \
+                    self.handles.force_labels
                 self._add_tool_marks(scene, snap, root)
             self._driven: dict[str, float] = {}
             self._last_snap: Snapshot | None = None
@@ -215,34 +243,9 @@ class Console:
         cam.up = (0.0, 0.0, 1.0)
         cam.near = 0.005
 
-    def _add_masters(self, scene, snap: Snapshot, root: str) -> None:
-        self.gizmos: dict[str, Any] = {}
-        self.arrows: dict[str, Any] = {}
-        self.force_labels: dict[str, Any] = {}
-        self._arrow_sent: dict[str, tuple] = {}
-        for m in snap.masters:
-            name = m.name
-            if self.read_only:
-                g = scene.add_frame(f"{root}/masters/{name}", axes_length=0.02, axes_radius=0.001,
-                                    position=m.position, wxyz=m.wxyz)
-            else:
-                g = scene.add_transform_controls(f"{root}/masters/{name}", scale=GIZMO_SCALE, position=m.position,
-                                                 wxyz=m.wxyz, depth_test=False, line_width=3.0)
-                g.on_update(self._gizmo_cb(name))
-            scene.add_label(f"{root}/masters/{name}/name", f"master {name}", position=(0.0, 0.0, -0.012),
-                            font_screen_scale=0.8, anchor="top-center")
-            self.gizmos[name] = g
-            self.arrows[name] = scene.add_arrows(f"{root}/force/{name}", np.zeros((1, 2, 3), np.float32), FORCE_COLOR,
-                                                 shaft_radius=0.0012, head_radius=0.003, head_length=0.006,
-                                                 visible=False)
-            self.force_labels[name] = scene.add_label(f"{root}/force/{name}_label", "0.00 N", position=m.position,
-                                                      font_screen_scale=0.9, anchor="bottom-left", visible=False)
-
-    def _gizmo_cb(self, name: str) -> Callable[[Any], None]:
-        def cb(event) -> None:
-            g = event.target
-            self.drive_master(name, g.position, g.wxyz)
-        return cb
+    def _dragged(self, name: str, event) -> None:
+        g = event.target
+        self.drive_master(name, g.position, g.wxyz)
 
     def _add_tool_marks(self, scene, snap: Snapshot, root: str) -> None:
         driven = {m.robot for m in snap.masters}
@@ -265,8 +268,9 @@ class Console:
 
     def _teardown(self) -> None:
         self.panel.remove()  # with the plots folder
-        for g in self.gizmos.values():
-            g.remove()
+        self.handles.remove()
+        if self.endoscope is not None:
+            self.endoscope.remove()
         if self.shape_gizmos is not None:
             self.shape_gizmos.remove()
         self._root_frame.remove()
@@ -314,7 +318,8 @@ class Console:
 
     def _draw_robots(self, snap: Snapshot) -> None:
         """Robot meshes and the volumes that move with them (at robot_hz)."""
-        moved = [rv.update(r.q) for rv, r in zip(self.robots, snap.robots)]
+        jaws = {m.robot: m.jaw for m in snap.masters}
+        moved = [rv.update(r.q, jaws.get(r.name)) for rv, r in zip(self.robots, snap.robots)]
         self.cons.update_poses(self.robots, [r.tip.position for r in snap.robots], moved)
         for i, tool in self.tools.items():
             r = snap.robots[i]
@@ -347,28 +352,6 @@ class Console:
                 mk["label"].visible = show
             set_pose(mk["ghost"], des, key[2])
         for m in snap.masters:
-            self._draw_master(m, now)
-
-    def _draw_master(self, m: MasterState, now: float) -> None:
-        g = self.gizmos[m.name]
-        p = np.asarray(m.position)
-        dragging = now - self._driven.get(m.name, -1e9) < DRIVE_HOLD_S
-        if not dragging and (np.abs(np.asarray(g.position) - p).max() > 1e-6
-                             or np.abs(np.asarray(g.wxyz) - np.asarray(m.wxyz)).max() > 1e-6):
-            set_pose(g, p, m.wxyz)  # moved by the API, a reset or another view
-        key = (m.position, m.force)
-        if key == self._arrow_sent.get(m.name):
-            return
-        self._arrow_sent[m.name] = key
-        arrow, label = self.arrows[m.name], self.force_labels[m.name]
-        show = m.force_n >= ARROW_MIN_N
-        if show:
-            end = p + ARROW_M_PER_N * np.asarray(m.force)
-            arrow.points = np.array([[p, end]], np.float32)
-            set_pose(label, end)
-            text = f"{m.force_n:.2f} N"
-            if label.text != text:
-                label.text = text
-        if arrow.visible != show:
-            arrow.visible = show
-            label.visible = show
+            self.handles.draw(m, now - self._driven.get(m.name, -1e9) < DRIVE_HOLD_S)
+        if self.endoscope is not None and snap.camera is not None:
+            self.endoscope.update(snap.camera)

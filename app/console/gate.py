@@ -4,7 +4,8 @@ The web server relays each console's websocket (``app.web.consoles``) and asks t
 about every client -> server message (``Console.admit``). Messages are viser's msgpack maps
 ``{"type": ..., fields}``. A watch view passes only the camera of the viewer (viser keeps one
 per client; it changes nothing in the session); an operator view also passes what its panel
-and gizmos send: widget values, held buttons, gizmo drags. Every other message (viser's share
+and gizmos send: widget values, held buttons, gizmo drags, command-palette commands (the
+presence key). Every other message (viser's share
 tunnel, file uploads, clicks, pointer events, anything unknown) is dropped for both.
 
 A passed message is validated like an API body: its fields have the types viser declares,
@@ -59,6 +60,10 @@ class TransformControlsUpdateMessage(msgspec.Struct):
     owner: str = ""
 
 
+class CommandTriggerMessage(msgspec.Struct):
+    uuid: str
+
+
 class TransformControlsDragStartMessage(msgspec.Struct):
     name: str
     owner: str = ""
@@ -71,7 +76,7 @@ class TransformControlsDragEndMessage(msgspec.Struct):
 
 WATCH = (ViewerCameraMessage,)
 OPERATE = (ViewerCameraMessage, GuiUpdateMessage, GuiButtonHoldMessage, TransformControlsUpdateMessage,
-           TransformControlsDragStartMessage, TransformControlsDragEndMessage)
+           TransformControlsDragStartMessage, TransformControlsDragEndMessage, CommandTriggerMessage)
 GUI_PROPERTIES = {"value"}  # a widget's other properties (disabled, label, ...) are the server's
 
 

@@ -25,6 +25,7 @@ from controller.solvers import available_solvers
 from ..runtime import ControlLoop, ControlStatus, LoopStats, LoopUnavailable
 from ..sim.errors import InputError
 from ..sim.snapshot import Snapshot
+from .teleop_panel import TeleopPanel
 
 HOLD_HZ = 10.0  # the browser repeats a held button's callback at this rate
 HOLD_RELEASE_S = 0.35  # no hold callback for this long = released
@@ -38,12 +39,16 @@ BANNER = ('<div style="padding:0.6em 0.8em;border-radius:6px;font-weight:600;col
 @dataclass(frozen=True)
 class PanelActions:
     """What the panel asks of its console: switch scene (by id), reset, notify(title, body, client),
-    show or hide the gizmos that move constraint shapes."""
+    show or hide the gizmos that move constraint shapes; align a master's handle to its tool,
+    the endoscope view on or off, the link of a master's gamepad page (``teleop_panel``)."""
 
     switch_scene: Callable[[str], None]
     reset: Callable[[], None]
     notify: Callable[[str, str, Any], None]
     show_gizmos: Callable[[bool], None] | None = None
+    align: Callable[[str], None] | None = None
+    endoscope: Callable[[bool], None] | None = None
+    device_link: Callable[[str], str] | None = None
 
 
 class Panel:
@@ -73,6 +78,7 @@ class Panel:
         self._controller_folder(gui, snapshot)
         self._constraints_folder(gui, snapshot)
         self._masters_folder(gui, snapshot)
+        self.teleop = TeleopPanel(self, gui, snapshot, actions.align, actions.endoscope, actions.device_link)
         f = gui.add_folder("Run")
         self.handles.append(f)
         with f:
@@ -269,6 +275,7 @@ class Panel:
             h = self.clutch_toggles.get(m.name)
             if h is not None and m.name not in self.holding and fresh(f"clutch {m.name}"):
                 self.set_quietly(h, m.clutch)
+        self.teleop.sync(snap, fresh)
         label = "Resume" if stats.paused else "Pause"
         if self.pause.label != label:
             self.pause.label = label

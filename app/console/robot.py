@@ -11,9 +11,10 @@ its meshes; a frame is
 multiplier * q + offset), and a node is sent only when its pose moved by more than
 ``POSITION_TOL`` / ``ROTATION_TOL``. The same pass gives the world pose of any link, e.g.
 the tool shaft for its safety capsule. When the robot's pinocchio model (QP joints, display
-joints locked at 0) can pose every shown link, a private pinocchio Data does it instead;
-``forward`` is the general path and the reference the tests hold the fast one against.
-BENCHMARKS.md has the cost of a frame.
+joints locked at 0) can pose every shown link, a private pinocchio Data does it instead, and
+the links that the display joints move (the jaws: ``update(q, jaw)``) are posed on top of it
+by the same product over their joints; ``forward`` is the general path and the reference the
+tests hold the fast one against. BENCHMARKS.md has the cost of a frame.
 """
 
 from __future__ import annotations
@@ -85,6 +86,23 @@ def frame_from_z(z: np.ndarray) -> np.ndarray:
 
 
 
+def _value(values: dict[str, float], name: str, mimic) -> float:
+    """A joint's value: its own, or multiplier * its leader's + offset for a mimic joint."""
+    return mimic[1] * values.get(mimic[0], 0.0) + mimic[2] if mimic is not None else values.get(name, 0.0)
+
+
+def _joint_transform(origin: np.ndarray, jtype: str, axis: np.ndarray, q: float) -> np.ndarray:
+    """origin * motion(q): a rotation about ``axis`` (revolute, continuous) or a translation along it."""
+    if q == 0.0 or jtype not in ("revolute", "continuous", "prismatic"):
+        return origin
+    M = np.eye(4)
+    if jtype == "prismatic":
+        M[:3, 3] = axis * q
+    else:
+        M[:3, :3] = _axis_angle(axis, q)
+    return origin @ M
+
+
 class RobotVisual:
     """The visual model of one Robot under ``root`` (e.g. ``/robots/psm_left``)."""
 
@@ -124,12 +142,25 @@ class RobotVisual:
         self.handles: dict[str, viser.FrameHandle] = {}
         self._sent: dict[str, np.ndarray] = {}  # last sent world pose per link
         self._last_q: np.ndarray | None = None
+        self._last_jaw: float | None = None
         self.world: dict[str, np.ndarray] = {}
+        self._display_chain = self._display_joints()
         self._add_nodes(scene, urdf, robot.q_home if q is None else q, color)
         self._names = list(self.handles)
         self._handle_list = [self.handles[n] for n in self._names]
         self._sent_stack = np.stack([self._sent[n] for n in self._names]) if self._names else np.zeros((0, 4, 4))
         self._pin = self._pinocchio_frames()
+
+    def _display_joints(self) -> list[tuple]:
+        """The joints the display joints move (the jaw and the joints that mimic it), parents first."""
+        moved = set(self.robot.display_joints)
+        out = []
+        for j in self._joints:
+            name, mimic = j[0], j[6]
+            if name in moved or (mimic is not None and mimic[0] in moved):
+                moved.add(name)
+                out.append(j)
+        return out
 
     def _link_meshes(self, urdf: yourdfpy.URDF) -> dict[str, list[tuple[trimesh.Trimesh, tuple | None]]]:
         """link -> [(mesh in the link frame, RGB or None: the mesh's own)]: the URDF's primitives
@@ -155,13 +186,9 @@ class RobotVisual:
     def _add_nodes(self, scene, urdf: yourdfpy.URDF, q: np.ndarray, color) -> None:
         meshes = self._link_meshes(urdf)
         world = self.forward(self.robot.display_vector(q))
-        # a link hung on a fixed or display-only joint (jaws at their shown value) moves with its
-        # parent: its meshes join the parent's node (one pose message less per frame)
-        rigid = set(self.robot.display_joints) | {"fixed"}
-        parent_of = {}
-        for name, parent, child, jtype, _, _, mimic in self._joints:
-            if jtype in rigid or name in rigid or (mimic is not None and mimic[0] in rigid):
-                parent_of[child] = parent
+        # a link hung on a fixed joint moves with its parent: its meshes join the parent's node
+        # (one pose message less per frame); the links the display joints move (jaws) keep their own
+        parent_of = {child: parent for _, parent, child, jtype, *_ in self._joints if jtype == "fixed"}
         for link in list(meshes):
             node = link
             while node in parent_of:
@@ -199,54 +226,50 @@ class RobotVisual:
         links = list(dict.fromkeys(self._names + [robot.shaft_frame, robot.tip_frame]))
         if not all(model.existFrame(link) for link in links):
             return None
-        cfg = robot.display_cfg(robot.q_home)
-        if any(abs(cfg.get(j, 0.0)) > 0.0 for j in robot.display_joints):
-            return None
         if any(m is not None and m[2] != 0.0 for *_, m in self._joints):
             return None
         return model.createData(), [(link, model.getFrameId(link)) for link in links]
 
-    def _poses(self, q: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """World poses (stack in node order, and by link) at QP joints q."""
+    def _poses(self, q: np.ndarray, jaw: float | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """World poses (stack in node order, and by link) at QP joints q and jaw value ``jaw``
+        (None: the display joints' default)."""
         if self._pin is not None:
             data, fids = self._pin
             pin.framesForwardKinematics(self.robot.model, data, q)  # own Data: safe beside the control loop
             world = {link: data.oMf[fid].homogeneous for link, fid in fids}
+            if self._display_chain:
+                self._pose_display(world, self.robot.display_cfg(q, self._jaw_cfg(jaw)))
             self.world = world
         else:
-            world = self.forward(self.robot.display_vector(q))
+            world = self.forward(self.robot.display_vector(q, self._jaw_cfg(jaw)))
         W = np.stack([world[link] for link in self._names]) if self._names else np.zeros((0, 4, 4))
         return W, world
+
+    def _jaw_cfg(self, jaw: float | None) -> dict[str, float] | None:
+        return None if jaw is None or not self.robot.display_joints else {self.robot.display_joints[0]: float(jaw)}
+
+    def _pose_display(self, world: dict[str, np.ndarray], values: dict[str, float]) -> None:
+        """The links the display joints move, from their parents' poses in ``world``."""
+        for name, parent, child, jtype, origin, axis, mimic in self._display_chain:
+            world[child] = world[parent] @ _joint_transform(origin, jtype, axis, _value(values, name, mimic))
 
     def forward(self, cfg: np.ndarray) -> dict[str, np.ndarray]:
         """World 4 x 4 pose of every link for a visual configuration (yourdfpy actuated order)."""
         values = dict(zip(self.robot.visual_joint_names, np.asarray(cfg, float).tolist()))
         out = {self.root_link: self._base}
         for name, parent, child, jtype, origin, axis, mimic in self._joints:
-            if mimic is not None:
-                q = mimic[1] * values.get(mimic[0], 0.0) + mimic[2]
-            else:
-                q = values.get(name, 0.0)
-            T = origin
-            if jtype in ("revolute", "continuous") and q != 0.0:
-                M = np.eye(4)
-                M[:3, :3] = _axis_angle(axis, q)
-                T = origin @ M
-            elif jtype == "prismatic" and q != 0.0:
-                M = np.eye(4)
-                M[:3, 3] = axis * q
-                T = origin @ M
-            out[child] = out.get(parent, self._base) @ T
+            out[child] = out.get(parent, self._base) @ _joint_transform(origin, jtype, axis, _value(values, name, mimic))
         self.world = out
         return out
 
-    def update(self, q) -> bool:
-        """Pose the links for QP joints q; send only what moved. True when anything was sent."""
+    def update(self, q, jaw: float | None = None) -> bool:
+        """Pose the links for QP joints q and the jaw's value (rad; None: its default); send only
+        what moved. True when anything was sent."""
         q = np.asarray(q, float)
-        if self._last_q is not None and np.array_equal(q, self._last_q):
+        if self._last_q is not None and np.array_equal(q, self._last_q) and jaw == self._last_jaw:
             return False
-        self._last_q = q
-        W, _ = self._poses(q)
+        self._last_q, self._last_jaw = q, jaw
+        W, _ = self._poses(q, jaw)
         S = self._sent_stack
         moved = (np.abs(W[:, :3, 3] - S[:, :3, 3]).max(axis=1) > POSITION_TOL) | (
             np.abs(W[:, :3, :3] - S[:, :3, :3]).max(axis=(1, 2)) > ROTATION_TOL)

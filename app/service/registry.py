@@ -41,8 +41,11 @@ console clients, when the console can tell) is closed to make room."""
 
 CONSOLE_HOST = "127.0.0.1"
 
+DEVICE_LINK = "../../device/{id}/{name}?token={token}"
+"""A master's gamepad page, relative to its operator console's page (``/console/{id}/``)."""
+
 ConsoleFactory = Callable[..., Any]
-"""(loop, host=, port=, read_only=, scene_choices=, on_switch_scene=) -> a console with
+"""(loop, host=, port=, read_only=, scene_choices=, on_switch_scene=, device_link=) -> a console with
 ``host`` and ``port`` (where it listens), ``admit(raw) -> (pass on, reason to close or None)``
 for each message a browser sends, ``attach(loop)``, ``client_count()`` and ``stop()``."""
 
@@ -156,9 +159,10 @@ class Registry:
             sid = session_id or secrets.token_hex(4)
             live = LiveSession(sid, base, loop, secrets.token_urlsafe(16), overrides, origin, pinned)
             if realtime and self.console_factory is not None:
+                link = lambda name, _id=sid, _t=live.token: DEVICE_LINK.format(id=_id, name=name, token=_t)  # noqa: E731
                 live.console = self.console_factory(
                     loop, host=CONSOLE_HOST, port=0, read_only=False, scene_choices=scene_ids(),
-                    on_switch_scene=lambda new_scene, _id=sid: self.switch_scene(_id, new_scene))
+                    on_switch_scene=lambda new_scene, _id=sid: self.switch_scene(_id, new_scene), device_link=link)
         except BaseException:
             if loop is not None:
                 loop.stop()

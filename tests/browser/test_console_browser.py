@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from app.console.console import GIZMO_SCALE
+from app.console.masters import GIZMO_SCALE
 from tests.polling import wait_for
 
 VIEWPORT = {"width": 1200, "height": 760}
