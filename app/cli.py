@@ -39,7 +39,13 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--clients", type=_positive_int, default=4,
                    help="with --serve: websocket clients, the first the operator dragging at 20 Hz, the others "
                    "watchers (default 4)")
-    b.add_argument("--seconds", type=_positive_int, default=10, help="with --serve: how long to measure (s)")
+    b.add_argument("--device", action="store_true",
+                   help="measure the device stream instead: a simulated device streams the first master at --rate "
+                   "Hz through the server's websocket; fraction of samples applied, round trip median and p99, "
+                   "force update rate (--scene, default the dVRK scene)")
+    b.add_argument("--rate", type=_positive_int, default=1000, help="with --device: samples a second (default 1000)")
+    b.add_argument("--seconds", type=_positive_int, default=10,
+                   help="with --serve or --device: how long to measure (s)")
     b.add_argument("--report", metavar="FILE", default=None,
                    help="run every benchmark and write the markdown report FILE (make bench: BENCHMARKS.md)")
     s = sub.add_parser("serve", help="run the console, the HTTP API (/docs) and the landing page")
@@ -175,6 +181,15 @@ def _bench(args) -> int:
         from .tools.report import write_report
 
         print(f"wrote {write_report(args.report)}")
+        return 0
+    if args.device:
+        from .sim.scene import DEFAULT_SCENE, load_scene
+        from .tools.bench_device import bench_device
+
+        load_scene(args.scene or DEFAULT_SCENE)  # a clear error for an unknown id
+        with contextlib.redirect_stdout(sys.stderr):  # viser's start-up banner: stdout stays JSON
+            out = bench_device(args.scene or DEFAULT_SCENE, seconds=args.seconds, rate=args.rate)
+        print(json.dumps(out))
         return 0
     if args.serve:
         from .sim.scene import DEFAULT_SCENE, load_scene

@@ -2,7 +2,8 @@
 
     disabled   no operator present: the master drives nothing, its robot holds its desired pose
     aligning   (absolute alignment only) present, clutch released, but the master's orientation
-               r_reg r_m is more than ``tolerance`` from the tool's r: the robot holds
+               r_reg r_m is more than ``tolerance`` from the tool's orientation setpoint r_d (its
+               desired orientation, what the dVRK compares with: the PSM's setpoint_cp): the robot holds
     following  the desired pose follows the master (``MasterSlaveMapping``)
     clutched   present, clutch pressed: the robot holds, the master moves freely
 
@@ -18,7 +19,7 @@ Entering ``following`` re-anchors the mapping at the held desired pose (``follow
 holds the desired pose (``hold``): the desired pose is continuous across every transition.
 With ``"offset"`` alignment (the dVRK's ``align_mtm`` off) the orientation offset of entry is
 kept, whatever it is; with ``"absolute"`` the master must first come within ``tolerance`` (rad)
-of the tool's orientation in the registration frame, and the small residual becomes the offset
+of the tool's orientation setpoint in the registration frame, and the small residual becomes the offset
 (the dVRK's rotation offset), so following starts without a jump. Unlocking the rotation in
 absolute alignment sends the master back to aligning (as the dVRK forces a re-alignment).
 """
@@ -64,15 +65,15 @@ def rate_limited(value: float, target: float, rate: float, dt: float) -> float:
 
 class FollowMachine:
     """One master's state over its mapping: ``update`` each period, ``set_locks`` and
-    ``set_alignment`` when the operator changes them. ``state`` starts ``disabled`` with the
-    mapping holding; the first ``update`` engages it (or leaves it aligning)."""
+    ``set_alignment`` when the operator changes them. ``state`` is ``disabled`` until the first
+    ``update``, which keeps the engaged mapping following (its anchors as engaged: nothing is
+    recomputed) or holds it (aligning, no operator, clutch)."""
 
     def __init__(self, mapping: MasterSlaveMapping, alignment: str = "offset",
                  tolerance: float = DEFAULT_TOLERANCE):
         self.mapping = mapping
         self.state = DISABLED
         self.set_alignment(alignment, tolerance)
-        mapping.hold()
 
     def set_alignment(self, alignment: str, tolerance: float) -> None:
         """``"offset"`` or ``"absolute"``, with the tolerance (rad) an absolute alignment needs."""
@@ -82,23 +83,22 @@ class FollowMachine:
             raise ValueError(f"alignment tolerance must be in (0, pi] rad, got {tolerance!r}")
         self.alignment, self.tolerance = alignment, float(tolerance)
 
-    def alignment_error(self, r_m: Array, r_tool: Array) -> float:
+    def alignment_error(self, r_m: Array, r_d: Array) -> float:
         """Angle (rad) between the master's orientation in slave coordinates, r_reg r_m, and the
-        tool's r: what an absolute alignment must bring under ``tolerance``."""
-        return rotation_angle(_qmul(self.mapping.r_reg, np.asarray(r_m, dtype=float)), np.asarray(r_tool, dtype=float))
+        tool's orientation setpoint r_d: what an absolute alignment must bring under ``tolerance``."""
+        return rotation_angle(_qmul(self.mapping.r_reg, np.asarray(r_m, dtype=float)), np.asarray(r_d, dtype=float))
 
-    def update(self, present: bool, clutch: bool, t_m: Array, r_m: Array, r_tool: Array) -> str:
+    def update(self, present: bool, clutch: bool, t_m: Array, r_m: Array, r_d: Array) -> str:
         """This period's state for the inputs (operator present, clutch pressed), the master
-        pose and the tool's orientation; re-anchors or holds the mapping on a change."""
+        pose and the tool's orientation setpoint; re-anchors or holds the mapping on a change."""
         absolute = self.alignment == "absolute"
-        aligned = absolute and self.state != FOLLOWING and self.alignment_error(r_m, r_tool) <= self.tolerance
+        aligned = absolute and self.state != FOLLOWING and self.alignment_error(r_m, r_d) <= self.tolerance
         new = next_state(self.state, present, clutch, absolute, aligned)
-        if new != self.state:
-            if new == FOLLOWING:
-                self.mapping.follow(t_m, r_m)
-            elif self.state == FOLLOWING:
-                self.mapping.hold()
-            self.state = new
+        if new == FOLLOWING and self.mapping.holding:
+            self.mapping.follow(t_m, r_m)
+        elif new != FOLLOWING and not self.mapping.holding:
+            self.mapping.hold()
+        self.state = new
         return new
 
     def set_locks(self, translation: bool, rotation: bool) -> None:

@@ -128,7 +128,7 @@ class Console:
             self.panel.error(str(exc))
 
     def align(self, name: str) -> None:
-        """Turn master ``name``'s handle to its tool's orientation (in its registration frame), as
+        """Turn master ``name``'s handle to its tool's orientation setpoint (in its registration frame), as
         the dVRK's motors turn the MTM: what an absolute alignment waits for."""
         m = self.loop.snapshot().master(name)
         g = self.gizmos[name]

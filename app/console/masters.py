@@ -1,10 +1,10 @@
 """The master handles of a console: gizmos in each master's registration frame, force arrows.
 
-Each master has a frame node ``<root>/masters/<name>`` posed at its registration: rotated by
+Each master has a frame node ``<root>/registration/<name>`` posed at its registration: rotated by
 r_reg (master coordinates -> world: the world's, or the camera's for ``registration =
 "camera"``) and placed so that the handle appears where its master position is in the world
-at the start. Under it are the handle (a transform gizmo in an operator view, a frame in a
-watch view: its pose is the master pose, in master coordinates), the master's name, and the
+at the start. Under it are the handle ``.../masters/<name>`` (a transform gizmo in an operator
+view, a frame in a watch view: its pose is the master pose, in master coordinates), the master's name, and the
 force Gamma of eq. (7) as an arrow (``ARROW_M_PER_N``) with a label in N, both in master
 coordinates. So dragging the handle along its own x moves the tool along the registration
 frame's x: on the screen in the endoscope view, what you drag is where the tool goes. When the
@@ -41,25 +41,25 @@ class MasterHandles:
         self._arrow_sent: dict[str, tuple] = {}
         self._registration: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # name -> (node position, r_reg)
         for m in snap.masters:
-            name, base = m.name, f"{root}/masters/{m.name}"
+            name, base = m.name, f"{root}/registration/{m.name}"
             p, r_reg = np.asarray(m.position), np.asarray(m.registration_wxyz)
             t_node = p - rotate(r_reg, p)
             self._registration[name] = (t_node, r_reg)
             self.frames[name] = scene.add_frame(base, show_axes=False, position=t_node, wxyz=r_reg)
             if read_only:
-                g = scene.add_frame(f"{base}/handle", axes_length=0.02, axes_radius=0.001, position=m.position,
-                                    wxyz=m.wxyz)
+                g = scene.add_frame(f"{base}/masters/{name}", axes_length=0.02, axes_radius=0.001,
+                                    position=m.position, wxyz=m.wxyz)
             else:
-                g = scene.add_transform_controls(f"{base}/handle", scale=GIZMO_SCALE, position=m.position,
+                g = scene.add_transform_controls(f"{base}/masters/{name}", scale=GIZMO_SCALE, position=m.position,
                                                  wxyz=m.wxyz, depth_test=False, line_width=3.0)
                 g.on_update(lambda event, _name=name: on_drag(_name, event))
-            scene.add_label(f"{base}/handle/name", f"master {name}", position=(0.0, 0.0, -0.012),
+            scene.add_label(f"{base}/masters/{name}/name", f"master {name}", position=(0.0, 0.0, -0.012),
                             font_screen_scale=0.8, anchor="top-center")
             self.gizmos[name] = g
-            self.arrows[name] = scene.add_arrows(f"{base}/force", np.zeros((1, 2, 3), np.float32), FORCE_COLOR,
+            self.arrows[name] = scene.add_arrows(f"{base}/force/{name}", np.zeros((1, 2, 3), np.float32), FORCE_COLOR,
                                                  shaft_radius=0.0012, head_radius=0.003, head_length=0.006,
                                                  visible=False)
-            self.force_labels[name] = scene.add_label(f"{base}/force_label", "0.00 N", position=m.position,
+            self.force_labels[name] = scene.add_label(f"{base}/force/{name}_label", "0.00 N", position=m.position,
                                                       font_screen_scale=0.9, anchor="bottom-left", visible=False)
 
     def remove(self) -> None:

@@ -51,6 +51,8 @@ class Period:
     active: tuple[str, ...]  # constraints binding the robots' motion this period
     poses: int  # samples applied so far
     received: float  # time.perf_counter() at arrival
+    master_position: tuple[float, float, float]  # the master pose this period used (from any input)
+    master_wxyz: tuple[float, float, float, float]
 
     @property
     def force_n(self) -> float:
@@ -59,7 +61,8 @@ class Period:
     @classmethod
     def from_json(cls, d: dict, received: float) -> Period:
         return cls(d["t"], d["time"], d["steps"], tuple(d["force"]), d["state"], tuple(d["tip"]["position"]),
-                   tuple(d["tip"]["wxyz"]), d["jaw"], tuple(d["active"]), d["poses"], received)
+                   tuple(d["tip"]["wxyz"]), d["jaw"], tuple(d["active"]), d["poses"], received,
+                   tuple(d["master"]["position"]), tuple(d["master"]["wxyz"]))
 
 
 class DeviceError(RuntimeError):

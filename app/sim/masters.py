@@ -53,13 +53,13 @@ class Master:
         if self.following and self.jaw != self.jaw_command:
             self.jaw = rate_limited(self.jaw, self.jaw_command, rate, dt)
 
-    def state(self, robot: str, r_tool: np.ndarray) -> MasterState:
-        """This master as a snapshot value (``r_tool``: its tool's orientation now)."""
+    def state(self, robot: str, r_d: np.ndarray) -> MasterState:
+        """This master as a snapshot value (``r_d``: its tool's orientation setpoint now)."""
         f, mp = self.follow, self.mapping
-        r_align = qmul(mp.r_reg * np.array([1.0, -1.0, -1.0, -1.0]), r_tool)  # r_reg* r: the aligned master
+        r_align = qmul(mp.r_reg * np.array([1.0, -1.0, -1.0, -1.0]), r_d)  # r_reg* r_d: the aligned master
         return MasterState(self.name, robot, _tuple(self.position), _tuple(self.wxyz), self.clutch, mp.motion_scale,
                            _tuple(self.force), f.state, _none(self.jaw_command), _none(self.jaw), f.alignment,
-                           f.tolerance, f.alignment_error(self.wxyz, r_tool), _tuple(r_align), mp.locks[0],
+                           f.tolerance, f.alignment_error(self.wxyz, r_d), _tuple(r_align), mp.locks[0],
                            mp.locks[1], self.registration, _tuple(mp.r_reg), self.poses)
 
     def dump(self) -> dict:

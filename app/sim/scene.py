@@ -43,7 +43,7 @@ class MasterSpec(Strict):
     ``"world"`` or ``"camera"`` (the scene's camera: a step along master +x moves the tool right in
     the image); ``registration_wxyz`` turns master axes into that frame's. ``alignment``:
     ``"offset"`` (the orientation offset of engaging is kept) or ``"absolute"`` (the master must
-    come within ``alignment_tolerance`` rad of the tool's orientation before it drives it)."""
+    come within ``alignment_tolerance`` rad of the tool's orientation setpoint before it drives it)."""
 
     name: Name
     robot: Name

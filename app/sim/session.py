@@ -128,7 +128,7 @@ class Session(cmd.CommandMethods):
     def _refresh(self, m: Master | None = None) -> None:
         """Each master's (or ``m``'s) teleoperation state for the inputs now."""
         for x in ([m] if m is not None else self.masters.values()):
-            x.follow.update(self.operator_present, x.clutch, x.position, x.wxyz, self.kins[x.robot].block[lay_R])
+            x.follow.update(self.operator_present, x.clutch, x.position, x.wxyz, self.targets[x.robot].r_d)
 
     def _pose(self, c: cmd.SetMasterPose) -> None:
         m = self.masters[c.name]
@@ -247,8 +247,7 @@ class Session(cmd.CommandMethods):
         """The state now, as typed immutable values (SI units)."""
         with self.lock:
             robots = tuple(self._robot_state(i) for i in range(len(self.robots)))
-            masters = tuple(m.state(self.robots[m.robot].name, self.kins[m.robot].rotation.r)
-                            for m in self.masters.values())
+            masters = tuple(m.state(self.robots[m.robot].name, self.targets[m.robot].r_d) for m in self.masters.values())
             constraints = tuple(self._constraint_state(cs) for cs in self.scene.constraints)
             res, p = self.last, self.params
             solver = SolverState(self.qp.solver, res.ok if res else True, res.status if res else "not stepped yet",

@@ -67,8 +67,8 @@ class MasterState:
     jaw: float | None = None  # the jaw's value now (moves toward jaw_command at the scene's jaw_rate)
     alignment: str = "offset"  # offset or absolute
     alignment_tolerance: float = 0.0  # rad
-    alignment_error: float = 0.0  # rad between the registered master orientation and the tool's
-    align_wxyz: Vec = (1.0, 0.0, 0.0, 0.0)  # the master orientation that matches the tool's (aligned)
+    alignment_error: float = 0.0  # rad from the registered master orientation to the tool's orientation setpoint
+    align_wxyz: Vec = (1.0, 0.0, 0.0, 0.0)  # the master orientation that matches the tool's setpoint (aligned)
     translation_locked: bool = False
     rotation_locked: bool = False
     registration: str = "world"  # world or camera: the frame master motion is expressed in

@@ -96,7 +96,7 @@ def bench_device(scene: str = "dvrk_peg_transfer", seconds: float = 10.0, rate: 
         "control": {"process": type(live.loop).__name__ == "ProcessLoop", "realtime_priority": stats.realtime_priority,
                     "periods": periods, "late_periods": late,
                     "on_time_pct": 100.0 * (1.0 - late / periods) if periods else None,
-                    "rate_hz": periods / elapsed, "step_ms_median": 1e3 * stats.step_time_median},
+                    "step_ms_median": 1e3 * stats.step_time_median},
     }
 
 

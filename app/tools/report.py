@@ -2,7 +2,8 @@
 
 ``vfi-teleop bench --report BENCHMARKS.md`` (what ``make bench`` runs) times the control step
 (built-in dVRK-shaped problem, each solver), the full scene steps, the robots' kinematics and
-the served console (control periods on time, render rate, gizmo latency), and writes the
+the served console (control periods on time, render rate, gizmo latency), the device stream
+(samples applied, round trip, force updates), and writes the
 figures with the machine, the date and the command. Each section is one function returning
 markdown, so a new benchmark is one more entry of ``SECTIONS``.
 """
@@ -281,6 +282,32 @@ def many_watchers() -> str:
             "latency median | latency p99 |\n|---|---|---|---|---|---|---|\n" + "\n".join(rows))
 
 
+def device_stream() -> str:
+    from ..sim.scene import DEFAULT_SCENE
+    from .bench_device import bench_device
+
+    rows = []
+    for priority in ("10", "0"):
+        with _env(VFI_TELEOP_RT_PRIORITY=priority), contextlib.redirect_stdout(sys.stderr):
+            r = bench_device(DEFAULT_SCENE, seconds=SERVE_SECONDS, rate=1000.0)
+        rt, c = r["round_trip_ms"], r["control"]
+        rows.append(f"| {'yes' if c['realtime_priority'] else 'no'} | {r['sent']} | {r['applied_pct']:.2f} | "
+                    f"{r['drove_a_period_pct']:.1f} | {rt['median']:.2f} | {rt['p99']:.2f} | "
+                    f"{r['force_updates_hz']:.0f} | {c['on_time_pct']:.2f} |")
+    return (f"## Device stream\n\n`vfi-teleop bench --device --seconds {SERVE_SECONDS}` on the {DEFAULT_SCENE} "
+            "scene, served as `serve` serves it (the control loop in its process, the operator console running): a "
+            "simulated device in a process of its own (`app.device`: a hand moving the left master on a 20 mm "
+            "circle, feeling the force) streams 1000 samples a second through "
+            "`/api/sessions/{id}/masters/left/device`. Applied: samples the session applied (its master's pose "
+            "count); drove a period: samples whose `t` came back in a reply (one overtaken by the next before a "
+            "period started drove none). Round trip: a sample sent to the first reply echoing its `t` (ms). Force "
+            "updates: replies a second, each with its period's force. Priority: SCHED_FIFO for the control loop, "
+            "the event loop while a stream is open and the simulated device. Floors with priority: >= 95 % "
+            "applied, round trip p99 < 5 ms, >= 500 force updates a second.\n\n"
+            "| real-time priority | samples | applied % | drove a period % | round trip median | round trip p99 | "
+            "force updates Hz | control on time % |\n|---|---|---|---|---|---|---|---|\n" + "\n".join(rows))
+
+
 def own_code() -> str:
     return ("## Our own code where a library exists\n\n"
             "- `gi` (`controller/gi.py`): a Goldfarb-Idnani QP solver, opt-in only (`--solver gi`); DAQP is the "
@@ -294,7 +321,7 @@ def own_code() -> str:
 
 
 SECTIONS: tuple[Callable[[], str], ...] = (control_step, scene_steps, kinematics, robot_visuals, mesh_open,
-                                            served_console, many_watchers, own_code)
+                                            served_console, many_watchers, device_stream, own_code)
 
 
 def write_report(path: str | Path, command: str = "make bench") -> Path:

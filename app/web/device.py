@@ -15,7 +15,8 @@ The operator token as on every changing route (``?token=``, ``X-Operator-Token``
 * server -> client, every control period (or at most ``rate`` a second): ``{"type": "period",
   "t": the t of the last sample applied, "time", "steps", "force": [N, master coordinates],
   "state", "tip": {"position", "wxyz"}, "jaw", "active": [constraint ids binding this
-  period], "poses": samples applied so far}``. ``t`` echoed lets the client time round trips;
+  period], "poses": samples applied so far, "master": {"position", "wxyz"} (the pose this
+  period used, from whichever input)}``. ``t`` echoed lets the client time round trips;
 * a bad message gets ``{"type": "error", "error", "field", "allowed"}`` and changes nothing;
   the socket stays open. More than ``MAX_STRIKES`` bad messages (one forgiven a second), or
   samples above ``MAX_RATE`` a second, close it (1008, the reason).
@@ -188,7 +189,8 @@ class DeviceStream:
         m, r = f"master/{self.name}/", f"robot/{robot}/"
         return (at("time"), at("steps"), at(m + "stamp"), lay.slices[m + "force"], at(m + "state"), at(m + "jaw"),
                 at(m + "poses"), lay.slices[r + "tip_position"], lay.slices[r + "tip_wxyz"],
-                [(c.id, at(f"constraint/{c.id}/active")) for c in scene.constraints])
+                [(c.id, at(f"constraint/{c.id}/active")) for c in scene.constraints], lay.slices[m + "position"],
+                lay.slices[m + "wxyz"])
 
     def hello(self) -> dict:
         rig, scene, snap = self.loop.rig, self.loop.scene, self.loop.snapshot()
@@ -314,13 +316,14 @@ class DeviceStream:
 
     def reply(self, row: list[float]) -> str:
         """One period row as the reply message (module docstring)."""
-        t_i, n_i, stamp_i, force, state_i, jaw_i, poses_i, tip_p, tip_r, active = self._fields
+        t_i, n_i, stamp_i, force, state_i, jaw_i, poses_i, tip_p, tip_r, active, m_p, m_r = self._fields
         stamp, jaw = row[stamp_i], row[jaw_i]
         return json.dumps({
             "type": "period", "t": None if stamp != stamp else stamp, "time": row[t_i], "steps": int(row[n_i]),
             "force": row[force], "state": FOLLOW_STATES[int(row[state_i])],
             "tip": {"position": row[tip_p], "wxyz": row[tip_r]}, "jaw": None if jaw != jaw else jaw,
-            "active": [cid for cid, k in active if row[k] > 0.5], "poses": int(row[poses_i])})
+            "active": [cid for cid, k in active if row[k] > 0.5], "poses": int(row[poses_i]),
+            "master": {"position": row[m_p], "wxyz": row[m_r]}})
 
 
 def _finite(x: float) -> float | None:

@@ -55,7 +55,8 @@ def test_state_transitions_as_on_the_dvrk(state, present, clutch, absolute, alig
 def test_offset_alignment_engages_at_once_without_a_jump():
     fm, mapping = machine("offset")
     r_m = q_axis([1, 1, 0], 1.0)  # far from the tool's orientation: offset alignment does not care
-    assert fm.state == DISABLED and mapping.holding
+    assert fm.state == DISABLED and not mapping.holding  # not evaluated yet: the mapping as engaged
+    assert fm.update(False, False, T_M0, r_m, R_TOOL) == DISABLED and mapping.holding
     assert fm.update(True, False, T_M0 + 0.01, r_m, R_TOOL) == FOLLOWING
     t_d, r_d = mapping.desired(T_M0 + 0.01, r_m)
     np.testing.assert_allclose(t_d, T_TOOL, atol=1e-15)

@@ -37,8 +37,8 @@ class FakeConsole:
     made: list[FakeConsole] = []
 
     def __init__(self, loop, host="127.0.0.1", port=0, read_only=False, scene_choices=None,
-                 on_switch_scene=None):
-        self.loop, self.host, self.read_only = loop, host, read_only
+                 on_switch_scene=None, device_link=None):
+        self.loop, self.host, self.read_only, self.device_link = loop, host, read_only, device_link
         self.scene_choices, self.on_switch_scene = scene_choices, on_switch_scene
         self.http = ThreadingHTTPServer((host, port), _Page)
         self.http.read_only = read_only
@@ -270,6 +270,24 @@ def test_each_realtime_session_gets_an_operator_console_and_delete_stops_it(clie
     watch, thread = live.watch_console, live.loop._thread
     client.delete(f"/api/sessions/{body['id']}", headers={"X-Operator-Token": body["token"]})
     assert op.stopped and watch.stopped and not thread.is_alive()
+
+
+def test_the_operator_console_links_each_masters_gamepad_page_which_needs_the_token(client, registry):
+    from urllib.parse import urljoin
+
+    sid, token = open_link(client, "/demo/dvrk_peg_transfer")
+    console = registry.peek(sid).console
+    link = console.device_link("left")
+    page = urljoin(f"http://testserver/console/{sid}/", link)  # relative to the console's page
+    assert page == f"http://testserver/device/{sid}/left?token={token}"
+    r = client.get(page)
+    assert r.status_code == 200 and f'<meta name="vfi-session" content="{sid}">' in r.text
+    assert 'src="static/device.js"' in r.text and r.headers["referrer-policy"] == "no-referrer"
+    assert client.get(f"/device/{sid}/left").status_code == 403
+    assert client.get(f"/device/{sid}/left?token=wrong").status_code == 403
+    assert client.get(f"/device/{sid}/middle?token={token}").status_code == 404
+    assert client.get(f"/device/nope/left?token={token}").status_code == 404
+    assert client.get("/static/device.js").status_code == 200
 
 
 def test_stepped_sessions_have_no_console_and_no_thread(client, registry):
