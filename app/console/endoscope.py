@@ -30,8 +30,9 @@ class Endoscope:
     def __init__(self, server, cam: CameraState, root: str):
         self.server, self.on = server, False
         self.frustum = server.scene.add_camera_frustum(f"{root}/endoscope", fov=cam.fov, aspect=cam.aspect,
-                                                       scale=FRUSTUM_SCALE, color=FRUSTUM_COLOR,
-                                                       position=cam.position, wxyz=cam.wxyz)
+                                                       scale=FRUSTUM_SCALE, color=FRUSTUM_COLOR, thickness=2.0,
+                                                       thickness_units="screen", position=cam.position,
+                                                       wxyz=cam.wxyz)
         self.camera = cam
         self._saved: dict[int, tuple] = {}  # client id -> its camera before the endoscope view
 
