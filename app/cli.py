@@ -48,6 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --serve or --device: how long to measure (s)")
     b.add_argument("--report", metavar="FILE", default=None,
                    help="run every benchmark and write the markdown report FILE (make bench: BENCHMARKS.md)")
+    b.add_argument("--section", action="append", default=[], metavar="NAME",
+                   help="with --report: run only this section (e.g. device_stream; repeatable) and replace it in FILE")
     s = sub.add_parser("serve", help="run the console, the HTTP API (/docs) and the landing page")
     s.add_argument("--scene", default=None, help="scene of the start-up session: an id (default dvrk_peg_transfer; "
                    "see `vfi-teleop scenes`) or a scene file PATH.toml")
@@ -178,9 +180,9 @@ def _bench(args) -> int:
     from .tools.bench import bench
 
     if args.report is not None:
-        from .tools.report import write_report
+        from .tools.report import update_report, write_report
 
-        print(f"wrote {write_report(args.report)}")
+        print(f"wrote {update_report(args.report, args.section) if args.section else write_report(args.report)}")
         return 0
     if args.device:
         from .sim.scene import DEFAULT_SCENE, load_scene

@@ -324,6 +324,33 @@ SECTIONS: tuple[Callable[[], str], ...] = (control_step, scene_steps, kinematics
                                             served_console, many_watchers, device_stream, own_code)
 
 
+def update_report(path: str | Path, names: list[str]) -> Path:
+    """Run only the sections ``names`` (function names of ``SECTIONS``) and put each into the
+    report ``path`` in place of the section with its title (or at its end), dated: the other
+    sections keep the figures of their own run."""
+    by_name = {f.__name__: f for f in SECTIONS}
+    unknown = [n for n in names if n not in by_name]
+    if unknown:
+        raise ValueError(f"unknown section(s) {', '.join(unknown)}; sections: {', '.join(by_name)}")
+    path = Path(path)
+    text = path.read_text(encoding="utf-8") if path.exists() else "# Benchmarks\n\n" + machine()
+    for n in names:
+        when = dt.datetime.now().astimezone()
+        part = (by_name[n]() + f"\n\nThis section regenerated on {when:%Y-%m-%d %H:%M %Z} "
+                f"(`vfi-teleop bench --report {path.name} --section {n}`).")
+        title = part.splitlines()[0]
+        chunks = text.split("\n## ")
+        for i, c in enumerate(chunks[1:], 1):
+            if "## " + c.splitlines()[0] == title:
+                chunks[i] = part[3:]
+                break
+        else:
+            chunks.append(part[3:])
+        text = "\n## ".join(c.rstrip("\n") + ("\n" if i < len(chunks) - 1 else "") for i, c in enumerate(chunks))
+    path.write_text(text.rstrip("\n") + "\n", encoding="utf-8")
+    return path
+
+
 def write_report(path: str | Path, command: str = "make bench") -> Path:
     """Run every section and write the report to ``path``."""
     started = dt.datetime.now().astimezone()
