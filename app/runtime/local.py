@@ -68,7 +68,8 @@ class SteppedLoop(CommandMethods):
         return self
 
     def stop(self) -> None:
-        """Nothing runs."""
+        """Nothing runs; the period ring's signal pipe is closed."""
+        self.period_ring.close()
 
 
 class ThreadLoop(SteppedLoop):
@@ -99,6 +100,7 @@ class ThreadLoop(SteppedLoop):
         if self._thread is not None:
             self._thread.join(10.0)
             self._thread = None
+        self.period_ring.close()
 
     def apply(self, command: Command) -> None:
         status = self.control()

@@ -212,6 +212,22 @@ def _known(names: list[str], name: str, what: str) -> None:
         raise InputError(f"unknown {what} {name!r}; {what}s: {', '.join(names) or '(none)'}")
 
 
+def _number(value: Any, field: str) -> float:
+    """A finite number (not a boolean; an integer too large for a float is not finite)."""
+    if not isinstance(value, bool) and isinstance(value, (int, float)):
+        try:
+            x = float(value)
+        except OverflowError:
+            x = math.inf
+        if math.isfinite(x):
+            return x
+    raise InputError(f"{field}: expected a finite number, got {value!r}")
+
+
+def _master(scene, name: str) -> None:
+    _known([m.name for m in scene.masters], name, "master")
+
+
 def _bool(value: Any, field: str) -> bool:
     if not isinstance(value, bool):
         raise InputError(f"{field}: expected true or false, got {value!r}")
@@ -233,7 +249,7 @@ def within_workspace(scene, p, field: str = "position"):
 def master_pose(scene, name: str, position: Any, wxyz: Any, t: Any = None) -> SetMasterPose:
     """A master pose within the workspace bound; a non-unit quaternion is normalised (it must
     not be zero); ``t`` an optional finite time stamp of the input (s)."""
-    _known([m.name for m in scene.masters], name, "master")
+    _master(scene, name)
     p = within_workspace(scene, numbers(position, 3, "position"))
     r = numbers(wxyz, 4, "wxyz")
     norm = math.hypot(*r)
@@ -244,21 +260,15 @@ def master_pose(scene, name: str, position: Any, wxyz: Any, t: Any = None) -> Se
 
 
 def clutch(scene, name: str, engaged: Any) -> SetClutch:
-    _known([m.name for m in scene.masters], name, "master")
+    _master(scene, name)
     return SetClutch(name, _bool(engaged, "engaged"))
-
-
-def _number(value: Any, field: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise InputError(f"{field}: expected a finite number, got {value!r}")
-    return float(value)
 
 
 def jaw_angle(rig, name: str, angle: Any, field: str = "angle") -> float:
     """``angle`` if it is a finite number within the jaw joint's limits of the robot master
     ``name`` drives, else InputError naming ``field`` and the range."""
     scene = rig.scene
-    _known([m.name for m in scene.masters], name, "master")
+    _master(scene, name)
     i = scene.robot_index(next(m.robot for m in scene.masters if m.name == name))
     a = _number(angle, field)
     rng = rig.jaw_range(i)
@@ -290,7 +300,7 @@ def operator_present(present: Any) -> SetOperatorPresent:
 
 
 def locks(scene, name: str, translation: Any = None, rotation: Any = None) -> SetLocks:
-    _known([m.name for m in scene.masters], name, "master")
+    _master(scene, name)
     if translation is None and rotation is None:
         raise InputError("lock: give translation or rotation (true: lock, false: unlock); allowed: translation, rotation")
     return SetLocks(name, None if translation is None else _bool(translation, "translation"),
@@ -302,7 +312,7 @@ ALIGNMENT_MODES = ("offset", "absolute")
 
 def alignment(scene, name: str, mode: Any = None, tolerance: Any = None) -> SetAlignment:
     """Alignment ``mode`` (offset, absolute) and ``tolerance`` (rad, in (0, pi]); at least one."""
-    _known([m.name for m in scene.masters], name, "master")
+    _master(scene, name)
     if mode is None and tolerance is None:
         raise InputError("alignment: give mode or tolerance; allowed: mode, tolerance")
     if mode is not None and mode not in ALIGNMENT_MODES:
@@ -315,7 +325,7 @@ def alignment(scene, name: str, mode: Any = None, tolerance: Any = None) -> SetA
 
 def registration(scene, name: str, frame: Any) -> SetRegistration:
     """``frame``: world, or camera when the scene declares one."""
-    _known([m.name for m in scene.masters], name, "master")
+    _master(scene, name)
     frames = ["world"] + (["camera"] if scene.camera is not None else [])
     if frame not in frames:
         why = " (the scene declares no camera)" if frame == "camera" else ""
@@ -330,12 +340,11 @@ def check_param(key: str, value: Any, dt: float) -> Any:
         if value not in available_solvers():
             raise InputError(f"solver: unknown {value!r}; allowed: {', '.join(available_solvers())}")
         return value
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise InputError(f"{key}: expected a finite number, got {value!r}")
+    value = _number(value, key)
     lo, hi, text = PARAM_RANGES[key]
     if value < lo or (hi is not None and value > hi) or (key == "eta_d" and value * dt >= 1.0):
         raise InputError(f"{key}: must be {text}, got {value!r}")
-    return float(value)
+    return value
 
 
 def params(scene, values: dict[str, Any]) -> SetParams:

@@ -42,6 +42,7 @@ import os
 import sys
 import time
 from html import escape
+from typing import NamedTuple
 
 from fastapi import APIRouter, Request, WebSocket
 from fastapi.responses import HTMLResponse, JSONResponse
@@ -133,19 +134,23 @@ def _realtime_streams(change: int) -> None:
 
 class RowSignal:
     """A ring's commit signal in this event loop, shared by the streams reading that ring: one
-    reader of the pipe sets each subscriber's event."""
+    reader of the pipe sets each subscriber's event. It reads a duplicate of the ring's fd of its
+    own, so a ring closed meanwhile (a deleted session) leaves no stale fd in the event loop."""
 
     _open: dict[int, RowSignal] = {}
 
     def __init__(self, ring: PeriodRing):
         self.ring, self.events = ring, set()
+        self.fd = os.dup(ring.signal_fd)
         ring.wait()
-        asyncio.get_running_loop().add_reader(ring.signal_fd, self._ready)
+        asyncio.get_running_loop().add_reader(self.fd, self._ready)
 
     def _ready(self) -> None:
         try:
-            while os.read(self.ring.signal_fd, 65536):
-                pass
+            while True:
+                if not os.read(self.fd, 65536):  # the pipe was closed (the loop stopped): no more rows
+                    asyncio.get_running_loop().remove_reader(self.fd)
+                    break
         except (BlockingIOError, OSError):
             pass
         for e in self.events:
@@ -166,8 +171,27 @@ class RowSignal:
         sig.events.discard(event)
         if not sig.events:
             del cls._open[id(ring)]
-            asyncio.get_running_loop().remove_reader(ring.signal_fd)
-            ring.unwait()
+            asyncio.get_running_loop().remove_reader(sig.fd)
+            os.close(sig.fd)
+            if ring.rows is not None:  # still open
+                ring.unwait()
+
+
+class ReplyFields(NamedTuple):
+    """Indices (and slices) of a reply's values in a period row (``period.PeriodLayout``)."""
+
+    time: int
+    steps: int
+    stamp: int
+    force: slice
+    state: int
+    jaw: int
+    poses: int
+    tip_position: slice
+    tip_wxyz: slice
+    active: tuple[tuple[str, int], ...]
+    master_position: slice
+    master_wxyz: slice
 
 
 class DeviceStream:
@@ -181,16 +205,16 @@ class DeviceStream:
         self.tokens, self._token_t = float(RATE_BURST), time.monotonic()
         self._fields = self._row_fields()
 
-    def _row_fields(self) -> tuple:
+    def _row_fields(self) -> ReplyFields:
         """Where this master's reply values sit in a period row."""
         lay, scene = self.loop.period_layout, self.loop.scene
         robot = next(m.robot for m in scene.masters if m.name == self.name)
         at = lambda key: lay.slices[key].start  # noqa: E731
         m, r = f"master/{self.name}/", f"robot/{robot}/"
-        return (at("time"), at("steps"), at(m + "stamp"), lay.slices[m + "force"], at(m + "state"), at(m + "jaw"),
-                at(m + "poses"), lay.slices[r + "tip_position"], lay.slices[r + "tip_wxyz"],
-                [(c.id, at(f"constraint/{c.id}/active")) for c in scene.constraints], lay.slices[m + "position"],
-                lay.slices[m + "wxyz"])
+        return ReplyFields(at("time"), at("steps"), at(m + "stamp"), lay.slices[m + "force"], at(m + "state"),
+                           at(m + "jaw"), at(m + "poses"), lay.slices[r + "tip_position"], lay.slices[r + "tip_wxyz"],
+                           tuple((c.id, at(f"constraint/{c.id}/active")) for c in scene.constraints),
+                           lay.slices[m + "position"], lay.slices[m + "wxyz"])
 
     def hello(self) -> dict:
         rig, scene, snap = self.loop.rig, self.loop.scene, self.loop.snapshot()
@@ -299,7 +323,7 @@ class DeviceStream:
                         self.close_reason = gone
                         return
                     for row in reader.take():
-                        t = float(row[self._fields[0]])
+                        t = float(row[self._fields.time])
                         if self.rate is None or t - last_time >= 0.999 / self.rate:  # simulated time: stepped too
                             last_time = t
                             await ws.send_text(self.reply(row.tolist()))
@@ -316,14 +340,14 @@ class DeviceStream:
 
     def reply(self, row: list[float]) -> str:
         """One period row as the reply message (module docstring)."""
-        t_i, n_i, stamp_i, force, state_i, jaw_i, poses_i, tip_p, tip_r, active, m_p, m_r = self._fields
-        stamp, jaw = row[stamp_i], row[jaw_i]
+        f = self._fields
+        stamp, jaw = row[f.stamp], row[f.jaw]
         return json.dumps({
-            "type": "period", "t": None if stamp != stamp else stamp, "time": row[t_i], "steps": int(row[n_i]),
-            "force": row[force], "state": FOLLOW_STATES[int(row[state_i])],
-            "tip": {"position": row[tip_p], "wxyz": row[tip_r]}, "jaw": None if jaw != jaw else jaw,
-            "active": [cid for cid, k in active if row[k] > 0.5], "poses": int(row[poses_i]),
-            "master": {"position": row[m_p], "wxyz": row[m_r]}})
+            "type": "period", "t": None if stamp != stamp else stamp, "time": row[f.time], "steps": int(row[f.steps]),
+            "force": row[f.force], "state": FOLLOW_STATES[int(row[f.state])],
+            "tip": {"position": row[f.tip_position], "wxyz": row[f.tip_wxyz]}, "jaw": None if jaw != jaw else jaw,
+            "active": [cid for cid, k in f.active if row[k] > 0.5], "poses": int(row[f.poses]),
+            "master": {"position": row[f.master_position], "wxyz": row[f.master_wxyz]}})
 
 
 def _finite(x: float) -> float | None:
