@@ -85,8 +85,9 @@ class SteppedLoop(CommandMethods):
         return self
 
     def stop(self) -> None:
-        """Nothing runs (a log being recorded ends)."""
+        """Nothing runs (a log being recorded ends); the period ring's signal pipe is closed."""
         self._input_log.end("the session's control loop stopped")
+        self.period_ring.close()
 
 
 class ThreadLoop(SteppedLoop):
@@ -118,6 +119,7 @@ class ThreadLoop(SteppedLoop):
         if self._thread is not None:
             self._thread.join(10.0)
             self._thread = None
+        self.period_ring.close()
 
     def apply(self, command: Command) -> None:
         status = self.control()

@@ -7,9 +7,10 @@ learns of bad input at once, and the control loop applies commands between two p
 without failing. Commands are plain data: a recording logs them (``to_json``) and a replay
 applies them again (``from_json``), bit for bit.
 
-``CommandMethods`` gives any object with ``scene`` and ``apply(command)`` (the Session, the
-control loops) the familiar methods ``set_master_pose``, ``set_clutch``, ``set_params``,
-``set_constraint_enabled``, ``set_constraint_geometry`` and ``reset``.
+``CommandMethods`` gives any object with ``scene``, ``rig`` and ``apply(command)`` (the Session,
+the control loops) the familiar methods ``set_master_pose``, ``set_clutch``, ``set_params``,
+``set_constraint_enabled``, ``set_constraint_geometry``, ``reset`` and the teleoperation ones
+``set_jaw``, ``set_operator_present``, ``set_locks``, ``set_alignment``, ``set_registration``.
 """
 
 from __future__ import annotations
@@ -20,7 +21,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from controller import normalize_quaternion
 from controller.solvers import available_solvers
 
 from .errors import InputError
@@ -50,12 +50,16 @@ class Command:
 @dataclass(frozen=True)
 class SetMasterPose(Command):
     """A master handle's pose: position (m) and unit quaternion wxyz; ``t``, the input's own
-    time stamp (s, the sender's clock), is echoed in the period rows for round-trip timing."""
+    time stamp (s, the sender's clock), is echoed in the period rows for round-trip timing.
+    A device reports its gripper and clutch pedal with the pose: ``jaw`` (the jaw command,
+    as ``SetJaw``) and ``clutch`` (as ``SetClutch``), None when the sample has none."""
 
     name: str
     position: tuple[float, float, float]
     wxyz: tuple[float, float, float, float]
     t: float | None = None
+    jaw: float | None = None
+    clutch: bool | None = None
     op: ClassVar[str] = "pose"
 
 
@@ -66,6 +70,54 @@ class SetClutch(Command):
     name: str
     engaged: bool
     op: ClassVar[str] = "clutch"
+
+
+@dataclass(frozen=True)
+class SetJaw(Command):
+    """The jaw command of a master: the opening its robot's jaw moves to (rad; m for a
+    prismatic gripper joint), within the jaw joint's limits, at the scene's ``jaw_rate``."""
+
+    name: str
+    angle: float
+    op: ClassVar[str] = "jaw"
+
+
+@dataclass(frozen=True)
+class SetOperatorPresent(Command):
+    """The operator is present (True) or away (False: no master drives its robot)."""
+
+    present: bool
+    op: ClassVar[str] = "operator"
+
+
+@dataclass(frozen=True)
+class SetLocks(Command):
+    """Lock (True) or unlock (False) a master's translation and rotation; None: unchanged."""
+
+    name: str
+    translation: bool | None = None
+    rotation: bool | None = None
+    op: ClassVar[str] = "lock"
+
+
+@dataclass(frozen=True)
+class SetAlignment(Command):
+    """A master's orientation alignment, ``"offset"`` or ``"absolute"``, and the tolerance (rad)
+    an absolute alignment needs; None: unchanged."""
+
+    name: str
+    mode: str | None = None
+    tolerance: float | None = None
+    op: ClassVar[str] = "alignment"
+
+
+@dataclass(frozen=True)
+class SetRegistration(Command):
+    """The frame a master's motion is expressed in: ``"world"`` or ``"camera"``."""
+
+    name: str
+    frame: str
+    op: ClassVar[str] = "registration"
 
 
 @dataclass(frozen=True)
@@ -113,7 +165,7 @@ class Step(Command):
 
 
 _BY_OP = {c.op: c for c in (SetMasterPose, SetClutch, SetParams, SetConstraintEnabled, SetConstraintGeometry, Reset,
-                            Step)}
+                            Step, SetJaw, SetOperatorPresent, SetLocks, SetAlignment, SetRegistration)}
 
 
 def from_json(d: dict) -> Command:
@@ -123,7 +175,8 @@ def from_json(d: dict) -> Command:
     if cls is Reset:
         return Reset({n: from_json(p) for n, p in d.get("masters", {}).items()})
     if cls is SetMasterPose:
-        return SetMasterPose(d["name"], tuple(d["position"]), tuple(d["wxyz"]), d.get("t"))
+        return SetMasterPose(d["name"], tuple(d["position"]), tuple(d["wxyz"]), d.get("t"), d.get("jaw"),
+                             d.get("clutch"))
     return cls(**d)
 
 
@@ -132,7 +185,7 @@ def vector(value: Any, n: int, field: str) -> np.ndarray:
     """n finite numbers, or InputError naming ``field``."""
     try:
         a = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputError(f"{field}: expected {n} numbers, got {value!r}") from None
     if a.shape != (n,):
         raise InputError(f"{field}: expected {n} numbers, got {a.size}")
@@ -141,9 +194,38 @@ def vector(value: Any, n: int, field: str) -> np.ndarray:
     return a
 
 
+def numbers(value: Any, n: int, field: str) -> tuple[float, ...]:
+    """``vector`` as a tuple; the common input (a list of n finite plain numbers, e.g. a device's
+    1 kHz samples) without numpy."""
+    if type(value) in (list, tuple) and len(value) == n and all(type(x) in (int, float) for x in value):
+        try:
+            out = tuple(map(float, value))
+        except OverflowError:
+            out = ()
+        if out and all(map(math.isfinite, out)):
+            return out
+    return tuple(vector(value, n, field).tolist())
+
+
 def _known(names: list[str], name: str, what: str) -> None:
     if name not in names:
         raise InputError(f"unknown {what} {name!r}; {what}s: {', '.join(names) or '(none)'}")
+
+
+def _number(value: Any, field: str) -> float:
+    """A finite number (not a boolean; an integer too large for a float is not finite)."""
+    if not isinstance(value, bool) and isinstance(value, (int, float)):
+        try:
+            x = float(value)
+        except OverflowError:
+            x = math.inf
+        if math.isfinite(x):
+            return x
+    raise InputError(f"{field}: expected a finite number, got {value!r}")
+
+
+def _master(scene, name: str) -> None:
+    _known([m.name for m in scene.masters], name, "master")
 
 
 def _bool(value: Any, field: str) -> bool:
@@ -152,12 +234,11 @@ def _bool(value: Any, field: str) -> bool:
     return value
 
 
-def within_workspace(scene, p: np.ndarray, field: str = "position") -> np.ndarray:
-    """``p`` (m) if it is within the scene's workspace bound (``world.workspace_radius`` from
-    the world origin), else InputError naming the bound."""
+def within_workspace(scene, p, field: str = "position"):
+    """``p`` (m, 3 finite numbers) if it is within the scene's workspace bound
+    (``world.workspace_radius`` from the world origin), else InputError naming the bound."""
     bound = scene.world.workspace_radius
-    big = float(np.max(np.abs(p)))
-    dist = big * float(np.linalg.norm(p / big)) if big > 0.0 else 0.0  # scaled: no overflow near 1e308
+    dist = math.hypot(*p)  # scaled inside: no overflow near 1e308
     if not dist <= bound:
         raise InputError(f"{field}: {dist:.6g} m from the world origin is outside the workspace bound of "
                          f"{bound:g} m (world.workspace_radius of scene {scene.id!r}); "
@@ -168,20 +249,89 @@ def within_workspace(scene, p: np.ndarray, field: str = "position") -> np.ndarra
 def master_pose(scene, name: str, position: Any, wxyz: Any, t: Any = None) -> SetMasterPose:
     """A master pose within the workspace bound; a non-unit quaternion is normalised (it must
     not be zero); ``t`` an optional finite time stamp of the input (s)."""
-    _known([m.name for m in scene.masters], name, "master")
-    p = within_workspace(scene, vector(position, 3, "position"))
-    r = vector(wxyz, 4, "wxyz")
-    try:
-        r = normalize_quaternion(r)
-    except ValueError:
-        raise InputError(f"wxyz: a rotation [w, x, y, z] must have a non-zero norm, got {r.tolist()}") from None
-    stamp = None if t is None else float(vector(t, 1, "t")[0])
-    return SetMasterPose(name, tuple(p.tolist()), tuple(r.tolist()), stamp)
+    _master(scene, name)
+    p = within_workspace(scene, numbers(position, 3, "position"))
+    r = numbers(wxyz, 4, "wxyz")
+    norm = math.hypot(*r)
+    if not norm >= 1e-9:
+        raise InputError(f"wxyz: a rotation [w, x, y, z] must have a non-zero norm, got {list(r)}")
+    stamp = None if t is None else (t if type(t) is float and math.isfinite(t) else float(vector(t, 1, "t")[0]))
+    return SetMasterPose(name, p, tuple(x / norm for x in r), stamp)
 
 
 def clutch(scene, name: str, engaged: Any) -> SetClutch:
-    _known([m.name for m in scene.masters], name, "master")
+    _master(scene, name)
     return SetClutch(name, _bool(engaged, "engaged"))
+
+
+def jaw_angle(rig, name: str, angle: Any, field: str = "angle") -> float:
+    """``angle`` if it is a finite number within the jaw joint's limits of the robot master
+    ``name`` drives, else InputError naming ``field`` and the range."""
+    scene = rig.scene
+    _master(scene, name)
+    i = scene.robot_index(next(m.robot for m in scene.masters if m.name == name))
+    a = _number(angle, field)
+    rng = rig.jaw_range(i)
+    if rng is None:
+        raise InputError(f"{field}: robot {scene.robots[i].name!r} of master {name!r} has no jaw (no display "
+                         "joint); allowed: none")
+    lo, hi = rng
+    if not lo <= a <= hi:
+        raise InputError(f"{field}: {a:g} is outside the jaw's range of robot {scene.robots[i].name!r} "
+                         f"(joint {rig.jaw_joint(i)!r}); allowed: a number in [{lo:g}, {hi:g}] rad")
+    return a
+
+
+def jaw(rig, name: str, angle: Any) -> SetJaw:
+    return SetJaw(name, jaw_angle(rig, name, angle))
+
+
+def device_sample(rig, name: str, position: Any, wxyz: Any, t: Any, jaw: Any = None, clutch: Any = None) -> SetMasterPose:
+    """One sample of an input device: the master pose (``master_pose``, with its time stamp
+    ``t``), and optionally the jaw command and the clutch pedal, all checked."""
+    c = master_pose(rig.scene, name, position, wxyz, t)
+    j = None if jaw is None else jaw_angle(rig, name, jaw, "jaw")
+    k = None if clutch is None else _bool(clutch, "clutch")
+    return SetMasterPose(c.name, c.position, c.wxyz, c.t, j, k)
+
+
+def operator_present(present: Any) -> SetOperatorPresent:
+    return SetOperatorPresent(_bool(present, "present"))
+
+
+def locks(scene, name: str, translation: Any = None, rotation: Any = None) -> SetLocks:
+    _master(scene, name)
+    if translation is None and rotation is None:
+        raise InputError("lock: give translation or rotation (true: lock, false: unlock); allowed: translation, rotation")
+    return SetLocks(name, None if translation is None else _bool(translation, "translation"),
+                    None if rotation is None else _bool(rotation, "rotation"))
+
+
+ALIGNMENT_MODES = ("offset", "absolute")
+
+
+def alignment(scene, name: str, mode: Any = None, tolerance: Any = None) -> SetAlignment:
+    """Alignment ``mode`` (offset, absolute) and ``tolerance`` (rad, in (0, pi]); at least one."""
+    _master(scene, name)
+    if mode is None and tolerance is None:
+        raise InputError("alignment: give mode or tolerance; allowed: mode, tolerance")
+    if mode is not None and mode not in ALIGNMENT_MODES:
+        raise InputError(f"mode: unknown alignment {mode!r}; allowed: {', '.join(ALIGNMENT_MODES)}")
+    tol = None if tolerance is None else _number(tolerance, "tolerance")
+    if tol is not None and not 0.0 < tol <= math.pi:
+        raise InputError(f"tolerance: must be in (0, pi] rad, got {tol!r}")
+    return SetAlignment(name, mode, tol)
+
+
+def registration(scene, name: str, frame: Any) -> SetRegistration:
+    """``frame``: world, or camera when the scene declares one."""
+    _master(scene, name)
+    frames = ["world"] + (["camera"] if scene.camera is not None else [])
+    if frame not in frames:
+        why = " (the scene declares no camera)" if frame == "camera" else ""
+        raise InputError(f"frame: {frame!r} is not a registration frame of scene {scene.id!r}{why}; "
+                         f"allowed: {', '.join(frames)}")
+    return SetRegistration(name, frame)
 
 
 def check_param(key: str, value: Any, dt: float) -> Any:
@@ -190,12 +340,11 @@ def check_param(key: str, value: Any, dt: float) -> Any:
         if value not in available_solvers():
             raise InputError(f"solver: unknown {value!r}; allowed: {', '.join(available_solvers())}")
         return value
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise InputError(f"{key}: expected a finite number, got {value!r}")
+    value = _number(value, key)
     lo, hi, text = PARAM_RANGES[key]
     if value < lo or (hi is not None and value > hi) or (key == "eta_d" and value * dt >= 1.0):
         raise InputError(f"{key}: must be {text}, got {value!r}")
-    return float(value)
+    return value
 
 
 def params(scene, values: dict[str, Any]) -> SetParams:
@@ -243,9 +392,10 @@ def step(n: Any) -> Step:
 
 
 class CommandMethods:
-    """Named methods for the commands, on anything with ``scene`` and ``apply(command)``."""
+    """Named methods for the commands, on anything with ``scene``, ``rig`` and ``apply(command)``."""
 
     scene: Any
+    rig: Any
 
     def apply(self, command: Command) -> None:
         raise NotImplementedError
@@ -267,3 +417,18 @@ class CommandMethods:
 
     def reset(self, masters: dict[str, dict] | None = None) -> None:
         self.apply(reset(self.scene, masters))
+
+    def set_jaw(self, name: str, angle: float) -> None:
+        self.apply(jaw(self.rig, name, angle))
+
+    def set_operator_present(self, present: bool) -> None:
+        self.apply(operator_present(present))
+
+    def set_locks(self, name: str, translation: bool | None = None, rotation: bool | None = None) -> None:
+        self.apply(locks(self.scene, name, translation, rotation))
+
+    def set_alignment(self, name: str, mode: str | None = None, tolerance: float | None = None) -> None:
+        self.apply(alignment(self.scene, name, mode, tolerance))
+
+    def set_registration(self, name: str, frame: str) -> None:
+        self.apply(registration(self.scene, name, frame))

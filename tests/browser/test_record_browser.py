@@ -4,7 +4,6 @@ Screenshot: test-artifacts/console_recording.png."""
 
 from __future__ import annotations
 
-import io
 import re
 import time
 

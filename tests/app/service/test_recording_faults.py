@@ -4,12 +4,10 @@ caps, and a disk that fills up (a small tmpfs)."""
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -18,7 +16,6 @@ import psutil
 import pytest
 from mcap.reader import make_reader
 
-from app.runtime import start_loop
 from app.service.recordings import RecordingStore
 from app.service.registry import Registry
 from app.sim.replay_check import check_recording

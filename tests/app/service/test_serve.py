@@ -6,8 +6,6 @@ real console behind the operator and watch links, and the `vfi-teleop serve` and
 from __future__ import annotations
 
 import json
-import os
-import signal
 import socket
 import subprocess
 import sys

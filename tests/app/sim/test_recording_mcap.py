@@ -5,7 +5,6 @@ tampered one), export --csv against an independent decoder, and every bad file."
 from __future__ import annotations
 
 import csv
-import io
 import json
 import math
 import time

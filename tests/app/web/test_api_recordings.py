@@ -16,7 +16,6 @@ from mcap_ros2.decoder import DecoderFactory
 from app.service.recordings import RecordingStore
 from app.service.registry import Registry
 from app.web.app import running
-from tests.polling import wait_for
 
 
 @pytest.fixture(scope="module")
