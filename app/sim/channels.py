@@ -6,6 +6,8 @@
     /{master}/measured_cp   geometry_msgs/msg/PoseStamped    master handle pose
     /{master}/servo_cf      geometry_msgs/msg/WrenchStamped  the force Gamma of eq. (7) (N; torque 0)
     /{master}/state         std_msgs/msg/String              follow state, when it changes
+    /{robot}/jaw/measured_js  sensor_msgs/msg/JointState     the jaw's value (robots with a jaw)
+    /{robot}/jaw/setpoint_js  sensor_msgs/msg/JointState     the jaw command (robots with a jaw)
     /constraints            vfi_teleop_msgs/msg/Constraints  per constraint: id, kind, enabled,
                                                              distance, safe distance, violation
     /controller             vfi_teleop_msgs/msg/ControllerState  solver, ok, solve time, failures,
@@ -52,6 +54,7 @@ class Channel:
     type: str
     template: ros2.CdrTemplate | None
     slots: dict[str, tuple[str, str]] = field(default_factory=dict)
+    joints: tuple[str, ...] = ()  # a JointState's joint names
 
     def fill(self, layout: PeriodLayout, rows: np.ndarray, ns: np.ndarray) -> list:
         block = self.template.block(rows.shape[0])
@@ -89,7 +92,13 @@ def _joint_state(topic: str, robot: str, joints: tuple[str, ...]) -> Channel:
     t = ros2.CdrTemplate().header("").strings(joints).count(n).value("position", "float64", n)
     t.count(n).value("velocity", "float64", n).count(0)
     return Channel(topic, "sensor_msgs/msg/JointState", t,
-                   {"position": (f"robot/{robot}/q", "f"), "velocity": (f"robot/{robot}/q_dot", "f")})
+                   {"position": (f"robot/{robot}/q", "f"), "velocity": (f"robot/{robot}/q_dot", "f")}, joints)
+
+
+def _jaw_state(topic: str, joint: str, position: str) -> Channel:
+    """A jaw as the dVRK publishes it: one joint, its position only."""
+    t = ros2.CdrTemplate().header("").strings((joint,)).count(1).value("position", "float64", 1).count(0).count(0)
+    return Channel(topic, "sensor_msgs/msg/JointState", t, {"position": (position, "f")}, (joint,))
 
 
 def _wrench(topic: str, master: str) -> Channel:
@@ -138,7 +147,9 @@ class ChannelSet:
     changes, and at the first period encoded), so one ChannelSet encodes one recording, in order.
     """
 
-    def __init__(self, layout: PeriodLayout, joints: dict[str, tuple[str, ...]], kinds: dict[str, str]):
+    def __init__(self, layout: PeriodLayout, joints: dict[str, tuple[str, ...]], kinds: dict[str, str],
+                 jaws: dict[str, tuple[str, str]] | None = None):
+        """``jaws``: master -> (robot, jaw joint) for each master whose robot has a jaw."""
         self.layout, self.joints = layout, joints
         self.channels: list[Channel] = []
         for r in layout.robots:
@@ -153,6 +164,10 @@ class ChannelSet:
                               _wrench(f"{p}/servo_cf", m)]
             self.state_channels[len(self.channels)] = m
             self.channels.append(Channel(f"{p}/state", "std_msgs/msg/String", None))
+            if jaws and m in jaws:
+                robot, joint = jaws[m]
+                self.channels += [_jaw_state(f"/{topic_name(robot)}/jaw/measured_js", joint, f"master/{m}/jaw"),
+                                  _jaw_state(f"/{topic_name(robot)}/jaw/setpoint_js", joint, f"master/{m}/jaw_command")]
         self.channels.append(_constraints(layout.constraints, tuple(kinds[c] for c in layout.constraints)))
         self.controller = len(self.channels)
         self.channels.append(Channel("/controller", "vfi_teleop_msgs/msg/ControllerState", None,
@@ -163,7 +178,11 @@ class ChannelSet:
     @classmethod
     def for_robots(cls, layout: PeriodLayout, robots, scene) -> ChannelSet:
         """The channels of a scene whose Robot objects are ``robots``."""
-        return cls(layout, {r.name: tuple(r.joint_names) for r in robots}, {c.id: c.kind for c in scene.constraints})
+        by_name = {r.name: r for r in robots}
+        jaws = {m.name: (m.robot, by_name[m.robot].display_joints[0]) for m in scene.masters
+                if by_name[m.robot].display_joints}
+        return cls(layout, {r.name: tuple(r.joint_names) for r in robots}, {c.id: c.kind for c in scene.constraints},
+                   jaws)
 
     def follow_states(self, rows: np.ndarray, master: str) -> list[str]:
         name = f"master/{master}/state"

@@ -19,7 +19,7 @@ import numpy as np
 from controller.solvers import available_solvers
 
 from . import ros2
-from .channels import ChannelSet
+from .channels import FOLLOW_STATES, ChannelSet
 from .mcap_reader import RecordingFile, RecordingFileError
 from .period import PeriodLayout
 from .rig import Rig
@@ -82,9 +82,14 @@ class RecordedRun:
     def _fill_states(self, master: str, seqs: np.ndarray, data: list) -> None:
         """Follow states hold until the next message (they are sent when they change)."""
         clutch = self.layout.field(self.rows, f"master/{master}/clutch")
-        clutch[:] = 0.0
+        state = self.layout.field(self.rows, f"master/{master}/state")
+        clutch[:], state[:] = 0.0, float(FOLLOW_STATES.index("following"))
         for s, d in zip(seqs, data):
-            clutch[np.searchsorted(self.steps, s):] = 1.0 if ros2.read_string(bytes(d)) == "clutched" else 0.0
+            name = ros2.read_string(bytes(d))
+            at = np.searchsorted(self.steps, s)
+            clutch[at:] = 1.0 if name == "clutched" else 0.0
+            if name in FOLLOW_STATES:
+                state[at:] = FOLLOW_STATES.index(name)
 
     def _geometry_edits(self) -> dict[str, list[tuple[int, dict]]]:
         """Constraint id -> [(step, live geometry from then on)], from the input log."""
@@ -118,10 +123,7 @@ class RecordedRun:
         L, row = self.layout, self.rows[i]
         step = int(self.steps[i])
         robots = tuple(self._robot(r, row) for r in self.rig.robots)
-        masters = tuple(MasterState(m.name, m.robot, _t(L.field(row, f"master/{m.name}/position")),
-                                    _t(L.field(row, f"master/{m.name}/wxyz")),
-                                    L.scalar(row, f"master/{m.name}/clutch") == 1.0, m.motion_scale,
-                                    _t(L.field(row, f"master/{m.name}/force"))) for m in self.scene.masters)
+        masters = tuple(self._master(m, row) for m in self.scene.masters)
         cons = tuple(self._constraint(c, row, step) for c in self.scene.constraints)
         solver_i = int(L.scalar(row, "solver"))
         known = available_solvers()
@@ -130,6 +132,14 @@ class RecordedRun:
         v = {k: L.scalar(row, k) for k in ("alpha", "beta", "eta", "eta_d", "eta_f", "eta_V")}
         params = Params(v["alpha"], v["beta"], v["eta"], v["eta_d"], self.dt, v["eta_f"], v["eta_V"])
         return Snapshot(self.scene.id, float(self.times[i]), step, robots, masters, cons, solver, params)
+
+    def _master(self, m, row) -> MasterState:
+        L, p = self.layout, f"master/{m.name}"
+        jaw, jaw_command = L.scalar(row, f"{p}/jaw"), L.scalar(row, f"{p}/jaw_command")
+        return MasterState(m.name, m.robot, _t(L.field(row, f"{p}/position")), _t(L.field(row, f"{p}/wxyz")),
+                           L.scalar(row, f"{p}/clutch") == 1.0, m.motion_scale, _t(L.field(row, f"{p}/force")),
+                           FOLLOW_STATES[int(L.scalar(row, f"{p}/state"))],
+                           jaw_command if math.isfinite(jaw_command) else None, jaw if math.isfinite(jaw) else None)
 
     def _robot(self, r, row) -> RobotState:
         L = self.layout

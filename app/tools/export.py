@@ -98,9 +98,7 @@ def _ours(entry, ours, msgs) -> tuple[list[str], list[list]]:
 def _labels(ch, cs: ChannelSet, slot: str, width: int) -> list[str]:
     """Column names of a slot: ROS field names, with joints and constraint ids spelled out."""
     if ch.type == "sensor_msgs/msg/JointState":
-        robot = ch.slots[slot][0].split("/")[1]
-        joints = cs.joints[robot]
-        return [f"{slot}_{j}" for j in joints]
+        return [f"{slot}_{j}" for j in ch.joints]
     if slot == "xyzw":
         return [f"orientation_{a}" for a in "xyzw"]
     if width == 3:

@@ -23,10 +23,14 @@ from app.runtime import SteppedLoop
 from app.runtime.recorder import Recorder
 from app.sim import ros2
 from app.sim.channels import ChannelSet
+from app.sim.commands import SetJaw
 from app.sim.mcap_writer import INPUT_LOG
 from app.sim.replay import RecordedRun
 from app.sim.scene import load_scene
 from app.sim.session import Session
+
+
+JAW_OPEN = 0.6  # rad, the first master's jaw command from the 13th input on
 
 
 def record(path: Path, rate_hz=None, scene="dvrk_peg_transfer", step_m: float = 0.0004) -> Path:
@@ -43,6 +47,8 @@ def record(path: Path, rate_hz=None, scene="dvrk_peg_transfer", step_m: float = 
             loop.set_master_pose(m.name, p, m.start.wxyz)
         if i == 10:
             loop.set_params(beta=0.25)
+        if i == 12 and sc.masters and loop.rig.jaw_joint(sc.robot_index(sc.masters[0].robot)):
+            loop.set_jaw(sc.masters[0].name, JAW_OPEN)
         if i == 15:
             loop.set_constraint_enabled(sc.constraints[0].id, False)
         if i == 25:
@@ -66,6 +72,7 @@ def recording(tmp_path_factory) -> Path:
 
 def test_our_cdr_bytes_are_those_of_mcap_ros2_supports_encoder():
     s = Session.from_id("dvrk_peg_transfer")
+    s.apply(SetJaw(s.scene.masters[0].name, 0.3))
     s.step(3)
     row = np.empty((1, s.period_layout.size))
     s.period_row(row[0])
@@ -87,6 +94,12 @@ def test_our_cdr_bytes_are_those_of_mcap_ros2_supports_encoder():
             "header": {"stamp": t, "frame_id": "world"},
             "wrench": {"force": dict(zip("xyz", q(f"master/{m}/force"))), "torque": {"x": 0.0, "y": 0.0, "z": 0.0}}}),
         f"/{m}/state": ("std_msgs/msg/String", {"data": "following"}),
+        f"/{r}/jaw/measured_js": ("sensor_msgs/msg/JointState", {
+            "header": {"stamp": t, "frame_id": ""}, "name": ["jaw"], "position": q(f"master/{m}/jaw"),
+            "velocity": [], "effort": []}),
+        f"/{r}/jaw/setpoint_js": ("sensor_msgs/msg/JointState", {
+            "header": {"stamp": t, "frame_id": ""}, "name": ["jaw"], "position": [0.3], "velocity": [],
+            "effort": []}),
         "/constraints": ("vfi_teleop_msgs/msg/Constraints", {
             "header": {"stamp": t, "frame_id": ""},
             "constraints": [{"id": c.id, "kind": c.kind, "enabled": c.enabled,
@@ -115,7 +128,37 @@ def test_replay_check_exits_0_on_a_recording_where_masters_moved_beta_changed_an
     assert "bit for bit the same" in out and "1000 re-simulated control periods" in out
     log = json.loads(next(a for a in make_reader(recording.open("rb")).iter_attachments() if a.name == INPUT_LOG).data)
     ops = {e["op"] for e in log["events"]}
-    assert {"pose", "params", "constraint", "geometry", "clutch", "step"} <= ops
+    assert {"pose", "params", "constraint", "geometry", "clutch", "jaw", "step"} <= ops
+
+
+def test_the_jaw_and_the_follow_state_are_recorded_and_replayed(recording):
+    """/{robot}/jaw/setpoint_js holds the command from the input that gave it; measured_js
+    moves toward it at the scene's jaw_rate; the replay's snapshots carry both and the clutch's
+    follow state."""
+    run = RecordedRun(recording)
+    sc, m = run.scene, run.scene.masters[0]
+    decode = DecoderFactory()
+    got = {}
+    with recording.open("rb") as f:
+        for schema, ch, msg in make_reader(f).iter_messages(topics=[f"/{m.robot}/jaw/measured_js",
+                                                                    f"/{m.robot}/jaw/setpoint_js"]):
+            got.setdefault(ch.topic.rsplit("/", 1)[1], []).append(
+                (msg.sequence, decode.decoder_for("cdr", schema)(msg.data).position[0]))
+    cmd, meas = dict(got["setpoint_js"]), dict(got["measured_js"])
+    assert len(cmd) == len(meas) == 1000
+    first = min(k for k, v in cmd.items() if v == JAW_OPEN)
+    assert first == 12 * 25 + 1 and all(cmd[k] == JAW_OPEN for k in cmd if k >= first)
+    steps = sorted(meas)
+    rate = sc.jaw_rate * sc.controller.dt
+    moves = np.diff([meas[k] for k in steps])
+    assert np.all(np.abs(moves) <= rate * (1 + 1e-9))
+    assert meas[steps[-1]] == pytest.approx(JAW_OPEN, abs=1e-12)  # 700 periods at 2 pi rad/s: arrived
+    i = run.index_at(run.times[-1])
+    snap = run.snapshot(i).master(m.name)
+    assert snap.jaw_command == JAW_OPEN and snap.jaw == pytest.approx(JAW_OPEN, abs=1e-12)
+    clutched = run.snapshot(run.index_at((31 * 25 + 2) * sc.controller.dt)).master(m.name)
+    assert clutched.state == "clutched" and clutched.clutch
+    assert snap.state == "following"
 
 
 def test_a_recording_at_a_rate_checks_too(tmp_path, capsys):
