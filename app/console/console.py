@@ -18,6 +18,7 @@ the browsers' view through it).
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import io
 import logging
@@ -51,6 +52,7 @@ WATCH_RENDER_HZ = 20.0  # a watch view (many tabs, each frame encoded per tab) a
 WATCH_ROBOT_HZ = 10.0
 STATUS_HZ = 2.0
 CONTROL_HZ = 10.0  # how often the banner checks the control loop
+FRAME_TIMEOUT = 1.0  # s a frame may wait for viser's event loop
 ERROR_MIN_MM = 0.3  # smaller tracking errors hide their line and label
 DRIVE_HOLD_S = 0.5  # a gizmo driven less than this ago is not moved to the snapshot's master pose
 ERROR_COLOR = (200, 30, 160)
@@ -302,7 +304,7 @@ class Console:
             t0 = time.perf_counter()
             try:
                 with self._lock:
-                    self._frame()
+                    self._in_viser_loop(self._frame)
             except Exception as exc:  # noqa: BLE001 - keep rendering; show what broke
                 log.exception("console render frame failed")
                 self.panel.error(f"render: {type(exc).__name__}: {exc}")
@@ -311,6 +313,29 @@ class Console:
             self._frame_stamps.append(t1)
             next_t = max(next_t + period, t1)
             self._stop.wait(next_t - t1)
+
+    def _in_viser_loop(self, fn: Callable[[], None]) -> None:
+        """Run ``fn`` in viser's event loop thread and wait for it. Viser wakes its clients'
+        senders with an asyncio.Event set by whichever thread queues a message, and an
+        asyncio.Event is safe only in its loop's thread: frames queued from this thread raced
+        the senders of many connected browsers (RuntimeError: deque mutated during iteration)."""
+        done: concurrent.futures.Future = concurrent.futures.Future()
+
+        def run() -> None:
+            if done.set_running_or_notify_cancel():
+                try:
+                    done.set_result(fn())
+                except BaseException as exc:  # noqa: BLE001 - handed to the render thread
+                    done.set_exception(exc)
+
+        try:
+            self.server.get_event_loop().call_soon_threadsafe(run)
+        except RuntimeError:  # the loop has closed: the console is stopping
+            return
+        try:
+            done.result(timeout=FRAME_TIMEOUT)
+        except concurrent.futures.TimeoutError:
+            done.cancel()  # the loop is busy (or stopping): this frame is skipped
 
     def _frame(self) -> None:
         snap = self.loop.snapshot()

@@ -125,3 +125,36 @@ def test_the_banner_shows_while_the_control_loop_is_down_and_after_it_restarted(
         tab.close()
         c.stop()
         loop.stop()
+
+
+def test_frames_run_in_viser_s_event_loop_thread_and_keep_coming_while_tabs_come_and_go(served, caplog):
+    """Viser wakes each tab's sender with an asyncio.Event that is safe only in its loop's
+    thread; a frame queued from the render thread raced the senders of many tabs (RuntimeError:
+    deque mutated during iteration, one frame lost and an error on the panel; seen about once a
+    minute with 20 tabs, too rare to provoke here). Frames run in viser's loop thread, and keep
+    coming while tabs come and go."""
+    c, rt = served
+    c.reset()
+    threads = []
+    c._in_viser_loop(lambda: threads.append(threading.get_ident()))
+    loop_thread = []
+    c.server.get_event_loop().call_soon_threadsafe(lambda: loop_thread.append(threading.get_ident()))
+    assert wait_for(lambda: loop_thread) and threads == loop_thread
+    frames0 = c.frames
+    with caplog.at_level("ERROR", logger="vfi_teleop.console"):
+        tabs = [ViserWsClient(c.url) for _ in range(12)]
+        try:
+            end = time.monotonic() + 4.0
+            k = 0
+            while time.monotonic() < end:  # tabs leave and arrive while the robots move
+                tabs[k % len(tabs)].close()
+                tabs[k % len(tabs)] = ViserWsClient(c.url)
+                m = rt.snapshot().master("right")
+                c.drive_master("right", np.array(m.position) + [0.0, 0.0, 1e-4], np.array(m.wxyz))
+                k += 1
+                time.sleep(0.05)
+        finally:
+            for t in tabs:
+                t.close()
+    assert c.frames - frames0 > 40  # frames kept coming (40 Hz for 4 s, with margin for a loaded machine)
+    assert not [r for r in caplog.records if "render frame failed" in r.getMessage()]
