@@ -53,7 +53,7 @@ class ChildLoop:
         self._sent = time.perf_counter()
 
     def inbox(self, timeout: float) -> None:
-        if self._outbox is not None:  # no step since the snapshot: the checkpoint is its state
+        if self._outbox is not None:  # the checkpoint: the state of the step that completed the snapshot
             self._send(("state", self._outbox, self.stats(), self.session.checkpoint(), self._log_out()))
             self._outbox = None
         elif time.perf_counter() - self._sent > BEAT_PERIOD:

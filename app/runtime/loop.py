@@ -2,8 +2,9 @@
 
 ``RealtimeLoop.run`` is the loop of both control loops (``ThreadLoop`` runs it in a thread,
 ``ProcessLoop`` in a process of its own). Each period it serves pending input (``inbox``),
-steps the session once, and every ``snapshot_period`` publishes a snapshot built in the
-period's slack. Real time is a loop around ``Session.step``, never inside it. Where the OS
+steps the session once, and every ``snapshot_period`` publishes a snapshot, built in the
+slack of two periods: the state after one step, then its constraint states from the next
+step's QP, which measured them at that state (``Session.deferred_snapshot``). Real time is a loop around ``Session.step``, never inside it. Where the OS
 allows it (Linux, root or CAP_SYS_NICE) the loop's thread runs at SCHED_FIFO priority
 ``RT_PRIORITY``; ``VFI_TELEOP_RT_PRIORITY=0`` turns that off.
 """
@@ -111,6 +112,7 @@ class RealtimeLoop:
         dt = self.session.params.dt
         deadline = time.perf_counter()
         last_publish = -1e9
+        deferred = None
         while not self.stopping.is_set():
             self.inbox(0.0)
             if self.paused:
@@ -126,8 +128,11 @@ class RealtimeLoop:
             t1 = time.perf_counter()
             self._step_times.append(t1 - t0)
             self._solve_times.append((t1, self.session.last.solve_time))
-            if t1 - last_publish >= self.snapshot_period:
-                self.publish(self.session.snapshot())
+            if deferred is not None:  # its constraint states are this step's (a snapshot costs two periods)
+                self.publish(self.session.complete_snapshot(deferred))
+                deferred = None
+            elif t1 - last_publish >= self.snapshot_period:
+                deferred = self.session.deferred_snapshot()
                 last_publish = t1
             self.periods += 1
             deadline += dt

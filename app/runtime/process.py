@@ -5,8 +5,9 @@ the render threads; alone in a child process it keeps its 1 ms periods. The pare
 what is static (``scene``, ``rig``: the robots, for drawing) and the child's latest snapshot,
 stats and checkpoint; it never runs a Session of its own.
 
-Supervision. With every snapshot the child sends a checkpoint of the session at the same
-instant (``Session.checkpoint``: everything a step depends on, bit for bit). When the child
+Supervision. With every snapshot the child sends a checkpoint of the session
+(``Session.checkpoint``: everything a step depends on, bit for bit) one step after it (the
+step that measured the snapshot's constraint states). When the child
 dies (killed, crashed, or silent for ``HANG_AFTER`` s) the parent starts a new one from the
 last checkpoint and sends again the latest pose of each master. The robots continue from the
 state everyone last saw: nothing jumps back, and no published step is integrated twice (the
@@ -24,8 +25,9 @@ The pipe (the parent has threads, so a child is never forked from it):
   rid 0 (master poses, 20 Hz and up) is not answered; any other rid is answered once the
   child has applied it, between two control periods.
 * child -> parent: ``("state", snapshot, stats, checkpoint, log)`` at the snapshot rate, sent
-  at the start of the period after the one that built the snapshot, before any input is
-  applied (so the checkpoint is the snapshot's state, and no period carries both costs);
+  at the start of the period after the one that completed the snapshot, before any input is
+  applied (so the checkpoint is the state one step after the snapshot's, and no period
+  carries two of the costs);
   ``("answer", rid, error, snapshot, stats, checkpoint, log)`` with the state after the
   command. ``log``: while an input log is recorded (``start_log``), the commands applied
   since the last message, up to the checkpoint's step (None otherwise; see ``inputlog``);

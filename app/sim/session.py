@@ -21,6 +21,7 @@ import dataclasses
 import math
 import threading
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
@@ -41,6 +42,13 @@ from .snapshot import as_tuple as _tuple
 MASTER_VELOCITY_TIME_CONSTANT = 0.02
 """s: low-pass filter on the master velocity used by the viscosity term of eq. (7)
 (the browser sends poses at <= 20 Hz; a raw difference would spike)."""
+
+
+class DeferredSnapshot(NamedTuple):
+    """A snapshot without its constraint states, and the kinematics it was taken at."""
+
+    snapshot: Snapshot
+    kins: list
 
 
 class Session(cmd.CommandMethods):
@@ -245,18 +253,46 @@ class Session(cmd.CommandMethods):
     def snapshot(self) -> Snapshot:
         """The state now, as typed immutable values (SI units)."""
         with self.lock:
-            robots = tuple(self._robot_state(i) for i in range(len(self.robots)))
-            masters = tuple(m.state(self.robots[m.robot].name, self.targets[m.robot].r_d) for m in self.masters.values())
-            constraints = tuple(self._constraint_state(cs) for cs in self.scene.constraints)
-            res, p = self.last, self.params
-            solver = SolverState(self.qp.solver, res.ok if res else True, res.status if res else "not stepped yet",
-                                 res.solve_time if res else 0.0, self.failed_solves)
-            params = Params(p.alpha, p.beta, p.eta, p.eta_d, p.dt, self.impedance.eta_f, self.impedance.eta_V)
-            cam = self.scene.camera
-            camera = None if cam is None else CameraState(_tuple(self.camera[0]), _tuple(self.camera[1]), cam.fov,
-                                                         cam.aspect)
-            return Snapshot(self.scene.id, self.t, self.steps, robots, masters, constraints, solver, params,
-                            self.operator_present, camera)
+            return self._snapshot(tuple(self._constraint_state(cs) for cs in self.scene.constraints))
+
+    def deferred_snapshot(self) -> DeferredSnapshot:
+        """The state now but for the constraint states, which ``complete_snapshot`` adds after
+        the next step: a real-time loop spreads the cost of a snapshot over two periods."""
+        with self.lock:
+            return DeferredSnapshot(self._snapshot(()), self.kins)
+
+    def complete_snapshot(self, d: DeferredSnapshot) -> Snapshot:
+        """``d``'s snapshot with its constraint states, when this session has made exactly one
+        step since: that step's QP measured the enabled constraints at ``d``'s kinematics (the
+        same reports ``snapshot`` makes, from the QP's own rows); the others are measured there
+        now. After anything else (a reset, a restore) the snapshot of now."""
+        with self.lock:
+            res = self.last
+            if d.snapshot.steps + 1 != self.steps or res is None or not res.ok:
+                return self.snapshot()
+            measured = {rep.id: rep for rep in res.constraints if rep.enabled and math.isfinite(rep.distance)}
+            q = [np.array(r.q) for r in d.snapshot.robots]
+            states = []
+            for cs in self.scene.constraints:
+                rep = measured.get(cs.id) if self.enabled[cs.id] else None
+                if rep is None:
+                    spec = self.specs[cs.id]
+                    rep = spec.report(self.built[cs.id], q[self.scene.robot_index(spec.robots[0])], d.kins)
+                states.append(self._constraint_state(cs, rep))
+            return dataclasses.replace(d.snapshot, constraints=tuple(states))
+
+    def _snapshot(self, constraints: tuple[ConstraintState, ...]) -> Snapshot:
+        robots = tuple(self._robot_state(i) for i in range(len(self.robots)))
+        masters = tuple(m.state(self.robots[m.robot].name, self.targets[m.robot].r_d) for m in self.masters.values())
+        res, p = self.last, self.params
+        solver = SolverState(self.qp.solver, res.ok if res else True, res.status if res else "not stepped yet",
+                             res.solve_time if res else 0.0, self.failed_solves)
+        params = Params(p.alpha, p.beta, p.eta, p.eta_d, p.dt, self.impedance.eta_f, self.impedance.eta_V)
+        cam = self.scene.camera
+        camera = None if cam is None else CameraState(_tuple(self.camera[0]), _tuple(self.camera[1]), cam.fov,
+                                                     cam.aspect)
+        return Snapshot(self.scene.id, self.t, self.steps, robots, masters, constraints, solver, params,
+                        self.operator_present, camera)
 
     def _robot_state(self, i: int) -> RobotState:
         r, k, tgt, q = self.robots[i], self.kins[i], self.targets[i], self.q[i]
@@ -266,10 +302,11 @@ class Session(cmd.CommandMethods):
                           _tuple(k.shaft.b.t), Pose(_tuple(tgt.t_d), _tuple(tgt.r_d)), _tuple(err),
                           math.sqrt(float(err @ err)), ang, float(np.min(np.minimum(q - r.q_min, r.q_max - q))))
 
-    def _constraint_state(self, cs) -> ConstraintState:
+    def _constraint_state(self, cs, rep=None) -> ConstraintState:
+        """Constraint ``cs``'s state, from its report ``rep`` (measured now when None)."""
         cs = self.specs[cs.id]
-        i = self.scene.robot_index(cs.robots[0])
-        rep = cs.report(self.built[cs.id], self.q[i], self.kins)
+        if rep is None:
+            rep = cs.report(self.built[cs.id], self.q[self.scene.robot_index(cs.robots[0])], self.kins)
         d = rep.distance if math.isfinite(rep.distance) else None
         return ConstraintState(cs.id, cs.kind, self.enabled[cs.id], d, rep.safe_distance, rep.violation, rep.detail,
                                cs.geometry(self.scene.world))
