@@ -144,9 +144,18 @@ class Recorder:
         status = self.loop.control()
         if status.state == "failed":
             return f"the control loop failed: {status.last_error}"
-        if self.max_bytes is not None and self.writer.file.tell() >= self.max_bytes:
+        if self.max_bytes is not None and self._at_cap():
             return f"it reached the per-recording cap of {self.max_bytes / 2**20:g} MiB"
         return None
+
+    def _at_cap(self) -> bool:
+        """Has the file reached ``max_bytes``? The chunk in progress is compressed only when
+        flushed, so once its raw bytes could reach the cap it is flushed to learn its size:
+        the cap is overshot by at most one take's data."""
+        w = self.writer
+        if w.file.tell() + w.unflushed >= self.max_bytes:
+            w.flush()
+        return w.file.tell() >= self.max_bytes
 
     def _take(self, take: LogTake) -> None:
         self._events += take.events

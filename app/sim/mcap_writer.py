@@ -143,6 +143,7 @@ class RecordingWriter:
         self.mcap.add_metadata(METADATA, _strings(metadata))
         self.messages = 0
         self.rows = 0
+        self.unflushed = 0  # message bytes added since the last flush, before compression
         self.last_time = None  # s: simulated time of the last row written
         self.closed = False
         self.file.seal()
@@ -156,9 +157,12 @@ class RecordingWriter:
         """Period rows (k, layout.size), in order of their steps."""
         add, ids = self.mcap.add_message, self.ids
         messages = self.channels.encode(rows)
+        n = 0
         for i, ns, seq, data in messages:
             add(ids[i], ns, data, ns, seq)
+            n += len(data)
         self.messages += len(messages)
+        self.unflushed += n
         if rows.shape[0]:
             self.rows += rows.shape[0]
             self.last_time = float(self.channels.layout.field(rows[-1], "time")[0])
@@ -167,6 +171,7 @@ class RecordingWriter:
         """Close the chunk in progress and make the file on disk end here (DiskFull if it cannot)."""
         self.mcap.flush()
         self.file.seal()
+        self.unflushed = 0
 
     def close(self, input_log: dict | None, end: dict) -> None:
         """The input log as an attachment, the end's metadata, the summary and footer. On a full
