@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import errno
 import os
+import signal
 import socket
 import ssl
 import sys
@@ -169,6 +170,13 @@ def exposure_warning(host: str, port: int, tls: bool) -> str | None:
             + ("" if tls else "; without --certfile/--keyfile it travels in clear text"))
 
 
+def _stop(signum, frame) -> None:
+    """SIGTERM (systemd, docker stop, kill): uvicorn shuts down gracefully, then raises the
+    signal again; with the default action the process would die before its sessions close
+    (their control processes, shared memory and recordings). This ends serve normally."""
+    raise SystemExit(0)
+
+
 def serve(app_factory: Callable[..., Any], console_factory: ConsoleFactory | None,
           scene_id: str = DEFAULT_SCENE, host: str = "127.0.0.1", port: int = 8080, root_path: str = "",
           certfile: str | None = None, keyfile: str | None = None, app_options: dict | None = None,
@@ -204,7 +212,11 @@ def serve(app_factory: Callable[..., Any], console_factory: ConsoleFactory | Non
         sys.stdout.flush()
         server = uvicorn.Server(uvicorn_config(app_factory(registry, **(app_options or {})), root_path, certfile,
                                                keyfile))
-        server.run(sockets=[sock])
+        previous = signal.signal(signal.SIGTERM, _stop)
+        try:
+            server.run(sockets=[sock])
+        finally:
+            signal.signal(signal.SIGTERM, previous)
     finally:
         if registry is not None:
             registry.close()

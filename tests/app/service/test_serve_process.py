@@ -166,3 +166,29 @@ def test_a_killed_control_process_comes_back_and_takes_commands(served):
     assert back < 3.0, f"time advanced again {back:.2f} s after the kill"
     r = client.patch("/api/sessions/default/params", headers={"X-Operator-Token": token}, json={"beta": 0.7})
     assert r.status_code == 200 and r.json()["beta"] == 0.7
+
+
+def test_sigterm_stops_serve_cleanly_with_its_control_processes_and_shared_memory():
+    """As systemd or ``docker stop`` stop it: exit 0, every session closed (before, uvicorn's
+    re-raised SIGTERM killed serve first: its period rings stayed in /dev/shm and Python warned
+    of leaked shared memory)."""
+    shm_before = set(os.listdir("/dev/shm"))
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    try:
+        assert wait_for(lambda: "landing" in (proc.stdout.readline() or "landing"), timeout=120.0)
+        assert httpx.get(f"http://127.0.0.1:{port}/api/sessions/default/state", timeout=30.0).status_code == 200
+        children = psutil.Process(proc.pid).children(recursive=True)
+        assert set(os.listdir("/dev/shm")) - shm_before  # the session's period ring
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert "leaked" not in err and "Traceback" not in err, err
+    gone, alive = psutil.wait_procs(children, timeout=10)
+    assert not alive, f"left running after SIGTERM: {alive}"
+    assert set(os.listdir("/dev/shm")) <= shm_before
