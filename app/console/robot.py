@@ -223,7 +223,9 @@ class RobotVisual:
         robot, model = self.robot, getattr(self.robot, "model", None)
         if model is None:
             return None
-        links = list(dict.fromkeys(self._names + [robot.shaft_frame, robot.tip_frame]))
+        moved = {child for _, _, child, *_ in self._display_chain}  # posed by _pose_display
+        roots = [parent for _, parent, *_ in self._display_chain if parent not in moved]
+        links = list(dict.fromkeys(self._names + [robot.shaft_frame, robot.tip_frame] + roots))
         if not all(model.existFrame(link) for link in links):
             return None
         if any(m is not None and m[2] != 0.0 for *_, m in self._joints):

@@ -305,8 +305,10 @@ class _NullScene:
         return self._Handle(**kw)
 
 
-@pytest.mark.parametrize("scene_id", [SCENE, "infant_peg_transfer"])
+@pytest.mark.parametrize("scene_id", [SCENE, "infant_peg_transfer", "panda_laparoscopy"])
 def test_robot_visual_poses_links_like_yourdfpy_and_the_shaft_like_the_controller(scene_id):
+    """At random joints and jaw openings (the Panda's fingers hang from a hand link that has
+    no visual of its own in the fast path's frames)."""
     from app.console.robot import RobotVisual
 
     s = Session.from_id(scene_id)
@@ -314,11 +316,15 @@ def test_robot_visual_poses_links_like_yourdfpy_and_the_shaft_like_the_controlle
     for r in s.robots:
         v = RobotVisual(_NullScene(), r, "/r")
         assert v._pin is not None  # the fast path is used for the shipped robots
+        lo, hi = (0.0, 0.0) if not r.display_joints else (
+            float(r.urdf.joint_map[r.display_joints[0]].limit.lower), float(r.urdf.joint_map[r.display_joints[0]].limit.upper))
         for _ in range(5):
             q = r.q_min + rng.random(r.n) * (r.q_max - r.q_min)
-            _, fast = v._poses(q)
-            slow = v.forward(r.display_vector(q))
-            r.urdf.update_cfg(r.display_vector(q))
+            jaw = float(lo + rng.random() * (hi - lo)) if r.display_joints else None
+            cfg = None if jaw is None else {r.display_joints[0]: jaw}
+            _, fast = v._poses(q, jaw)
+            slow = v.forward(r.display_vector(q, cfg))
+            r.urdf.update_cfg(r.display_vector(q, cfg))
             for link in v._names:
                 np.testing.assert_allclose(fast[link], slow[link], atol=1e-9)
                 np.testing.assert_allclose(slow[link], r.base_T @ r.urdf.get_transform(link, r.urdf.base_link),
