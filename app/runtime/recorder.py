@@ -1,8 +1,10 @@
 """Recording a control loop's periods to MCAP, in a thread of the server, off the control loop.
 
 The control loop (thread or process) writes every period's row to its period ring while the
-ring has a reader; this thread takes the rows every ``POLL`` s, keeps those of the recording
-(steps after the start, subsampled to ``rate_hz`` by step, deterministically), and writes
+ring has a reader; a thread of its own copies new rows out of the ring every ``POLL`` s (so
+a flush that waits seconds for the disk cannot let the ring overrun), and the recorder's
+thread keeps those of the recording (steps after the start, subsampled to ``rate_hz`` by
+step, deterministically), and writes
 them (``mcap_writer``) once the input log covers them (``inputlog``: a control process that
 restarts from its checkpoint makes the steps after it again; its rows replace the dead
 one's). The file is flushed every ``FLUSH_PERIOD`` s, so it is a complete MCAP up to then.
@@ -55,6 +57,9 @@ class Recorder:
         self._stop_reason = "the recording was stopped"
         self._thread: threading.Thread | None = None
         self._pending: list[np.ndarray] = []
+        self._drained: list[tuple[int, np.ndarray]] = []  # (ring position of the first, rows) not yet kept
+        self._drain_lock = threading.Lock()
+        self._done = threading.Event()
         self._events: list[dict] = []
         self.rows_lost = 0
         self.cpu_seconds: float | None = None
@@ -78,7 +83,9 @@ class Recorder:
             self.reader.close()
             raise
         self._thread = threading.Thread(target=self._run, name=f"recorder-{self.path.stem}", daemon=True)
+        self._drainer = threading.Thread(target=self._drain_run, name=f"recorder-ring-{self.path.stem}", daemon=True)
         self._thread.start()
+        self._drainer.start()
         return self
 
     def stop(self, reason: str = "the recording was stopped", timeout: float = 10.0) -> None:
@@ -129,6 +136,8 @@ class Recorder:
             log.exception("recording %s failed", self.path)
             self._abandon(f"the recording failed: {type(exc).__name__}: {exc}")
         finally:
+            self._done.set()
+            self._drainer.join()
             self.reader.close()
             self.cpu_seconds = time.thread_time()  # this thread's CPU time: what recording cost the server
             self.ended = time.time()
@@ -157,13 +166,33 @@ class Recorder:
             w.flush()
         return w.file.tell() >= self.max_bytes
 
+    def _drain_run(self) -> None:
+        while not self._done.wait(POLL):
+            self._drain()
+
+    def _drain(self) -> None:
+        """Copy the rows written since the last drain out of the ring."""
+        with self._drain_lock:
+            rows = self.reader.take()
+            if rows.shape[0]:
+                self._drained.append((self.reader.position - rows.shape[0], rows))
+            self.rows_lost = self.reader.lost
+
+    def _rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every row drained since the last call, up to now, and their ring positions."""
+        self._drain()
+        with self._drain_lock:
+            blocks, self._drained = self._drained, []
+        if not blocks:
+            return np.empty((0, self.layout.size)), np.empty(0, np.int64)
+        return (np.concatenate([b for _, b in blocks]),
+                np.concatenate([np.arange(p, p + b.shape[0]) for p, b in blocks]))
+
     def _take(self, take: LogTake) -> None:
         self._events += take.events
-        rows = self.reader.take()
-        self.rows_lost = self.reader.lost
-        first = self.reader.position - rows.shape[0]
+        rows, positions = self._rows()  # after the log's take: every row up to take.confirmed is here
         if take.ring_end is not None:
-            rows = rows[:max(0, take.ring_end - first)]
+            rows = rows[positions < take.ring_end]
         steps = self.layout.field(rows, "steps")[:, 0].astype(np.int64).tolist()
         for row, step in zip(rows, steps):
             if step <= self.written_step:

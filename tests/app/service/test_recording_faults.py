@@ -191,3 +191,39 @@ def test_a_full_disk_refusing_a_write_leaves_the_file_complete_up_to_its_last_fl
         filler.unlink()
     finally:
         reg.close()
+
+
+def test_a_flush_that_waits_five_seconds_for_the_disk_loses_no_row(tmp_path, monkeypatch):
+    """A loaded disk can hold an fdatasync for seconds (seen in CI right after a large install:
+    350 rows missing). The ring holds 4 s; the rows are copied out of it by a thread of their
+    own, so the recording keeps every row and replays bit for bit. The stall is a stand-in
+    (the writer's flush sleeps 5 s once): a disk cannot be made slow here."""
+    import app.runtime.recorder as recorder_module
+    from app.sim.mcap_writer import RecordingWriter
+
+    class SlowDisk(RecordingWriter):
+        flushes = 0
+
+        def flush(self):
+            SlowDisk.flushes += 1
+            if SlowDisk.flushes == 2:
+                time.sleep(5.0)
+            super().flush()
+
+    monkeypatch.setattr(recorder_module, "RecordingWriter", SlowDisk)
+    reg = _registry(tmp_path)
+    try:
+        live = reg.create("dvrk_peg_transfer")
+        info = reg.recordings.start(live)
+        m = live.scene.masters[0]
+        for i in range(70):  # 7 s of master motion, through the stall
+            p = list(m.start.position)
+            p[2] -= 0.0002 * i
+            live.loop.set_master_pose(m.name, p, m.start.wxyz)
+            time.sleep(0.1)
+        done = reg.recordings.stop(live.id, info["id"])
+    finally:
+        reg.close()
+    assert SlowDisk.flushes >= 3 and done["rows_lost"] == 0
+    assert done["duration"] > 6.5
+    assert check_recording(reg.recordings.root / live.id / f"{info['id']}.mcap").ok
