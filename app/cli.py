@@ -202,6 +202,29 @@ def _experiment(args) -> int:
     return run(args.name, args.json, args.out)
 
 
+def _served_bench(args) -> int:
+    """``bench --device``, ``--record`` or ``--serve``: one JSON line on stdout."""
+    from .sim.scene import DEFAULT_SCENE, load_scene
+
+    scene = args.scene or DEFAULT_SCENE
+    load_scene(scene)  # a clear error for an unknown id
+    with contextlib.redirect_stdout(sys.stderr):  # viser's start-up banner: stdout stays JSON
+        if args.device:
+            from .tools.bench_device import bench_device
+
+            out = bench_device(scene, seconds=args.seconds, rate=args.rate)
+        elif args.record:
+            from .tools.bench_record import bench_record
+
+            out = bench_record(scene, seconds=args.seconds)
+        else:
+            from .tools.bench_serve import bench_serve
+
+            out = bench_serve(scene, seconds=args.seconds, clients=args.clients)
+    print(json.dumps(out))
+    return 0
+
+
 def _bench(args) -> int:
     from controller.solvers import available_solvers
 
@@ -212,31 +235,8 @@ def _bench(args) -> int:
 
         print(f"wrote {update_report(args.report, args.section) if args.section else write_report(args.report)}")
         return 0
-    if args.device:
-        from .sim.scene import DEFAULT_SCENE, load_scene
-        from .tools.bench_device import bench_device
-
-        load_scene(args.scene or DEFAULT_SCENE)  # a clear error for an unknown id
-        with contextlib.redirect_stdout(sys.stderr):  # viser's start-up banner: stdout stays JSON
-            out = bench_device(args.scene or DEFAULT_SCENE, seconds=args.seconds, rate=args.rate)
-        print(json.dumps(out))
-        return 0
-    if args.record:
-        from .sim.scene import DEFAULT_SCENE, load_scene
-        from .tools.bench_record import bench_record
-
-        load_scene(args.scene or DEFAULT_SCENE)
-        print(json.dumps(bench_record(args.scene or DEFAULT_SCENE, seconds=args.seconds)))
-        return 0
-    if args.serve:
-        from .sim.scene import DEFAULT_SCENE, load_scene
-        from .tools.bench_serve import bench_serve
-
-        load_scene(args.scene or DEFAULT_SCENE)  # a clear error for an unknown id
-        with contextlib.redirect_stdout(sys.stderr):  # viser's start-up banner: stdout stays JSON
-            out = bench_serve(args.scene or DEFAULT_SCENE, seconds=args.seconds, clients=args.clients)
-        print(json.dumps(out))
-        return 0
+    if args.device or args.record or args.serve:
+        return _served_bench(args)
 
     solvers = [s.strip() for s in args.solver.split(",") if s.strip()]
     for s in solvers:

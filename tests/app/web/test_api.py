@@ -18,30 +18,6 @@ from app.sim.commands import MAX_STEPS_PER_CALL
 SCENE = "dvrk_peg_transfer"
 
 
-@pytest.fixture(scope="module")
-def registry():
-    reg = Registry(console_factory=None, max_sessions=8)
-    yield reg
-    reg.close()
-
-
-@pytest.fixture(scope="module")
-def client(registry):
-    with TestClient(create_app(registry, sessions_per_minute=10_000), raise_server_exceptions=False) as c:
-        yield c
-
-
-@pytest.fixture
-def session(client, registry):
-    """A fresh non-realtime session: (id, headers with its operator token)."""
-    r = client.post("/api/sessions", json={"scene": SCENE, "realtime": False})
-    assert r.status_code == 201, r.text
-    body = r.json()
-    yield body["id"], {"X-Operator-Token": body["token"]}
-    if registry.peek(body["id"]) is not None:
-        registry.delete(body["id"])
-
-
 def assert_error(r, status: int, field: str | None = None):
     """A 4xx with the error body; the field named when given; strict JSON."""
     assert r.status_code == status, (r.status_code, r.text)

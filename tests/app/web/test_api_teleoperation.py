@@ -8,37 +8,12 @@ import math
 
 import numpy as np
 import pytest
-from fastapi.testclient import TestClient
 
-from app.service.registry import Registry
-from app.web.app import create_app
 from controller.dq import rotation_matrix
 from tests.app.web.test_api import assert_error, state
 
 SCENE = "dvrk_peg_transfer"
 L0 = [-0.14, -0.10, 0.06]
-
-
-@pytest.fixture(scope="module")
-def registry():
-    reg = Registry(console_factory=None, max_sessions=8)
-    yield reg
-    reg.close()
-
-
-@pytest.fixture(scope="module")
-def client(registry):
-    with TestClient(create_app(registry, sessions_per_minute=10_000), raise_server_exceptions=False) as c:
-        yield c
-
-
-@pytest.fixture
-def session(client, registry):
-    r = client.post("/api/sessions", json={"scene": SCENE, "realtime": False})
-    body = r.json()
-    yield body["id"], {"X-Operator-Token": body["token"]}
-    if registry.peek(body["id"]) is not None:
-        registry.delete(body["id"])
 
 
 def master(snap: dict, name: str = "left") -> dict:
