@@ -19,7 +19,6 @@ API's (through an SSH tunnel, a container port or a reverse proxy alike).
 
 from __future__ import annotations
 
-import asyncio
 import time
 from html import escape
 
@@ -31,7 +30,7 @@ from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from starlette.requests import HTTPConnection
 
 from ..service.registry import LiveSession
-from .deps import prefix, registry_of
+from .deps import prefix, registry_of, until_first_ends
 from .errors import ApiError
 
 router = APIRouter()
@@ -204,13 +203,9 @@ async def relay(ws: WebSocket, console) -> None:
             if forward and budget.take():
                 await upstream.send(raw)
 
-    tasks = [asyncio.create_task(down()), asyncio.create_task(up())]
     try:
-        await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+        await until_first_ends(down(), up())
     finally:
-        for t in tasks:
-            t.cancel()
-        await asyncio.gather(*tasks, return_exceptions=True)
         await upstream.close()
         try:
             await ws.close()

@@ -1,8 +1,11 @@
 """What the routes share: the registry of the app, the URL prefix, the operator token check,
-the new-session budget, a session's public links, description and state, a scene's description."""
+the new-session budget, a session's public links, description and state, a scene's
+description, and running a websocket's tasks until the first ends."""
 
 from __future__ import annotations
 
+import asyncio
+from collections.abc import Coroutine
 from pathlib import Path
 from typing import Annotated
 
@@ -125,3 +128,14 @@ def scene_info(scene_id: str, root: str = "") -> dict:
         "picture_url": f"{root}/api/scenes/{sc.id}/picture.svg",
         "demo_url": f"{root}/demo/{sc.id}",
     }
+
+
+async def until_first_ends(*coroutines: Coroutine) -> None:
+    """Run the coroutines (a websocket's directions) until one of them ends; cancel the others."""
+    tasks = [asyncio.create_task(c) for c in coroutines]
+    try:
+        await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for t in tasks:
+            t.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)

@@ -57,7 +57,7 @@ from ..runtime.stream import PeriodRing
 from ..service.registry import LiveSession
 from ..sim import commands
 from ..sim.errors import InputError
-from .deps import STATIC_DIR, TOKEN_HELP, prefix, registry_of
+from .deps import STATIC_DIR, TOKEN_HELP, prefix, registry_of, until_first_ends
 from .errors import error_body, field_and_allowed
 
 router = APIRouter()
@@ -229,14 +229,9 @@ class DeviceStream:
     async def run(self, ws: WebSocket) -> None:
         await ws.send_text(json.dumps(self.hello()))
         self.wake = asyncio.Event()
-        tasks = [asyncio.create_task(self.receive(ws)), asyncio.create_task(self.send(ws)),
-                 asyncio.create_task(self.tick())]
         try:
-            await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+            await until_first_ends(self.receive(ws), self.send(ws), self.tick())
         finally:
-            for t in tasks:
-                t.cancel()
-            await asyncio.gather(*tasks, return_exceptions=True)
             try:
                 await ws.close(1008 if self.close_reason else 1000, (self.close_reason or "")[:120])
             except Exception:  # noqa: BLE001 - the client closed it already
