@@ -111,12 +111,12 @@ class Plots:
         return True
 
     def follow(self, snap: Snapshot, timeline=None) -> None:
-        """Sample a new instant; a replay's ``timeline`` that jumped (a seek) refills the
-        window from the recording instead."""
+        """Sample a new instant; for a replay's ``timeline``, the first instant shown and one
+        after a jump (a seek) refill the window from the recording instead."""
         last = self._last_t
-        if timeline is not None and last is not None:
+        if timeline is not None:
             frame = 4.0 * max(1.0, timeline.speed) / self.capacity_hz  # s of session time between two frames
-            if not 0.0 <= snap.time - last <= frame:
+            if last is None or not 0.0 <= snap.time - last <= frame:
                 self.refill(timeline.history(snap.time - WINDOW, snap.time, self.capacity_hz))
                 return
         self.sample(snap)

@@ -30,3 +30,19 @@ def test_seeking_moves_the_robots_and_refills_the_plots(tmp_path):
             assert err[len(t) // 2] == 1e3 * loop.run.snapshot(j).robot(c.plots.tools[0]).tracking_error_m
     finally:
         c.stop()
+
+
+def test_a_replay_opened_at_an_instant_shows_the_recorded_window_before_it(tmp_path):
+    """The first instant a replay console draws refills the plots as a seek does (a seek made
+    before the console's first frame left one sample)."""
+    loop = ReplayLoop.open(record(tmp_path / "r.mcap", step_m=0.0015))
+    loop.seek(loop.end_time)
+    c = Console(loop, port=0, timeline=loop)
+    try:
+        ring = c.plots.rings["error"]
+        i = loop.run.index_at(loop.end_time)
+        assert wait_for(lambda: ring.count > 10 and abs(np.nanmax(ring.columns()[0]) - loop.run.times[i]) < 1e-9,
+                        timeout=10.0)
+        assert ring.columns()[0].min() < loop.run.times[i] - 0.5  # the recorded window, not one sample
+    finally:
+        c.stop()
