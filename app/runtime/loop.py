@@ -4,8 +4,8 @@
 ``ProcessLoop`` in a process of its own). Each period it serves pending input (``inbox``),
 steps the session once, and every ``snapshot_period`` publishes a snapshot, built in the
 slack of two periods: the state after one step, then its constraint states from the next
-step's QP, which measured them at that state (``Session.deferred_snapshot``). Real time is a loop around ``Session.step``, never inside it. Where the OS
-allows it (Linux, root or CAP_SYS_NICE) the loop's thread runs at SCHED_FIFO priority
+step's QP, which measured them at that state (``Session.deferred_snapshot``). Real time is
+a loop around ``Session.step``, never inside it. Where the OS allows it (Linux, root or CAP_SYS_NICE) the loop's thread runs at SCHED_FIFO priority
 ``RT_PRIORITY``; ``VFI_TELEOP_RT_PRIORITY=0`` turns that off.
 """
 
