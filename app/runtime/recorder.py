@@ -4,9 +4,9 @@ The control loop (thread or process) writes every period's row to its period rin
 ring has a reader; a thread of its own copies new rows out of the ring every ``POLL`` s (so
 a flush that waits seconds for the disk cannot let the ring overrun), and the recorder's
 thread keeps those of the recording (steps after the start, subsampled to ``rate_hz`` by
-step, deterministically) and writes them (``mcap_writer``) once the input log covers them (``inputlog``: a control process that
-restarts from its checkpoint makes the steps after it again; its rows replace the dead
-one's). The file is flushed every ``FLUSH_PERIOD`` s, so it is a complete MCAP up to then.
+step, deterministically) and writes them (``mcap_writer``) once the input log covers them
+(``inputlog``: a control process that restarts from its checkpoint makes the steps after it
+again; its rows replace the dead one's). The file is flushed every ``FLUSH_PERIOD`` s, so it is a complete MCAP up to then.
 
 It stops when asked, when the loop's log ends (a reset, the loop stopped), when the loop has
 failed, at the per-recording cap (``max_bytes``), when ``room()`` says there is no room
