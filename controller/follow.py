@@ -31,6 +31,8 @@ import math
 import numpy as np
 
 from .dq import Array
+from . import master_side as ms
+from .master_side import rotation_angle
 from .tasks import _qmul
 from .teleop import MasterSlaveMapping
 
@@ -38,12 +40,6 @@ FOLLOW_STATES = ("disabled", "aligning", "following", "clutched")
 DISABLED, ALIGNING, FOLLOWING, CLUTCHED = FOLLOW_STATES
 ALIGNMENTS = ("offset", "absolute")
 DEFAULT_TOLERANCE = math.radians(5.0)  # rad: the dVRK's orientation tolerance for engaging
-
-
-def rotation_angle(a: Array, b: Array) -> float:
-    """The angle (rad, in [0, pi]) of the rotation between unit quaternions a and b:
-    2 acos |<a, b>| (either sign of a quaternion is the same rotation)."""
-    return 2.0 * math.acos(min(1.0, abs(float(np.dot(a, b)))))
 
 
 def next_state(state: str, present: bool, clutch: bool, absolute: bool, aligned: bool) -> str:
@@ -109,6 +105,18 @@ class FollowMachine:
         if unlocking_rotation and self.alignment == "absolute" and self.state == FOLLOWING:
             self.mapping.hold()
             self.state = ALIGNING
+
+    def to_row(self, row: Array) -> None:
+        """This machine's state into a row of ``master_side``'s table (its mapping's too)."""
+        row[ms.STATE] = FOLLOW_STATES.index(self.state)
+        row[ms.ABSOLUTE] = 1.0 if self.alignment == "absolute" else 0.0
+        row[ms.TOL] = self.tolerance
+        self.mapping.to_row(row)
+
+    def from_row(self, row: Array) -> None:
+        """Back from the table after compiled periods (``to_row``'s inverse)."""
+        self.state = FOLLOW_STATES[int(row[ms.STATE])]
+        self.mapping.from_row(row)
 
     def state_dict(self) -> dict:
         return {"state": self.state, "alignment": self.alignment, "tolerance": self.tolerance}

@@ -107,6 +107,28 @@ class QPParameters:
             raise ValueError(f"robot weights must be >= 0 and sum to 1, got {w}")
 
 
+GI, DAQP, PYTHON = 0, 1, 2
+"""``Prepared.backend``: which call solves a step."""
+
+
+class Prepared(NamedTuple):
+    """The arrays of one compiled step besides q, targets and blocks (``TeleopQP.prepare``):
+    the program and its tables, the workspace ``ws`` and DAQP's ``structs``, gains, settings,
+    whether the rows' predictions may be used and kept, and the ``backend``."""
+
+    program: program.Program
+    ws: Array
+    structs: Array
+    gains: Array
+    joints: Array
+    kinds: Array
+    rows: Array
+    settings: Array
+    predict: bool
+    remember: bool
+    backend: int
+
+
 class StepResult(NamedTuple):
     """One step's outcome. It holds its own data: nothing in it changes after the step."""
 
@@ -166,11 +188,11 @@ class TeleopQP:
         self.N = int(self.offsets[-1])
         self.params.validate(p)
         self._backend: Backend = make_backend(self.solver)
-        self._robots = np.zeros((p, ROBOT_COLS), dtype=np.int64)
-        self._robots[:, ROBOT_N] = self.dofs
-        self._robots[:, ROBOT_COL] = self.offsets[:-1]
+        self.robot_table = np.zeros((p, ROBOT_COLS), dtype=np.int64)
+        self.robot_table[:, ROBOT_N] = self.dofs
+        self.robot_table[:, ROBOT_COL] = self.offsets[:-1]
         sizes = [block_size(n) for n in self.dofs]
-        self._robots[:, ROBOT_BLOCK] = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        self.robot_table[:, ROBOT_BLOCK] = np.concatenate([[0], np.cumsum(sizes)[:-1]])
         self._blocks_len = int(sum(sizes))
         self._views: dict[int, tuple] = {}  # slices of ``out`` per number of rows
         self._program: program.Program | None = None
@@ -273,37 +295,70 @@ class TeleopQP:
                              f"numbers, got {q_all.size} joint values and {tg.size} target values")
         return q_all, tg, blocks
 
-    def step(self, q: Sequence[Array], kins: Sequence[Any], targets: Sequence[Target]) -> StepResult:
-        """One step of Problem (6) at joint positions q, kinematics kins (per robot: a flat
-        ``block``, or ``tip``, ``rotation``, ``shaft``) and targets."""
+    def prepare(self) -> Prepared:
+        """What one compiled step reads besides q, targets and blocks (``Prepared``); the
+        program and settings are rebuilt only when they changed. Call once per step."""
         prog = self._current_program()
-        q_all, tg, blocks = self._inputs(q, kins, targets)
-        p, N, m = len(self.dofs), self.N, len(prog.kinds)
-        ws = self._workspace(m)
+        ws = self._workspace(len(prog.kinds))
         settings, gains = self._settings_for(prog)
         remember = self.discretization == "predictive"
         predict = remember and prog.layout == self._layout
         self._layout = prog.layout
-        out = np.empty(compiled.out_size(N, m, p))  # fresh every step: the result's own data
-        args = (q_all, tg, blocks, self._robots, gains, prog.joints, prog.kinds, prog.rows, settings, predict)
+        return Prepared(prog, ws.buf, self._structs, gains, prog.joints, prog.kinds, prog.rows, settings, predict,
+                        remember, self.compiled_backend())
+
+    def compiled_backend(self) -> int:
+        """Which compiled call solves: GI, DAQP, or PYTHON (another solver, from Python)."""
         name = self._backend.name
-        t0 = time.perf_counter()
         if name == "gi":
-            finite, code = compiled.step_gi(out, ws.buf, *args, remember)
-            solve_time = time.perf_counter() - t0
+            return GI
+        return DAQP if name == "daqp" and daqp_native.AVAILABLE else PYTHON
+
+    def step(self, q: Sequence[Array], kins: Sequence[Any], targets: Sequence[Target]) -> StepResult:
+        """One step of Problem (6) at joint positions q, kinematics kins (per robot: a flat
+        ``block``, or ``tip``, ``rotation``, ``shaft``) and targets."""
+        pre = self.prepare()
+        q_all, tg, blocks = self._inputs(q, kins, targets)
+        out = np.empty(self.out_size(pre))  # fresh every step: the result's own data
+        args = (q_all, tg, blocks, self.robot_table, pre.gains, pre.joints, pre.kinds, pre.rows, pre.settings,
+                pre.predict)
+        t0 = time.perf_counter()
+        if pre.backend == GI:
+            finite, code = compiled.step_gi(out, pre.ws, *args, pre.remember)
+        elif pre.backend == DAQP:
+            finite, code = daqp_native.step_daqp(out, pre.ws, pre.structs, *args, pre.remember)
+        else:
+            finite, status, solve_time = compiled.assemble_step(out, pre.ws, *args), "solved", 0.0
+            if finite:
+                sol = self._backend.solve_workspace(self._ws)
+                self._ws.x[:] = 0.0 if sol.x is None else sol.x
+                compiled.finish_step(out, pre.ws, q_all, self.params.dt, pre.remember)
+                status, solve_time = sol.status, sol.solve_time
+            return self.result(out, pre, finite, status, solve_time)
+        return self.result(out, pre, finite, code, time.perf_counter() - t0)
+
+    def solved(self, pre: Prepared, finite: bool, code: int) -> bool:
+        """Did a compiled step (``pre.backend`` GI or DAQP) with this outcome solve?"""
+        return finite and (code == gi.SOLVED if pre.backend == GI else code >= 1)
+
+    def workspace_buffer(self) -> Array:
+        """The last step's workspace array (``workspace``; empty before the first step)."""
+        return np.zeros(0) if self._ws is None else self._ws.buf
+
+    def out_size(self, pre: Prepared) -> int:
+        """Length of a step's ``out`` array (``compiled.out_size``)."""
+        return compiled.out_size(self.N, len(pre.kinds), len(self.dofs))
+
+    def result(self, out: Array, pre: Prepared, finite: bool, code: int | str, solve_time: float) -> StepResult:
+        """The StepResult of a step's ``out`` (``compiled.finish``), as views of it; ``code`` the
+        compiled solver's exit code, or a Python solver's status."""
+        if pre.backend == GI:
             status = "solved" if code == gi.SOLVED else f"gi: {gi.STATUS[code]}"
-        elif name == "daqp" and daqp_native.AVAILABLE:
-            finite, code = daqp_native.step_daqp(out, ws.buf, self._structs, *args, remember)
-            solve_time = time.perf_counter() - t0
+        elif pre.backend == DAQP:
             status = "solved" if code >= 1 else f"daqp: {daqp_native.EXITFLAGS.get(code, f'exit flag {code}')}"
         else:
-            finite, status, solve_time = compiled.assemble_step(out, ws.buf, *args), "solved", 0.0
-            if finite:
-                sol = self._backend.solve_workspace(ws)
-                ws.x[:] = 0.0 if sol.x is None else sol.x
-                compiled.finish_step(out, ws.buf, q_all, self.params.dt, remember)
-                status, solve_time = sol.status, sol.solve_time
-        return self._result(out, prog, finite, status, solve_time)
+            status = code
+        return self._result(out, pre.program, finite, status, solve_time)
 
     def _result(self, out: Array, prog: program.Program, finite: bool, status: str, solve_time: float) -> StepResult:
         """The StepResult of a step's ``out`` (``compiled.finish``), as views of it."""

@@ -26,49 +26,22 @@ Units: eta_f in N/m, eta_V in N s/m, Gamma in N.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
-from ._jit import jit
-from .dq import Array, qmul, rotate
+from . import master_side as ms
+from .dq import Array, rotate
+from .master_side import _follow, _impedance, quaternion_norm
 from .tasks import _qmul, conj4
-
-
-@jit
-def _rotate(r: Array, v: Array) -> Array:
-    """vec3 of r v r* (unit r)."""
-    w, x, y, z = r[0], r[1], r[2], r[3]
-    # v + 2 w (u x v) + 2 u x (u x v), u = (x, y, z)
-    c0 = y * v[2] - z * v[1]
-    c1 = z * v[0] - x * v[2]
-    c2 = x * v[1] - y * v[0]
-    out = np.empty(3)
-    out[0] = v[0] + 2.0 * (w * c0 + y * c2 - z * c1)
-    out[1] = v[1] + 2.0 * (w * c1 + z * c0 - x * c2)
-    out[2] = v[2] + 2.0 * (w * c2 + x * c1 - y * c0)
-    return out
-
-
-@jit
-def _follow(t_s0, s, r_reg, t_m, t_m0, r_m, r_off):
-    """t_d = t_s0 + s R_reg (t_m - t_m0);  r_d = r_reg r_m r_off."""
-    return t_s0 + s * _rotate(r_reg, t_m - t_m0), _qmul(_qmul(r_reg, r_m), r_off)
-
-
-@jit
-def _impedance(r_reg, s, t_d, t, t_dot_master, eta_f, eta_V):
-    """Gamma = -eta_f R_reg^T (t_d - t) / s - eta_V t_dot_master."""
-    rc = r_reg.copy()
-    rc[1:] = -rc[1:]
-    return -eta_f * _rotate(rc, t_d - t) / s - eta_V * t_dot_master
 
 
 def normalize_quaternion(r: Array) -> Array:
     """r / ||r||; raises ValueError for a zero or non-finite quaternion."""
     r = np.asarray(r, dtype=float)
-    n = float(np.linalg.norm(r))
-    if r.shape != (4,) or not np.isfinite(n) or n < 1e-9:
+    n = quaternion_norm(r) if r.shape == (4,) else math.nan
+    if not math.isfinite(n) or n < 1e-9:
         raise ValueError(f"a rotation must be 4 finite numbers w, x, y, z with non-zero norm, got {r.tolist()!r}")
     return r / n
 
@@ -119,8 +92,10 @@ class MasterSlaveMapping:
     def engage(self, t_m: Array, r_m: Array, t_s: Array, r_s: Array) -> None:
         """Capture anchors: from now on the slave's desired pose follows the master."""
         t_m, r_m = np.asarray(t_m, float), normalize_quaternion(r_m)
-        t_s, r_s = np.asarray(t_s, float), normalize_quaternion(r_s)
-        r_off = qmul(conj4(qmul(self.r_reg, r_m)), r_s)
+        t_s, r_s = np.asarray(t_s, float), np.asarray(r_s, float)  # held exactly: a lock holds its value
+        if r_s.shape != (4,) or not np.all(np.isfinite(r_s)):
+            raise ValueError(f"the desired rotation must be 4 finite numbers w, x, y, z, got {r_s.tolist()!r}")
+        r_off = _qmul(conj4(_qmul(self.r_reg, r_m)), r_s)
         self._anchor = (t_m.copy(), t_s.copy(), r_off)
         self._held = (t_s.copy(), r_s.copy())
         self._master = (t_m.copy(), r_m.copy())
@@ -175,6 +150,27 @@ class MasterSlaveMapping:
         self.r_reg = np.array(st["r_reg"])
         self.locks = tuple(st.get("locks", (False, False)))
         self._anchor, self._held, self._master = arr(st["anchor"]), arr(st["held"]), arr(st["master"])
+
+    def to_row(self, row: Array) -> None:
+        """The mapping's state into a row of ``master_side``'s table (a missing anchor, held
+        or seen pose is flagged 0)."""
+        row[ms.SCALE], row[ms.R_REG:ms.R_REG + 4] = self.motion_scale, self.r_reg
+        row[ms.HOLDING] = 1.0 if self.holding else 0.0
+        row[ms.LOCK_T], row[ms.LOCK_R] = (1.0 if x else 0.0 for x in self.locks)
+        for flag, cols, value in ((ms.ANCHORED, (ms.T_M0, ms.T_S0, ms.R_OFF), self._anchor),
+                                  (ms.HELD, (ms.HELD_T, ms.HELD_R), self._held),
+                                  (ms.SEEN, (ms.SEEN_T, ms.SEEN_R), self._master)):
+            row[flag] = 0.0 if value is None else 1.0
+            for c, v in zip(cols, value or ()):
+                row[c:c + len(v)] = v
+
+    def from_row(self, row: Array) -> None:
+        """Back from the table after compiled periods (``to_row``'s inverse; fresh arrays)."""
+        self.holding = bool(row[ms.HOLDING] != 0.0)
+        cut = lambda flag, *cols: None if row[flag] == 0.0 else tuple(row[c:c + k].copy() for c, k in cols)  # noqa: E731
+        self._anchor = cut(ms.ANCHORED, (ms.T_M0, 3), (ms.T_S0, 3), (ms.R_OFF, 4))
+        self._held = cut(ms.HELD, (ms.HELD_T, 3), (ms.HELD_R, 4))
+        self._master = cut(ms.SEEN, (ms.SEEN_T, 3), (ms.SEEN_R, 4))
 
     def to_master(self, v_slave: Array) -> Array:
         """A slave-side translation seen from the master: R_reg^T v / s."""

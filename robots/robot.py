@@ -310,6 +310,12 @@ class Robot:
         return T
 
     # ------------------------------------------------------------------ per step
+    @property
+    def tree(self) -> Array | None:
+        """The compiled kinematics' constant table (``robot_kinematics(q, tree, W)``); None when
+        the pinocchio path computes the kinematics (``compiled`` False)."""
+        return self._fk if self.compiled else None
+
     def kinematics(self, q: Array) -> RobotKinematics:
         """One FK pass at q (n,) -> tip, rotation, shaft and extra frames with Jacobians.
 

@@ -127,7 +127,7 @@ class RealtimeLoop:
                     self.ring.commit()
             t1 = time.perf_counter()
             self._step_times.append(t1 - t0)
-            self._solve_times.append((t1, self.session.last.solve_time))
+            self._solve_times.append((t1, self.session.solve_time))
             if deferred is not None:  # its constraint states are this step's (a snapshot costs two periods)
                 self.publish(self.session.complete_snapshot(deferred))
                 deferred = None

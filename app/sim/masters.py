@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controller import FollowMachine, MasterSlaveMapping
+from controller import master_side as ms
 from controller.dq import qmul
 from controller.follow import FOLLOWING, rate_limited
 
@@ -52,6 +53,24 @@ class Master:
         (as the dVRK's jaw follows the gripper only in follow mode)."""
         if self.following and self.jaw != self.jaw_command:
             self.jaw = rate_limited(self.jaw, self.jaw_command, rate, dt)
+
+    def to_row(self, row: np.ndarray) -> None:
+        """This master into its row of the compiled period's table (``controller.master_side``)."""
+        row[ms.ROBOT] = self.robot
+        row[ms.POS:ms.POS + 3], row[ms.WXYZ:ms.WXYZ + 4] = self.position, self.wxyz
+        row[ms.VEL:ms.VEL + 3], row[ms.PREV:ms.PREV + 3] = self.velocity, self.prev_position
+        row[ms.FORCE:ms.FORCE + 3] = self.force
+        row[ms.CLUTCH] = 1.0 if self.clutch else 0.0
+        row[ms.JAW_CMD], row[ms.JAW], row[ms.STAMP], row[ms.POSES] = self.jaw_command, self.jaw, self.stamp, self.poses
+        self.follow.to_row(row)
+
+    def from_row(self, row: np.ndarray) -> None:
+        """Back from the table after compiled periods and pose inputs (fresh arrays)."""
+        self.position, self.wxyz = row[ms.POS:ms.POS + 3].copy(), row[ms.WXYZ:ms.WXYZ + 4].copy()
+        self.stamp, self.poses, self.jaw_command = float(row[ms.STAMP]), int(row[ms.POSES]), float(row[ms.JAW_CMD])
+        self.velocity, self.prev_position = row[ms.VEL:ms.VEL + 3].copy(), row[ms.PREV:ms.PREV + 3].copy()
+        self.force, self.jaw = row[ms.FORCE:ms.FORCE + 3].copy(), float(row[ms.JAW])
+        self.follow.from_row(row)
 
     def state(self, robot: str, r_d: np.ndarray) -> MasterState:
         """This master as a snapshot value (``r_d``: its tool's orientation setpoint now)."""

@@ -20,28 +20,32 @@ from __future__ import annotations
 import dataclasses
 import math
 import threading
+import time
 from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
 
-from controller import FOLLOW_STATES, VFI, CartesianImpedance, QPParameters, Target, TeleopQP
+from controller import VFI, CartesianImpedance, QPParameters, Target, TeleopQP
 from controller import layout as lay
+from controller import master_side as ms
 from controller.dq import qmul
+from controller.qp import PYTHON, StepResult
 from controller.solvers import available_solvers
+from robots.kinematics import RobotKinematics
 
 from . import commands as cmd
 from .camera import scene_camera_pose
+from .control_period import period, row_plan, write_row
 from .masters import Master, build_masters
-from .period import PeriodLayout
+from .period import GLOBAL_FIELDS, PeriodLayout
 from .rig import Rig
 from .scene import Scene, load_scene
 from .snapshot import CameraState, ConstraintState, Params, Pose, RobotState, Snapshot, SolverState
 from .snapshot import as_tuple as _tuple
 
-MASTER_VELOCITY_TIME_CONSTANT = 0.02
-"""s: low-pass filter on the master velocity used by the viscosity term of eq. (7)
-(the browser sends poses at <= 20 Hz; a raw difference would spike)."""
+HEAD = {name: k for k, (name, _) in enumerate(GLOBAL_FIELDS)}
+"""Index of each global field of the period row in ``Session._head``."""
 
 
 class DeferredSnapshot(NamedTuple):
@@ -69,7 +73,29 @@ class Session(cmd.CommandMethods):
         Lambda = [np.where(r.forceps_mask, c.Lambda_F, c.Lambda_R).astype(float) for r in self.robots]
         self.qp = TeleopQP([r.n for r in self.robots], Lambda, [None] * len(self.robots), self.constraints,
                            self.params, solver=c.solver, discretization=c.discretization)
+        self._state_arrays()
         self._reset(cmd.Reset())
+        self._command_changed()
+
+    def _state_arrays(self) -> None:
+        """The state a period reads and writes, as flat arrays (``control_period``): q, the
+        targets t_d, r_d (7 per robot), the kinematics blocks, the masters' table, the row's
+        global fields; ``q``, ``targets``, ``kins`` and ``masters`` are read through them."""
+        t = self.qp.robot_table
+        self._q = np.zeros(self.qp.N)
+        self._q_views = [self._q[c:c + n] for n, c in zip(t[:, lay.ROBOT_N], t[:, lay.ROBOT_COL])]
+        self._tg = np.zeros(7 * len(self.robots))
+        self._blocks = np.zeros(sum(lay.block_size(r.n) for r in self.robots))
+        self._block_views = [self._blocks[b:b + lay.block_size(n)] for n, b in zip(t[:, lay.ROBOT_N],
+                                                                                   t[:, lay.ROBOT_BLOCK])]
+        self._tips = np.zeros((len(self.robots), 3))
+        self._M = np.zeros((len(self.scene.masters), ms.COLS))
+        self._head = np.zeros(len(GLOBAL_FIELDS))
+        self._compiled = all(r.tree is not None and not r.frame_names for r in self.robots)
+        self._trees = tuple(r.tree for r in self.robots) if self._compiled else ()
+        self._carried_camera = self.scene.camera is not None and self.scene.camera.robot is not None
+        self._plan_key: tuple | None = None
+        self._index = {m.name: k for k, m in enumerate(self.scene.masters)}
 
     @classmethod
     def from_id(cls, scene_id: str) -> Session:
@@ -82,6 +108,8 @@ class Session(cmd.CommandMethods):
             if self._log is not None:
                 self._log_event(command)
             self._HANDLERS[type(command)](self, command)
+            if type(command) not in (cmd.Step, cmd.SetMasterPose):
+                self._command_changed()
 
     def step(self, n: int = 1) -> None:
         """Advance n control periods."""
@@ -90,7 +118,11 @@ class Session(cmd.CommandMethods):
     def _reset(self, c: cmd.Reset) -> None:
         sc = self.scene
         self.t, self.steps, self.failed_solves = 0.0, 0, 0
-        self.q = [q.copy() for q in self.rig.q_home]
+        self._last: tuple | None = None  # the last compiled step: (out, prepared, finite, code, solve time)
+        self._result: StepResult | None = None
+        self._kins: list | None = None
+        self._plan_key = None
+        self.q = self.rig.q_home
         self.enabled = {cs.id: cs.enabled for cs in sc.constraints}
         for v in self.constraints:
             v.enabled = self.enabled[v.id]
@@ -106,10 +138,10 @@ class Session(cmd.CommandMethods):
         self.qp.reset()
         self.kins = [r.kinematics(q) for r, q in zip(self.robots, self.q)]
         self._camera_pose()
-        self.masters: dict[str, Master] = build_masters(sc, self.rig, self.kins, self._frame_rotation)
+        self._masters: dict[str, Master] = build_masters(sc, self.rig, self.kins, self._frame_rotation)
+        self._masters_current, self._table_current = True, False
         self.operator_present = not sc.require_operator
-        self.targets = [Target(k.tip.t.copy(), k.rotation.r.copy()) for k in self.kins]  # masterless robots hold
-        self.last = None
+        self.targets = [Target(k.tip.t, k.rotation.r) for k in self.kins]  # masterless robots hold
         self._refresh()  # engaged at the scene's start poses: the reset's poses below move the tools
         for pose in c.masters.values():
             self._pose(pose)
@@ -138,6 +170,16 @@ class Session(cmd.CommandMethods):
             x.follow.update(self.operator_present, x.clutch, x.position, x.wxyz, self.targets[x.robot].r_d)
 
     def _pose(self, c: cmd.SetMasterPose) -> None:
+        if self._table_current and (c.clutch is None or c.clutch == bool(self._M[self._index[c.name], ms.CLUTCH])):
+            row = self._M[self._index[c.name]]  # a device's 1 kHz samples: straight into the period's table
+            row[ms.POS:ms.POS + 3], row[ms.WXYZ:ms.WXYZ + 4] = c.position, c.wxyz
+            row[ms.POSES] += 1.0
+            if c.t is not None:
+                row[ms.STAMP] = c.t
+            if c.jaw is not None:
+                row[ms.JAW_CMD] = c.jaw
+            self._masters_current = False
+            return
         m = self.masters[c.name]
         m.position, m.wxyz = np.array(c.position), np.array(c.wxyz)
         m.poses += 1
@@ -193,6 +235,7 @@ class Session(cmd.CommandMethods):
         self.params = self.qp.params = dataclasses.replace(self.params, **values)
 
     def _constraint(self, c: cmd.SetConstraintEnabled) -> None:
+        self._plan_key = None
         self.enabled[c.id] = c.enabled
         built = self.built[c.id]
         if isinstance(built, VFI):
@@ -200,6 +243,7 @@ class Session(cmd.CommandMethods):
         self._set_limits()
 
     def _geometry(self, c: cmd.SetConstraintGeometry) -> None:
+        self._plan_key = None
         spec = self.specs[c.id].edited(self.scene.world, c.values)
         spec.update(self.built[c.id], self.scene.world)
         self.specs[c.id] = spec
@@ -222,32 +266,116 @@ class Session(cmd.CommandMethods):
 
     # ------------------------------------------------------------------ one control period
     def _step_once(self) -> None:
-        dt = self.params.dt
-        if self.camera is not None and self.scene.camera.robot is not None:
+        if self._carried_camera and self.camera is not None:
             self._follow_camera()
-        self._refresh()
-        for m in self.masters.values():
-            t_d, r_d = m.mapping.desired(m.position, m.wxyz)
-            self.targets[m.robot] = Target(t_d, r_d)
-            m.move_jaw(self.scene.jaw_rate, dt)
-        res = self.qp.step(self.q, self.kins, self.targets)
-        if not res.ok:
+        if not self._table_current:
+            for m, row in zip(self._masters.values(), self._M):
+                m.to_row(row)
+            self._table_current = True
+        if self._compiled and self.qp.compiled_backend() != PYTHON:
+            pre = self.qp.prepare()
+            out = np.empty(self.qp.out_size(pre))
+            t0 = time.perf_counter()
+            finite, code = period(self._M, self._tg, self._q, self._blocks, self._trees, self._tips,
+                                  self.qp.robot_table, out, pre.ws, pre.structs, pre.gains, pre.joints, pre.kinds,
+                                  pre.rows, pre.settings, pre.predict, pre.remember, pre.backend,
+                                  self.operator_present, self.scene.jaw_rate, self.impedance.eta_f,
+                                  self.impedance.eta_V)
+            self._last, self._result = (out, pre, finite, code, time.perf_counter() - t0), None
+            self._kins = None
+            ok = self.qp.solved(pre, finite, code)
+        else:
+            ok = self._step_python()
+        self._masters_current = False  # the table has this period's master side
+        if not ok:
             self.failed_solves += 1
-        self.q = res.q_next  # q + dt q_dot (q when the step failed)
-        self.kins = [r.kinematics(q) for r, q in zip(self.robots, self.q)]
-        a = dt / (MASTER_VELOCITY_TIME_CONSTANT + dt)
-        for m in self.masters.values():
-            raw = (m.position - m.prev_position) / dt
-            m.velocity = m.velocity + a * (raw - m.velocity)
-            m.prev_position = m.position.copy()
-            if m.following:
-                t = self.kins[m.robot].block[lay_T]  # tip position: no primitive views built per step
-                m.force = self.impedance.master_force(m.mapping, t, self.targets[m.robot].t_d, m.velocity)
-            else:  # the hand is free: nothing couples it to the tool (the dVRK frees the MTM)
-                m.force = np.zeros(3)
-        self.last = res
         self.steps += 1
-        self.t = self.steps * dt
+        self.t = self.steps * self.params.dt
+
+    def _step_python(self) -> bool:
+        """The period with ``TeleopQP.step`` (a solver called from Python) and ``Robot.kinematics``
+        (robots the compiled kinematics does not cover) around the same master-side kernels."""
+        dt = self.params.dt
+        ms.update_states(self._M, self._tg, self.operator_present)
+        ms.desired_poses(self._M, self._tg, self.scene.jaw_rate, dt)
+        res = self.qp.step(self._q_views, self.kins, self._target_views())
+        self._last, self._result = None, res
+        self.q = res.q_next  # q + dt q_dot (q when the step failed)
+        self.kins = [r.kinematics(q) for r, q in zip(self.robots, self._q_views)]
+        ms.master_forces(self._M, self._tg, self._tips, dt, self.impedance.eta_f, self.impedance.eta_V)
+        return res.ok
+
+    # ------------------------------------------------------------------ the state, read through the arrays
+    @property
+    def q(self) -> list[np.ndarray]:
+        """Each robot's joint positions now (copies)."""
+        return [v.copy() for v in self._q_views]
+
+    @q.setter
+    def q(self, values) -> None:
+        for v, x in zip(self._q_views, values):
+            v[:] = x
+
+    @property
+    def kins(self) -> list:
+        """Each robot's kinematics at q now (``RobotKinematics``, their own arrays)."""
+        if self._kins is None:
+            self._kins = [RobotKinematics(q.copy(), b.copy()) for q, b in zip(self._q_views, self._block_views)]
+        return self._kins
+
+    @kins.setter
+    def kins(self, kins) -> None:
+        self._kins = list(kins)
+        for v, tip, k in zip(self._block_views, self._tips, self._kins):
+            v[:] = lay.pack(k)
+            tip[:] = v[lay.T:lay.T + 3]
+
+    @property
+    def targets(self) -> list[Target]:
+        """Each robot's desired tool pose (t_d, r_d) now (copies)."""
+        return [Target(t.copy(), r.copy()) for t, r in self._target_views()]
+
+    @targets.setter
+    def targets(self, targets) -> None:
+        for i, (t_d, r_d) in enumerate(targets):
+            self._tg[7 * i:7 * i + 3], self._tg[7 * i + 3:7 * i + 7] = t_d, r_d
+
+    def _target_views(self) -> list[Target]:
+        tg = self._tg
+        return [Target(tg[7 * i:7 * i + 3], tg[7 * i + 3:7 * i + 7]) for i in range(len(self.robots))]
+
+    @property
+    def masters(self) -> dict[str, Master]:
+        """The masters, up to date with the last period (whoever takes them may change them: the
+        next period copies them into its table again)."""
+        if not self._masters_current:
+            for m, row in zip(self._masters.values(), self._M):
+                m.from_row(row)
+            self._masters_current = True
+        self._table_current = False
+        return self._masters
+
+    @property
+    def last(self) -> StepResult | None:
+        """The last step's result (None before the first step)."""
+        if self._result is None and self._last is not None:
+            self._result = self.qp.result(*self._last)
+        return self._result
+
+    @property
+    def solve_time(self) -> float:
+        """s: the last step's compiled call (0 before the first step)."""
+        if self._last is not None:
+            return self._last[4]
+        return self._result.solve_time if self._result is not None else 0.0
+
+    def _command_changed(self) -> None:
+        """After a command: the row's global fields again, and its constraint plan."""
+        h, p = self._head, self.params
+        h[HEAD["solver"]] = _solver_index(self.qp.solver)
+        h[HEAD["alpha"]], h[HEAD["beta"]], h[HEAD["eta"]], h[HEAD["eta_d"]] = p.alpha, p.beta, p.eta, p.eta_d
+        h[HEAD["eta_f"]], h[HEAD["eta_V"]] = self.impedance.eta_f, self.impedance.eta_V
+        h[HEAD["operator_present"]] = 1.0 if self.operator_present else 0.0
 
     # ------------------------------------------------------------------ output
     def snapshot(self) -> Snapshot:
@@ -322,54 +450,35 @@ class Session(cmd.CommandMethods):
     def period_row(self, out: np.ndarray) -> None:
         """Write this period's state into ``out`` (``period_layout.size`` floats; see ``period``).
         Constraint distances are those this period's QP measured, at the q the period started from."""
-        res, p = self.last, self.params
-        parts = [np.array((self.t, self.steps, 1.0 if res is None or res.ok else 0.0, res.solve_time if res else 0.0,
-                           self.failed_solves, _solver_index(self.qp.solver), p.alpha, p.beta, p.eta, p.eta_d,
-                           self.impedance.eta_f, self.impedance.eta_V, 1.0 if self.operator_present else 0.0))]
-        for i, (q, k, tgt) in enumerate(zip(self.q, self.kins, self.targets)):  # period.ROBOT_FIELDS
-            parts += (q, res.q_dot[i] if res is not None else np.zeros(q.shape), k.block[lay_T], k.block[lay_R],
-                      tgt.t_d, tgt.r_d)
-        for m in self.masters.values():  # period.MASTER_FIELDS
-            parts += (m.position, m.wxyz, m.force, (1.0 if m.clutch else 0.0, m.stamp,
-                                                    float(FOLLOW_STATES.index(m.follow.state)), m.jaw_command, m.jaw,
-                                                    float(m.poses)))
-        parts.append(np.array(self._period_constraints(res)))
-        np.concatenate(parts, out=out)
+        if not self._table_current:
+            for m, row in zip(self._masters.values(), self._M):
+                m.to_row(row)
+            self._table_current = True
+        h, last = self._head, self._last
+        if last is None and self._result is not None:  # a step from Python: its result's arrays
+            res = self._result
+            step_out, ws, prog, ok = None, self.qp.workspace_buffer(), res.spans, res.ok
+            q_dot = np.concatenate(res.q_dot)
+            D = res.D
+        elif last is not None:
+            step_out, pre, finite, code, _ = last
+            ws, prog, ok = pre.ws, pre.program.spans, self.qp.solved(pre, finite, code)
+            N = self.qp.N
+            q_dot, D = step_out[:N], step_out[2 * N + 7 * len(self.robots):2 * N + 7 * len(self.robots) + len(pre.kinds)]
+        else:  # not stepped yet
+            ws, prog, ok, q_dot, D = np.zeros(0), None, True, np.zeros(self.qp.N), np.zeros(0)
+        h[HEAD["time"]], h[HEAD["steps"]], h[HEAD["failed_solves"]] = self.t, self.steps, self.failed_solves
+        h[HEAD["ok"]], h[HEAD["solve_time"]] = 1.0 if ok else 0.0, self.solve_time
+        plan, limits = self._row_plan(prog)
+        write_row(out, h, self._q, q_dot, self._blocks, self.qp.robot_table, self._tg, self._M, plan, limits, ws, D,
+                  ok)
 
-    def _period_constraints(self, res) -> list[float]:
-        """(enabled, distance, safe distance, violation, active) of every constraint
-        (period.CONSTRAINT_FIELDS): from the step's rows (joint limits: the smallest margin, active
-        at a limit); NaN distance when it has no rows; active when one of its rows binds."""
-        out: list[float] = []
-        D = res.D.tolist() if res is not None else []
-        binding = self.qp.active_rows().tolist() if res is not None and res.ok else []
-        for cs, built, k in self._period_plan():
-            out.append(1.0 if self.enabled[cs.id] else 0.0)
-            if k is None:  # joint limits of robot i
-                margin = built.margin(self.q[self.scene.robot_index(cs.robots[0])])
-                out += (margin, 0.0, max(0.0, -margin), 1.0 if self.enabled[cs.id] and margin <= 0.0 else 0.0)
-                continue
-            span = res.spans[k] if res is not None else None
-            if span is None or not span.enabled or span.rows == 0:
-                out += (math.nan, built.d_safe, 0.0, 0.0)
-                continue
-            worst_v, worst_d = -math.inf, math.nan
-            for Dr in D[span.start:span.start + span.rows]:
-                d = math.sqrt(max(Dr, 0.0)) if span.squared else Dr
-                v = -span.sign * (span.d_safe - d)
-                if v > worst_v:
-                    worst_v, worst_d = v, d
-            active = any(binding[span.start:span.start + span.rows])
-            out += (worst_d, span.d_safe, max(worst_v, 0.0), 1.0 if active else 0.0)
-        return out
-
-    def _period_plan(self) -> list[tuple]:
-        """Per constraint of the scene: (spec, controller object, index of its span in a step's
-        ``spans``, or None for joint limits)."""
-        if self._plan is None:
-            index = {c.id: k for k, c in enumerate(self.constraints)}
-            self._plan = [(cs, self.built[cs.id], index.get(cs.id)) for cs in self.scene.constraints]
-        return self._plan
+    def _row_plan(self, spans) -> tuple[np.ndarray, np.ndarray]:
+        """``control_period.row_plan`` for the step's spans, kept while they and the constraints' states hold."""
+        if self._plan_key is None or self._plan_key[0] is not spans:
+            self._plan_key = (spans, row_plan(self.scene, self.enabled, self.built, self.constraints, spans,
+                                            self.qp.offsets))
+        return self._plan_key[1]
 
     # ------------------------------------------------------------------ checkpoint and log
     def checkpoint(self) -> dict:
@@ -407,8 +516,9 @@ class Session(cmd.CommandMethods):
             self.qp.set_prediction_state(st["prediction"])
             self.operator_present = st.get("operator_present", self.operator_present)
             self._camera_pose()
-            for n, ms in st["masters"].items():
-                self.masters[n].load(ms)
+            for n, m in st["masters"].items():
+                self.masters[n].load(m)
+            self._command_changed()
 
     def start_log(self) -> dict:
         """Log every command from now on; returns the checkpoint the log starts from."""
@@ -444,8 +554,6 @@ class Session(cmd.CommandMethods):
             self._log.append({"step": self.steps, **command.to_json()})
 
 
-
-lay_T, lay_R = slice(lay.T, lay.T + 3), slice(lay.R, lay.R + 4)
 
 
 @lru_cache(maxsize=32)
