@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import jit
+from .distances import dot
 from .dq import Array
 from .tasks import pose_objective, rotation_error_jacobian, switching_rotation_error
 
@@ -75,7 +76,7 @@ def vfi_inequalities_into(W, w, norms, J, D, zeta, D_safe, D_safe_dot, sign, pre
 def predictions_into(pred, bound, J, D, zeta, q_dot, norms, dt):
     """Each row's prediction D + dt (J q_dot + zeta) for the next step, and the bound
     dt (||J|| ||q_dot|| + |zeta|) beyond which a prediction error is not a discretization error."""
-    speed = np.sqrt(q_dot @ q_dot)
+    speed = np.sqrt(dot(q_dot, q_dot))
     for i in range(J.shape[0]):
         s = 0.0
         for j in range(J.shape[1]):

@@ -56,10 +56,20 @@ class PairDistance(NamedTuple):
 
 
 @jit
+def dot(a: Array, b: Array) -> float:
+    """sum_i a_i b_i in index order: a compiled kernel's dot product without BLAS, whose
+    kernels (chosen per CPU) sum in other orders, so a step gives the same bits on every CPU."""
+    s = 0.0
+    for i in range(a.shape[0]):
+        s += a[i] * b[i]
+    return s
+
+
+@jit
 def point_point_gradient(t1: Array, t2: Array) -> tuple[float, Array, Array]:
     """D = ||t1 - t2||^2; returns (D, dD/dt1, dD/dt2)."""
     e = t1 - t2
-    return float(e @ e), 2.0 * e, -2.0 * e
+    return float(dot(e, e)), 2.0 * e, -2.0 * e
 
 
 @jit
@@ -70,7 +80,7 @@ def point_line_gradient(t: Array, l: Array, m: Array) -> tuple[float, Array, Arr
     dD/dt = 2 l x e,  dD/dl = 2 e x t,  dD/dm = -2 e.
     """
     e = np.cross(t, l) - m
-    return float(e @ e), 2.0 * np.cross(l, e), 2.0 * np.cross(e, t), -2.0 * e
+    return float(dot(e, e)), 2.0 * np.cross(l, e), 2.0 * np.cross(e, t), -2.0 * e
 
 
 @jit
@@ -88,7 +98,7 @@ def line_line_gradient(
     Returns (D, dD/dl1, dD/dm1, dD/dl2, dD/dm2, parallel).
     """
     u = np.cross(l1, l2)
-    c = float(u @ u)
+    c = float(dot(u, u))
     if c >= tolerance:
         s = (l1[0] * m2[0] + l1[1] * m2[1] + l1[2] * m2[2]) + (m1[0] * l2[0] + m1[1] * l2[1] + m1[2] * l2[2])
         k = 2.0 * s / c
@@ -103,7 +113,7 @@ def line_line_gradient(
         )
     w = np.cross(l1, m2) + np.cross(m1, l2)
     return (
-        float(w @ w),
+        float(dot(w, w)),
         2.0 * np.cross(m2, w),
         2.0 * np.cross(l2, w),
         2.0 * np.cross(w, m1),
@@ -219,11 +229,11 @@ def closest_segment_parameters(
     d1 = b1 - a1
     d2 = b2 - a2
     r = a1 - a2
-    A = d1 @ d1
-    E = d2 @ d2
-    B = d1 @ d2
-    C = d1 @ r
-    F = d2 @ r
+    A = dot(d1, d1)
+    E = dot(d2, d2)
+    B = dot(d1, d2)
+    C = dot(d1, r)
+    F = dot(d2, r)
     den = A * E - B * B
     if den > tolerance * A * E:
         s = (B * F - C * E) / den
@@ -245,7 +255,7 @@ def closest_segment_parameters(
             u = 1.0
             s = _clamp01((B - C) / A)
         e = r + s * d1 - u * d2
-        D = e @ e
+        D = dot(e, e)
         if D < best:
             best_s, best_u, best = s, u, D
     return best_s, best_u

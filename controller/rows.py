@@ -11,7 +11,7 @@ d = <t, n> - d_pi, J = n^T J_t, zeta = <t, n_dot> - d_pi_dot.
 from __future__ import annotations
 
 from ._jit import jit
-from .distances import line_from_points, point_line_gradient, point_point_gradient, segment_pair_kernel
+from .distances import dot, line_from_points, point_line_gradient, point_point_gradient, segment_pair_kernel
 from .layout import (
     A, B, J_A, J_B, J_L, J_M, J_T, KIND_A, KIND_B, KIND_KIND, L, LINE_POINT, M, PARAMS, PLANE, POINT, ROBOT_BLOCK,
     ROBOT_COL, ROBOT_N, ROW_PARAMS, ROWS, SEGMENT_END_TOLERANCE, SHAFT, T, TIP_TIP, VALUES,
@@ -70,12 +70,12 @@ def measure_row(Jrow, blocks, robots, kind, P):
     if k == POINT:  # D = ||t - p||^2, zeta = <dD/dp, p_dot>
         D, g_t, g_p = point_point_gradient(Va[T:T + 3], P[0:3])
         add_chained(Jrow, ca, g_t, Ja[J_T:J_T + 3])
-        return D, g_p @ P[3:6], 0
+        return D, dot(g_p, P[3:6]), 0
     if k == LINE_POINT:  # D = ||p x l - m||^2 of the shaft line l + eps m
         D, g_p, g_l, g_m = point_line_gradient(P[0:3], Va[L:L + 3], Va[M:M + 3])
         add_chained(Jrow, ca, g_l, Ja[J_L:J_L + 3])
         add_chained(Jrow, ca, g_m, Ja[J_M:J_M + 3])
-        return D, g_p @ P[3:6], 0
+        return D, dot(g_p, P[3:6]), 0
     Vb, Jb = robot_block(blocks, robots, b)
     cb = robots[b, ROBOT_COL]
     if k == TIP_TIP:  # D = ||t_a - t_b||^2
