@@ -53,6 +53,11 @@ class RobotState:
                 "joint_limit_margin": self.joint_limit_margin}
 
 
+MASTER_INPUTS = ("name", "position", "wxyz", "clutch", "motion_scale", "jaw_command", "alignment",
+                 "alignment_tolerance", "translation_locked", "rotation_locked", "registration", "poses")
+"""The fields of a master's state that only its operator's commands change."""
+
+
 @dataclass(frozen=True)
 class MasterState:
     name: str
@@ -78,6 +83,11 @@ class MasterState:
     @property
     def force_n(self) -> float:
         return math.sqrt(sum(f * f for f in self.force))
+
+    def inputs(self) -> tuple:
+        """What the operator sets (``MASTER_INPUTS``), without what the loop computes from it
+        (force, jaw, state, alignment error): equal before and after only if nobody moved it."""
+        return tuple(getattr(self, k) for k in MASTER_INPUTS)
 
     def to_json(self) -> dict:
         return {"name": self.name, "robot": self.robot, "position": list(self.position), "wxyz": list(self.wxyz),

@@ -22,6 +22,9 @@ import pytest
 
 from app.tools.bench_serve import ViserWsClient
 from app.web.consoles import COOKIE
+
+INPUT_KEYS = ("name", "position", "wxyz", "clutch", "motion_scale", "jaw_command", "locks", "registration", "poses")
+"""A master's JSON state that only its operator changes (the force follows the settling robot)."""
 from tests.polling import wait_for
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -127,7 +130,8 @@ def test_a_drag_through_the_console_url_moves_the_robot_and_through_watch_nothin
             watch.drag(gizmo, p0 + [0.004 * k, 0.0, 0.0])
             time.sleep(0.05)
         time.sleep(0.5)
-        assert client.get("/api/sessions/default/state").json()["masters"] == state["masters"]
+        inputs = lambda st: [{k: m[k] for k in INPUT_KEYS} for m in st["masters"]]  # noqa: E731 - not the force
+        assert inputs(client.get("/api/sessions/default/state").json()) == inputs(state)
         op.drag(gizmo, p0, phase="start")
         for k in range(1, 11):
             op.drag(gizmo, p0 + [0.002 * k, 0.0, 0.0])

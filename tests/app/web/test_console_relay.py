@@ -104,7 +104,7 @@ def test_a_drag_through_the_console_socket_moves_the_robot(server, session):
 
 def _unchanged(live, before) -> bool:
     s = live.state()
-    return s.masters == before.masters and s.params == before.params and \
+    return [m.inputs() for m in s.masters] == [m.inputs() for m in before.masters] and s.params == before.params and \
         [c.enabled for c in s.constraints] == [c.enabled for c in before.constraints] and not live.loop.paused
 
 
@@ -175,10 +175,10 @@ def test_a_far_away_gizmo_position_is_refused_naming_the_workspace_bound(server,
     ws = ViserWsClient(body["console_url"], headers=operator_cookie(client, body))
     try:
         assert wait_for(lambda: "TransformControlsMessage" in ws.types, timeout=10.0)
-        before = live.state().masters
+        before = [m.inputs() for m in live.state().masters]
         ws.drag(live.console.gizmos["left"].name, [1e308, -1e308, 0.0])
         assert wait_for(lambda: live.console.panel._error is not None, timeout=5.0)
         assert "outside the workspace bound of 2 m" in live.console.panel._error[0]
-        assert live.state().masters == before and ws.closed is None
+        assert [m.inputs() for m in live.state().masters] == before and ws.closed is None
     finally:
         ws.close()
