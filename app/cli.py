@@ -46,6 +46,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="measure the device stream instead: a simulated device streams the first master at --rate "
                    "Hz through the server's websocket; fraction of samples applied, round trip median and p99, "
                    "force update rate (--scene, default the dVRK scene)")
+    b.add_argument("--period", action="store_true",
+                   help="measure what a control period costs instead: the compiled built-in step, a scene's "
+                   "Session.step and period_row in the same run and their ratio, and N = 2..8 PSMs with every "
+                   "pair coupled (--steps, --scene)")
     b.add_argument("--rate", type=_positive_int, default=1000, help="with --device: samples a second (default 1000)")
     b.add_argument("--seconds", type=_positive_int, default=10,
                    help="with --serve, --record or --device: how long to measure (s)")
@@ -237,6 +241,14 @@ def _bench(args) -> int:
         return 0
     if args.device or args.record or args.serve:
         return _served_bench(args)
+    if args.period:
+        from .sim.scene import DEFAULT_SCENE, load_scene
+        from .tools.bench_period import period_cost, ring_scaling
+
+        load_scene(args.scene or DEFAULT_SCENE)  # a clear error for an unknown id
+        out = period_cost(args.steps, args.scene or DEFAULT_SCENE)
+        print(json.dumps({**out, "robots": ring_scaling(steps=min(args.steps, 2000))}))
+        return 0
 
     solvers = [s.strip() for s in args.solver.split(",") if s.strip()]
     for s in solvers:

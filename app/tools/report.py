@@ -83,6 +83,29 @@ def control_step() -> str:
             "|---|---|---|---|---|---|---|---|\n" + "\n".join(rows))
 
 
+def control_period() -> str:
+    from .bench_period import period_cost, ring_scaling
+
+    c = period_cost(STEPS)
+    rows = [f"| {r['robots']} | {r['rows']} | {_us(r['step_us'])} | {_us(r['row_us'])} | {r['failed_solves']} |"
+            for r in ring_scaling()]
+    return ("## Control period\n\n"
+            f"`vfi-teleop bench --period --steps {STEPS}`: what the real-time loop does each period, "
+            "`Session.step(1)` (the master side, Problem (6), the integration, the kinematics, eq. (7): one "
+            "compiled call, `app/sim/control_period.py`) and `Session.period_row`, against the compiled built-in "
+            f"step of the same run (Control step). Scene {c['scene']}, every master circling 20 mm at 0.5 Hz. "
+            "Times in us.\n\n"
+            "| | median | p99 |\n|---|---|---|\n"
+            f"| compiled built-in step | {_us(c['compiled_step_us'])} |\n"
+            f"| `Session.step` | {_us(c['step_us'])} |\n| `period_row` | {_us(c['row_us'])} |\n"
+            f"| step + row | {_us(c['period_us'])} |\n\n"
+            f"Step + row over the compiled built-in step (medians): **{c['ratio']:.2f}x**.\n\n"
+            "N PSMs around a board (`bench_period.psm_ring`), every pair's shaft-shaft constraint, a tip plane "
+            "each and joint limits; rows: the VFI rows of Problem (6).\n\n"
+            "| robots | VFI rows | step median | step p99 | row median | row p99 | failed |\n"
+            "|---|---|---|---|---|---|---|\n" + "\n".join(rows))
+
+
 def scene_steps() -> str:
     from ..sim.scene import scene_ids
     from .bench import bench
@@ -358,8 +381,8 @@ def own_code() -> str:
             "Recording (the files are still written by the `mcap` library, decoded by mcap-ros2-support).")
 
 
-SECTIONS: tuple[Callable[[], str], ...] = (control_step, scene_steps, kinematics, robot_visuals, mesh_open,
-                                            served_console, many_watchers, recording, device_stream, own_code)
+SECTIONS: tuple[Callable[[], str], ...] = (control_step, control_period, scene_steps, kinematics, robot_visuals,
+                                            mesh_open, served_console, many_watchers, recording, device_stream, own_code)
 
 
 def update_report(path: str | Path, names: list[str]) -> Path:
