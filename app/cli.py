@@ -50,6 +50,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="measure what a control period costs instead: the compiled built-in step, a scene's "
                    "Session.step and period_row in the same run and their ratio, and N = 2..8 PSMs with every "
                    "pair coupled (--steps, --scene)")
+    b.add_argument("--full", action="store_true",
+                   help="with --device: the session's operator console and a watcher open and a recording of "
+                   "every period meanwhile, as in use")
     b.add_argument("--rate", type=_positive_int, default=1000, help="with --device: samples a second (default 1000)")
     b.add_argument("--seconds", type=_positive_int, default=10,
                    help="with --serve, --record or --device: how long to measure (s)")
@@ -216,7 +219,7 @@ def _served_bench(args) -> int:
         if args.device:
             from .tools.bench_device import bench_device
 
-            out = bench_device(scene, seconds=args.seconds, rate=args.rate)
+            out = bench_device(scene, seconds=args.seconds, rate=args.rate, full=args.full)
         elif args.record:
             from .tools.bench_record import bench_record
 

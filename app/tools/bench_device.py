@@ -14,6 +14,11 @@ handle, moving it on a 20 mm circle at 0.5 Hz, feeling the force). It reports:
 * the force update rate: replies received a second (each carries that period's force);
 * the control loop: periods on time, real-time priority.
 
+With ``full`` the session also carries what a user's session does meanwhile: its operator
+console open (a websocket client through the server's port, with the operator cookie), a
+watcher on its watch link, and a recording of every period (started before the stream,
+stopped after it; ``recording_stop_s`` is how long the stop took).
+
 Not a test: the numbers depend on the machine and its load.
 """
 
@@ -52,17 +57,28 @@ def _worker(base: str, sid: str, master: str, token: str, seconds: float, rate: 
 
 
 def bench_device(scene: str = "dvrk_peg_transfer", seconds: float = 10.0, rate: float = 1000.0,
-                 process: bool | None = None) -> dict:
+                 process: bool | None = None, full: bool = False, recordings_dir: str | None = None) -> dict:
     """Serve ``scene``, stream its first master from a simulated device at ``rate`` Hz for
     ``seconds``; see the module docstring. ``process``: the control loop in a process of its
-    own (None: as ``vfi-teleop serve`` would run it)."""
+    own (None: as ``vfi-teleop serve`` would run it); ``full``: with a console, a watcher and a
+    recording (in ``recordings_dir``, default a temporary folder)."""
+    import tempfile
+
+    if full and recordings_dir is None:
+        with tempfile.TemporaryDirectory() as tmp:
+            return bench_device(scene, seconds, rate, process, True, tmp)
     from ..console import Console
     from ..runtime.loop import priority_wanted
     from ..service.registry import Registry
     from ..service.serve import control_process_wanted
     from ..web.app import running
 
-    reg = Registry(console_factory=Console, control_process=control_process_wanted() if process is None else process)
+    from ..service.recordings import RecordingStore
+
+    store = None if recordings_dir is None else RecordingStore(Path(recordings_dir))
+    reg = Registry(console_factory=Console, control_process=control_process_wanted() if process is None else process,
+                   recordings=store)
+    extra: dict = {}
     try:
         with running(reg, "127.0.0.1", 0, sessions_per_minute=1000) as srv:
             base = f"http://127.0.0.1:{srv.port}"
@@ -71,6 +87,11 @@ def bench_device(scene: str = "dvrk_peg_transfer", seconds: float = 10.0, rate: 
             master = live.scene.masters[0].name
             poses0 = live.loop.snapshot().master(master).poses
             args = json.dumps([base, body["id"], master, body["token"], seconds, rate, priority_wanted()])
+            clients = _open_console(base, body) if full else []
+            headers = {"X-Operator-Token": body["token"]}
+            if full:
+                rec = httpx.post(f"{base}/api/sessions/{body['id']}/recordings", json={}, headers=headers,
+                                 timeout=30.0).json()
             st0 = live.loop.stats()
             proc = subprocess.run([sys.executable, "-m", "app.tools.bench_device", "--worker", args],
                                   capture_output=True, text=True, timeout=seconds + 120.0,
@@ -81,6 +102,14 @@ def bench_device(scene: str = "dvrk_peg_transfer", seconds: float = 10.0, rate: 
             time.sleep(0.1)
             stats = live.loop.stats()
             applied = live.loop.snapshot().master(master).poses - poses0
+            if full:
+                t0 = time.perf_counter()
+                httpx.post(f"{base}/api/sessions/{body['id']}/recordings/{rec['id']}/stop", headers=headers,
+                           timeout=60.0).raise_for_status()
+                extra = {"recording_stop_s": round(time.perf_counter() - t0, 3),
+                         "console_frames": [c.frames for c in clients]}
+            for c in clients:
+                c.close()
     finally:
         reg.close()
     periods, late = stats.periods - st0.periods, stats.late_periods - st0.late_periods
@@ -90,12 +119,23 @@ def bench_device(scene: str = "dvrk_peg_transfer", seconds: float = 10.0, rate: 
         "applied_pct": 100.0 * applied / dev["total_sent"] if dev["total_sent"] else None,
         "drove_a_period_pct": 100.0 * dev["drove_a_period"] / dev["sent"] if dev["sent"] else None,
         "round_trip_ms": dev["round_trip_ms"], "force_updates_hz": dev["force_updates_hz"],
-        "send_late_ms_p99": dev["send_late_ms_p99"], "errors": dev["errors"],
+        "send_late_ms_p99": dev["send_late_ms_p99"], "errors": dev["errors"], "full": full, **extra,
         "control": {"process": type(live.loop).__name__ == "ProcessLoop", "realtime_priority": stats.realtime_priority,
                     "periods": periods, "late_periods": late,
                     "on_time_pct": 100.0 * (1.0 - late / periods) if periods else None,
                     "step_ms_median": 1e3 * stats.step_time_median},
     }
+
+
+def _open_console(base: str, body: dict) -> list:
+    """The operator console (with its cookie) and one watcher, connected like browsers."""
+    from ..web.consoles import COOKIE
+    from .bench_serve import ViserWsClient
+
+    absolute = lambda url: url if url.startswith("http") else base + url  # noqa: E731
+    r = httpx.get(absolute(body["console_url"]), timeout=60.0)
+    op = ViserWsClient(str(r.url), headers={"Cookie": f"{COOKIE}={r.cookies[COOKIE]}"})
+    return [op, ViserWsClient(absolute(body["watch_url"]))]
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -346,25 +346,29 @@ def device_stream() -> str:
     from .bench_device import bench_device
 
     rows = []
-    for priority in ("10", "0"):
+    for priority, full in (("10", True), ("10", False), ("0", False)):
         with _env(VFI_TELEOP_RT_PRIORITY=priority), contextlib.redirect_stdout(sys.stderr):
-            r = bench_device(DEFAULT_SCENE, seconds=SERVE_SECONDS, rate=1000.0)
+            r = bench_device(DEFAULT_SCENE, seconds=SERVE_SECONDS, rate=1000.0, full=full)
         rt, c = r["round_trip_ms"], r["control"]
-        rows.append(f"| {'yes' if c['realtime_priority'] else 'no'} | {r['sent']} | {r['applied_pct']:.2f} | "
-                    f"{r['drove_a_period_pct']:.1f} | {rt['median']:.2f} | {rt['p99']:.2f} | "
-                    f"{r['force_updates_hz']:.0f} | {c['on_time_pct']:.2f} |")
-    return (f"## Device stream\n\n`vfi-teleop bench --device --seconds {SERVE_SECONDS}` on the {DEFAULT_SCENE} "
-            "scene, served as `serve` serves it (the control loop in its process, the operator console running): a "
-            "simulated device in a process of its own (`app.device`: a hand moving the left master on a 20 mm "
-            "circle, feeling the force) streams 1000 samples a second through "
-            "`/api/sessions/{id}/masters/left/device`. Applied: samples the session applied (its master's pose "
-            "count); drove a period: samples whose `t` came back in a reply (one overtaken by the next before a "
-            "period started drove none). Round trip: a sample sent to the first reply echoing its `t` (ms). Force "
-            "updates: replies a second, each with its period's force. Priority: SCHED_FIFO for the control loop, "
-            "the event loop while a stream is open and the simulated device. Floors with priority: >= 95 % "
-            "applied, round trip p99 < 5 ms, >= 500 force updates a second.\n\n"
-            "| real-time priority | samples | applied % | drove a period % | round trip median | round trip p99 | "
-            "force updates Hz | control on time % |\n|---|---|---|---|---|---|---|---|\n" + "\n".join(rows))
+        stop = f"{r['recording_stop_s']:.2f}" if full else "-"
+        rows.append(f"| {'yes' if c['realtime_priority'] else 'no'} | {'yes' if full else 'no'} | {r['sent']} | "
+                    f"{r['applied_pct']:.2f} | {r['drove_a_period_pct']:.1f} | {rt['median']:.2f} | {rt['p99']:.2f} | "
+                    f"{r['force_updates_hz']:.0f} | {c['on_time_pct']:.2f} | {1e3 * c['step_ms_median']:.0f} | {stop} |")
+    return (f"## Device stream\n\n`vfi-teleop bench --device [--full] --seconds {SERVE_SECONDS}` on the "
+            f"{DEFAULT_SCENE} scene, served as `serve` serves it (the control loop in its process, the operator "
+            "console running): a simulated device in a process of its own (`app.device`: a hand moving the left "
+            "master on a 20 mm circle, feeling the force) streams 1000 samples a second through "
+            "`/api/sessions/{id}/masters/left/device`. In use (`--full`): the operator console open through the "
+            "server's port, a watcher, and a recording of every period meanwhile (its stop timed, s). Applied: "
+            "samples the session applied (its master's pose count); drove a period: samples whose `t` came back "
+            "in a reply (one overtaken by the next before a period started drove none). Round trip: a sample sent "
+            "to the first reply echoing its `t` (ms). Force updates: replies a second, each with its period's "
+            "force. Loop work: the median of what the loop does per period (the step and its row), us. "
+            "Priority: SCHED_FIFO for the control loop, the event loop while a stream is open and the simulated "
+            "device. Floors with priority, in use: >= 99.5 % of periods on time, round trip p99 < 5 ms.\n\n"
+            "| real-time priority | in use | samples | applied % | drove a period % | round trip median | "
+            "round trip p99 | force updates Hz | control on time % | loop work us | recording stop s |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows))
 
 
 def own_code() -> str:
