@@ -26,7 +26,9 @@ Columns of ``M`` (flags are 0.0 / 1.0; a pose is position (3), then rotation wxy
     anchors;  HELD, HELD_T, HELD_R: the held (last) desired pose;  SEEN, SEEN_T, SEEN_R: the
     last master pose the mapping saw;  STATE (index into ``FOLLOW_STATES``);  ABSOLUTE
     (alignment "absolute");  TOL (rad);  STAMP, POSES: the last pose input's time stamp and how
-    many came (for the period row; no kernel changes them).
+    many came (for the period row; no kernel changes them);  DRIVES: the master drives its
+    robot (0: a script does, or the robot is not enabled: the master's state and desired pose
+    are left as they are, its jaw follows its command).
 """
 
 from __future__ import annotations
@@ -46,8 +48,8 @@ ANCHORED, T_M0, T_S0, R_OFF = 28, 29, 32, 35
 HELD, HELD_T, HELD_R = 39, 40, 43
 SEEN, SEEN_T, SEEN_R = 47, 48, 51
 STATE, ABSOLUTE, TOL = 55, 56, 57
-STAMP, POSES = 58, 59
-COLS = 60
+STAMP, POSES, DRIVES = 58, 59, 60
+COLS = 61
 
 @jit
 def _rotate(r: Array, v: Array) -> Array:
@@ -132,6 +134,8 @@ def update_states(M: Array, targets: Array, present: bool) -> None:
     t_d, r_d per robot, the tools' setpoints so far."""
     for k in range(M.shape[0]):
         row = M[k]
+        if row[DRIVES] == 0.0:
+            continue
         i = int(row[ROBOT])
         state, absolute = row[STATE], row[ABSOLUTE] != 0.0
         aligned = False
@@ -158,6 +162,9 @@ def desired_poses(M: Array, targets: Array, jaw_rate: float, dt: float) -> None:
     its jaw one period toward its command while following (``Master.move_jaw``)."""
     for k in range(M.shape[0]):
         row = M[k]
+        if row[DRIVES] == 0.0:  # a script drives the robot: only its jaw command moves the jaw
+            _move_jaw(row, jaw_rate * dt)
+            continue
         i = int(row[ROBOT])
         row[SEEN_T:SEEN_T + 3] = row[POS:POS + 3]
         row[SEEN_R:SEEN_R + 4] = row[WXYZ:WXYZ + 4]
@@ -172,10 +179,16 @@ def desired_poses(M: Array, targets: Array, jaw_rate: float, dt: float) -> None:
             row[HELD] = 1.0
         targets[7 * i:7 * i + 3] = row[HELD_T:HELD_T + 3]
         targets[7 * i + 3:7 * i + 7] = row[HELD_R:HELD_R + 4]
-        jaw, cmd = row[JAW], row[JAW_CMD]
-        if row[STATE] == FOLLOWING and jaw != cmd:
-            step = jaw_rate * dt
-            row[JAW] = jaw + min(step, max(-step, cmd - jaw))
+        if row[STATE] == FOLLOWING:
+            _move_jaw(row, jaw_rate * dt)
+
+
+@jit
+def _move_jaw(row: Array, step: float) -> None:
+    """The jaw at most ``step`` toward its command (``follow.rate_limited``)."""
+    jaw, cmd = row[JAW], row[JAW_CMD]
+    if jaw != cmd:
+        row[JAW] = jaw + min(step, max(-step, cmd - jaw))
 
 
 @jit

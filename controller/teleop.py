@@ -104,6 +104,11 @@ class MasterSlaveMapping:
         """Hold the desired pose (the master moves freely)."""
         self.holding = True
 
+    def hold_at(self, t_s: Array, r_s: Array) -> None:
+        """Hold the desired pose (t_s, r_s) (a script's last one): following again re-anchors there."""
+        self.holding = True
+        self._held = (np.array(t_s, float), np.array(r_s, float))
+
     def follow(self, t_m: Array, r_m: Array) -> None:
         """Follow again from the master pose (t_m, r_m): re-anchored at the held desired pose."""
         self.holding = False

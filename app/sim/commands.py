@@ -168,10 +168,18 @@ _BY_OP = {c.op: c for c in (SetMasterPose, SetClutch, SetParams, SetConstraintEn
                             Step, SetJaw, SetOperatorPresent, SetLocks, SetAlignment, SetRegistration)}
 
 
+def register(cls: type) -> type:
+    """Make a command class of another module (``scripted``) known to ``from_json``."""
+    _BY_OP[cls.op] = cls
+    return cls
+
+
 def from_json(d: dict) -> Command:
     """The command of ``Command.to_json`` (from a recording of this project: trusted, exact)."""
     d = dict(d)
     cls = _BY_OP[d.pop("op")]
+    if cls.__module__ != __name__:  # registered: lists were tuples
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
     if cls is Reset:
         return Reset({n: from_json(p) for n, p in d.get("masters", {}).items()})
     if cls is SetMasterPose:
@@ -432,3 +440,34 @@ class CommandMethods:
 
     def set_registration(self, name: str, frame: str) -> None:
         self.apply(registration(self.scene, name, frame))
+
+    # the CRTK commands of scripted robots (``scripted``), by robot name
+    def servo_cp(self, robot: str, position: Any, wxyz: Any) -> None:
+        self.apply(_scripted().servo_cp(self.scene, robot, position, wxyz))
+
+    def move_cp(self, robot: str, position: Any, wxyz: Any) -> None:
+        self.apply(_scripted().move_cp(self.scene, robot, position, wxyz))
+
+    def servo_jp(self, robot: str, q: Any) -> None:
+        self.apply(_scripted().servo_jp(self.rig, robot, q))
+
+    def move_jp(self, robot: str, q: Any) -> None:
+        self.apply(_scripted().move_jp(self.rig, robot, q))
+
+    def jaw_servo_jp(self, robot: str, angle: Any) -> None:
+        self.apply(_scripted().jaw_servo_jp(self.rig, robot, angle))
+
+    def jaw_move_jp(self, robot: str, angle: Any) -> None:
+        self.apply(_scripted().jaw_move_jp(self.rig, robot, angle))
+
+    def state_command(self, robot: str, command: str) -> None:
+        self.apply(_scripted().state_command(self.scene, robot, command))
+
+    def set_driver(self, robot: str, driver: str) -> None:
+        self.apply(_scripted().driver(self.scene, robot, driver))
+
+
+def _scripted():
+    from . import scripted  # it builds on this module's Command
+
+    return scripted

@@ -70,9 +70,10 @@ def period(M, targets, q, blocks, fk, tips, robots, out, ws, structs, gains, joi
 
 
 @jit
-def write_row(row, head, q, q_dot, blocks, robots, targets, M, plan, limits, ws, D, ok):  # pragma: no cover
+def write_row(row, head, q, q_dot, blocks, robots, targets, scripted, M, plan, limits, ws, D, ok):  # pragma: no cover
     """The period's row: ``head`` (the global fields), then per robot q, q_dot, tip pose and
-    desired pose, per master pose, force, clutch, stamp, state, jaw command, jaw and poses,
+    desired pose and ``scripted`` (p, 4: operating state, busy, homed, commanded), per master
+    pose, force, clutch, stamp, state, jaw command, jaw and poses,
     per constraint enabled, distance, safe distance, violation and active (``period``), from
     the step's rows' D and its workspace ``ws`` (read only when the step was ``ok``)."""
     N = q.shape[0]
@@ -85,7 +86,8 @@ def write_row(row, head, q, q_dot, blocks, robots, targets, M, plan, limits, ws,
         o += 2 * n
         row[o:o + 7] = blocks[b0 + lay.T:b0 + lay.T + 7]  # tip position, then rotation (layout: R = T + 3)
         row[o + 7:o + 14] = targets[7 * i:7 * i + 7]
-        o += 14
+        row[o + 14:o + 18] = scripted[i]
+        o += 18
     for k in range(M.shape[0]):
         r = M[k]
         row[o:o + 7] = r[ms.POS:ms.POS + 7]  # position, then wxyz

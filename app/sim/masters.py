@@ -43,15 +43,17 @@ class Master:
     clutch: bool = False  # the clutch pedal is pressed
     stamp: float = math.nan  # the t of the last pose input that came with one (echoed to devices)
     poses: int = 0  # pose inputs applied since the start
+    drives: bool = True  # it drives its robot (False: a script does, or the robot is not enabled)
 
     @property
     def following(self) -> bool:
         return self.follow.state == FOLLOWING
 
     def move_jaw(self, rate: float, dt: float) -> None:
-        """One period of the jaw: toward its command at ``rate`` while following; held otherwise
-        (as the dVRK's jaw follows the gripper only in follow mode)."""
-        if self.following and self.jaw != self.jaw_command:
+        """One period of the jaw: toward its command at ``rate`` while following, or while a
+        script drives the robot; held otherwise (as the dVRK's jaw follows the gripper only in
+        follow mode)."""
+        if (self.following or not self.drives) and self.jaw != self.jaw_command:
             self.jaw = rate_limited(self.jaw, self.jaw_command, rate, dt)
 
     def to_row(self, row: np.ndarray) -> None:
@@ -62,6 +64,7 @@ class Master:
         row[ms.FORCE:ms.FORCE + 3] = self.force
         row[ms.CLUTCH] = 1.0 if self.clutch else 0.0
         row[ms.JAW_CMD], row[ms.JAW], row[ms.STAMP], row[ms.POSES] = self.jaw_command, self.jaw, self.stamp, self.poses
+        row[ms.DRIVES] = 1.0 if self.drives else 0.0
         self.follow.to_row(row)
 
     def from_row(self, row: np.ndarray) -> None:
@@ -86,7 +89,8 @@ class Master:
         return {"position": self.position.tolist(), "wxyz": self.wxyz.tolist(), "velocity": self.velocity.tolist(),
                 "prev_position": self.prev_position.tolist(), "force": self.force.tolist(),
                 "mapping": self.mapping.state(), "follow": self.follow.state_dict(), "clutch": self.clutch,
-                "jaw": [self.jaw_command, self.jaw], "registration": self.registration, "poses": self.poses}
+                "jaw": [self.jaw_command, self.jaw], "registration": self.registration, "poses": self.poses,
+                "drives": self.drives}
 
     def load(self, st: dict) -> None:
         """Back to the state of ``dump`` (a checkpoint without the teleoperation fields keeps them)."""
@@ -98,6 +102,7 @@ class Master:
             self.follow.set_state(st["follow"])
             self.clutch, self.registration, self.poses = st["clutch"], st["registration"], st["poses"]
             self.jaw_command, self.jaw = st["jaw"]
+            self.drives = st.get("drives", True)
         else:  # a checkpoint of before the states: following unless clutched
             self.clutch = self.mapping.holding
             self.follow.state = "clutched" if self.clutch else FOLLOWING

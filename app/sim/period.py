@@ -7,7 +7,8 @@ sits in a row, ``Session.period_row`` fills one row after each step, and ``field
 them back by name (views into the row, or into a block of rows).
 
 Row: time, steps, solver (ok, solve time, failed solves, index into ``available_solvers``),
-parameters, operator present; per robot q, q_dot, tip pose, desired pose; per master pose,
+parameters, operator present; per robot q, q_dot, tip pose, desired pose, CRTK operating state
+(index into ``scripted.OPERATING_STATES``), busy, homed, driven by commands (1) or its master (0); per master pose,
 force, clutch and the stamp of the last pose input (its ``t``, NaN when none came with one),
 teleoperation state (index into ``FOLLOW_STATES``), jaw command and jaw (NaN without a jaw),
 pose inputs applied so far; per constraint enabled, distance, safe distance, violation (NaN
@@ -25,7 +26,7 @@ GLOBAL_FIELDS = (("time", 1), ("steps", 1), ("ok", 1), ("solve_time", 1), ("fail
                  ("alpha", 1), ("beta", 1), ("eta", 1), ("eta_d", 1), ("eta_f", 1), ("eta_V", 1),
                  ("operator_present", 1))
 ROBOT_FIELDS = (("q", "n"), ("q_dot", "n"), ("tip_position", 3), ("tip_wxyz", 4), ("desired_position", 3),
-                ("desired_wxyz", 4))
+                ("desired_wxyz", 4), ("operating_state", 1), ("busy", 1), ("homed", 1), ("commanded", 1))
 MASTER_FIELDS = (("position", 3), ("wxyz", 4), ("force", 3), ("clutch", 1), ("stamp", 1), ("state", 1),
                  ("jaw_command", 1), ("jaw", 1), ("poses", 1))
 CONSTRAINT_FIELDS = (("enabled", 1), ("distance", 1), ("safe_distance", 1), ("violation", 1), ("active", 1))

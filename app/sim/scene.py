@@ -100,6 +100,20 @@ class ImpedanceSpec(Strict):
     eta_V: NonNegative
 
 
+class MotionSpec(Strict):
+    """Limits of the motions a script commands (CRTK ``move_cp``, ``move_jp``, home): the
+    tool's linear speed (m/s) and acceleration (m/s^2), its angular speed (rad/s) and
+    acceleration (rad/s^2), and each joint's speed and acceleration as fractions of its
+    ``qd_max`` (1 and 1/s)."""
+
+    linear_velocity: Positive = 0.05
+    linear_acceleration: Positive = 0.5
+    angular_velocity: Positive = 1.0
+    angular_acceleration: Positive = 5.0
+    joint_velocity: Positive = 0.25
+    joint_acceleration: Positive = 2.5
+
+
 class Scene(Strict):
     id: Name
     title: str
@@ -114,6 +128,7 @@ class Scene(Strict):
     camera: CameraSpec | None = None
     require_operator: StrictBool = False  # true: sessions start without an operator (nothing follows)
     jaw_rate: Positive = DEFAULT_JAW_RATE  # rad/s: how fast a jaw moves toward its command
+    motion: MotionSpec = MotionSpec()  # limits of scripted moves (move_cp, move_jp, home)
 
     @model_validator(mode="after")
     def _references(self):

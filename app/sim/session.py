@@ -37,8 +37,10 @@ from robots.kinematics import RobotKinematics
 from . import commands as cmd
 from .camera import scene_camera_pose
 from .control_period import period, row_plan, write_row
+from .driving import Driving
 from .masters import Master, build_masters
 from .period import GLOBAL_FIELDS, PeriodLayout
+from .scripted import DRIVERS, OPERATING_STATES, RobotDriver
 from .rig import Rig
 from .scene import Scene, load_scene
 from .snapshot import CameraState, ConstraintState, Params, Pose, RobotState, Snapshot, SolverState
@@ -55,7 +57,7 @@ class DeferredSnapshot(NamedTuple):
     kins: list
 
 
-class Session(cmd.CommandMethods):
+class Session(Driving, cmd.CommandMethods):
     """One scene, simulated. Build with ``Session(scene)`` or ``Session.from_id(id)``."""
 
     def __init__(self, scene: Scene):
@@ -91,6 +93,7 @@ class Session(cmd.CommandMethods):
         self._tips = np.zeros((len(self.robots), 3))
         self._M = np.zeros((len(self.scene.masters), ms.COLS))
         self._head = np.zeros(len(GLOBAL_FIELDS))
+        self._scripted = np.zeros((len(self.robots), 4))  # the period row's operating state, busy, homed, commanded
         self._compiled = all(r.tree is not None and not r.frame_names for r in self.robots)
         self._trees = tuple(r.tree for r in self.robots) if self._compiled else ()
         self._carried_camera = self.scene.camera is not None and self.scene.camera.robot is not None
@@ -140,6 +143,7 @@ class Session(cmd.CommandMethods):
         self._camera_pose()
         self._masters: dict[str, Master] = build_masters(sc, self.rig, self.kins, self._frame_rotation)
         self._masters_current, self._table_current = True, False
+        self._build_drivers()
         self.operator_present = not sc.require_operator
         self.targets = [Target(k.tip.t, k.rotation.r) for k in self.kins]  # masterless robots hold
         self._refresh()  # engaged at the scene's start poses: the reset's poses below move the tools
@@ -262,12 +266,15 @@ class Session(cmd.CommandMethods):
     _HANDLERS = {cmd.Reset: _reset, cmd.SetMasterPose: _pose, cmd.SetClutch: _clutch, cmd.SetParams: _params,
                  cmd.SetConstraintEnabled: _constraint, cmd.SetConstraintGeometry: _geometry, cmd.Step: _steps,
                  cmd.SetJaw: _jaw, cmd.SetOperatorPresent: _operator, cmd.SetLocks: _locks,
-                 cmd.SetAlignment: _alignment, cmd.SetRegistration: _registration}
+                 cmd.SetAlignment: _alignment, cmd.SetRegistration: _registration, **Driving._DRIVING_HANDLERS}
 
     # ------------------------------------------------------------------ one control period
     def _step_once(self) -> None:
         if self._carried_camera and self.camera is not None:
             self._follow_camera()
+        scripted = any(d.busy for d in self.drivers)
+        if scripted:
+            self._scripted_period()
         if not self._table_current:
             for m, row in zip(self._masters.values(), self._M):
                 m.to_row(row)
@@ -289,6 +296,9 @@ class Session(cmd.CommandMethods):
         self._masters_current = False  # the table has this period's master side
         if not ok:
             self.failed_solves += 1
+        if scripted or not ok:
+            self._scripted_after(ok, self.last.status)
+            self._scripted_row()
         self.steps += 1
         self.t = self.steps * self.params.dt
 
@@ -376,6 +386,12 @@ class Session(cmd.CommandMethods):
         h[HEAD["alpha"]], h[HEAD["beta"]], h[HEAD["eta"]], h[HEAD["eta_d"]] = p.alpha, p.beta, p.eta, p.eta_d
         h[HEAD["eta_f"]], h[HEAD["eta_V"]] = self.impedance.eta_f, self.impedance.eta_V
         h[HEAD["operator_present"]] = 1.0 if self.operator_present else 0.0
+        self._scripted_row()
+
+    def _scripted_row(self) -> None:
+        """Each robot's operating state, busy, homed and commanded, for the period row."""
+        for row, d in zip(self._scripted, self.drivers):
+            row[:] = (OPERATING_STATES.index(d.state), d.busy, d.homed, DRIVERS.index(d.driver))
 
     # ------------------------------------------------------------------ output
     def snapshot(self) -> Snapshot:
@@ -426,9 +442,11 @@ class Session(cmd.CommandMethods):
         r, k, tgt, q = self.robots[i], self.kins[i], self.targets[i], self.q[i]
         err = k.tip.t - tgt.t_d
         ang = 2.0 * math.acos(min(1.0, abs(float(k.rotation.r @ tgt.r_d))))
+        d = self.drivers[i]
         return RobotState(r.name, _tuple(q), Pose(_tuple(k.tip.t), _tuple(k.rotation.r)), _tuple(k.shaft.a.t),
                           _tuple(k.shaft.b.t), Pose(_tuple(tgt.t_d), _tuple(tgt.r_d)), _tuple(err),
-                          math.sqrt(float(err @ err)), ang, float(np.min(np.minimum(q - r.q_min, r.q_max - q))))
+                          math.sqrt(float(err @ err)), ang, float(np.min(np.minimum(q - r.q_min, r.q_max - q))),
+                          d.state, d.homed, d.busy, d.driver)
 
     def _constraint_state(self, cs, rep=None) -> ConstraintState:
         """Constraint ``cs``'s state, from its report ``rep`` (measured now when None)."""
@@ -470,8 +488,8 @@ class Session(cmd.CommandMethods):
         h[HEAD["time"]], h[HEAD["steps"]], h[HEAD["failed_solves"]] = self.t, self.steps, self.failed_solves
         h[HEAD["ok"]], h[HEAD["solve_time"]] = 1.0 if ok else 0.0, self.solve_time
         plan, limits = self._row_plan(prog)
-        write_row(out, h, self._q, q_dot, self._blocks, self.qp.robot_table, self._tg, self._M, plan, limits, ws, D,
-                  ok)
+        write_row(out, h, self._q, q_dot, self._blocks, self.qp.robot_table, self._tg, self._scripted, self._M, plan,
+                  limits, ws, D, ok)
 
     def _row_plan(self, spans) -> tuple[np.ndarray, np.ndarray]:
         """``control_period.row_plan`` for the step's spans, kept while they and the constraints' states hold."""
@@ -494,7 +512,7 @@ class Session(cmd.CommandMethods):
                 "solver": self.qp.solver, "enabled": dict(self.enabled),
                 "geometry": {cid: cs.geometry(self.scene.world) for cid, cs in self.specs.items()},
                 "prediction": self.qp.prediction_state(), "masters": masters,
-                "operator_present": self.operator_present,
+                "operator_present": self.operator_present, "drivers": [d.dump() for d in self.drivers],
             }
 
     def restore(self, st: dict) -> None:
@@ -518,6 +536,8 @@ class Session(cmd.CommandMethods):
             self._camera_pose()
             for n, m in st["masters"].items():
                 self.masters[n].load(m)
+            if "drivers" in st:
+                self.drivers = [RobotDriver.load(d) for d in st["drivers"]]
             self._command_changed()
 
     def start_log(self) -> dict:

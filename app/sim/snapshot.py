@@ -44,13 +44,18 @@ class RobotState:
     tracking_error_m: float  # ||t - t_d||
     rotation_error_rad: float  # angle between r and r_d
     joint_limit_margin: float  # smallest distance of q to a position limit (rad or m; < 0 outside)
+    operating_state: str = "ENABLED"  # CRTK: DISABLED, ENABLED, PAUSED, FAULT (sim.scripted)
+    homed: bool = True
+    busy: bool = False  # a move (or jaw move) is under way
+    driver: str = "master"  # what drives it: its master, or a script's commands
 
     def to_json(self) -> dict:
         return {"name": self.name, "q": list(self.q), "tip": self.tip.to_json(),
                 "shaft": {"a": list(self.shaft_a), "b": list(self.shaft_b)}, "desired": self.desired.to_json(),
                 "tracking_error": list(self.tracking_error), "tracking_error_m": self.tracking_error_m,
                 "tracking_error_mm": 1e3 * self.tracking_error_m, "rotation_error_rad": self.rotation_error_rad,
-                "joint_limit_margin": self.joint_limit_margin}
+                "joint_limit_margin": self.joint_limit_margin, "operating_state": self.operating_state,
+                "homed": self.homed, "busy": self.busy, "driver": self.driver}
 
 
 MASTER_INPUTS = ("name", "position", "wxyz", "clutch", "motion_scale", "jaw_command", "alignment",

@@ -30,12 +30,17 @@ def reference_period(s: Session) -> None:
     dt = s.params.dt
     if s.camera is not None and s.scene.camera.robot is not None:
         s._follow_camera()
+    scripted = any(d.busy for d in s.drivers)
+    if scripted:
+        s._scripted_period()
     masters = s.masters
     targets = s.targets
     for m in masters.values():
-        m.follow.update(s.operator_present, m.clutch, m.position, m.wxyz, targets[m.robot].r_d)
+        if m.drives:
+            m.follow.update(s.operator_present, m.clutch, m.position, m.wxyz, targets[m.robot].r_d)
     for m in masters.values():
-        targets[m.robot] = Target(*m.mapping.desired(m.position, m.wxyz))
+        if m.drives:
+            targets[m.robot] = Target(*m.mapping.desired(m.position, m.wxyz))
         m.move_jaw(s.scene.jaw_rate, dt)
     s.targets = targets
     res = s.qp.step(s.q, s.kins, targets)
@@ -55,6 +60,9 @@ def reference_period(s: Session) -> None:
     s._last, s._result = None, res
     s.steps += 1
     s.t = s.steps * dt
+    if scripted or not res.ok:
+        s._scripted_after(res.ok, res.status)
+        s._scripted_row()
 
 
 def reference_row(s: Session) -> np.ndarray:
@@ -79,6 +87,11 @@ def reference_row(s: Session) -> np.ndarray:
         put(f"robot/{r.name}/tip_wxyz", k.rotation.r)
         put(f"robot/{r.name}/desired_position", tg.t_d)
         put(f"robot/{r.name}/desired_wxyz", tg.r_d)
+        d = s.drivers[i]
+        put(f"robot/{r.name}/operating_state", ("DISABLED", "ENABLED", "PAUSED", "FAULT").index(d.state))
+        put(f"robot/{r.name}/busy", float(d.busy))
+        put(f"robot/{r.name}/homed", float(d.homed))
+        put(f"robot/{r.name}/commanded", float(d.driver == "commands"))
     for m in s.masters.values():
         for field, value in (("position", m.position), ("wxyz", m.wxyz), ("force", m.force),
                              ("clutch", float(m.clutch)), ("stamp", m.stamp),
