@@ -106,11 +106,14 @@ class Session(Driving, cmd.CommandMethods):
 
     # ------------------------------------------------------------------ commands
     def apply(self, command: cmd.Command) -> None:
-        """Apply a command built by ``commands`` (checked there; applying it cannot fail)."""
+        """Apply a command built by ``commands`` (checked there against the scene). Only a
+        state-dependent refusal can raise: a scripted robot's motion command while it is not ENABLED
+        (``scripted``: InputError, and nothing changed)."""
         with self.lock:
+            steps = self.steps
+            self._HANDLERS[type(command)](self, command)  # a refused command raises InputError: not logged
             if self._log is not None:
-                self._log_event(command)
-            self._HANDLERS[type(command)](self, command)
+                self._log_event(command, steps)
             if type(command) not in (cmd.Step, cmd.SetMasterPose):
                 self._command_changed()
 
@@ -566,12 +569,12 @@ class Session(Driving, cmd.CommandMethods):
             out, self._log = self._log, None
             return out
 
-    def _log_event(self, command: cmd.Command) -> None:
+    def _log_event(self, command: cmd.Command, steps: int) -> None:
         last = self._log[-1] if self._log else None
         if isinstance(command, cmd.Step) and last is not None and last["op"] == "step":
             last["n"] += command.n  # consecutive steps: one event
         else:
-            self._log.append({"step": self.steps, **command.to_json()})
+            self._log.append({"step": steps, **command.to_json()})
 
 
 

@@ -20,6 +20,7 @@ from .errors import FiniteJSONResponse, install_error_handlers
 from .limits import SESSIONS_PER_MINUTE, BodyLimit, RateLimit
 from .links import router as links_router
 from .recordings import router as recordings_router
+from .robots import router as robots_router
 from .routes import router as api_router
 
 
@@ -35,6 +36,7 @@ def create_app(registry: Registry, sessions_per_minute: int = SESSIONS_PER_MINUT
     app.add_middleware(BodyLimit)
     install_error_handlers(app)
     app.include_router(api_router)
+    app.include_router(robots_router)
     app.include_router(recordings_router)
     app.include_router(links_router)
     app.include_router(consoles_router)
