@@ -40,6 +40,7 @@ from .masters import MasterHandles
 from .panel import Panel, PanelActions
 from .plots import Plots
 from .recording import RecordControls, TimelineControls
+from .stage import add_floor, set_stage
 from .editing import ShapeGizmos
 from .robot import RobotVisual, ToolVisual, set_pose
 from .world import ConstraintVisuals, WorldVisual
@@ -87,7 +88,7 @@ class Console:
         with contextlib.redirect_stdout(io.StringIO()):  # viser's banner names its loopback port: not for users
             self.server = viser.ViserServer(host=host, port=port, label="vfi-teleop", verbose=False)
         self.server.scene.set_up_direction("+z")
-        self.server.scene.configure_default_lights(True, cast_shadow=False)  # shadows: slow, and no help here
+        set_stage(self.server)
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
         self.host, self.port = host, self.server.get_port()
         self.frames = 0  # render loop iterations that read a snapshot
@@ -167,7 +168,7 @@ class Console:
                 self._root_frame = scene.add_frame(root, show_axes=False)
                 self.robots = [RobotVisual(scene, r, f"{root}/robots/{r.name}", np.array(rs.q))
                                for r, rs in zip(loop.rig.robots, snap.robots)]
-                self._camera(loop, snap)
+                add_floor(scene, root, self._camera(loop, snap))
                 WorldVisual(scene, loop.scene, f"{root}/world")
                 self.cons = ConstraintVisuals(scene, loop.rig, f"{root}/constraints")
                 self.cons.update_poses(self.robots, [r.tip.position for r in snap.robots], [True] * len(self.robots))
@@ -229,8 +230,9 @@ class Console:
                 "frame_ms_max": 1e3 * ft[-1]}
 
     # ------------------------------------------------------------------ building
-    def _camera(self, loop: ControlLoop, snap: Snapshot) -> None:
-        """Initial view: from the front and above, on the tools' workspace and the master handles."""
+    def _camera(self, loop: ControlLoop, snap: Snapshot) -> list[np.ndarray]:
+        """Initial view: from the front and above, on the tools' workspace and the master handles;
+        the points it frames (and the robots' links, for the floor)."""
         w = loop.scene.world
         work = [np.asarray(r.tip.position) for r in snap.robots]
         if w.board is not None:
@@ -250,6 +252,7 @@ class Console:
         cam.position = tuple(c + dist * view / np.linalg.norm(view))
         cam.up = (0.0, 0.0, 1.0)
         cam.near = 0.005
+        return pts + [T[:3, 3] for rv in self.robots for T in rv.world.values()]
 
     def _dragged(self, name: str, event) -> None:
         g = event.target

@@ -140,6 +140,7 @@ class RobotVisual:
         ]
         self.links = [self.root_link] + [j[2] for j in self._joints]
         self.handles: dict[str, viser.FrameHandle] = {}
+        self.meshes: list = []  # every mesh's handle (its colour can be set)
         self._sent: dict[str, np.ndarray] = {}  # last sent world pose per link
         self._last_q: np.ndarray | None = None
         self._last_jaw: float | None = None
@@ -212,8 +213,9 @@ class RobotVisual:
                         rgb = tuple(int(c) for c in m.visual.main_color[:3])
                     except Exception:  # noqa: BLE001 - a mesh without colour
                         rgb = (180, 180, 190)
-                scene.add_mesh_simple(f"{self.root}/{link}/g{k}", np.asarray(m.vertices, np.float32),
-                                      np.asarray(m.faces, np.uint32), color=tuple(int(c) for c in rgb))
+                self.meshes.append(scene.add_mesh_simple(f"{self.root}/{link}/g{k}", np.asarray(m.vertices, np.float32),
+                                                         np.asarray(m.faces, np.uint32),
+                                                         color=tuple(int(c) for c in rgb)))
 
     def _pinocchio_frames(self):
         """(data, [(link, frame id)]) to pose the links with the robot's own pinocchio model

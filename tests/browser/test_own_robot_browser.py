@@ -1,7 +1,8 @@
 """The README's own-robot scene (the xArm 7 of example-robot-data) in chromium: ``vfi-teleop
 serve --scene PATH.toml`` starts and its console shows the scene; the console draws the URDF's
-meshes where the robot's links are. Screenshots: test-artifacts/own_robot_serve.png and
-own_robot_meshes.png."""
+meshes where the robot's links are, and the arm stands out from what is behind it in its own
+colour and painted black, red or grey. Screenshots: test-artifacts/own_robot_serve.png,
+own_robot_meshes.png and own_robot_{black,red,grey}.png."""
 
 from __future__ import annotations
 
@@ -99,19 +100,37 @@ def test_console_draws_the_urdf_meshes_where_the_links_are(browser, scene_file, 
         assert 0 <= u0 < u1 <= 0.68 * VIEWPORT["width"] and 0 <= v0 < v1 <= VIEWPORT["height"], (u0, v0, u1, v1)
         box = (slice(int(v0), int(v1)), slice(int(u0), int(u1)))
         # the same view without the robot's meshes: what they covered changes back to the background
-        for h in visual.handles.values():
-            h.visible = False
-        time.sleep(3.0)
-        _settle(pg, min_s=2.0)
-        hidden = _rgb(pg.screenshot(timeout=60_000))
-        for h in visual.handles.values():
-            h.visible = True
+        hidden = _shot(pg, visual, visible=False)
         changed = np.abs(img[box] - hidden[box]).max(axis=2) > 4.0
-        background = np.median(img[:40, :40].reshape(-1, 3), axis=0)
-        covered = np.abs(img[box] - background).max(axis=2) > 4.0
         assert changed.mean() > 0.2, f"only {changed.mean():.0%} of the arm's box is drawn by its meshes"
-        assert (covered & ~changed).mean() < 0.1  # what stays is the tool, the plane, the gizmo: little
+        # the arm stands out from what is behind it, whatever its meshes' colour (the stage: background,
+        # lights, floor): the colour distance of each covered pixel to the same pixel without the arm
+        contrast = {"white (its own)": _contrast(img[box], hidden[box], changed)}
+        for name, rgb in (("black", (20, 20, 22)), ("red", (200, 40, 40)), ("grey", (128, 128, 128))):
+            for m in visual.meshes:
+                m.color = rgb
+            shown = _shot(pg, visual, visible=True, path=artifacts / f"own_robot_{name}.png")
+            contrast[name] = _contrast(shown[box], hidden[box], changed)
+        # white, black and coloured arms >= 100 (viser's white page gave the white xArm 77); a mid-grey
+        # arm on the mid-tone background is the hardest case, told apart by its shading
+        assert min(contrast[k] for k in ("white (its own)", "black", "red")) >= 100.0, contrast
+        assert contrast["grey"] >= 30.0, contrast
     finally:
         pg.close()
         c.stop()
         loop.stop()
+
+
+def _shot(pg, visual, visible: bool, path=None) -> np.ndarray:
+    """A screenshot once the robot's links are shown (or hidden) and frames come again."""
+    for h in visual.handles.values():
+        h.visible = visible
+    time.sleep(3.0)
+    _settle(pg, min_s=2.0)
+    return _rgb(pg.screenshot(path=None if path is None else str(path), timeout=60_000))
+
+
+def _contrast(shown: np.ndarray, hidden: np.ndarray, mask: np.ndarray) -> float:
+    """Median RGB distance (0-441) between the robot's pixels and the same pixels without it."""
+    return float(np.median(np.linalg.norm(shown - hidden, axis=2)[mask]))
+
