@@ -20,11 +20,11 @@ import math
 from typing import Annotated
 
 import numpy as np
-from pydantic import BeforeValidator, Field, field_validator, model_validator
+from pydantic import BeforeValidator, Field, model_validator
 
 from controller.dq import qmul, quaternion_from_matrix, rotation_matrix
 
-from .schema import Name, Positive, Quat, Strict, Vec3, _number, unit_quaternion
+from .schema import Name, Positive, Strict, UnitQuat, Vec3, _number
 
 Angle = Annotated[float, BeforeValidator(_number), Field(gt=0.0, lt=math.pi, allow_inf_nan=False)]
 WORLD_UP = (0.0, 0.0, 1.0)
@@ -51,17 +51,13 @@ class CameraSpec(Strict):
     """The endoscope camera (module docstring). Exactly one of ``wxyz`` and ``look_at``."""
 
     position: Vec3
-    wxyz: Quat | None = None
+    wxyz: UnitQuat | None = None
     look_at: Vec3 | None = None
     fov: Angle = 1.0
     aspect: Positive = 4.0 / 3.0
     robot: Name | None = None
     frame: str | None = None
 
-    @field_validator("wxyz")
-    @classmethod
-    def _unit(cls, v):
-        return None if v is None else unit_quaternion(v)
 
     @model_validator(mode="after")
     def _orientation(self):

@@ -33,7 +33,7 @@ from controller import (ConstraintReport, Cuboid, JointLimits, LineToPoint, Poin
 from controller.dq import rotation_matrix
 
 from .errors import SceneError, problem_line
-from .schema import Name, NonNegative, Quat, Strict, Vec3, WorldSpec, unit_quaternion
+from .schema import Direction, HalfExtents, Name, NonNegative, Strict, UnitQuat, Vec3, WorldSpec
 from .shapes import BoxEdges, PlaneQuad, Shape, Sphere, TipBall, ToolCapsule
 
 Zone = Literal["restricted", "safe"]
@@ -181,16 +181,10 @@ class TipPlane(ConstraintKind):
     kind: Literal["tip-plane"]
     plane: Name | None = None
     point: Vec3 | None = None  # inline: replaces the named plane's point
-    normal: Vec3 | None = None  # inline: replaces its normal (the allowed side)
+    normal: Direction | None = None  # inline: replaces its normal (the allowed side)
     zone: Zone = "restricted"
     LIVE: ClassVar[dict[str, str]] = {"d_safe": "d_safe", "point": "point", "normal": "normal"}
 
-    @field_validator("normal")
-    @classmethod
-    def _nonzero(cls, v):
-        if v is not None and sum(x * x for x in v) < 1e-18:
-            raise ValueError("the normal must be a non-zero vector")
-        return v
 
     def check(self, world):
         if self.point is None or self.normal is None:
@@ -284,22 +278,12 @@ class WorkspaceCuboid(ConstraintKind):
     kind: Literal["workspace-cuboid"]
     box: Name | None = None
     center: Vec3 | None = None  # inline: replace the named box's centre, half extents, orientation
-    half_extents: Vec3 | None = None
-    wxyz: Quat | None = None
+    half_extents: HalfExtents | None = None
+    wxyz: UnitQuat | None = None
     LIVE: ClassVar[dict[str, str]] = {"d_safe": "d_safe", "center": "center", "half_extents": "half_extents",
                                       "wxyz": "wxyz"}
 
-    @field_validator("half_extents")
-    @classmethod
-    def _positive(cls, v):
-        if v is not None and min(v) <= 0.0:
-            raise ValueError("every half extent must be > 0 m")
-        return v
 
-    @field_validator("wxyz")
-    @classmethod
-    def _unit(cls, v):
-        return None if v is None else unit_quaternion(v)
 
     def check(self, world):
         if self.center is None or self.half_extents is None:

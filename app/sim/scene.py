@@ -21,7 +21,7 @@ from .catalog import SceneCatalog, SceneEntry
 from .errors import SceneError, problem_line
 from .kinds import KIND_NAMES, KINDS, ConstraintSpec
 from .robot_spec import RobotSpec
-from .schema import Name, NonNegative, Pose, Positive, Quat, Strict, Unit, WorldSpec, _number, unit_quaternion
+from .schema import Name, NonNegative, Pose, Positive, Strict, Unit, UnitQuat, WorldSpec, _number
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -49,15 +49,11 @@ class MasterSpec(Strict):
     robot: Name
     motion_scale: Positive
     registration: Literal["world", "camera"] = "world"
-    registration_wxyz: Quat = [1.0, 0.0, 0.0, 0.0]
+    registration_wxyz: UnitQuat = [1.0, 0.0, 0.0, 0.0]
     alignment: Literal["offset", "absolute"] = "offset"
     alignment_tolerance: Tolerance = DEFAULT_ALIGNMENT_TOLERANCE
     start: Pose
 
-    @field_validator("registration_wxyz")
-    @classmethod
-    def _unit(cls, v):
-        return unit_quaternion(v)
 
 
 class ControllerSpec(Strict):

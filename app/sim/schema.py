@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, field_validator
 
 
 def _number(v: Any) -> Any:
@@ -29,12 +29,36 @@ Unit = Annotated[float, BeforeValidator(_number), Field(ge=0.0, le=1.0, allow_in
 Name = Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_\-]*$", max_length=64)]
 
 
+UNIT_TOLERANCE = 1e-6
+"""A unit quaternion's norm may differ from 1 by this much (it is then normalised)."""
+
+
 def unit_quaternion(v: list[float]) -> list[float]:
-    """v normalised, if it is a unit quaternion [w, x, y, z] to within 1e-6."""
+    """v normalised, if it is a unit quaternion [w, x, y, z] to within UNIT_TOLERANCE."""
     n = math.sqrt(sum(x * x for x in v))
-    if abs(n - 1.0) > 1e-6:
-        raise ValueError(f"must be a unit quaternion [w, x, y, z] (norm 1 within 1e-6), norm is {n:.6g}")
+    if abs(n - 1.0) > UNIT_TOLERANCE:
+        raise ValueError(f"must be a unit quaternion [w, x, y, z] (norm 1 within {UNIT_TOLERANCE:g}), norm is {n:.6g}")
     return [x / n for x in v]
+
+
+def non_zero(v: list[float]) -> list[float]:
+    """v, if it is not (nearly) the zero vector: a direction, such as a plane's normal."""
+    if math.sqrt(sum(x * x for x in v)) < 1e-9:
+        raise ValueError("the normal must be a non-zero vector")
+    return v
+
+
+def all_positive(v: list[float]) -> list[float]:
+    """v, if every entry is > 0 (a box's half extents, m)."""
+    if min(v) <= 0.0:
+        raise ValueError("every half extent must be > 0 m")
+    return v
+
+
+UnitQuat = Annotated[Quat, AfterValidator(unit_quaternion)]
+"""A rotation [w, x, y, z]: 4 finite numbers of norm 1 (within UNIT_TOLERANCE), normalised."""
+Direction = Annotated[Vec3, AfterValidator(non_zero)]
+HalfExtents = Annotated[Vec3, AfterValidator(all_positive)]
 
 
 class Strict(BaseModel):
@@ -43,12 +67,7 @@ class Strict(BaseModel):
 
 class Pose(Strict):
     position: Vec3
-    wxyz: Quat = [1.0, 0.0, 0.0, 0.0]
-
-    @field_validator("wxyz")
-    @classmethod
-    def _unit(cls, v):
-        return unit_quaternion(v)
+    wxyz: UnitQuat = [1.0, 0.0, 0.0, 0.0]
 
 
 class Board(Strict):
@@ -77,34 +96,15 @@ class Box(Strict):
     """A cuboid: centre, half extents along its axes, orientation."""
 
     center: Vec3
-    half_extents: Vec3
-    wxyz: Quat = [1.0, 0.0, 0.0, 0.0]
-
-    @field_validator("wxyz")
-    @classmethod
-    def _unit(cls, v):
-        return unit_quaternion(v)
-
-    @field_validator("half_extents")
-    @classmethod
-    def _positive(cls, v):
-        if min(v) <= 0.0:
-            raise ValueError("every half extent must be > 0 m")
-        return v
+    half_extents: HalfExtents
+    wxyz: UnitQuat = [1.0, 0.0, 0.0, 0.0]
 
 
 class PlaneSpec(Strict):
     """A plane through ``point`` with normal ``normal`` (the allowed side)."""
 
     point: Vec3
-    normal: Vec3
-
-    @field_validator("normal")
-    @classmethod
-    def _nonzero(cls, v):
-        if math.sqrt(sum(x * x for x in v)) < 1e-9:
-            raise ValueError("the normal must be a non-zero vector")
-        return v
+    normal: Direction
 
 
 class Body(Strict):

@@ -28,7 +28,6 @@ desired pose the script left, so neither handover moves the tool.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -37,12 +36,11 @@ import numpy as np
 from controller.trajectory import CartesianMove, JointMove
 
 from .commands import Command, InputError, _known, _number, numbers, register, within_workspace
+from .schema import unit_quaternion
 
 OPERATING_STATES = ("DISABLED", "ENABLED", "PAUSED", "FAULT")
 STATE_COMMANDS = ("enable", "disable", "home", "unhome", "pause", "resume")
 DRIVERS = ("master", "commands")
-UNIT_TOLERANCE = 1e-6
-"""A commanded rotation's norm may differ from 1 by this much (it is then normalised)."""
 
 
 @register
@@ -127,13 +125,11 @@ def _robot(scene, name: Any) -> int:
 
 
 def rotation(value: Any, field: str = "wxyz") -> tuple[float, ...]:
-    """A unit quaternion (norm within UNIT_TOLERANCE of 1, then normalised), else InputError."""
-    r = numbers(value, 4, field)
-    n = math.sqrt(sum(x * x for x in r))
-    if abs(n - 1.0) > UNIT_TOLERANCE:
-        raise InputError(f"{field}: a rotation [w, x, y, z] must be a unit quaternion, got norm {n:.9g}; "
-                         f"allowed: norm 1 within {UNIT_TOLERANCE:g}")
-    return tuple(x / n for x in r)
+    """A unit quaternion (``schema.unit_quaternion``: normalised), else InputError naming ``field``."""
+    try:
+        return tuple(unit_quaternion(list(numbers(value, 4, field))))
+    except ValueError as exc:
+        raise InputError(f"{field}: a rotation {exc}; allowed: a unit quaternion") from None
 
 
 def servo_cp(scene, robot: str, position: Any, wxyz: Any, cls: type = ServoCp) -> ServoCp:
