@@ -1,6 +1,6 @@
 """Master side: the master-to-slave mapping and Cartesian impedance, eq. (7).
 
-Mapping (Sec. V, Table II "MS"; dVRK teleoperation, reference.md sec. 6):
+Mapping (Sec. V, Table II "MS"; the dVRK's teleoperation, sawIntuitiveResearchKit):
 
     t_d = t_s0 + s R_reg (t_m - t_m0)          relative translation, scaled by s
     r_d = r_reg r_m r_off,  r_off = (r_reg r_m0)* r_s0     orientation with an offset

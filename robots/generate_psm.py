@@ -3,7 +3,7 @@
 Run ``python -m robots.generate_psm`` (writes the file next to this module) or
 ``python -m robots.generate_psm OUT.urdf``.
 
-Kinematics: Craig's modified DH of reference.md section 2 (sawIntuitiveResearchKit),
+Kinematics: Craig's modified DH of the dVRK PSM (sawIntuitiveResearchKit's kinematics files),
 one URDF joint per row, origin = RotX(alpha) TransX(a) RotZ(offset) TransZ(d) (the
 prismatic row's offset is a length and goes into d), axis 0 0 1. Frame 0 is the
 remote centre of motion (RCM); at q = 0 the shaft points along -z0, so z0 is "up"

@@ -3,7 +3,7 @@
 Run ``python -m robots.generate_smartarm`` (writes the file next to this module) or
 ``python -m robots.generate_smartarm OUT.urdf``.
 
-Kinematics: the Denso VS050 modified-DH table of reference.md section 3 (mm there,
+Kinematics: the Denso VS050 modified-DH table (Denso's data sheet, as the paper's SmartArm uses it; mm there,
 metres here; limits in degrees there, radians here), one URDF joint per row with
 origin RotX(alpha) TransX(a) RotZ(theta) TransZ(d) and axis 0 0 1; at q = 0 the
 flange (frame 6) is at (-0.010, 0, 0.920) m with z6 up. On the flange, along z6:

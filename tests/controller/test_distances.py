@@ -601,7 +601,7 @@ def labels(c, kins):
 
 
 def reference_row(zone, J, D, D_safe, zeta, D_safe_dot, eta=ETA):
-    """reference.md section 5: restricted -J q_dot <= eta (D - D_safe) + zeta_safe,
+    """Eqs. (4), (5): restricted -J q_dot <= eta (D - D_safe) + zeta_safe,
     safe J q_dot <= eta (D_safe - D) - zeta_safe, zeta_safe = zeta - D_safe_dot."""
     zeta_safe = zeta - D_safe_dot
     if zone == "restricted":

@@ -65,6 +65,7 @@ def test_random_qps_match_daqp_feasible_and_infeasible(seed):
 def test_matches_quadprog_with_degenerate_rows():
     """Duplicated and parallel rows (a dependent active set) are handled."""
     rng = np.random.default_rng(5)
+    solved = 0
     for _ in range(100):
         N = 6
         H, f, A, b, lb, ub = random_qp(rng, N, 5)
@@ -80,6 +81,8 @@ def test_matches_quadprog_with_degenerate_rows():
             continue
         assert status == gi.SOLVED
         assert np.max(np.abs(x - x_ref)) <= 1e-6 * (1 + np.max(np.abs(x_ref)))
+        solved += 1
+    assert solved >= 50  # most of the degenerate problems are solvable: the comparison ran
 
 
 def test_unconstrained_minimum_and_failures():

@@ -12,7 +12,7 @@ from robots import Robot
 from robots.models import PSM_URDF
 
 PI = math.pi
-# reference.md section 2, written out again here (independent of the generator):
+# the dVRK PSM's modified-DH table (sawIntuitiveResearchKit), written out again here (independent of the generator):
 # alpha, a, d, offset, prismatic?
 PSM_DH = [
     (PI / 2, 0.0, 0.0, PI / 2, False),

@@ -20,8 +20,14 @@ def psm_from(path=PSM_URDF, **kw) -> Robot:
     return Robot.from_urdf(path, **{**PSM_ARGS, **kw})
 
 
-def test_model_error_is_a_value_error():
-    assert issubclass(RobotModelError, ValueError)
+def test_a_model_error_is_caught_where_a_value_error_is(tmp_path):
+    """Callers that catch ValueError (scene loading) get the model's own message, naming the file."""
+    missing = tmp_path / "gone.urdf"
+    try:
+        psm_from(missing)
+    except ValueError as exc:
+        caught = exc
+    assert isinstance(caught, RobotModelError) and str(missing) in str(caught)
 
 
 def test_missing_urdf_file_names_the_path(tmp_path):

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 D = math.pi / 180
-# reference.md section 3 in mm: alpha, a, d, theta
+# the Denso VS050's modified-DH table in mm: alpha, a, d, theta
 VS050_DH_MM = [
     (0.0, 0.0, 345.0, 0.0),
     (-math.pi / 2, 0.0, 0.0, -math.pi / 2),

@@ -1,4 +1,4 @@
-"""The console's teleoperation (issue 13), in-process: the jaw drawn from its command, operator
+"""The console's teleoperation, in-process: the jaw drawn from its command, operator
 presence from the panel and from the key P (the browser's command message), align, locks,
 the registration frame turning a handle's frame node, the endoscope view on a connected
 client's camera and the frustum, and the gamepad page's link."""

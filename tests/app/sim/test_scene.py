@@ -1,5 +1,5 @@
 """Scene files: the shipped scenes load, and every kind of bad file gives one clear SceneError
-naming the file, the key path, the value and what is allowed (issue 4, "Scene files")."""
+naming the file, the key path, the value and what is allowed."""
 
 from __future__ import annotations
 
@@ -371,8 +371,15 @@ def test_non_positive_motion_scale(dvrk_dict):
     assert "masters[0].motion_scale" in line and "greater than 0" in line and "(got 0)" in line
 
 
-def test_scene_error_is_a_value_error():
-    assert issubclass(SceneError, ValueError)
+def test_a_scene_error_is_caught_where_a_value_error_is(dvrk_dict):
+    """Callers that catch ValueError (the CLI, pydantic hooks) get the scene's own message."""
+    d = copy.deepcopy(dvrk_dict)
+    d["controller"]["alpha"] = 2.0
+    try:
+        parse_scene(d, SRC)
+    except ValueError as exc:
+        caught = exc
+    assert isinstance(caught, SceneError) and "controller.alpha" in str(caught) and SRC in str(caught)
 
 
 def test_parse_scene_does_not_mutate_its_input(dvrk_dict):

@@ -1,5 +1,5 @@
 """Session: deterministic stepping, the snapshot, inputs and their validation, clutch,
-reset, record and replay, and the infant scene's constraints (issue 4, "Session")."""
+reset, record and replay, and the infant scene's constraints."""
 
 from __future__ import annotations
 

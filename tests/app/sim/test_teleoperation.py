@@ -1,6 +1,6 @@
 """Teleoperation as on a dVRK, in the Session: the jaw, operator presence, follow states,
 absolute alignment, locks, camera registration (fixed and carried camera), the new period-row
-fields, and that no transition makes the desired tool pose jump (issue 13)."""
+fields, and that no transition makes the desired tool pose jump."""
 
 from __future__ import annotations
 

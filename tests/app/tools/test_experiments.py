@@ -1,4 +1,4 @@
-"""The paper's Section V in simulation: the claims of issue 4 on shortened runs.
+"""The paper's Section V in simulation: the paper's claims on shortened runs.
 
 dvrk-beta runs with 0.3 s holds instead of 1 s (the steady state at each peg is
 reached within 0.2 s at eta = 50/s, so the final errors are the same); infant

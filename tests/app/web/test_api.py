@@ -1,4 +1,4 @@
-"""Every endpoint of the HTTP API through TestClient, and every bad input of issue 6:
+"""Every endpoint of the HTTP API through TestClient, and every bad input:
 a 4xx whose JSON body names the field and what is allowed; never a 500, never a
 half-applied change, never NaN in a response. No consoles here (no console factory).
 """

@@ -4,8 +4,8 @@ Drive the left master so that the left tool's shaft is asked to go 10 mm past th
 right tool's shaft, step, and read the state: the shaft-shaft constraint holds
 (violation <= 0.001 mm) and the left master's force rose. Then change beta and see
 the split change: with beta 0.99 the right tool yields (large tracking error), with
-beta 0.01 it holds. ``teleop_flow`` takes any httpx-style client, so
-tests/app/test_server.py runs the same flow against a real uvicorn server.
+beta 0.01 it holds. ``teleop_flow`` takes any httpx-style client (a TestClient here, httpx against a
+real server elsewhere).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The dVRK-style teleoperation routes (issue 13): jaw, operator presence, locks, alignment and
+"""The dVRK-style teleoperation routes: jaw, operator presence, locks, alignment and
 registration, each with its semantics through the API and each bad input a 4xx JSON answer
 that names the field and changes nothing."""
 
