@@ -31,7 +31,7 @@ from .assembly import all_finite, joint_bounds_into, predictions_into, robot_obj
 from .gi import solve_qp
 from .layout import (
     ALPHA, DT, ETA, ETA_D, GAIN_LIMIT, GAIN_WEIGHT, INF, J_R, J_T, JOINT_LAMBDA, JOINT_Q_MAX, JOINT_Q_MIN,
-    JOINT_QD_MAX, R, REG, ROBOT_COL, ROBOT_N, ROW_D_SAFE, ROW_D_SAFE_DOT, ROW_SIGN, T,
+    JOINT_QD_MAX, TIP_R, REG, ROBOT_COL, ROBOT_N, ROW_D_SAFE, ROW_D_SAFE_DOT, ROW_SIGN, TIP_T,
 )
 from .rows import measure_rows, robot_block
 from .workspace import fill, segment
@@ -75,8 +75,8 @@ def _objective_and_bounds(ws, q, targets, blocks, robots, gains, joints, setting
     for i in range(p):
         n, c0 = robots[i, ROBOT_N], robots[i, ROBOT_COL]
         V, Jk = robot_block(blocks, robots, i)
-        tt, rt = robot_objective_into(H, f, c0, Jk[J_T:J_T + 3], V[T:T + 3], targets[7 * i:7 * i + 3],
-                                      Jk[J_R:J_R + 4], V[R:R + 4], targets[7 * i + 3:7 * i + 7],
+        tt, rt = robot_objective_into(H, f, c0, Jk[J_T:J_T + 3], V[TIP_T:TIP_T + 3], targets[7 * i:7 * i + 3],
+                                      Jk[J_R:J_R + 4], V[TIP_R:TIP_R + 4], targets[7 * i + 3:7 * i + 7],
                                       joints[c0:c0 + n, JOINT_LAMBDA], settings[ALPHA], settings[ETA],
                                       gains[i, GAIN_WEIGHT], settings[REG])
         t_tilde[3 * i:3 * i + 3] = tt

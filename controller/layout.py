@@ -1,15 +1,16 @@
 """The arrays the compiled step reads, and the named offsets into them.
 
 Every offset here is a module-level int, so numba compiles it as a constant: a kernel
-writes ``V[A:A + 3]``, never ``V[7:10]``.
+writes ``V[SHAFT_A:SHAFT_A + 3]``, never ``V[7:10]``.
 
 Kinematics block of one robot (one float array per robot and step):
 
     block = [ values (VALUES) | Jacobian rows (ROWS x n, row-major) ]
 
-values: t (T: 3) tip position, m; r (R: 4) tip rotation wxyz; a (A: 3), b (B: 3)
-shaft ends (b on the tool-tip side), m; l (L: 3) shaft direction a -> b; m (M: 3)
-its moment a x l, m; vec(R) (RMAT: 9) tip rotation matrix, row-major.
+values: t (TIP_T: 3) tip position, m; r (TIP_R: 4) tip rotation wxyz; a (SHAFT_A: 3),
+b (SHAFT_B: 3) shaft ends (b on the tool-tip side), m; l (SHAFT_L: 3) shaft direction
+a -> b; m (SHAFT_M: 3) its moment a x l, m; vec(R) (TIP_RMAT: 9) tip rotation matrix,
+row-major.
 
 Jacobian rows (each n wide): J_t (J_T: 3), J_w (J_W: 3) angular velocity, J_r (J_R: 4)
 quaternion rate, J_a (J_A: 3), J_b (J_B: 3) shaft ends, J_l (J_L: 3), J_m (J_M: 3).
@@ -25,7 +26,7 @@ The tables of one QP (``program.build``; p robots, N joint velocities, m VFI row
   damper gain k_i (negative: the robot has no limits, its q_dot is unbounded);
 * joint table (float, N x JOINT_COLS): JOINT_LAMBDA damping diagonal, JOINT_Q_MIN,
   JOINT_Q_MAX (rad or m), JOINT_QD_MAX (rad/s or m/s);
-* row kinds (int64, m x KIND_COLS): KIND_KIND one of the kinds below, KIND_A and
+* row kinds (int64, m x KIND_COLS): KIND_GEOMETRY one of the kinds below, KIND_A and
   KIND_B the robots of the row (KIND_B = KIND_A for one-robot rows);
 * row values (float, m x ROW_COLS): ROW_PARAMS (PARAMS numbers, per kind below),
   ROW_D_SAFE, ROW_D_SAFE_DOT and ROW_SIGN (-1 restricted zone, eq. 4; +1 safe, eq. 5);
@@ -52,7 +53,7 @@ from .dq import Array
 # ---- kinematics block
 VALUES = 28
 ROWS = 22
-T, R, A, B, L, M, RMAT = 0, 3, 7, 10, 13, 16, 19  # value offsets
+TIP_T, TIP_R, SHAFT_A, SHAFT_B, SHAFT_L, SHAFT_M, TIP_RMAT = 0, 3, 7, 10, 13, 16, 19  # value offsets
 J_T, J_W, J_R, J_A, J_B, J_L, J_M = 0, 3, 6, 10, 13, 16, 19  # Jacobian row offsets
 
 # ---- tables of the compiled step
@@ -62,7 +63,7 @@ GAIN_WEIGHT, GAIN_LIMIT = 0, 1
 GAIN_COLS = 2
 JOINT_LAMBDA, JOINT_Q_MIN, JOINT_Q_MAX, JOINT_QD_MAX = 0, 1, 2, 3
 JOINT_COLS = 4
-KIND_KIND, KIND_A, KIND_B = 0, 1, 2
+KIND_GEOMETRY, KIND_A, KIND_B = 0, 1, 2
 KIND_COLS = 3
 PARAMS = 8
 ROW_PARAMS, ROW_D_SAFE, ROW_D_SAFE_DOT, ROW_SIGN = 0, 8, 9, 10
@@ -95,12 +96,12 @@ def pack(k: Any) -> Array:
     out = np.zeros(block_size(n))
     V, J = out[:VALUES], out[VALUES:].reshape(ROWS, n)
     s = k.shaft
-    V[T:T + 3], V[R:R + 4] = k.tip.t, k.rotation.r
-    V[A:A + 3], V[B:B + 3] = s.a.t, s.b.t
-    V[L:L + 3], V[M:M + 3] = s.line.l, s.line.m
+    V[TIP_T:TIP_T + 3], V[TIP_R:TIP_R + 4] = k.tip.t, k.rotation.r
+    V[SHAFT_A:SHAFT_A + 3], V[SHAFT_B:SHAFT_B + 3] = s.a.t, s.b.t
+    V[SHAFT_L:SHAFT_L + 3], V[SHAFT_M:SHAFT_M + 3] = s.line.l, s.line.m
     tip_R = getattr(k, "tip_R", None)
     if tip_R is not None:
-        V[RMAT:RMAT + 9] = np.asarray(tip_R).reshape(9)
+        V[TIP_RMAT:TIP_RMAT + 9] = np.asarray(tip_R).reshape(9)
     J[J_T:J_T + 3] = k.tip.J_t
     J6 = getattr(k, "J6_tip", None)
     if J6 is not None:

@@ -14,7 +14,7 @@ import numpy as np
 
 from .dq import Array
 from .layout import (
-    JOINT_COLS, JOINT_LAMBDA, JOINT_Q_MAX, JOINT_Q_MIN, JOINT_QD_MAX, KIND_A, KIND_B, KIND_COLS, KIND_KIND,
+    JOINT_COLS, JOINT_LAMBDA, JOINT_Q_MAX, JOINT_Q_MIN, JOINT_QD_MAX, KIND_A, KIND_B, KIND_COLS, KIND_GEOMETRY,
     ROW_COLS, ROW_D_SAFE, ROW_D_SAFE_DOT, ROW_PARAMS, ROW_SIGN, PARAMS,
 )
 
@@ -77,7 +77,7 @@ def constraint_rows(c: Any, start: int, p: int) -> tuple[Array, Array, RowSpan]:
     if not (0 <= a < p and 0 <= b < p):
         raise ValueError(f"constraint {c.id!r} couples robots {c.robots}; the QP has robots 0..{p - 1}")
     kind = np.zeros((k, KIND_COLS), dtype=np.int64)
-    kind[:, KIND_KIND], kind[:, KIND_A], kind[:, KIND_B] = pr.kind, a, b
+    kind[:, KIND_GEOMETRY], kind[:, KIND_A], kind[:, KIND_B] = pr.kind, a, b
     values = np.zeros((k, ROW_COLS))
     values[:, ROW_PARAMS:ROW_PARAMS + PARAMS] = pr.params
     values[:, ROW_D_SAFE], values[:, ROW_D_SAFE_DOT] = c.D_safe()

@@ -10,11 +10,14 @@ d = <t, n> - d_pi, J = n^T J_t, zeta = <t, n_dot> - d_pi_dot.
 
 from __future__ import annotations
 
+import numpy as np
+
 from ._jit import jit
 from .distances import dot, line_from_points, point_line_gradient, point_point_gradient, segment_pair_kernel
 from .layout import (
-    A, B, J_A, J_B, J_L, J_M, J_T, KIND_A, KIND_B, KIND_KIND, L, LINE_POINT, M, PARAMS, PLANE, POINT, ROBOT_BLOCK,
-    ROBOT_COL, ROBOT_N, ROW_PARAMS, ROWS, SEGMENT_END_TOLERANCE, SHAFT, T, TIP_TIP, VALUES,
+    J_A, J_B, J_L, J_M, J_T, KIND_A, KIND_B, KIND_GEOMETRY, LINE_POINT, PARAMS, PLANE, POINT, ROBOT_BLOCK, ROBOT_COL,
+    ROBOT_N, ROW_PARAMS, ROWS, SEGMENT_END_TOLERANCE, SHAFT, SHAFT_A, SHAFT_B, SHAFT_L, SHAFT_M, SHAFT_SHAFT, TIP_T,
+    TIP_TIP, VALUES,
 )
 
 
@@ -37,17 +40,17 @@ def segment_of(V, Jk, which):
     """(a, J_a, b, J_b, l, m, J_l, J_m) of a robot's shaft (which = SHAFT: a -> b) or wrist
     (WRIST: the shaft end b -> the tip t, its line by ``line_from_points``)."""
     if which == SHAFT:
-        return (V[A:A + 3], Jk[J_A:J_A + 3], V[B:B + 3], Jk[J_B:J_B + 3], V[L:L + 3], V[M:M + 3],
-                Jk[J_L:J_L + 3], Jk[J_M:J_M + 3])
-    l, m, Jl, Jm = line_from_points(V[B:B + 3], Jk[J_B:J_B + 3], V[T:T + 3], Jk[J_T:J_T + 3])
-    return V[B:B + 3], Jk[J_B:J_B + 3], V[T:T + 3], Jk[J_T:J_T + 3], l, m, Jl, Jm
+        return (V[SHAFT_A:SHAFT_A + 3], Jk[J_A:J_A + 3], V[SHAFT_B:SHAFT_B + 3], Jk[J_B:J_B + 3],
+                V[SHAFT_L:SHAFT_L + 3], V[SHAFT_M:SHAFT_M + 3], Jk[J_L:J_L + 3], Jk[J_M:J_M + 3])
+    l, m, Jl, Jm = line_from_points(V[SHAFT_B:SHAFT_B + 3], Jk[J_B:J_B + 3], V[TIP_T:TIP_T + 3], Jk[J_T:J_T + 3])
+    return V[SHAFT_B:SHAFT_B + 3], Jk[J_B:J_B + 3], V[TIP_T:TIP_T + 3], Jk[J_T:J_T + 3], l, m, Jl, Jm
 
 
 @jit
 def plane_row(Jrow, c0, V, Jk, P):
     """Signed d = <t, n> - d_pi of the tip against the plane P = (n, d_pi, n_dot, d_pi_dot);
     writes J = n^T J_t; returns (d, zeta = <t, n_dot> - d_pi_dot)."""
-    t = V[T:T + 3]
+    t = V[TIP_T:TIP_T + 3]
     add_chained(Jrow, c0, P[0:3], Jk[J_T:J_T + 3])
     d = P[0] * t[0] + P[1] * t[1] + P[2] * t[2] - P[3]
     zeta = P[4] * t[0] + P[5] * t[1] + P[6] * t[2] - P[7]
@@ -61,28 +64,30 @@ def measure_row(Jrow, blocks, robots, kind, P):
     kind: the row's entry of the row-kinds table; P: its PARAMS params. feature is the closest
     feature of a segment pair (index into ``distances.FEATURES``), 0 for other kinds.
     """
-    k, a, b = kind[KIND_KIND], kind[KIND_A], kind[KIND_B]
+    k, a, b = kind[KIND_GEOMETRY], kind[KIND_A], kind[KIND_B]
     Va, Ja = robot_block(blocks, robots, a)
     ca = robots[a, ROBOT_COL]
     if k == PLANE:
         D, zeta = plane_row(Jrow, ca, Va, Ja, P)
         return D, zeta, 0
     if k == POINT:  # D = ||t - p||^2, zeta = <dD/dp, p_dot>
-        D, g_t, g_p = point_point_gradient(Va[T:T + 3], P[0:3])
+        D, g_t, g_p = point_point_gradient(Va[TIP_T:TIP_T + 3], P[0:3])
         add_chained(Jrow, ca, g_t, Ja[J_T:J_T + 3])
         return D, dot(g_p, P[3:6]), 0
     if k == LINE_POINT:  # D = ||p x l - m||^2 of the shaft line l + eps m
-        D, g_p, g_l, g_m = point_line_gradient(P[0:3], Va[L:L + 3], Va[M:M + 3])
+        D, g_p, g_l, g_m = point_line_gradient(P[0:3], Va[SHAFT_L:SHAFT_L + 3], Va[SHAFT_M:SHAFT_M + 3])
         add_chained(Jrow, ca, g_l, Ja[J_L:J_L + 3])
         add_chained(Jrow, ca, g_m, Ja[J_M:J_M + 3])
         return D, dot(g_p, P[3:6]), 0
     Vb, Jb = robot_block(blocks, robots, b)
     cb = robots[b, ROBOT_COL]
     if k == TIP_TIP:  # D = ||t_a - t_b||^2
-        D, g1, g2 = point_point_gradient(Va[T:T + 3], Vb[T:T + 3])
+        D, g1, g2 = point_point_gradient(Va[TIP_T:TIP_T + 3], Vb[TIP_T:TIP_T + 3])
         add_chained(Jrow, ca, g1, Ja[J_T:J_T + 3])
         add_chained(Jrow, cb, g2, Jb[J_T:J_T + 3])
         return D, 0.0, 0
+    if k != SHAFT_SHAFT:  # no row of another kind: D NaN, a non-finite problem, the robots hold still
+        return np.nan, np.nan, 0
     # SHAFT_SHAFT: P[0], P[1] say which segment of robots a and b
     a1, Ja1, b1, Jb1, l1, m1, Jl1, Jm1 = segment_of(Va, Ja, P[0])
     a2, Ja2, b2, Jb2, l2, m2, Jl2, Jm2 = segment_of(Vb, Jb, P[1])

@@ -108,15 +108,15 @@ def tool_kinematics_into(JW, Ht, Ha, params, W):  # pragma: no cover - compiled
     lz = Ha[2, 0] * u0 + Ha[2, 1] * u1 + Ha[2, 2] * u2
     bx, by, bz = ax + L * lx, ay + L * ly, az + L * lz
     mx, my, mz = ay * lz - az * ly, az * lx - ax * lz, ax * ly - ay * lx
-    V[lay.T], V[lay.T + 1], V[lay.T + 2] = tx, ty, tz
-    V[lay.R], V[lay.R + 1], V[lay.R + 2], V[lay.R + 3] = qw, qx, qy, qz
-    V[lay.A], V[lay.A + 1], V[lay.A + 2] = ax, ay, az
-    V[lay.B], V[lay.B + 1], V[lay.B + 2] = bx, by, bz
-    V[lay.L], V[lay.L + 1], V[lay.L + 2] = lx, ly, lz
-    V[lay.M], V[lay.M + 1], V[lay.M + 2] = mx, my, mz
-    V[lay.RMAT], V[lay.RMAT + 1], V[lay.RMAT + 2] = r00, r01, r02
-    V[lay.RMAT + 3], V[lay.RMAT + 4], V[lay.RMAT + 5] = r10, r11, r12
-    V[lay.RMAT + 6], V[lay.RMAT + 7], V[lay.RMAT + 8] = r20, r21, r22
+    V[lay.TIP_T], V[lay.TIP_T + 1], V[lay.TIP_T + 2] = tx, ty, tz
+    V[lay.TIP_R], V[lay.TIP_R + 1], V[lay.TIP_R + 2], V[lay.TIP_R + 3] = qw, qx, qy, qz
+    V[lay.SHAFT_A], V[lay.SHAFT_A + 1], V[lay.SHAFT_A + 2] = ax, ay, az
+    V[lay.SHAFT_B], V[lay.SHAFT_B + 1], V[lay.SHAFT_B + 2] = bx, by, bz
+    V[lay.SHAFT_L], V[lay.SHAFT_L + 1], V[lay.SHAFT_L + 2] = lx, ly, lz
+    V[lay.SHAFT_M], V[lay.SHAFT_M + 1], V[lay.SHAFT_M + 2] = mx, my, mz
+    V[lay.TIP_RMAT], V[lay.TIP_RMAT + 1], V[lay.TIP_RMAT + 2] = r00, r01, r02
+    V[lay.TIP_RMAT + 3], V[lay.TIP_RMAT + 4], V[lay.TIP_RMAT + 5] = r10, r11, r12
+    V[lay.TIP_RMAT + 6], V[lay.TIP_RMAT + 7], V[lay.TIP_RMAT + 8] = r20, r21, r22
     for j in range(n):
         if params[4 + j] == 0.0:  # joint j does not move the tip (a branch of a tree)
             for i in range(ROWS):

@@ -17,8 +17,9 @@ from controller.primitives import Line, Point, Rotation, Segment
 EMPTY: Mapping[str, tuple[Array, Array, Array]] = MappingProxyType({})
 """No extra frames."""
 _new = tuple.__new__  # NamedTuple construction without the keyword-argument wrapper
-_value_views = itemgetter(*(slice(o, o + k) for o, k in ((lay.T, 3), (lay.R, 4), (lay.A, 3), (lay.B, 3), (lay.L, 3),
-                                                         (lay.M, 3), (lay.RMAT, 9))))
+_value_views = itemgetter(*(slice(o, o + k) for o, k in ((lay.TIP_T, 3), (lay.TIP_R, 4), (lay.SHAFT_A, 3),
+                                                          (lay.SHAFT_B, 3), (lay.SHAFT_L, 3),
+                                                          (lay.SHAFT_M, 3), (lay.TIP_RMAT, 9))))
 """Block -> t, r, a, b, l, m, vec(R)."""
 _row_views = itemgetter(*(slice(o, o + k) for o, k in ((lay.J_T, 3), (lay.J_R, 4), (lay.J_A, 3), (lay.J_B, 3),
                                                        (lay.J_L, 3), (lay.J_M, 3), (lay.J_T, 6))))

@@ -64,7 +64,7 @@ def period(M, targets, q, blocks, fk, tips, robots, out, ws, structs, gains, joi
     for i in range(robots.shape[0]):
         n, c0, b0 = robots[i, lay.ROBOT_N], robots[i, lay.ROBOT_COL], robots[i, lay.ROBOT_BLOCK]
         robot_kinematics(q[c0:c0 + n], fk[i], blocks[b0:b0 + lay.VALUES + lay.ROWS * n])
-        tips[i] = blocks[b0 + lay.T:b0 + lay.T + 3]
+        tips[i] = blocks[b0 + lay.TIP_T:b0 + lay.TIP_T + 3]
     ms.master_forces(M, targets, tips, dt, eta_f, eta_V)
     return finite, code
 
@@ -84,7 +84,7 @@ def write_row(row, head, q, q_dot, blocks, robots, targets, scripted, M, plan, l
         row[o:o + n] = q[c0:c0 + n]
         row[o + n:o + 2 * n] = q_dot[c0:c0 + n]
         o += 2 * n
-        row[o:o + 7] = blocks[b0 + lay.T:b0 + lay.T + 7]  # tip position, then rotation (layout: R = T + 3)
+        row[o:o + 7] = blocks[b0 + lay.TIP_T:b0 + lay.TIP_T + 7]  # tip position, then rotation (layout: R = T + 3)
         row[o + 7:o + 14] = targets[7 * i:7 * i + 7]
         row[o + 14:o + 18] = scripted[i]
         o += 18

@@ -341,7 +341,7 @@ class Session(Driving, cmd.CommandMethods):
         self._kins = list(kins)
         for v, tip, k in zip(self._block_views, self._tips, self._kins):
             v[:] = lay.pack(k)
-            tip[:] = v[lay.T:lay.T + 3]
+            tip[:] = v[lay.TIP_T:lay.TIP_T + 3]
 
     @property
     def targets(self) -> list[Target]:

@@ -258,3 +258,19 @@ def test_wrist_segment_keeps_a_jaw_off_the_other_shaft_in_closed_loop(protect_wr
         assert worst == pytest.approx(d_safe, abs=2e-4)  # pressed against it
     else:
         assert worst < d_safe - 0.002
+
+
+def test_a_row_of_an_unknown_kind_is_no_other_kinds_math_the_robots_hold_still():
+    """A program row whose kind no kernel knows gives D = NaN: the step is non-finite, q_dot 0."""
+    from app.tools.bench import dvrk_problem
+    from controller.layout import KIND_GEOMETRY
+    from controller.qp import NON_FINITE
+
+    robots, qs, qp = dvrk_problem("daqp")
+    kins = [r.kinematics(q) for r, q in zip(robots, qs)]
+    targets = [Target(k.tip.t + [0.001, 0, 0], k.rotation.r) for k in kins]
+    assert qp.step(qs, kins, targets).ok
+    qp._program.kinds[0, KIND_GEOMETRY] = 99
+    res = qp.step(qs, kins, targets)
+    assert not res.ok and res.status == NON_FINITE
+    assert all(np.array_equal(qd, np.zeros_like(qd)) for qd in res.q_dot)

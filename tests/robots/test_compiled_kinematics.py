@@ -105,11 +105,13 @@ def assert_equals_pinocchio(robot: Robot, count: int = 50, seed: int = 0) -> Non
         J = W[layout.VALUES:].reshape(layout.ROWS, robot.n)
         np.testing.assert_allclose(J[layout.J_T:layout.J_T + 3], J6[:3], rtol=0, atol=TOL)
         np.testing.assert_allclose(J[layout.J_W:layout.J_W + 3], J6[3:], rtol=0, atol=TOL)
-        np.testing.assert_allclose(W[layout.T:layout.T + 3], Mt.translation, rtol=0, atol=TOL)
-        np.testing.assert_allclose(W[layout.RMAT:layout.RMAT + 9], Mt.rotation.reshape(9), rtol=0, atol=TOL)
-        np.testing.assert_allclose(W[layout.R:layout.R + 4], quaternion_from_matrix(Mt.rotation), rtol=0, atol=TOL)
-        np.testing.assert_allclose(W[layout.A:layout.A + 3], Ms.translation + Ms.rotation @ (u * s_a), rtol=0, atol=TOL)
-        np.testing.assert_allclose(W[layout.L:layout.L + 3], Ms.rotation @ u, rtol=0, atol=TOL)
+        np.testing.assert_allclose(W[layout.TIP_T:layout.TIP_T + 3], Mt.translation, rtol=0, atol=TOL)
+        np.testing.assert_allclose(W[layout.TIP_RMAT:layout.TIP_RMAT + 9], Mt.rotation.reshape(9), rtol=0, atol=TOL)
+        np.testing.assert_allclose(W[layout.TIP_R:layout.TIP_R + 4], quaternion_from_matrix(Mt.rotation), rtol=0,
+                                   atol=TOL)
+        np.testing.assert_allclose(W[layout.SHAFT_A:layout.SHAFT_A + 3], Ms.translation + Ms.rotation @ (u * s_a),
+                                   rtol=0, atol=TOL)
+        np.testing.assert_allclose(W[layout.SHAFT_L:layout.SHAFT_L + 3], Ms.rotation @ u, rtol=0, atol=TOL)
         # the named fields are views of the block
         assert k.tip.J_t.shape == (3, robot.n) and k.tip_R.shape == (3, 3)
         assert np.shares_memory(k.tip.J_t, W) and np.shares_memory(k.shaft.line.m, W)
