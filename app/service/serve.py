@@ -27,6 +27,12 @@ STARTUP_SESSION_ID = "default"
 WARM_UP_NOTE_AFTER = 6.0  # s: say why the first start on a machine is slow
 MAX_WS_MESSAGE = 1024 * 1024  # bytes: a browser -> console message (they are far smaller)
 LOOPBACK = ("127.0.0.1", "::1", "localhost")
+SWITCH_INTERVAL = 0.0005
+"""s: how long a thread of the server waits for the GIL before its holder must hand it over
+(Python's default is 0.005). The web server's event loop and its worker threads give the GIL
+up at every socket and pipe call and need it back to go on; while a busy thread (a recorder,
+a supervisor reading snapshots, a console's frame) holds it, each of those waits is the whole
+interval, and a request has several of them."""
 
 
 class ServeError(RuntimeError):
@@ -195,6 +201,7 @@ def serve(app_factory: Callable[..., Any], console_factory: ConsoleFactory | Non
     check_certificate(certfile, keyfile)
     sock = bind_socket(host, port)  # before anything slow, so a busy port fails at once
     registry = None
+    sys.setswitchinterval(SWITCH_INTERVAL)
     try:
         warm_up(scene_ids())
         registry = Registry(console_factory=console_factory, control_process=control_process_wanted(),
