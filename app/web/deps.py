@@ -5,6 +5,7 @@ description, and running a websocket's tasks until the first ends."""
 from __future__ import annotations
 
 import asyncio
+import threading
 from collections.abc import Coroutine
 from pathlib import Path
 from typing import Annotated
@@ -14,6 +15,7 @@ from starlette.requests import HTTPConnection
 
 from ..service.registry import LiveSession, Registry
 from ..sim.robot_spec import describe as describe_robot
+from ..sim.catalog import SceneEntry
 from ..sim.scene import CATALOG, load_scene
 from .errors import ApiError
 
@@ -107,16 +109,38 @@ Operator = Annotated[LiveSession, Depends(operator_session)]
 NewSession = Depends(session_budget)
 
 
+_scene_infos: dict[tuple[str, str], tuple[SceneEntry, dict]] = {}
+_scene_infos_lock = threading.Lock()
+
+
 def scene_info(scene_id: str, root: str = "") -> dict:
-    """A scene as the API lists it; an unavailable one with ``available: false``, its problem and
-    how to make it available (``install``), and nothing that would need it loaded. ``root``: the
-    server's path prefix (``--root-path``) for the links."""
-    e = CATALOG.entry(scene_id)
+    """A scene as the API lists it (see ``entry_info``)."""
+    return entry_info(CATALOG.entry(scene_id), root)
+
+
+def entry_info(e: SceneEntry, root: str = "") -> dict:
+    """A catalog entry as the API lists it; an unavailable one with ``available: false``, its
+    problem and how to make it available (``install``), and nothing that would need it loaded.
+    ``root``: the server's path prefix (``--root-path``) for the links. Kept per entry (the
+    catalog makes a new entry when its file changes), so a listing does not parse every scene
+    file again; callers must not change what it returns."""
+    key = (e.id, root)
+    with _scene_infos_lock:
+        hit = _scene_infos.get(key)
+    if hit is not None and hit[0] == e:
+        return hit[1]
+    info = _entry_info(e, root)
+    with _scene_infos_lock:
+        _scene_infos[key] = (e, info)
+    return info
+
+
+def _entry_info(e: SceneEntry, root: str) -> dict:
     head = {"available": e.available, "problem": e.problem, "install": e.install or None}
     if not e.available:
         return {"id": e.id, "title": e.title, "description": e.description, **head, "robots": [], "masters": [],
                 "constraints": [], "params": {}, "picture_url": None, "demo_url": None}
-    sc = load_scene(scene_id)
+    sc = load_scene(e.id)
     return {
         "id": sc.id, "title": sc.title, "description": " ".join(sc.description.split()), **head,
         "robots": [describe_robot(r) for r in sc.robots],

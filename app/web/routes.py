@@ -22,8 +22,8 @@ from ..service.registry import LiveSession
 from ..sim import commands
 from ..sim.scene import CATALOG, scene_entries, scene_ids
 from ..sim.snapshot import Snapshot
-from .deps import (Live, NewSession, Operator, base_url, describe, prefix, registry_of, scene_info, session_links,
-                   state_json)
+from .deps import (Live, NewSession, Operator, base_url, describe, entry_info, prefix, registry_of, scene_info,
+                   session_links, state_json)
 from .errors import ApiError, finite
 from .models import (Alignment, Clutch, ConstraintEdit, CreateSession, Jaw, Locks, MasterPose, OperatorPresence, Params,
                      Registration, Step)
@@ -69,7 +69,8 @@ def _params_of(snap: Snapshot) -> dict:
             description="Every scene of the server's catalog; one that cannot be loaded now has available: false, "
             "its problem and how to make it available (install).")
 def list_scenes(request: Request) -> list[dict]:
-    return [scene_info(e.id, prefix(request)) for e in scene_entries() if e.duplicate_of is None]
+    root = prefix(request)
+    return [entry_info(e, root) for e in scene_entries() if e.duplicate_of is None]
 
 
 @router.get("/scenes/{scene_id}", summary="One scene")

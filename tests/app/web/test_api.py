@@ -5,6 +5,7 @@ half-applied change, never NaN in a response. No consoles here (no console facto
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -495,3 +496,19 @@ def test_new_sessions_past_the_clients_budget_are_a_429_and_demo_links_count_too
         other = TestClient(create_app(reg, sessions_per_minute=3), client=("10.0.0.2", 5000))
         assert other.post("/api/sessions", json={"realtime": False}).status_code == 201
     reg.close()
+
+
+def test_the_scene_list_is_built_once_per_scene_file_version(client, monkeypatch):
+    from app.sim.scene import scene_entries
+    from app.web import deps
+
+    loads = []
+    real = deps.load_scene
+    monkeypatch.setattr(deps, "load_scene", lambda sid: loads.append(sid) or real(sid))
+    deps._scene_infos.clear()
+    first = client.get("/api/scenes").json()
+    n = len(loads)
+    assert n >= 1 and client.get("/api/scenes").json() == first and len(loads) == n  # nothing parsed again
+    entry = next(e for e in scene_entries() if e.available)
+    changed = dataclasses.replace(entry, title="edited")  # what the catalog makes of a changed file
+    assert deps.entry_info(changed) is not deps.entry_info(entry) and len(loads) == n + 2
