@@ -76,6 +76,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a recording stops at this size (default 1024 MiB)")
     s.add_argument("--recordings-max-mb", type=_positive_int, default=10240, metavar="MB",
                    help="recordings stop, and none starts, once the folder holds this much (default 10240 MiB)")
+    s.add_argument("--max-realtime", type=_positive_int, default=None, metavar="N",
+                   help="realtime sessions at most (default: as many as this machine holds on time, measured at "
+                   "start from the control loops' load; see README); stepped sessions are not counted")
     sc = sub.add_parser("scenes", help="list the scenes: id, title, description (and why one is unavailable)")
     sc.add_argument("--scenes-dir", action="append", default=[], metavar="DIR", help="also list the scenes of DIR")
     c = sub.add_parser("check", help="validate a scene file without serving it (exit 1 and file:key: problem lines "
@@ -155,7 +158,8 @@ def _serve(args) -> int:
                      root_path=args.root_path, certfile=args.certfile, keyfile=args.keyfile,
                      app_options={"sessions_per_minute": args.sessions_per_minute},
                      recordings=RecordingStore(args.recordings_dir, args.recording_max_mb * 2**20,
-                                               args.recordings_max_mb * 2**20))
+                                               args.recordings_max_mb * 2**20),
+                     max_realtime=args.max_realtime)
     except ServeError as exc:
         print(f"vfi-teleop serve: {exc}", file=sys.stderr)
         return 2

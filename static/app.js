@@ -65,6 +65,40 @@ async function showSessions() {
   }
 }
 
-showScenes();
+// How many realtime sessions run and fit (GET api/capacity): the server refuses a realtime
+// session past that (503), and a stepped one (realtime: false) is still possible.
+function capacityText(c) {
+  const running = `${c.realtime} realtime session${c.realtime === 1 ? "" : "s"} running`;
+  if (c.admits_realtime) return `${running}; this server holds ${c.fits} on time.`;
+  if (!c.admits_stepped) {
+    return `${running}; no room for another session (${c.sessions} of ${c.max_sessions} live). ` +
+      "Close one (DELETE api/sessions/ID) to open another.";
+  }
+  return `${running}, as many as this server holds on time (${c.fits}): a new realtime session is ` +
+    'refused. A non-realtime (stepped) session is still possible: POST api/sessions with "realtime": false.';
+}
+
+async function showCapacity() {
+  const box = document.getElementById("capacity");
+  try {
+    const c = await getJSON("api/capacity");
+    box.textContent = capacityText(c);
+    box.className = c.admits_realtime ? "muted" : "error";
+    for (const a of document.querySelectorAll('a[href*="demo/"]')) {
+      a.classList.toggle("full", !c.admits_realtime);
+      if (c.admits_realtime) a.removeAttribute("title");
+      else a.title = "the server holds no more realtime sessions now";
+    }
+  } catch (err) {
+    box.textContent = `Could not ask the server about its capacity: ${err.message}`;
+  }
+}
+
+async function refresh() {
+  await showSessions();
+  await showCapacity();
+}
+
+showScenes().then(showCapacity);
 showSessions();
-setInterval(showSessions, 5000);
+setInterval(refresh, 5000);

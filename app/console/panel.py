@@ -23,6 +23,7 @@ import viser
 from controller.solvers import available_solvers
 
 from ..runtime import ControlLoop, ControlStatus, LoopStats, LoopUnavailable
+from ..service.admission import CapacityError
 from ..sim.errors import InputError
 from ..sim.snapshot import Snapshot
 from .teleop_panel import TeleopPanel
@@ -73,7 +74,7 @@ class Panel:
             choices.append(loop.scene.id)
         self.scene = gui.add_dropdown("Scene", choices, initial_value=loop.scene.id,
                                       disabled=read_only or scene_choices is None)
-        self.scene.on_update(self._guarded("scene", lambda ev: actions.switch_scene(self.scene.value)))
+        self.scene.on_update(self._guarded("scene", self._switch_scene))
         self.handles.append(self.scene)
         self._controller_folder(gui, snapshot)
         self._constraints_folder(gui, snapshot)
@@ -160,6 +161,17 @@ class Panel:
                 self.error(f"{what}: {type(exc).__name__}: {exc}", getattr(event, "client", None))
         return cb
 
+    def _switch_scene(self, event: Any) -> None:
+        """The scene menu: the console shows the other scene's loop; when the server has no room
+        for it (CapacityError) or it fails, the menu goes back to this scene and says why."""
+        try:
+            self.actions.switch_scene(self.scene.value)
+        except Exception as exc:
+            self.set_quietly(self.scene, self.loop.scene.id)
+            if not isinstance(exc, CapacityError):
+                raise
+            self.error(str(exc), getattr(event, "client", None), title="Scene not switched")
+
     def _param_cb(self, key: str, h) -> Callable[[Any], None]:
         def cb(event: Any) -> None:
             try:
@@ -229,9 +241,9 @@ class Panel:
         finally:
             self._quiet.on = False
 
-    def error(self, message: str, client: Any = None) -> None:
+    def error(self, message: str, client: Any = None, title: str = "Input rejected") -> None:
         self._error = (message, time.monotonic())
-        self.actions.notify("Input rejected", message, client)
+        self.actions.notify(title, message, client)
 
     def show_control(self, st: ControlStatus, now: float) -> None:
         """The banner: red while the control loop is down, amber for a while after a restart."""

@@ -7,6 +7,13 @@ read-only watch console. Consoles listen on ``CONSOLE_HOST`` (loopback) only: br
 them through the web server, which checks the operator token and relays each websocket. Every session has an operator token (``secrets.token_urlsafe(16)``)
 needed to change it; reading its state needs none. The number of live sessions is bounded;
 past the bound ``create`` raises SessionLimitError (unless an idle session can be evicted).
+With an ``Admission`` (``serve`` gives one) realtime sessions are also bounded by what the
+machine holds on time (``admission``): past that ``create`` and ``switch_scene`` raise
+CapacityError, and a stepped session can still be created.
+
+The operator console is built on first use (``OnDemandConsole``: the console page, its socket,
+or any attribute of it), not with the session: a console nobody has opened neither renders nor
+holds a viser server, and creating a session costs its control loop only.
 
 Share links are short codes for a configuration ``{"scene", "overrides"}`` stored here;
 opening one builds a new session with that configuration.
@@ -31,6 +38,7 @@ from ..sim import commands
 from ..sim.errors import InputError
 from ..sim.scene import Scene, load_scene, scene_ids
 from ..sim.snapshot import Snapshot
+from .admission import Admission, Capacity, CapacityError
 from .config import check_overrides, current_overrides, scene_with_overrides
 from .recordings import RecordingStore
 
@@ -55,6 +63,48 @@ class SessionLimitError(RuntimeError):
     """Too many live sessions."""
 
 
+class OnDemandConsole:
+    """A session's operator console, built by ``build()`` on first use: ``get()``, or any
+    attribute of the console (``host``, ``port``, ``admit`` ...). Until then it has no clients
+    and stopping it does nothing; once stopped it is never built again. Build it off the event
+    loop (``get`` in a worker thread): it takes a viser server and the scene's meshes."""
+
+    def __init__(self, build: Callable[[], Any]):
+        self._build = build
+        self._console: Any = None
+        self._stopped = False
+        self._lock = threading.Lock()
+
+    @property
+    def built(self) -> bool:
+        return self._console is not None
+
+    def get(self) -> Any:
+        """The console, built now if it was not (RuntimeError once stopped unbuilt)."""
+        with self._lock:
+            if self._console is None:
+                if self._stopped:
+                    raise RuntimeError("the session's console was stopped with its session")
+                self._console = self._build()
+            return self._console
+
+    def client_count(self) -> int:
+        console = self._console
+        return console.client_count() if console is not None else 0
+
+    def stop(self) -> None:
+        with self._lock:
+            self._stopped = True
+            console = self._console
+        if console is not None:
+            console.stop()
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("__") or name in ("_build", "_console", "_stopped", "_lock"):
+            raise AttributeError(name)
+        return getattr(self.get(), name)
+
+
 class UnknownSession(KeyError):
     def __init__(self, sid: str, known: list[str]):
         super().__init__(sid)
@@ -75,8 +125,9 @@ class LiveSession:
     pinned: bool = False
     created: float = field(default_factory=time.time)
     last_used: float = field(default_factory=time.monotonic)
-    console: Any = None
+    console: Any = None  # an OnDemandConsole (realtime sessions of a registry with a console factory)
     watch_console: Any = None
+    console_lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     @property
     def scene(self) -> Scene:
@@ -130,15 +181,17 @@ class Registry:
 
     def __init__(self, console_factory: ConsoleFactory | None = None, max_sessions: int = MAX_SESSIONS,
                  evict_idle_after: float = EVICT_IDLE_AFTER, control_process: bool = False,
-                 recordings: RecordingStore | None = None):
+                 recordings: RecordingStore | None = None, admission: Admission | None = None):
         self.console_factory = console_factory
         self.recordings = recordings if recordings is not None else RecordingStore()
         self.control_process = control_process  # realtime loops in processes of their own
         self.max_sessions = max_sessions
         self.evict_idle_after = evict_idle_after
+        self.admission = admission  # None: realtime sessions are bounded by max_sessions only
         self._lock = threading.RLock()
         self._sessions: dict[str, LiveSession] = {}
         self._pending = 0
+        self._pending_realtime: list[str] = []  # scene ids of realtime sessions being created
         self._links: OrderedDict[str, dict] = OrderedDict()
         self.streams = 0  # open state streams (for tests and stats)
         self.streams_opened = 0  # state streams ever opened
@@ -148,52 +201,97 @@ class Registry:
                pinned: bool = False, origin: str = "api", session_id: str | None = None) -> LiveSession:
         """A new live session on ``scene_id`` with normalised ``overrides`` (see config).
 
-        Raises SceneError (unknown scene), InputError (bad override) or SessionLimitError;
-        nothing is registered or left running when it raises."""
+        Raises SceneError (unknown scene), InputError (bad override), SessionLimitError or
+        (realtime) CapacityError; nothing is registered, evicted or left running when it raises."""
         overrides = dict(overrides or {})
         base = load_scene(scene_id)
         check_overrides(base, overrides)
         scene = scene_with_overrides(base, overrides)
         start = commands.reset(scene, overrides.get("masters"))
-        self._reserve()
+        victims = self._reserve(realtime, scene.id)
+        for victim in victims:
+            self._close(victim)
         loop = None
         try:
             loop = start_loop(scene, realtime, self.control_process, [start])
             sid = session_id or secrets.token_hex(4)
             live = LiveSession(sid, base, loop, secrets.token_urlsafe(16), overrides, origin, pinned)
             if realtime and self.console_factory is not None:
-                link = lambda name, _id=sid, _t=live.token: DEVICE_LINK.format(id=_id, name=name, token=_t)  # noqa: E731
-                live.console = self.console_factory(
-                    loop, host=CONSOLE_HOST, port=0, read_only=False, scene_choices=scene_ids(),
-                    on_switch_scene=lambda new_scene, _id=sid: self.switch_scene(_id, new_scene),
-                    recordings=SessionRecordings(self.recordings, sid, lambda _id=sid: self.get(_id)),
-                    device_link=link)
+                live.console = OnDemandConsole(lambda: self._operator_console(live))
         except BaseException:
             if loop is not None:
                 loop.stop()
-            with self._lock:
-                self._pending -= 1
+            self._unreserve(realtime, scene.id)
             raise
         with self._lock:
-            self._pending -= 1
+            self._unreserve(realtime, scene.id)
             self._sessions[sid] = live
         return live
 
-    def _reserve(self) -> None:
+    def _operator_console(self, live: LiveSession) -> Any:
+        """Build the operator console of ``live`` on its current loop (a switch may have replaced it)."""
+        sid, token = live.id, live.token
+        return self.console_factory(
+            live.loop, host=CONSOLE_HOST, port=0, read_only=False, scene_choices=scene_ids(),
+            on_switch_scene=lambda new_scene: self.switch_scene(sid, new_scene),
+            recordings=SessionRecordings(self.recordings, sid, lambda: self.get(sid)),
+            device_link=lambda name: DEVICE_LINK.format(id=sid, name=name, token=token))
+
+    def _reserve(self, realtime: bool, scene_id: str) -> list[LiveSession]:
+        """Count a session being created (SessionLimitError or CapacityError if there is no
+        room); the idle sessions to close for it, already unregistered."""
         with self._lock:
+            victims = []
             if len(self._sessions) + self._pending >= self.max_sessions:
                 victim = self._idle_victim()
                 if victim is None:
                     raise SessionLimitError(
                         f"too many live sessions (the limit is {self.max_sessions}); "
                         f"delete one with DELETE /api/sessions/{{id}} and try again")
-                self._close(self._sessions.pop(victim.id))
+                victims.append(victim)
+            if realtime and not self._capacity(scene_id, exclude=victims).admits_realtime:
+                victim = self._idle_victim(realtime=True, exclude=victims)
+                if victim is None or not self._capacity(scene_id, exclude=[*victims, victim]).admits_realtime:
+                    raise CapacityError(self._capacity(scene_id, exclude=victims))
+                victims.append(victim)
+            for v in victims:
+                self._sessions.pop(v.id)
             self._pending += 1
+            if realtime:
+                self._pending_realtime.append(scene_id)
+            return victims
 
-    def _idle_victim(self) -> LiveSession | None:
-        now = time.monotonic()
+    def _unreserve(self, realtime: bool, scene_id: str) -> None:
+        with self._lock:
+            self._pending -= 1
+            if realtime:
+                self._pending_realtime.remove(scene_id)
+
+    def capacity(self, scene_id: str | None = None) -> Capacity:
+        """How many realtime sessions run and fit (a new one of ``scene_id``, default the
+        default scene), and the live sessions and their bound."""
+        from ..sim.scene import DEFAULT_SCENE
+
+        with self._lock:
+            return self._capacity(scene_id or DEFAULT_SCENE)
+
+    def _capacity(self, scene_id: str, exclude: list[LiveSession] = ()) -> Capacity:
+        skip = {s.id for s in exclude}
+        live = [s for s in self._sessions.values() if s.id not in skip]
+        sessions = len(live) + self._pending
+        realtime = [s for s in live if s.is_realtime]
+        if self.admission is None:  # bounded by max_sessions only
+            n = len(realtime) + len(self._pending_realtime)
+            return Capacity(n, self.max_sessions, sessions, self.max_sessions, "sessions")
+        loads = [(s.scene_id, self.admission.meter(s.loop)) for s in realtime]
+        pending = [(sid, self.admission.estimate(sid, loads)) for sid in self._pending_realtime]
+        return self.admission.capacity(scene_id, loads + pending, 0, sessions, self.max_sessions)
+
+    def _idle_victim(self, realtime: bool = False, exclude: list[LiveSession] = ()) -> LiveSession | None:
+        now, skip = time.monotonic(), {s.id for s in exclude}
         idle = [s for s in self._sessions.values()
-                if not s.pinned and now - s.last_used >= self.evict_idle_after and not s.console_clients()]
+                if not s.pinned and now - s.last_used >= self.evict_idle_after and not s.console_clients()
+                and s.id not in skip and (s.is_realtime or not realtime)]
         return min(idle, key=lambda s: s.last_used) if idle else None
 
     def get(self, sid: str) -> LiveSession:
@@ -246,18 +344,23 @@ class Registry:
         """The read-only console of a realtime session, created on first use (None without a factory)."""
         if not live.is_realtime or self.console_factory is None:
             return None
-        with self._lock:
+        with live.console_lock:  # a console takes a while to build: not under the registry's lock
             if live.watch_console is None:
                 live.watch_console = self.console_factory(live.loop, host=CONSOLE_HOST, port=0, read_only=True,
                                                           scene_choices=None, on_switch_scene=None)
             return live.watch_console
 
     def switch_scene(self, sid: str, scene_id: str) -> ControlLoop:
-        """Move a realtime session to another scene (the console's scene selector)."""
+        """Move a realtime session to another scene (the console's scene selector); CapacityError
+        when the other scene's loop would not fit in place of this one's."""
         live = self.get(sid)
         if not live.is_realtime:
             raise InputError(f"session {sid!r} is not realtime; it has no console to switch")
         base = load_scene(scene_id)
+        with self._lock:
+            room = self._capacity(base.id, exclude=[live])
+        if not room.admits_realtime:
+            raise CapacityError(room)
         loop = start_loop(base, True, self.control_process)
         self.recordings.stop_session(sid, f"the session switched to scene {scene_id!r}")
         old = live.loop

@@ -20,6 +20,7 @@ from typing import Any
 
 from ..sim.errors import SceneError
 from ..sim.scene import DEFAULT_SCENE, load_scene, scene_ids
+from .admission import Admission, Calibration, measure_overhead, time_steps
 from .recordings import RecordingStore
 from .registry import ConsoleFactory, Registry
 
@@ -156,6 +157,23 @@ def warm_up(scenes: list[str]) -> None:
         note.cancel()
 
 
+def admission_of(registry: Registry, startup, scenes: list[str], max_realtime: int | None) -> Admission:
+    """The server's admission rule (``admission``), calibrated here: each scene's step time,
+    and the per-period overhead of the running start-up session's control process."""
+    step, dt = time_steps(scenes)
+    overhead = measure_overhead(startup.loop) if registry.control_process else Calibration().overhead
+    return Admission(Calibration(overhead, step, dt), max_realtime=max_realtime)
+
+
+def capacity_line(registry: Registry) -> str:
+    """What serve prints about realtime capacity."""
+    cap = registry.capacity()
+    if cap.rule == "fixed":
+        return f"capacity: {cap.fits} realtime sessions (--max-realtime), {cap.max_sessions} sessions in all"
+    return (f"capacity: {cap.fits} realtime sessions on time ({cap.budget_cores:.2f} cores for control loops, "
+            f"{cap.estimate_cores:.2f} per session), {cap.max_sessions} sessions in all")
+
+
 def control_process_wanted() -> bool:
     """Served sessions run their control loop in a process of their own unless
     ``VFI_TELEOP_CONTROL_PROCESS=0`` (then in a thread of the server, as in the tests)."""
@@ -188,10 +206,12 @@ def _stop(signum, frame) -> None:
 def serve(app_factory: Callable[..., Any], console_factory: ConsoleFactory | None,
           scene_id: str = DEFAULT_SCENE, host: str = "127.0.0.1", port: int = 8080, root_path: str = "",
           certfile: str | None = None, keyfile: str | None = None, app_options: dict | None = None,
-          recordings: RecordingStore | None = None) -> int:
+          recordings: RecordingStore | None = None, max_realtime: int | None = None) -> int:
     """Run the server until interrupted. Raises ServeError for an unknown scene, a busy port
     or an unusable certificate. ``app_options`` go to ``app_factory(registry, **app_options)``;
-    ``recordings``: where and how much sessions record (default: ``RecordingStore()``)."""
+    ``recordings``: where and how much sessions record (default: ``RecordingStore()``);
+    ``max_realtime``: realtime sessions at most, instead of what the machine holds on time
+    (``admission``; measured at start, after the start-up session, which is always admitted)."""
     import uvicorn
 
     try:
@@ -211,6 +231,7 @@ def serve(app_factory: Callable[..., Any], console_factory: ConsoleFactory | Non
                                    session_id=STARTUP_SESSION_ID)
         except SceneError as exc:
             raise ServeError(str(exc).splitlines()[0]) from None
+        registry.admission = admission_of(registry, live, scene_ids(), max_realtime)
         bound = sock.getsockname()[1]
         warning = exposure_warning(host, bound, bool(certfile))
         if warning:
@@ -218,6 +239,7 @@ def serve(app_factory: Callable[..., Any], console_factory: ConsoleFactory | Non
         base = f"{'https' if certfile else 'http'}://{display_host(host)}:{bound}{root_path}"
         print("\n".join(startup_lines(base, live, scene_id)))
         print(f"recordings: {registry.recordings.root}")
+        print(capacity_line(registry))
         sys.stdout.flush()
         server = uvicorn.Server(uvicorn_config(app_factory(registry, **(app_options or {})), root_path, certfile,
                                                keyfile))

@@ -19,6 +19,7 @@ API's (through an SSH tunnel, a container port or a reverse proxy alike).
 
 from __future__ import annotations
 
+import logging
 import time
 from html import escape
 
@@ -29,11 +30,12 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from starlette.requests import HTTPConnection
 
-from ..service.registry import LiveSession
+from ..service.registry import LiveSession, OnDemandConsole
 from .deps import prefix, registry_of, until_first_ends
 from .errors import ApiError
 
 router = APIRouter()
+log = logging.getLogger("vfi_teleop.api")
 
 COOKIE = "vfi_operator_token"
 MESSAGE_RATE = 200.0  # messages / s per socket, browser -> console
@@ -50,6 +52,19 @@ def console_of(live: LiveSession, console) -> object:
                        f"/api/sessions/{live.id}/state or /api/sessions/{live.id}/stream", "id", None)
     raise ApiError(404, f"session {live.id!r} has no console (this server runs without consoles); read its "
                    f"state at /api/sessions/{live.id}/state", "id", None)
+
+
+async def built(console):
+    """``console`` itself: an operator console built on demand is built now, off the event loop
+    (503 saying why if it cannot start)."""
+    if not isinstance(console, OnDemandConsole):
+        return console
+    try:
+        return await run_in_threadpool(console.get)
+    except Exception as exc:  # noqa: BLE001 - a console that cannot start (no port, a broken mesh)
+        log.warning("a console did not start: %s: %s", type(exc).__name__, exc)
+        raise ApiError(503, f"the console could not start ({type(exc).__name__}: {exc}); the session runs: "
+                       "read its state through the API, or try again", "console", None) from None
 
 
 def _token(conn: HTTPConnection) -> str | None:
@@ -105,7 +120,7 @@ async def console_page(id: str, path: str, request: Request) -> Response:
     token = request.query_params.get("token")
     if not live.check_token(_token(request)):
         return denied_page(request, id)
-    response = await _page(console, path, request)
+    response = await _page(await built(console), path, request)
     if token:
         response.set_cookie(COOKIE, token, path=f"{prefix(request)}/console/{id}", httponly=True, samesite="strict",
                             secure=request.url.scheme == "https")
@@ -120,7 +135,12 @@ async def console_socket(websocket: WebSocket, id: str) -> None:
         await websocket.send_denial_response(denied_page(websocket, id))
         return
     live.touch()
-    await relay(websocket, live.console)
+    try:
+        console = await built(live.console)
+    except ApiError as exc:
+        await websocket.send_denial_response(HTMLResponse(escape(exc.error), status_code=exc.status))
+        return
+    await relay(websocket, console)
 
 
 # ------------------------------------------------------------------ watch

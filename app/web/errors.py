@@ -1,7 +1,9 @@
 """Error bodies and JSON output of the HTTP API.
 
 Every error is a 4xx (or, for a bug, a traceback-free 500) with the body
-``{"error": message, "field": name or null, "allowed": what is allowed or null}``.
+``{"error": message, "field": name or null, "allowed": what is allowed or null}``; a control
+loop that is down, or no room for another realtime session (``capacity``: how many run and
+fit), is a 503 with the same body.
 Responses are strict JSON: NaN and infinity become null.
 """
 
@@ -19,6 +21,7 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from ..runtime import LoopUnavailable
+from ..service.admission import CapacityError
 from ..service.config import param_allowed
 from ..service.registry import SessionLimitError, UnknownSession
 from ..sim.commands import MAX_STEPS_PER_CALL
@@ -192,6 +195,12 @@ def install_error_handlers(app: FastAPI) -> None:
     async def _limit(request: Request, exc: SessionLimitError):
         return FiniteJSONResponse(error_body(str(exc), "sessions", None), status_code=429,
                                   headers={"Retry-After": "60"})
+
+    @app.exception_handler(CapacityError)
+    async def _capacity(request: Request, exc: CapacityError):
+        cap = exc.capacity
+        allowed = [False] if cap.admits_stepped else None
+        return FiniteJSONResponse(error_body(str(exc), "realtime", allowed, capacity=cap.to_json()), status_code=503)
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException):

@@ -86,10 +86,24 @@ def scene_picture(scene_id: str) -> Response:
     return Response(scene_svg(scene_id), media_type="image/svg+xml", headers={"Cache-Control": "public, max-age=300"})
 
 
+@router.get("/capacity", summary="How many realtime sessions run and how many this server holds on time",
+            description="realtime: realtime sessions live; fits: how many this server holds on time (the load "
+            "rule, or --max-realtime); sessions and max_sessions: live sessions of any kind and their bound; "
+            "admits_realtime, admits_stepped: whether POST /api/sessions would admit one now; the load rule's "
+            "budget, load and estimate for a new session (cores). scene: the scene of the new session (default "
+            "the default scene).")
+def capacity(request: Request, scene: str | None = None) -> dict:
+    if scene is not None:
+        _known_scene(scene)
+    return registry_of(request).capacity(scene).to_json()
+
+
 @router.post("/sessions", status_code=201, summary="Create a session", dependencies=[NewSession],
              description="Returns its id, operator token and links: console_url (operator, carries the token), "
              "watch_url (read-only), share_url (a short link that opens a new session in this configuration). "
-             "New sessions per client address are limited (429 past the budget, 30 a minute by default).")
+             "New sessions per client address are limited (429 past the budget, 30 a minute by default). A "
+             "realtime session past what the server holds on time is refused with 503, saying how many run and "
+             "fit (GET /api/capacity); a stepped one (realtime: false) may still be possible.")
 def create_session(body: CreateSession, request: Request) -> dict:
     live = registry_of(request).create(body.scene, body.overrides.normalized(), realtime=body.realtime, origin="api")
     return {"id": live.id, "scene": live.scene_id, "realtime": live.is_realtime, "token": live.token,

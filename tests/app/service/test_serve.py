@@ -15,7 +15,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from app.service.registry import Registry
+from app.service.registry import OnDemandConsole, Registry
 from app.service.serve import ServeError, bind_socket
 from app.web.app import running
 from tests.polling import wait_for
@@ -103,9 +103,11 @@ def test_operator_and_watch_links_open_real_consoles_on_the_api_port():
                                                                timeout=30.0) as client:
             body = client.post("/api/sessions", json={"realtime": True}).json()
             live = reg.peek(body["id"])
-            op = live.console
-            assert isinstance(op, Console) and not op.read_only and op.host == "127.0.0.1"
+            assert isinstance(live.console, OnDemandConsole) and not live.console.built  # nobody opened it yet
             page = client.get(body["console_url"])
+            assert live.console.built
+            op = live.console.get()
+            assert isinstance(op, Console) and not op.read_only and op.host == "127.0.0.1"
             direct = httpx.get(op.url, timeout=10.0)  # the same page as viser's own server gives
             assert page.status_code == 200 and page.content == direct.content and b"<html" in page.content.lower()
             r = client.get(f"/operate/{body['id']}?token={body['token']}", follow_redirects=True)

@@ -314,16 +314,19 @@ def test_scene_switch_from_the_console_replaces_the_sessions_realtime_loop(clien
     assert state(client, body["id"])["scene"] == other[0]
 
 
-def test_a_console_that_fails_to_start_leaves_nothing_running():
+def test_a_console_that_fails_to_start_is_a_503_naming_why_and_the_session_runs_on():
     class Broken(FakeConsole):
         def __init__(self, *a, **k):
             raise OSError("no port")
 
     reg = Registry(console_factory=Broken, max_sessions=2)
     with TestClient(create_app(reg), raise_server_exceptions=False) as c:
-        r = c.post("/api/sessions", json={"realtime": True})
-        assert r.status_code == 500 and "Traceback" not in r.text
-        assert reg.list() == [] and reg._pending == 0
+        body = c.post("/api/sessions", json={"realtime": True}).json()  # its console is built when opened
+        r = c.get(body["console_url"])
+        assert r.status_code == 503 and "OSError: no port" in r.json()["error"] and "Traceback" not in r.text
+        assert c.get(f"/api/sessions/{body['id']}/state").json()["control"]["state"] == "running"
+        r = c.delete(f"/api/sessions/{body['id']}", headers={"X-Operator-Token": body["token"]})
+        assert r.status_code == 200 and reg.list() == [] and reg._pending == 0
     reg.close()
 
 
