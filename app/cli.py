@@ -46,9 +46,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="measure the device stream instead: a simulated device streams the first master at --rate "
                    "Hz through the server's websocket; fraction of samples applied, round trip median and p99, "
                    "force update rate (--scene, default the dVRK scene)")
+    b.add_argument("--capacity", action="store_true",
+                   help="measure admission instead: serve as `serve` does, add realtime sessions (--scene) one at a "
+                   "time until the server refuses one; at each count periods on time per session (min, median), "
+                   "GET /api/scenes and PUT pose latency (median, p99) for --seconds; the refusal at the end")
     b.add_argument("--rate", type=_positive_int, default=1000, help="with --device: samples a second (default 1000)")
     b.add_argument("--seconds", type=_positive_int, default=10,
-                   help="with --serve, --record or --device: how long to measure (s)")
+                   help="with --serve, --record or --device: how long to measure (s); with --capacity: at each count")
     b.add_argument("--report", metavar="FILE", default=None,
                    help="run every benchmark and write the markdown report FILE (make bench: BENCHMARKS.md)")
     b.add_argument("--section", action="append", default=[], metavar="NAME",
@@ -207,7 +211,7 @@ def _experiment(args) -> int:
 
 
 def _served_bench(args) -> int:
-    """``bench --device``, ``--record`` or ``--serve``: one JSON line on stdout."""
+    """``bench --device``, ``--record``, ``--capacity`` or ``--serve``: one JSON line on stdout."""
     from .sim.scene import DEFAULT_SCENE, load_scene
 
     scene = args.scene or DEFAULT_SCENE
@@ -221,6 +225,10 @@ def _served_bench(args) -> int:
             from .tools.bench_record import bench_record
 
             out = bench_record(scene, seconds=args.seconds)
+        elif args.capacity:
+            from .tools.bench_capacity import bench_capacity
+
+            out = bench_capacity(scene, seconds=args.seconds)
         else:
             from .tools.bench_serve import bench_serve
 
@@ -239,7 +247,7 @@ def _bench(args) -> int:
 
         print(f"wrote {update_report(args.report, args.section) if args.section else write_report(args.report)}")
         return 0
-    if args.device or args.record or args.serve:
+    if args.device or args.record or args.capacity or args.serve:
         return _served_bench(args)
 
     solvers = [s.strip() for s in args.solver.split(",") if s.strip()]

@@ -168,7 +168,7 @@ def _add_until_refused(served: Served, scene: str, seconds: float, most: int, se
             time.sleep(settle)
             n = sum(1 for s in client.get("/api/sessions").json() if s["realtime"])
             counts.append({"realtime_sessions": n, "create_s": created_s,
-                           **_window(served.base, served.token, master, seconds)})
+                           **_window(served.base, served.token, master, seconds), "capacity": _capacity(client)})
             if n >= most:
                 break
             t0 = time.perf_counter()

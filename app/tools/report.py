@@ -3,9 +3,10 @@
 ``vfi-teleop bench --report BENCHMARKS.md`` (what ``make bench`` runs) times the control step
 (built-in dVRK-shaped problem, each solver), the full scene steps, the robots' kinematics and
 the served console (control periods on time, render rate, gizmo latency), the device stream
-(samples applied, round trip, force updates), and writes the
-figures with the machine, the date and the command. Each section is one function returning
-markdown, so a new benchmark is one more entry of ``SECTIONS``.
+(samples applied, round trip, force updates), the admission of realtime sessions (periods on
+time and API latencies at each count, the refusal), and writes the figures with the machine,
+the date and the command. Each section is one function returning markdown, so a new benchmark
+is one more entry of ``SECTIONS``.
 """
 
 from __future__ import annotations
@@ -344,6 +345,46 @@ def device_stream() -> str:
             "force updates Hz | control on time % |\n|---|---|---|---|---|---|---|---|\n" + "\n".join(rows))
 
 
+CAPACITY_SECONDS = 10
+
+
+def _ms(d: dict) -> str:
+    return "-" if d["median"] is None else f"{d['median']:.1f} | {d['p99']:.1f}"
+
+
+def capacity() -> str:
+    from ..sim.scene import DEFAULT_SCENE
+    from .bench_capacity import bench_capacity
+
+    with contextlib.redirect_stdout(sys.stderr):
+        r = bench_capacity(DEFAULT_SCENE, seconds=CAPACITY_SECONDS)
+    rows = []
+    for c in r["counts"]:
+        o, cap = c["on_time_pct"], c["capacity"] or {}
+        create = "-" if c["create_s"] is None else f"{c['create_s']:.2f}"
+        rows.append(f"| {c['realtime_sessions']} | {o['min']:.2f} | {o['median']:.2f} | {_ms(c['scenes_ms'])} | "
+                    f"{_ms(c['pose_ms'])} | {create} | {cap.get('load_cores') or 0:.2f} |")
+    first = (r["counts"][0]["capacity"] or {}) if r["counts"] else {}
+    refusal = r["refusal"]
+    end = (f"The next realtime session: HTTP {refusal['status']}, \"{refusal['body']['error']}\"" if refusal
+           else "No refusal: the server's session bound was reached first.")
+    return ("## Capacity: realtime sessions admitted\n\n"
+            f"`vfi-teleop bench --capacity --seconds {CAPACITY_SECONDS}` on the {DEFAULT_SCENE} scene: `vfi-teleop "
+            "serve` as a user runs it (control loops in processes of their own at real-time priority), its start-up "
+            "session recording every period; realtime sessions added through `POST /api/sessions` one at a time "
+            "until the server refuses one (its admission rule: README, Security and deployment). At each count, "
+            f"for {CAPACITY_SECONDS} s, a client in its own process asks `GET /api/scenes` 5 times a second and "
+            "sends the start-up session's `PUT .../pose` 20 times a second. On time: each session's 1 ms periods "
+            "started before their deadline (min and median over the sessions). Latencies in ms; create: the "
+            "`POST` that added the count's last session (s); load: the loops' utilisation the server counts "
+            f"(cores; budget {first.get('budget_cores') or 0:.2f} of {r['cores']} cores, a new session estimated at "
+            f"{first.get('estimate_cores') or 0:.2f}). Floors at full admission: >= 99 % on time, scenes p99 < 100 "
+            "ms, pose p99 < 50 ms.\n\n"
+            "| realtime sessions | on time % min | on time % median | scenes median | scenes p99 | pose median | "
+            "pose p99 | create s | load cores |\n|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows)
+            + "\n\n" + end)
+
+
 def own_code() -> str:
     return ("## Our own code where a library exists\n\n"
             "- `gi` (`controller/gi.py`): a Goldfarb-Idnani QP solver, opt-in only (`--solver gi`); DAQP is the "
@@ -359,7 +400,8 @@ def own_code() -> str:
 
 
 SECTIONS: tuple[Callable[[], str], ...] = (control_step, scene_steps, kinematics, robot_visuals, mesh_open,
-                                            served_console, many_watchers, recording, device_stream, own_code)
+                                            served_console, many_watchers, recording, device_stream, capacity,
+                                            own_code)
 
 
 def update_report(path: str | Path, names: list[str]) -> Path:
