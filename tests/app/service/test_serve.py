@@ -85,6 +85,19 @@ def test_bad_input_over_real_http_is_a_4xx_json_body(server):
     client.delete(f"/api/sessions/{body['id']}", headers=h)
 
 
+def test_connections_to_the_bound_socket_are_tcp_so_asyncio_sends_without_delay():
+    """asyncio sets TCP_NODELAY only on accepted sockets whose proto is TCP; with proto 0 a
+    response written in two parts waited for the client's delayed ACK."""
+    sock = bind_socket("127.0.0.1", 0)
+    try:
+        with socket.create_connection(sock.getsockname()):
+            accepted, _ = sock.accept()
+            with accepted:
+                assert sock.proto == accepted.proto == socket.IPPROTO_TCP
+    finally:
+        sock.close()
+
+
 def test_bind_socket_reports_a_port_in_use():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
