@@ -68,6 +68,7 @@ def bench_device(scene: str = "dvrk_peg_transfer", seconds: float = 10.0, rate: 
             base = f"http://127.0.0.1:{srv.port}"
             body = httpx.post(f"{base}/api/sessions", json={"scene": scene, "realtime": True}, timeout=120.0).json()
             live = reg.peek(body["id"])
+            live.console.get()  # the operator console running, as while an operator has it open
             master = live.scene.masters[0].name
             poses0 = live.loop.snapshot().master(master).poses
             args = json.dumps([base, body["id"], master, body["token"], seconds, rate, priority_wanted()])
