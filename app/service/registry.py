@@ -13,7 +13,9 @@ CapacityError, and a stepped session can still be created.
 
 The operator console is built on first use (``OnDemandConsole``: the console page, its socket,
 or any attribute of it), not with the session: a console nobody has opened neither renders nor
-holds a viser server, and creating a session costs its control loop only.
+holds a viser server, and creating a session costs its control loop only. A console, operator
+or watch, that has had no browser for ``UNWATCHED_AFTER`` s is stopped (``release_unwatched``,
+every ``RELEASE_PERIOD`` s) and built again when next opened.
 
 Share links are short codes for a configuration ``{"scene", "overrides"}`` stored here;
 opening one builds a new session with that configuration.
@@ -49,6 +51,8 @@ EVICT_IDLE_AFTER = 900.0
 console clients, when the console can tell) is closed to make room."""
 
 CONSOLE_HOST = "127.0.0.1"
+UNWATCHED_AFTER = 120.0  # s without a browser before a console stops rendering (built again when opened)
+RELEASE_PERIOD = 5.0  # s between two looks for unwatched consoles
 
 DEVICE_LINK = "../../device/{id}/{name}?token={token}"
 """A master's gamepad page, relative to its operator console's page (``/console/{id}/``)."""
@@ -73,6 +77,7 @@ class OnDemandConsole:
         self._build = build
         self._console: Any = None
         self._stopped = False
+        self._watched = time.monotonic()  # the last time it was opened or had a browser
         self._lock = threading.Lock()
 
     @property
@@ -86,11 +91,28 @@ class OnDemandConsole:
                 if self._stopped:
                     raise RuntimeError("the session's console was stopped with its session")
                 self._console = self._build()
+            self._watched = time.monotonic()
             return self._console
 
     def client_count(self) -> int:
         console = self._console
         return console.client_count() if console is not None else 0
+
+    def release_if_unwatched(self, after: float) -> bool:
+        """Stop the console if it has had no browser for ``after`` s (it is built again when
+        next opened); whether it did."""
+        with self._lock:
+            console, now = self._console, time.monotonic()
+            if console is None or self._stopped:
+                return False
+            if console.client_count():
+                self._watched = now
+                return False
+            if now - self._watched < after:
+                return False
+            self._console = None
+        console.stop()
+        return True
 
     def stop(self) -> None:
         with self._lock:
@@ -100,7 +122,7 @@ class OnDemandConsole:
             console.stop()
 
     def __getattr__(self, name: str) -> Any:
-        if name.startswith("__") or name in ("_build", "_console", "_stopped", "_lock"):
+        if name.startswith("__") or name in ("_build", "_console", "_stopped", "_watched", "_lock"):
             raise AttributeError(name)
         return getattr(self.get(), name)
 
@@ -128,6 +150,7 @@ class LiveSession:
     console: Any = None  # an OnDemandConsole (realtime sessions of a registry with a console factory)
     watch_console: Any = None
     console_lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+    watched: float = field(default_factory=time.monotonic)  # the watch console's last browser (or opening)
 
     @property
     def scene(self) -> Scene:
@@ -193,6 +216,9 @@ class Registry:
         self._pending = 0
         self._pending_realtime: list[str] = []  # scene ids of realtime sessions being created
         self._links: OrderedDict[str, dict] = OrderedDict()
+        self._release = threading.Event()  # set: the registry closed
+        if console_factory is not None:
+            threading.Thread(target=self._release_loop, name="console-release", daemon=True).start()
         self.streams = 0  # open state streams (for tests and stats)
         self.streams_opened = 0  # state streams ever opened
 
@@ -330,6 +356,7 @@ class Registry:
 
     def close(self) -> None:
         """Stop every session, loop and console."""
+        self._release.set()
         with self._lock:
             sessions, self._sessions = list(self._sessions.values()), {}
         for live in sessions:
@@ -348,7 +375,38 @@ class Registry:
             if live.watch_console is None:
                 live.watch_console = self.console_factory(live.loop, host=CONSOLE_HOST, port=0, read_only=True,
                                                           scene_choices=None, on_switch_scene=None)
+            live.watched = time.monotonic()
             return live.watch_console
+
+    def release_unwatched(self, after: float = UNWATCHED_AFTER) -> int:
+        """Stop every console that has had no browser for ``after`` s; how many it stopped."""
+        n = 0
+        for live in self.list():
+            if isinstance(live.console, OnDemandConsole):
+                n += live.console.release_if_unwatched(after)
+            n += self._release_watch(live, after)
+        return n
+
+    def _release_watch(self, live: LiveSession, after: float) -> bool:
+        with live.console_lock:
+            watch, now = live.watch_console, time.monotonic()
+            if watch is None:
+                return False
+            if watch.client_count():
+                live.watched = now
+                return False
+            if now - live.watched < after:
+                return False
+            live.watch_console = None
+        watch.stop()
+        return True
+
+    def _release_loop(self) -> None:
+        while not self._release.wait(RELEASE_PERIOD):
+            try:
+                self.release_unwatched()
+            except Exception:  # noqa: BLE001 - a console that fails to stop must not end the releasing
+                pass
 
     def switch_scene(self, sid: str, scene_id: str) -> ControlLoop:
         """Move a realtime session to another scene (the console's scene selector); CapacityError
