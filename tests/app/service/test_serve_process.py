@@ -100,6 +100,7 @@ def test_serve_prints_links_on_its_port_a_warning_and_no_tokenless_operator_link
 def test_serve_listens_on_its_port_only_beyond_loopback(served):
     proc, port, lines, _, client = served
     client.get(lines["watch"])  # the start-up session's watch console too
+    client.get(lines["operator"].split()[0])  # and its operator console (built when first opened)
     socks = listening(proc.pid)
     assert {p for ip, p in socks if not loopback(ip)} == {port}, socks
     assert len([s for s in socks if loopback(s[0])]) >= 3  # the consoles: operator and watch, on loopback
