@@ -53,9 +53,13 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--full", action="store_true",
                    help="with --device: the session's operator console and a watcher open and a recording of "
                    "every period meanwhile, as in use")
+    b.add_argument("--capacity", action="store_true",
+                   help="measure admission instead: serve as `serve` does, add realtime sessions (--scene) one at a "
+                   "time until the server refuses one; at each count periods on time per session (min, median), "
+                   "GET /api/scenes and PUT pose latency (median, p99) for --seconds; the refusal at the end")
     b.add_argument("--rate", type=_positive_int, default=1000, help="with --device: samples a second (default 1000)")
     b.add_argument("--seconds", type=_positive_int, default=10,
-                   help="with --serve, --record or --device: how long to measure (s)")
+                   help="with --serve, --record or --device: how long to measure (s); with --capacity: at each count")
     b.add_argument("--report", metavar="FILE", default=None,
                    help="run every benchmark and write the markdown report FILE (make bench: BENCHMARKS.md)")
     b.add_argument("--section", action="append", default=[], metavar="NAME",
@@ -83,6 +87,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a recording stops at this size (default 1024 MiB)")
     s.add_argument("--recordings-max-mb", type=_positive_int, default=10240, metavar="MB",
                    help="recordings stop, and none starts, once the folder holds this much (default 10240 MiB)")
+    s.add_argument("--max-realtime", type=_positive_int, default=None, metavar="N",
+                   help="realtime sessions at most (default: as many as this machine holds on time, measured at "
+                   "start from the control loops' load; see README); stepped sessions are not counted")
     sc = sub.add_parser("scenes", help="list the scenes: id, title, description (and why one is unavailable)")
     sc.add_argument("--scenes-dir", action="append", default=[], metavar="DIR", help="also list the scenes of DIR")
     c = sub.add_parser("check", help="validate a scene file without serving it (exit 1 and file:key: problem lines "
@@ -162,7 +169,8 @@ def _serve(args) -> int:
                      root_path=args.root_path, certfile=args.certfile, keyfile=args.keyfile,
                      app_options={"sessions_per_minute": args.sessions_per_minute},
                      recordings=RecordingStore(args.recordings_dir, args.recording_max_mb * 2**20,
-                                               args.recordings_max_mb * 2**20))
+                                               args.recordings_max_mb * 2**20),
+                     max_realtime=args.max_realtime)
     except ServeError as exc:
         print(f"vfi-teleop serve: {exc}", file=sys.stderr)
         return 2
@@ -210,7 +218,7 @@ def _experiment(args) -> int:
 
 
 def _served_bench(args) -> int:
-    """``bench --device``, ``--record`` or ``--serve``: one JSON line on stdout."""
+    """``bench --device``, ``--record``, ``--capacity`` or ``--serve``: one JSON line on stdout."""
     from .sim.scene import DEFAULT_SCENE, load_scene
 
     scene = args.scene or DEFAULT_SCENE
@@ -224,6 +232,10 @@ def _served_bench(args) -> int:
             from .tools.bench_record import bench_record
 
             out = bench_record(scene, seconds=args.seconds)
+        elif args.capacity:
+            from .tools.bench_capacity import bench_capacity
+
+            out = bench_capacity(scene, seconds=args.seconds)
         else:
             from .tools.bench_serve import bench_serve
 
@@ -242,7 +254,7 @@ def _bench(args) -> int:
 
         print(f"wrote {update_report(args.report, args.section) if args.section else write_report(args.report)}")
         return 0
-    if args.device or args.record or args.serve:
+    if args.device or args.record or args.capacity or args.serve:
         return _served_bench(args)
     if args.period:
         from .sim.scene import DEFAULT_SCENE, load_scene

@@ -6,7 +6,8 @@ from __future__ import annotations
 import sys
 import threading
 
-from ..sim.commands import Command, CommandMethods, Reset, SetMasterPose, step
+from ..sim.commands import Command, Reset, SetMasterPose, step
+from ..sim.methods import CommandMethods
 from ..sim.session import Session
 from ..sim.snapshot import Snapshot
 from .client import ControlStatus, LoopUnavailable

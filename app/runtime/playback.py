@@ -12,7 +12,8 @@ import threading
 import time
 from pathlib import Path
 
-from ..sim.commands import Command, CommandMethods
+from ..sim.commands import Command
+from ..sim.methods import CommandMethods
 from ..sim.errors import InputError
 from ..sim.replay import RecordedRun
 from ..sim.snapshot import Snapshot

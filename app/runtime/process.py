@@ -50,7 +50,8 @@ from collections import deque
 from collections.abc import Sequence
 from typing import Any
 
-from ..sim.commands import Command, CommandMethods, Reset, SetMasterPose
+from ..sim.commands import Command, Reset, SetMasterPose
+from ..sim.methods import CommandMethods
 from ..sim.period import PeriodLayout
 from ..sim.errors import InputError
 from ..sim.rig import Rig

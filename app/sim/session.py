@@ -38,6 +38,7 @@ from . import commands as cmd
 from .camera import scene_camera_pose
 from .control_period import period, row_plan, write_row
 from .driving import Driving
+from .methods import CommandMethods
 from .masters import Master, build_masters
 from .period import GLOBAL_FIELDS, PeriodLayout
 from .scripted import DRIVERS, OPERATING_STATES, RobotDriver
@@ -57,7 +58,7 @@ class DeferredSnapshot(NamedTuple):
     kins: list
 
 
-class Session(Driving, cmd.CommandMethods):
+class Session(Driving, CommandMethods):
     """One scene, simulated. Build with ``Session(scene)`` or ``Session.from_id(id)``."""
 
     def __init__(self, scene: Scene):

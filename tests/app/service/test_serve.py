@@ -15,7 +15,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from app.service.registry import Registry
+from app.service.registry import OnDemandConsole, Registry
 from app.service.serve import ServeError, bind_socket
 from app.web.app import running
 from tests.polling import wait_for
@@ -85,6 +85,19 @@ def test_bad_input_over_real_http_is_a_4xx_json_body(server):
     client.delete(f"/api/sessions/{body['id']}", headers=h)
 
 
+def test_connections_to_the_bound_socket_are_tcp_so_asyncio_sends_without_delay():
+    """asyncio sets TCP_NODELAY only on accepted sockets whose proto is TCP; with proto 0 a
+    response written in two parts waited for the client's delayed ACK."""
+    sock = bind_socket("127.0.0.1", 0)
+    try:
+        with socket.create_connection(sock.getsockname()):
+            accepted, _ = sock.accept()
+            with accepted:
+                assert sock.proto == accepted.proto == socket.IPPROTO_TCP
+    finally:
+        sock.close()
+
+
 def test_bind_socket_reports_a_port_in_use():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -103,9 +116,11 @@ def test_operator_and_watch_links_open_real_consoles_on_the_api_port():
                                                                timeout=30.0) as client:
             body = client.post("/api/sessions", json={"realtime": True}).json()
             live = reg.peek(body["id"])
-            op = live.console
-            assert isinstance(op, Console) and not op.read_only and op.host == "127.0.0.1"
+            assert isinstance(live.console, OnDemandConsole) and not live.console.built  # nobody opened it yet
             page = client.get(body["console_url"])
+            assert live.console.built
+            op = live.console.get()
+            assert isinstance(op, Console) and not op.read_only and op.host == "127.0.0.1"
             direct = httpx.get(op.url, timeout=10.0)  # the same page as viser's own server gives
             assert page.status_code == 200 and page.content == direct.content and b"<html" in page.content.lower()
             r = client.get(f"/operate/{body['id']}?token={body['token']}", follow_redirects=True)
