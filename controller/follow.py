@@ -43,14 +43,9 @@ DEFAULT_TOLERANCE = math.radians(5.0)  # rad: the dVRK's orientation tolerance f
 
 
 def next_state(state: str, present: bool, clutch: bool, absolute: bool, aligned: bool) -> str:
-    """The state of the next period (see the module docstring)."""
-    if not present:
-        return DISABLED
-    if clutch:
-        return CLUTCHED
-    if state == FOLLOWING or not absolute or aligned:
-        return FOLLOWING
-    return ALIGNING
+    """The state of the next period (see the module docstring; ``master_side.next_state`` on
+    the states' indices, the one the compiled period runs)."""
+    return FOLLOW_STATES[int(ms.next_state(float(FOLLOW_STATES.index(state)), present, clutch, absolute, aligned))]
 
 
 def rate_limited(value: float, target: float, rate: float, dt: float) -> float:

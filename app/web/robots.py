@@ -74,40 +74,29 @@ def get_robot(live: Live, name: str) -> dict:
     return _state(live, _robot(live, name))
 
 
-def _cartesian(kind):
-    def put(live: Operator, name: str, body: CartesianGoal) -> dict:
+def _put(build, body_type, on_rig: bool, goal):
+    """A PUT route that builds ``build(scene or rig, name, *goal(body))`` and applies it."""
+    def put(live: Operator, name: str, body) -> dict:
         i = _robot(live, name)
-        live.loop.apply(kind(live.scene, name, body.position, body.wxyz))
+        live.loop.apply(build(live.loop.rig if on_rig else live.scene, name, *goal(body)))
         return _state(live, i)
+    put.__annotations__["body"] = body_type
     return put
 
 
-def _joints(kind):
-    def put(live: Operator, name: str, body: JointGoal) -> dict:
-        i = _robot(live, name)
-        live.loop.apply(kind(live.loop.rig, name, body.position))
-        return _state(live, i)
-    return put
-
-
-def _jaw(kind):
-    def put(live: Operator, name: str, body: JawGoal) -> dict:
-        i = _robot(live, name)
-        live.loop.apply(kind(live.loop.rig, name, body.position))
-        return _state(live, i)
-    return put
-
-
-for _path, _make, _kind, _what in (
-        ("servo_cp", _cartesian, scripted.servo_cp, "The tool's desired pose from the next period on"),
-        ("move_cp", _cartesian, scripted.move_cp, "A goal pose reached along a straight line within the scene's "
-                                                  "[motion] limits (busy until then)"),
-        ("servo_jp", _joints, scripted.servo_jp, "A joint goal: the desired pose is the tool's pose there"),
-        ("move_jp", _joints, scripted.move_jp, "A joint goal reached along a smooth motion (busy until then)"),
-        ("jaw/servo_jp", _jaw, scripted.jaw_servo_jp, "The jaw's opening"),
-        ("jaw/move_jp", _jaw, scripted.jaw_move_jp, "The jaw's opening, busy until reached")):
+_pose = (CartesianGoal, False, lambda b: (b.position, b.wxyz))
+_joints = (JointGoal, True, lambda b: (b.position,))
+_jaw = (JawGoal, True, lambda b: (b.position,))
+for _path, _build, _how, _what in (
+        ("servo_cp", scripted.servo_cp, _pose, "The tool's desired pose from the next period on"),
+        ("move_cp", scripted.move_cp, _pose, "A goal pose reached along a straight line within the scene's [motion] "
+                                             "limits (busy until then)"),
+        ("servo_jp", scripted.servo_jp, _joints, "A joint goal: the desired pose is the tool's pose there"),
+        ("move_jp", scripted.move_jp, _joints, "A joint goal reached along a smooth motion (busy until then)"),
+        ("jaw/servo_jp", scripted.jaw_servo_jp, _jaw, "The jaw's opening"),
+        ("jaw/move_jp", scripted.jaw_move_jp, _jaw, "The jaw's opening, busy until reached")):
     router.put(f"/{_path}", summary=f"{_what} (operator); the robot's state after",
-               name=f"put_{_path.replace('/', '_')}")(_make(_kind))
+               name=f"put_{_path.replace('/', '_')}")(_put(_build, *_how))
 
 
 @router.post("/state_command", summary="enable, disable, home, unhome, pause or resume the robot (operator)")
