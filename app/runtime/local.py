@@ -36,6 +36,12 @@ class SteppedLoop(CommandMethods):
         self._before(command)
         self.session.apply(command)
 
+    def stream(self, command: Command) -> None:
+        """Apply a streamed command (a script's servo_cp at hundreds a second) without
+        publishing a snapshot for it; it raises as ``apply`` does."""
+        self._before(command)
+        self.session.apply(command)
+
     def _before(self, command: Command) -> None:
         if isinstance(command, Reset):
             self._input_log.end("the session was reset")

@@ -101,6 +101,8 @@ class ReplayLoop(CommandMethods):
     def apply(self, command: Command) -> None:
         raise InputError("a replay shows a recording and cannot be commanded")
 
+    stream = apply
+
     def stats(self) -> LoopStats:
         return LoopStats(paused=not self.playing)
 

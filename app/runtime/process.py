@@ -185,6 +185,13 @@ class ProcessLoop(CommandMethods):
                 self._poses.clear()
             self._ask(command)
 
+    def stream(self, command: Command) -> None:
+        """Hand a streamed command (a script's servo_cp at hundreds a second) to the child
+        without waiting for its answer, as a master pose is: applied before the next period.
+        An answer would cost the child a snapshot and a checkpoint per command; a refusal in
+        the child is kept in ``command_error`` instead (check what you can before sending)."""
+        self._send(0, command)
+
     def snapshot(self) -> Snapshot:
         return self._snapshot
 
