@@ -61,6 +61,48 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--section", action="append", default=[], metavar="NAME",
                    help="with --report: run only this section (e.g. device_stream; repeatable) and replace it in FILE")
     s = sub.add_parser("serve", help="run the console, the HTTP API (/docs) and the landing page")
+    _serve_options(s)
+    k = sub.add_parser("crtk", help="serve a session and bridge it to ROS: the dVRK's CRTK topics for its robots "
+                       "(PSM1, ...) and masters (MTML, MTMR), over ROS 1 or ROS 2 (rmw_zenoh)")
+    k.add_argument("transport", choices=["ros1", "ros2", "msgs-path"],
+                   help="ros1: a ROS 1 master (ROS_MASTER_URI); ros2: rmw_zenoh's wire format (a zenoh router, "
+                   "--zenoh); msgs-path: print the folder of the ROS 1 crtk_msgs for a client's PYTHONPATH")
+    k.add_argument("--session", default="default", metavar="ID",
+                   help="the id of the session served and bridged (default: default)")
+    k.add_argument("--map", default=None, metavar="NAME=NS,...",
+                   help="CRTK namespaces of the scene's robots and masters, e.g. psm_left=PSM1,left=MTML "
+                   "(default: robots PSM1, PSM2, ... in scene order; masters MTML/MTMR by their names)")
+    k.add_argument("--rate", type=float, default=200.0, metavar="HZ",
+                   help="publish rate of measured_js, measured_cp, setpoint_*, jaw, servo_cf and constraints "
+                   "(default 200; at most the control rate)")
+    k.add_argument("--node", default="vfi_teleop", help="the ROS node name (default vfi_teleop)")
+    k.add_argument("--zenoh", default="tcp/127.0.0.1:7447", metavar="ENDPOINT",
+                   help="ros2: the zenoh router to connect to (default tcp/127.0.0.1:7447, rmw_zenoh's)")
+    k.add_argument("--domain", type=int, default=0, metavar="ID", help="ros2: the ROS_DOMAIN_ID (default 0)")
+    _serve_options(k)
+    sc = sub.add_parser("scenes", help="list the scenes: id, title, description (and why one is unavailable)")
+    sc.add_argument("--scenes-dir", action="append", default=[], metavar="DIR", help="also list the scenes of DIR")
+    c = sub.add_parser("check", help="validate a scene file without serving it (exit 1 and file:key: problem lines "
+                       "if it is bad; a summary if it is good)")
+    c.add_argument("path", metavar="PATH.toml", help="the scene file")
+    e = sub.add_parser("experiment", help="reproduce the paper's experiments in simulation (Sec. V)")
+    e.add_argument("name", choices=["dvrk-beta", "infant"], help="dvrk-beta: Sec. V-A; infant: Sec. V-B")
+    e.add_argument("--json", action="store_true", help="print the results as one JSON object")
+    e.add_argument("--out", default=None, help="write CSV time series and PNG plots into this folder")
+    r = sub.add_parser("replay", help="serve a recording (.mcap) in the console on a timeline, or --check it")
+    r.add_argument("path", metavar="FILE.mcap", help="a recording (GET /api/sessions/{id}/recordings/{rid})")
+    r.add_argument("--check", action="store_true", help="re-simulate from the input log and compare with the "
+                   "recorded channels: exit 0 when bit for bit the same, 1 with the first difference")
+    r.add_argument("--host", default="127.0.0.1", help="address of the replay console (default 127.0.0.1)")
+    r.add_argument("--port", type=_port, default=8090, help="port of the replay console (default 8090)")
+    x = sub.add_parser("export", help="write a recording's channels as CSV files (one per channel)")
+    x.add_argument("path", metavar="FILE.mcap", help="an MCAP file (a recording of ours, or any ROS 2 MCAP)")
+    x.add_argument("--csv", required=True, metavar="DIR", help="the folder for the CSV files")
+    return p
+
+
+def _serve_options(s: argparse.ArgumentParser) -> None:
+    """The options of ``serve`` (also those of ``crtk``, which serves too)."""
     s.add_argument("--scene", default=None, help="scene of the start-up session: an id (default dvrk_peg_transfer; "
                    "see `vfi-teleop scenes`) or a scene file PATH.toml")
     s.add_argument("--scenes-dir", action="append", default=[], metavar="DIR",
@@ -83,25 +125,6 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a recording stops at this size (default 1024 MiB)")
     s.add_argument("--recordings-max-mb", type=_positive_int, default=10240, metavar="MB",
                    help="recordings stop, and none starts, once the folder holds this much (default 10240 MiB)")
-    sc = sub.add_parser("scenes", help="list the scenes: id, title, description (and why one is unavailable)")
-    sc.add_argument("--scenes-dir", action="append", default=[], metavar="DIR", help="also list the scenes of DIR")
-    c = sub.add_parser("check", help="validate a scene file without serving it (exit 1 and file:key: problem lines "
-                       "if it is bad; a summary if it is good)")
-    c.add_argument("path", metavar="PATH.toml", help="the scene file")
-    e = sub.add_parser("experiment", help="reproduce the paper's experiments in simulation (Sec. V)")
-    e.add_argument("name", choices=["dvrk-beta", "infant"], help="dvrk-beta: Sec. V-A; infant: Sec. V-B")
-    e.add_argument("--json", action="store_true", help="print the results as one JSON object")
-    e.add_argument("--out", default=None, help="write CSV time series and PNG plots into this folder")
-    r = sub.add_parser("replay", help="serve a recording (.mcap) in the console on a timeline, or --check it")
-    r.add_argument("path", metavar="FILE.mcap", help="a recording (GET /api/sessions/{id}/recordings/{rid})")
-    r.add_argument("--check", action="store_true", help="re-simulate from the input log and compare with the "
-                   "recorded channels: exit 0 when bit for bit the same, 1 with the first difference")
-    r.add_argument("--host", default="127.0.0.1", help="address of the replay console (default 127.0.0.1)")
-    r.add_argument("--port", type=_port, default=8090, help="port of the replay console (default 8090)")
-    x = sub.add_parser("export", help="write a recording's channels as CSV files (one per channel)")
-    x.add_argument("path", metavar="FILE.mcap", help="an MCAP file (a recording of ours, or any ROS 2 MCAP)")
-    x.add_argument("--csv", required=True, metavar="DIR", help="the folder for the CSV files")
-    return p
 
 
 def _port(text: str) -> int:
@@ -145,7 +168,7 @@ def _catalog(dirs: list[str], scene: str | None = None) -> str | None:
     return scene
 
 
-def _serve(args) -> int:
+def _serve(args, session_id: str = "default", alongside=None) -> int:
     from .service.recordings import RecordingStore
     from .service.serve import ServeError, serve
     from .sim.errors import SceneError
@@ -162,12 +185,40 @@ def _serve(args) -> int:
                      root_path=args.root_path, certfile=args.certfile, keyfile=args.keyfile,
                      app_options={"sessions_per_minute": args.sessions_per_minute},
                      recordings=RecordingStore(args.recordings_dir, args.recording_max_mb * 2**20,
-                                               args.recordings_max_mb * 2**20))
+                                               args.recordings_max_mb * 2**20), session_id=session_id,
+                     alongside=alongside)
     except ServeError as exc:
         print(f"vfi-teleop serve: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 0
+
+
+def _crtk(args) -> int:
+    """``vfi-teleop crtk ros1|ros2``: serve, and bridge the start-up session to ROS."""
+    from .bridge.run import BridgeThread, make_transport
+
+    if args.transport == "msgs-path":
+        from .bridge.debian import PACKAGES
+
+        print(PACKAGES)
+        return 0
+    from .bridge.naming import parse_map
+
+    mapping = parse_map(args.map)
+    options = {"endpoint": args.zenoh, "domain": args.domain} if args.transport == "ros2" else {}
+    transport = make_transport(args.transport, args.node, **options)  # fails at once when ROS is missing
+
+    def alongside(registry, live):
+        def lookup(sid=live.id):
+            found = registry.peek(sid)
+            return None if found is None else found.loop
+        return BridgeThread(transport, lookup, live.id, mapping, args.rate).start().stop
+
+    try:
+        return _serve(args, args.session, alongside)
+    finally:
+        transport.close()
 
 
 def _scenes(args) -> int:
@@ -280,10 +331,15 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     try:
-        return {"bench": _bench, "serve": _serve, "scenes": _scenes, "experiment": _experiment,
+        return {"bench": _bench, "serve": _serve, "crtk": _crtk, "scenes": _scenes, "experiment": _experiment,
                 "check": _check, "replay": _replay_or_export,
                 "export": _replay_or_export}[args.command](args)
     except (ValueError, OSError) as exc:
+        print(f"vfi-teleop {args.command}: {exc}", file=sys.stderr)
+        return 2
+    except RuntimeError as exc:  # ROS or zenoh missing or unreachable: what to install or start
+        if type(exc).__name__ not in ("RosUnavailable", "ZenohUnavailable"):
+            raise
         print(f"vfi-teleop {args.command}: {exc}", file=sys.stderr)
         return 2
 

@@ -180,10 +180,13 @@ def _stop(signum, frame) -> None:
 def serve(app_factory: Callable[..., Any], console_factory: ConsoleFactory | None,
           scene_id: str = DEFAULT_SCENE, host: str = "127.0.0.1", port: int = 8080, root_path: str = "",
           certfile: str | None = None, keyfile: str | None = None, app_options: dict | None = None,
-          recordings: RecordingStore | None = None) -> int:
+          recordings: RecordingStore | None = None, session_id: str = STARTUP_SESSION_ID,
+          alongside: Callable[[Registry, Any], Callable[[], None]] | None = None) -> int:
     """Run the server until interrupted. Raises ServeError for an unknown scene, a busy port
     or an unusable certificate. ``app_options`` go to ``app_factory(registry, **app_options)``;
-    ``recordings``: where and how much sessions record (default: ``RecordingStore()``)."""
+    ``recordings``: where and how much sessions record (default: ``RecordingStore()``);
+    ``session_id``: the start-up session's id; ``alongside(registry, live)``: started with the
+    start-up session (a ROS bridge), it returns what stops it before the sessions close."""
     import uvicorn
 
     try:
@@ -199,7 +202,7 @@ def serve(app_factory: Callable[..., Any], console_factory: ConsoleFactory | Non
                             recordings=recordings)
         try:
             live = registry.create(scene_id, realtime=True, pinned=True, origin="startup",
-                                   session_id=STARTUP_SESSION_ID)
+                                   session_id=session_id)
         except SceneError as exc:
             raise ServeError(str(exc).splitlines()[0]) from None
         bound = sock.getsockname()[1]
@@ -213,10 +216,13 @@ def serve(app_factory: Callable[..., Any], console_factory: ConsoleFactory | Non
         server = uvicorn.Server(uvicorn_config(app_factory(registry, **(app_options or {})), root_path, certfile,
                                                keyfile))
         previous = signal.signal(signal.SIGTERM, _stop)
+        stop_alongside = alongside(registry, live) if alongside is not None else None
         try:
             server.run(sockets=[sock])
         finally:
             signal.signal(signal.SIGTERM, previous)
+            if stop_alongside is not None:
+                stop_alongside()
     finally:
         if registry is not None:
             registry.close()

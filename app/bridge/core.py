@@ -1,0 +1,417 @@
+"""The bridge between a session and a ROS graph, whatever the transport (``ros1``, ``ros2``).
+
+A client of a session, like a device: it reads every control period's row from the session's
+period ring (``runtime.stream``), publishes the CRTK state of each robot and master from the
+latest row at ``rate`` Hz (operating states when they change), and turns the messages it
+receives into the session's commands (``sim.scripted`` for the robots, ``sim.commands`` for the
+masters), checked by the same builders as the API: a refused one is said on the robot's
+``error`` topic and changes nothing.
+
+Streamed commands (servo_cp, servo_jp, jaw/servo_jp, master poses) go to the loop without
+waiting (``ControlLoop.stream``); the others (move_cp, move_jp, state_command, pedals) wait until
+applied, so a refusal is reported. Header stamps are the transport's clock (wall time: what
+crtk_python_client compares its own clock with), not the session's simulated time.
+
+A transport offers ``publisher(topic, kind, latch)`` (a function of the kind's values, below),
+``subscribe(topic, kind, callback)`` (the callback gets a dict), ``now_ns()``, ``reset()`` (close
+every topic), ``close()`` and ``events()`` (what happened to its connection, to say on status).
+
+    kind             publish(...)                                      callback gets
+    joint_state      stamp_ns, names, position, velocity                {"position": [...]}
+    pose             stamp_ns, frame, position (m), wxyz                {"frame", "position", "wxyz", "stamp"}
+    wrench           stamp_ns, frame, force (N)                         -
+    string           text                                               -
+    string_stamped   -                                                  {"string"}
+    operating_state  stamp_ns, state, homed, busy                       -
+    constraints      stamp_ns, [(id, kind, enabled, d, d_safe, viol.)]  -
+    joy              -                                                  {"buttons": [...]}
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..runtime import LoopUnavailable
+from ..sim import commands, scripted
+from ..sim.channels import WORLD
+from ..sim.errors import InputError
+from . import naming
+
+DEFAULT_RATE = 200.0  # Hz
+POLL = 0.0002  # s between looks at the ring when no row came
+CHECK_EVERY = 0.1  # s: the session's control state and existence
+HEARTBEAT = 1.0  # s: operating_state at least this often
+FRAMES = ("", WORLD)
+"""Frames a robot command may name: poses are in the session's world frame."""
+ERROR_REPEAT = 1.0  # s: the same error is said again at most this often
+
+
+@dataclass
+class Counters:
+    """What the bridge did (for the benchmark and the status line)."""
+
+    published: dict[str, int] = field(default_factory=dict)  # topic -> messages
+    received: dict[str, int] = field(default_factory=dict)  # topic -> messages
+    refused: int = 0
+    rows: int = 0
+    lost_rows: int = 0
+
+    def count(self, table: dict[str, int], topic: str) -> None:
+        table[topic] = table.get(topic, 0) + 1
+
+
+class _Fields:
+    """Where the bridge's values sit in a period row (index slices of ``PeriodLayout``)."""
+
+    def __init__(self, layout, rs, ms, scene):
+        s = layout.slices
+        self.time = s["time"].start
+        self.robot = [{k: s[f"robot/{r.robot}/{k}"] for k in ("q", "q_dot", "tip_position", "tip_wxyz",
+                                                              "desired_position", "desired_wxyz")}
+                      for r in rs]
+        self.op = [(s[f"robot/{r.robot}/operating_state"].start, s[f"robot/{r.robot}/busy"].start,
+                    s[f"robot/{r.robot}/homed"].start) for r in rs]
+        self.master = {m.master: (s[f"master/{m.master}/force"], s[f"master/{m.master}/jaw"].start,
+                                  s[f"master/{m.master}/jaw_command"].start) for m in ms}
+        self.constraints = [(c.id, c.kind, s[f"constraint/{c.id}/enabled"].start,
+                             s[f"constraint/{c.id}/distance"].start, s[f"constraint/{c.id}/safe_distance"].start,
+                             s[f"constraint/{c.id}/violation"].start) for c in scene.constraints]
+
+
+class Bridge:
+    """One session on one transport (module docstring). ``lookup()``: the session's control
+    loop now (None once the session is gone); ``say(line)``: where the bridge's own lines go."""
+
+    def __init__(self, transport, lookup: Callable[[], object | None], session_id: str,
+                 mapping: dict[str, str] | None = None, rate: float = DEFAULT_RATE,
+                 say: Callable[[str], None] = print):
+        if not (math.isfinite(rate) and rate > 0):
+            raise ValueError(f"--rate: {rate!r} is not a publish rate; allowed: a number of Hz > 0")
+        self.transport, self.lookup, self.session_id = transport, lookup, session_id
+        self.mapping, self.rate, self.say = dict(mapping or {}), rate, say
+        self.counters = Counters()
+        self.loop = None
+        self.reader = None
+        self._lock = threading.Lock()  # attach/detach against the callbacks
+        self._errors: dict[tuple[str, str], float] = {}
+        self._control = "running"
+
+    # ------------------------------------------------------------------ attach
+    def attach(self, loop) -> None:
+        """Open every topic of ``loop``'s scene and start reading its rows."""
+        scene, rig = loop.scene, loop.rig
+        rs, ms = naming.names(scene, rig.robots, self.mapping)
+        self.robots, self.masters = rs, ms
+        self.by_robot = {r.robot: r for r in rs}
+        self.fields = _Fields(loop.period_layout, rs, ms, scene)
+        t = self.transport
+        self.pub = {topic: t.publisher(topic, kind, latch=topic.endswith(("operating_state", "status")))
+                    for topic, kind, way in naming.topic_table(rs, ms) if way == "out"}
+        self._last_op: list[tuple | None] = [None] * len(rs)
+        self._op_sent = [0.0] * len(rs)
+        self._force_busy = [False] * len(rs)
+        self._gripper: dict[str, float] = {}
+        self._mtm_frame = {m.master: f"{m.ns}_base" for m in ms}
+        self._jaw_range = {r.robot: rig.jaw_range(r.index) for r in rs if r.jaw}
+        self._last_pub = -math.inf
+        with self._lock:
+            self.loop = loop
+            self.reader = loop.period_ring.reader()
+        for r in rs:
+            self._subscribe_robot(r)
+        for m in ms:
+            self._subscribe_master(m)
+        if ms:
+            t.subscribe(naming.CLUTCH_TOPIC, "joy", self._on_clutch)
+            t.subscribe(naming.COAG_TOPIC, "joy", self._on_presence)
+            t.subscribe(naming.OPERATOR_TOPIC, "joy", self._on_presence)
+        for r in rs:
+            self.status(r, f"bridged to session {self.session_id!r}: robot {r.robot!r} of scene {scene.id!r}")
+
+    def detach(self) -> None:
+        with self._lock:
+            if self.reader is not None:
+                try:
+                    self.reader.close()
+                except Exception:  # noqa: BLE001 - the ring of a stopped loop is gone with it
+                    pass
+            self.loop = self.reader = None
+        self.transport.reset()
+
+    def _subscribe_robot(self, r) -> None:
+        sub = self.transport.subscribe
+        ns = f"/{r.ns}/"
+        sub(ns + "servo_cp", "pose", lambda d: self._cartesian(r, "servo_cp", d))
+        sub(ns + "move_cp", "pose", lambda d: self._cartesian(r, "move_cp", d))
+        sub(ns + "servo_jp", "joint_state", lambda d: self._joints(r, "servo_jp", d))
+        sub(ns + "move_jp", "joint_state", lambda d: self._joints(r, "move_jp", d))
+        sub(ns + "state_command", "string_stamped", lambda d: self._state_command(r, d))
+        if r.jaw:
+            sub(ns + "jaw/servo_jp", "joint_state", lambda d: self._jaw(r, "jaw/servo_jp", d))
+            sub(ns + "jaw/move_jp", "joint_state", lambda d: self._jaw(r, "jaw/move_jp", d))
+
+    def _subscribe_master(self, m) -> None:
+        sub = self.transport.subscribe
+        sub(f"/{m.ns}/measured_cp", "pose", lambda d: self._mtm_pose(m, d))
+        sub(f"/{m.ns}/gripper/measured_js", "joint_state", lambda d: self._gripper_angle(m, d))
+
+    # ------------------------------------------------------------------ run
+    def run(self, stop: threading.Event) -> str:
+        """Bridge until ``stop`` is set or the session is gone; why it ended."""
+        loop = self.lookup()
+        if loop is None:
+            return f"session {self.session_id!r} does not exist"
+        self.attach(loop)
+        next_check = 0.0
+        try:
+            while not stop.is_set():
+                now = time.monotonic()
+                if now >= next_check:
+                    next_check = now + CHECK_EVERY
+                    ended = self._check_session()
+                    if ended:
+                        return ended
+                    self._relay_events()
+                if not self._step():
+                    time.sleep(POLL)
+            return "stopped"
+        finally:
+            self.detach()
+
+    def _check_session(self) -> str | None:
+        """The session gone (None: still there); a switched scene re-attaches; a restart is said."""
+        loop = self.lookup()
+        if loop is None:
+            self.status_all(f"session {self.session_id!r} was deleted; the bridge stops")
+            return f"session {self.session_id!r} was deleted"
+        if loop is not self.loop:
+            self.status_all(f"session {self.session_id!r} switched to scene {loop.scene.id!r}: re-bridging")
+            self.detach()
+            self.attach(loop)
+            return None
+        state = loop.control().state
+        if state != self._control:
+            self._control = state
+            why = loop.control().last_error or ""
+            self.status_all({"running": "the session's control loop runs again",
+                             "restarting": f"the session's control loop is restarting ({why}); it continues "
+                                           "from its last state",
+                             "failed": f"the session's control loop failed ({why}); a reset of the session starts "
+                                       "it again"}[state])
+        return None
+
+    def _relay_events(self) -> None:
+        for text in self.transport.events():
+            self.say(text)
+            self.status_all(text)
+
+    def _step(self) -> bool:
+        """Take the rows written since the last look; publish; False when none came."""
+        try:
+            rows = self.reader.take()
+        except (TypeError, AttributeError):  # the ring closed under us (the session is being deleted)
+            return False
+        if not len(rows):
+            return False
+        self.counters.rows += len(rows)
+        self.counters.lost_rows = self.reader.lost
+        now = self.transport.now_ns()
+        for row in rows:
+            self._operating_states(row, now)
+        row = rows[-1]
+        t = float(row[self.fields.time])
+        if t - self._last_pub >= 0.999 / self.rate or t < self._last_pub:
+            self._last_pub = t
+            self.publish_state(row, now)
+        return True
+
+    # ------------------------------------------------------------------ out
+    def _send(self, topic: str, *values) -> None:
+        self.pub[topic](*values)
+        self.counters.count(self.counters.published, topic)
+
+    def publish_state(self, row: np.ndarray, stamp: int) -> None:
+        """Every periodic topic from one period row."""
+        f = self.fields
+        for r, sl in zip(self.robots, f.robot):
+            ns = f"/{r.ns}/"
+            q, qd = row[sl["q"]].tolist(), row[sl["q_dot"]].tolist()
+            self._send(ns + "measured_js", stamp, r.joints, q, qd)
+            self._send(ns + "measured_cp", stamp, WORLD, row[sl["tip_position"]].tolist(), row[sl["tip_wxyz"]].tolist())
+            self._send(ns + "setpoint_js", stamp, r.joints, q, qd)
+            self._send(ns + "setpoint_cp", stamp, WORLD, row[sl["desired_position"]].tolist(),
+                       row[sl["desired_wxyz"]].tolist())
+            if r.jaw:
+                _, jaw, jaw_cmd = f.master[r.master]
+                self._send(ns + "jaw/measured_js", stamp, (r.jaw,), [float(row[jaw])], [])
+                self._send(ns + "jaw/setpoint_js", stamp, (r.jaw,), [float(row[jaw_cmd])], [])
+        for m in self.masters:
+            force = row[f.master[m.master][0]].tolist()
+            frame = self._mtm_frame[m.master]
+            self._send(f"/{m.ns}/servo_cf", stamp, frame, force)
+            self._send(f"/{m.ns}/spatial/servo_cf", stamp, frame, force)
+        self._send(naming.CONSTRAINTS_TOPIC, stamp, [(cid, kind, bool(row[e] != 0.0), float(row[d]), float(row[s]),
+                                                      float(row[v])) for cid, kind, e, d, s, v in f.constraints])
+
+    def _operating_states(self, row: np.ndarray, stamp: int) -> None:
+        """Each robot's operating_state when it changes (and every HEARTBEAT s); after a move
+        command, one saying busy first, so a client waiting for busy then idle sees both."""
+        wall = time.monotonic()
+        for i, (o, b, h) in enumerate(self.fields.op):
+            cur = (scripted.OPERATING_STATES[int(row[o])], bool(row[h] != 0.0), bool(row[b] != 0.0))
+            if self._force_busy[i]:
+                self._force_busy[i] = False
+                self._publish_op(i, stamp, (cur[0], cur[1], True), wall)
+                continue
+            if cur != self._last_op[i] or wall - self._op_sent[i] >= HEARTBEAT:
+                self._publish_op(i, stamp, cur, wall)
+
+    def _publish_op(self, i: int, stamp: int, st: tuple, wall: float) -> None:
+        self._last_op[i], self._op_sent[i] = st, wall
+        self._send(f"/{self.robots[i].ns}/operating_state", stamp, *st)
+
+    def status(self, r, text: str) -> None:
+        self._send(f"/{r.ns}/status", f"{r.ns}: {text}")
+
+    def status_all(self, text: str) -> None:
+        for r in self.robots:
+            self.status(r, text)
+
+    def error(self, r, text: str) -> None:
+        """Say a refusal on the robot's error topic (the same one at most every ERROR_REPEAT s)."""
+        self.counters.refused += 1
+        now = time.monotonic()
+        key = (r.ns, text)
+        if now - self._errors.get(key, -math.inf) < ERROR_REPEAT:
+            return
+        self._errors[key] = now
+        if len(self._errors) > 1000:
+            self._errors.clear()
+        self._send(f"/{r.ns}/error", f"{r.ns}: {text}")
+
+    # ------------------------------------------------------------------ in
+    def _command(self, r, topic: str, build: Callable[[object], object], streamed: bool) -> bool:
+        """Build a command against the loop now and hand it over; a refusal goes to ``error``."""
+        self.counters.count(self.counters.received, f"/{r.ns}/{topic}")
+        loop = self.loop
+        if loop is None:
+            return False
+        try:
+            c = build(loop)
+            if streamed:
+                self._require_enabled(r, topic)
+                loop.stream(c)
+            else:
+                loop.apply(c)
+            return True
+        except (InputError, LoopUnavailable) as exc:
+            self.error(r, f"{topic}: {exc}")
+        except (ValueError, TypeError, KeyError, IndexError) as exc:  # a message of the wrong shape
+            self.error(r, f"{topic}: {exc}")
+        return False
+
+    def _require_enabled(self, r, topic: str) -> None:
+        """A streamed command is refused here, not in the control loop (which does not answer it)."""
+        last = self._last_op[r.index]
+        if last is not None and last[0] != "ENABLED":
+            raise InputError(f"robot {r.robot!r} is {last[0]}; allowed: motion commands while ENABLED "
+                             "(state_command enable or resume)")
+
+    @staticmethod
+    def _frame(d: dict) -> None:
+        if d["frame"] not in FRAMES:
+            raise InputError(f"frame_id {d['frame']!r} is not a frame of the session; allowed: "
+                             f"{' or '.join(repr(f) for f in FRAMES)} (poses are in the world frame)")
+
+    def _cartesian(self, r, topic: str, d: dict) -> None:
+        def build(loop):
+            self._frame(d)
+            return getattr(scripted, topic)(loop.scene, r.robot, d["position"], d["wxyz"])
+        if self._command(r, topic, build, streamed=topic == "servo_cp") and topic == "move_cp":
+            self._force_busy[r.index] = True
+
+    def _joints(self, r, topic: str, d: dict) -> None:
+        build = lambda loop: getattr(scripted, topic)(loop.rig, r.robot, d["position"])  # noqa: E731
+        if self._command(r, topic, build, streamed=topic == "servo_jp") and topic == "move_jp":
+            self._force_busy[r.index] = True
+
+    def _jaw(self, r, topic: str, d: dict) -> None:
+        def build(loop):
+            if len(d["position"]) != 1:
+                raise InputError(f"position: a jaw command has 1 value, got {len(d['position'])}; allowed: "
+                                 "[angle] (rad)")
+            kind = scripted.jaw_servo_jp if topic == "jaw/servo_jp" else scripted.jaw_move_jp
+            return kind(loop.rig, r.robot, d["position"][0])
+        if self._command(r, topic, build, streamed=topic == "jaw/servo_jp") and topic == "jaw/move_jp":
+            self._force_busy[r.index] = True
+
+    def _state_command(self, r, d: dict) -> None:
+        if self._command(r, "state_command", lambda loop: scripted.state_command(loop.scene, r.robot, d["string"]),
+                         streamed=False) and d["string"] == "home":
+            self._force_busy[r.index] = True
+
+    # ------------------------------------------------------------------ masters
+    def _robot_of(self, m):
+        return self.by_robot[m.robot]
+
+    def _mtm_pose(self, m, d: dict) -> None:
+        """An MTM's measured_cp: the master's pose (its frame is the MTM's base: the master's
+        coordinates), with the gripper's latest angle as the jaw."""
+        self.counters.count(self.counters.received, f"/{m.ns}/measured_cp")
+        loop = self.loop
+        if loop is None:
+            return
+        if d["frame"]:
+            self._mtm_frame[m.master] = d["frame"]
+        try:
+            loop.apply(commands.device_sample(loop.rig, m.master, d["position"], d["wxyz"], d["stamp"],
+                                              self._gripper.get(m.master)))
+        except (InputError, LoopUnavailable, ValueError, TypeError) as exc:
+            self.error(self._robot_of(m), f"{m.ns}/measured_cp: {exc}")
+
+    def _gripper_angle(self, m, d: dict) -> None:
+        """An MTM's gripper opening (rad), clamped to the jaw's range, sent with the next pose."""
+        self.counters.count(self.counters.received, f"/{m.ns}/gripper/measured_js")
+        rng = self._jaw_range.get(m.robot)
+        pos = d["position"]
+        if rng is None or len(pos) < 1 or not math.isfinite(pos[0]):
+            return
+        self._gripper[m.master] = min(max(float(pos[0]), rng[0]), rng[1])
+
+    def _on_clutch(self, d: dict) -> None:
+        """The clutch pedal: buttons[0] 1 pressed (every master clutched), 0 released."""
+        pressed = _pedal(d)
+        loop = self.loop
+        if pressed is None or loop is None:
+            return
+        for m in self.masters:
+            try:
+                loop.apply(commands.clutch(loop.scene, m.master, pressed))
+            except (InputError, LoopUnavailable) as exc:
+                self.error(self._robot_of(m), f"clutch: {exc}")
+
+    def _on_presence(self, d: dict) -> None:
+        """The COAG pedal or the console's operator_present (a head sensor): buttons[0] 1 present."""
+        present = _pedal(d)
+        loop = self.loop
+        if present is None or loop is None:
+            return
+        try:
+            loop.apply(commands.operator_present(present))
+        except (InputError, LoopUnavailable) as exc:
+            for m in self.masters:
+                self.error(self._robot_of(m), f"operator_present: {exc}")
+
+
+def _pedal(d: dict) -> bool | None:
+    """A dVRK pedal's Joy: buttons[0] 1 pressed, 0 released (2, a quick tap, and others: None)."""
+    b = d["buttons"]
+    if len(b) < 1 or b[0] not in (0, 1):
+        return None
+    return b[0] == 1

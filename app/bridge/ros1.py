@@ -1,0 +1,170 @@
+"""The ROS 1 transport of the bridge: rospy (Debian's, see ``debian``), the dVRK's message types.
+
+One node (``vfi_teleop`` unless ``--node``), its publishers queued (a slow subscriber never
+holds the bridge), its subscribers asking for TCP_NODELAY (a servo_cp arrives when sent).
+
+rospy does not register again with a master that restarted; a watchdog does it here: it asks
+the master its pid every WATCH s and, when the master comes back (or another one answers),
+registers every publisher and subscriber of the node again, so new clients find the topics
+(connections already open between nodes do not need the master and carry on meanwhile).
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import threading
+import time
+
+from .debian import import_rospy
+
+WATCH = 0.5  # s between looks at the master
+QUEUE = 10
+
+
+class Ros1Transport:
+    """rospy publishers and subscribers of the bridge's topic kinds (``core`` docstring)."""
+
+    name = "ros1"
+
+    def __init__(self, node: str = "vfi_teleop"):
+        rospy = self.rospy = import_rospy()
+        import geometry_msgs.msg as gm
+        import sensor_msgs.msg as sm
+        import std_msgs.msg as stdm
+        from crtk_msgs.msg import OperatingState, StringStamped
+        from vfi_teleop_msgs.msg import Constraints, ConstraintState
+
+        self._types = {"joint_state": sm.JointState, "pose": gm.PoseStamped, "wrench": gm.WrenchStamped,
+                       "string": stdm.String, "string_stamped": StringStamped, "operating_state": OperatingState,
+                       "constraints": Constraints, "joy": sm.Joy}
+        self._m = (gm, sm, stdm, OperatingState, Constraints, ConstraintState)
+        self._pubs: list = []
+        self._subs: list = []
+        self._events: queue.SimpleQueue[str] = queue.SimpleQueue()
+        rospy.init_node(node, anonymous=False, disable_signals=True, disable_rosout=True)
+        self.master_uri = os.environ.get("ROS_MASTER_URI", "http://localhost:11311")
+        self._stop = threading.Event()
+        self._pid = self._master_pid()
+        self._watch = threading.Thread(target=self._watchdog, name="ros1-master-watch", daemon=True)
+        self._watch.start()
+
+    # ------------------------------------------------------------------ the bridge's side
+    def now_ns(self) -> int:
+        return self.rospy.Time.now().to_nsec()
+
+    def events(self) -> list[str]:
+        out = []
+        while True:
+            try:
+                out.append(self._events.get_nowait())
+            except queue.Empty:
+                return out
+
+    def publisher(self, topic: str, kind: str, latch: bool = False):
+        pub = self.rospy.Publisher(topic, self._types[kind], queue_size=QUEUE, latch=latch)
+        self._pubs.append(pub)
+        make = getattr(self, f"_{kind}")
+        return lambda *values: pub.publish(make(*values))
+
+    def subscribe(self, topic: str, kind: str, callback) -> None:
+        read = getattr(self, f"_read_{kind}")
+        self._subs.append(self.rospy.Subscriber(topic, self._types[kind], lambda msg: callback(read(msg)),
+                                                queue_size=QUEUE, tcp_nodelay=True))
+
+    def reset(self) -> None:
+        for x in self._pubs + self._subs:
+            x.unregister()
+        self._pubs, self._subs = [], []
+
+    def close(self) -> None:
+        self._stop.set()
+        self.reset()
+        self.rospy.signal_shutdown("vfi-teleop crtk: the bridge stopped")
+        self._watch.join(2.0)
+
+    # ------------------------------------------------------------------ messages out
+    def _stamped(self, msg, stamp: int, frame: str = ""):
+        msg.header.stamp = self.rospy.Time(stamp // 1_000_000_000, stamp % 1_000_000_000)
+        msg.header.frame_id = frame
+        return msg
+
+    def _joint_state(self, stamp, names, position, velocity):
+        m = self._m[1].JointState(name=list(names), position=position, velocity=velocity)
+        return self._stamped(m, stamp)
+
+    def _pose(self, stamp, frame, p, wxyz):
+        gm = self._m[0]
+        m = gm.PoseStamped(pose=gm.Pose(gm.Point(*p), gm.Quaternion(wxyz[1], wxyz[2], wxyz[3], wxyz[0])))
+        return self._stamped(m, stamp, frame)
+
+    def _wrench(self, stamp, frame, force):
+        gm = self._m[0]
+        return self._stamped(gm.WrenchStamped(wrench=gm.Wrench(gm.Vector3(*force), gm.Vector3())), stamp, frame)
+
+    def _string(self, text):
+        return self._m[2].String(data=text)
+
+    def _operating_state(self, stamp, state, homed, busy):
+        return self._stamped(self._m[3](state=state, is_homed=homed, is_busy=busy), stamp)
+
+    def _constraints(self, stamp, entries):
+        cs = self._m[5]
+        m = self._m[4](constraints=[cs(id=i, kind=k, enabled=e, distance=d, safe_distance=s, violation=v)
+                                    for i, k, e, d, s, v in entries])
+        return self._stamped(m, stamp)
+
+    # ------------------------------------------------------------------ messages in
+    @staticmethod
+    def _read_pose(msg) -> dict:
+        p, o = msg.pose.position, msg.pose.orientation
+        return {"frame": msg.header.frame_id, "position": [p.x, p.y, p.z], "wxyz": [o.w, o.x, o.y, o.z],
+                "stamp": msg.header.stamp.to_sec()}
+
+    @staticmethod
+    def _read_joint_state(msg) -> dict:
+        return {"position": list(msg.position)}
+
+    @staticmethod
+    def _read_string_stamped(msg) -> dict:
+        return {"string": msg.string}
+
+    @staticmethod
+    def _read_joy(msg) -> dict:
+        return {"buttons": list(msg.buttons)}
+
+    # ------------------------------------------------------------------ the master
+    def _master_pid(self) -> int | None:
+        from rosgraph.masterapi import Master
+
+        try:
+            return Master("/vfi_teleop_watch", master_uri=self.master_uri).getPid()
+        except Exception:  # noqa: BLE001 - no master (refused, timed out, ...)
+            return None
+
+    def _watchdog(self) -> None:
+        lost = self._pid is None
+        if lost:
+            self._events.put(f"no ROS master at {self.master_uri} yet; waiting for one")
+        while not self._stop.wait(WATCH):
+            pid = self._master_pid()
+            if pid is None and not lost:
+                lost = True
+                self._events.put(f"the ROS master at {self.master_uri} went away; waiting for it")
+            elif pid is not None and (lost or pid != self._pid):
+                lost, self._pid = False, pid
+                self._register_again()
+                self._events.put(f"registered with the ROS master at {self.master_uri} (pid {pid})")
+
+    def _register_again(self) -> None:
+        """Every topic of this node registered with the master now answering."""
+        from rospy.impl.registration import Registration, RegManager, get_registration_listeners, get_topic_manager
+
+        managers = [x for x in get_registration_listeners().listeners if isinstance(x, RegManager)]
+        tm = get_topic_manager()
+        for reg in managers:
+            for name, impl in list(tm.pubs.items()):
+                reg.reg_added(name, impl.type, Registration.PUB)
+            for name, impl in list(tm.subs.items()):
+                reg.reg_added(name, impl.type, Registration.SUB)
+        time.sleep(0)  # let the connection threads the subscriber updates started run

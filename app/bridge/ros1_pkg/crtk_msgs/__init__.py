@@ -1,0 +1,1 @@
+"""crtk_msgs for ROS 1 Python clients without a catkin workspace (see ../README.md)."""

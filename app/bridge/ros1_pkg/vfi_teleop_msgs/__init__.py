@@ -1,0 +1,1 @@
+"""vfi_teleop_msgs for ROS 1 Python clients (see ../README.md)."""

@@ -1,0 +1,61 @@
+"""Starting and stopping a bridge next to a served session (``vfi-teleop crtk ros1|ros2``)."""
+
+from __future__ import annotations
+
+import sys
+import threading
+from collections.abc import Callable
+
+from .core import DEFAULT_RATE, Bridge
+
+TRANSPORTS = ("ros1", "ros2")
+
+
+def make_transport(name: str, node: str = "vfi_teleop", **options):
+    """The transport ``name`` (RosUnavailable / ZenohUnavailable when its libraries are missing)."""
+    if name == "ros1":
+        from .ros1 import Ros1Transport
+
+        return Ros1Transport(node)
+    if name == "ros2":
+        from .ros2 import Ros2Transport
+
+        return Ros2Transport(node, **options)
+    raise ValueError(f"transport {name!r}; allowed: {', '.join(TRANSPORTS)}")
+
+
+def _say(line: str) -> None:
+    print(f"vfi-teleop crtk: {line}", file=sys.stderr, flush=True)
+
+
+class BridgeThread:
+    """A bridge in a thread of the server: ``stop()`` ends it and closes its transport."""
+
+    def __init__(self, transport, lookup: Callable[[], object | None], session_id: str,
+                 mapping: dict[str, str] | None = None, rate: float = DEFAULT_RATE,
+                 say: Callable[[str], None] = _say):
+        self.transport, self.say = transport, say
+        self.bridge = Bridge(transport, lookup, session_id, mapping, rate, say)
+        self.ended: str | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=f"bridge-{transport.name}", daemon=True)
+
+    def start(self) -> BridgeThread:
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        try:
+            self.ended = self.bridge.run(self._stop)
+        except Exception as exc:  # noqa: BLE001 - say it in one line; the server goes on
+            self.ended = f"the bridge failed: {type(exc).__name__}: {exc}"
+        if self.ended != "stopped":
+            self.say(f"{self.ended}; the bridge stopped (the server goes on)")
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(5.0)
+        try:
+            self.transport.close()
+        except Exception:  # noqa: BLE001 - closing a transport whose peer is gone
+            pass
