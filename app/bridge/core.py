@@ -25,6 +25,7 @@ every topic), ``close()`` and ``events()`` (what happened to its connection, to 
     operating_state  stamp_ns, state, homed, busy                       -
     constraints      stamp_ns, [(id, kind, enabled, d, d_safe, viol.)]  -
     joy              -                                                  {"buttons": [...]}
+    bool             -                                                  {"data": bool}
 """
 
 from __future__ import annotations
@@ -131,6 +132,7 @@ class Bridge:
             t.subscribe(naming.CLUTCH_TOPIC, "joy", self._on_clutch)
             t.subscribe(naming.COAG_TOPIC, "joy", self._on_presence)
             t.subscribe(naming.OPERATOR_TOPIC, "joy", self._on_presence)
+            t.subscribe(naming.TELEOP_TOPIC, "bool", self._on_teleop)
         for r in rs:
             self.status(r, f"bridged to session {self.session_id!r}: robot {r.robot!r} of scene {scene.id!r}")
 
@@ -222,13 +224,15 @@ class Bridge:
         self.counters.rows += len(rows)
         self.counters.lost_rows = self.reader.lost
         now = self.transport.now_ns()
-        for row in rows:
-            self._operating_states(row, now)
+        changes = [c for row in rows for c in self._operating_states(row)]
         row = rows[-1]
         t = float(row[self.fields.time])
-        if t - self._last_pub >= 0.999 / self.rate or t < self._last_pub:
+        if changes or t - self._last_pub >= 0.999 / self.rate or t < self._last_pub:
             self._last_pub = t
-            self.publish_state(row, now)
+            self.publish_state(row, now)  # before a change of state: a client told "idle" has the final setpoint
+        wall = time.monotonic()
+        for i, st in changes:
+            self._publish_op(i, now, st, wall)
         return True
 
     # ------------------------------------------------------------------ out
@@ -259,21 +263,24 @@ class Bridge:
         self._send(naming.CONSTRAINTS_TOPIC, stamp, [(cid, kind, bool(row[e] != 0.0), float(row[d]), float(row[s]),
                                                       float(row[v])) for cid, kind, e, d, s, v in f.constraints])
 
-    def _operating_states(self, row: np.ndarray, stamp: int) -> None:
-        """Each robot's operating_state when it changes (and every HEARTBEAT s); after a move
-        command, one saying busy first, so a client waiting for busy then idle sees both."""
+    def _operating_states(self, row: np.ndarray) -> list[tuple[int, tuple]]:
+        """Each robot's operating state to say after this row: when it changed (and every
+        HEARTBEAT s); after a move command, one saying busy first, so that a client waiting for
+        busy then idle sees both."""
         wall = time.monotonic()
+        out = []
         for i, (o, b, h) in enumerate(self.fields.op):
             cur = (scripted.OPERATING_STATES[int(row[o])], bool(row[h] != 0.0), bool(row[b] != 0.0))
             if self._force_busy[i]:
                 self._force_busy[i] = False
-                self._publish_op(i, stamp, (cur[0], cur[1], True), wall)
+                cur = (cur[0], cur[1], True)
+            elif cur == self._last_op[i] and wall - self._op_sent[i] < HEARTBEAT:
                 continue
-            if cur != self._last_op[i] or wall - self._op_sent[i] >= HEARTBEAT:
-                self._publish_op(i, stamp, cur, wall)
+            self._last_op[i], self._op_sent[i] = cur, wall
+            out.append((i, cur))
+        return out
 
     def _publish_op(self, i: int, stamp: int, st: tuple, wall: float) -> None:
-        self._last_op[i], self._op_sent[i] = st, wall
         self._send(f"/{self.robots[i].ns}/operating_state", stamp, *st)
 
     def status(self, r, text: str) -> None:
@@ -310,10 +317,9 @@ class Bridge:
             else:
                 loop.apply(c)
             return True
-        except (InputError, LoopUnavailable) as exc:
-            self.error(r, f"{topic}: {exc}")
-        except (ValueError, TypeError, KeyError, IndexError) as exc:  # a message of the wrong shape
-            self.error(r, f"{topic}: {exc}")
+        except (InputError, LoopUnavailable, ValueError, TypeError, KeyError, IndexError) as exc:
+            text = str(exc)  # a builder's message names its field (and sometimes the command)
+            self.error(r, text if text.startswith(f"{topic}:") else f"{topic}: {text}")
         return False
 
     def _require_enabled(self, r, topic: str) -> None:
@@ -407,6 +413,18 @@ class Bridge:
         except (InputError, LoopUnavailable) as exc:
             for m in self.masters:
                 self.error(self._robot_of(m), f"operator_present: {exc}")
+
+    def _on_teleop(self, d: dict) -> None:
+        """The console's teleop enable (std_msgs/Bool): true gives every robot with a master
+        back to it (re-anchored: nothing moves), false hands them to commands (they hold)."""
+        loop = self.loop
+        if loop is None:
+            return
+        for m in self.masters:
+            try:
+                loop.apply(scripted.driver(loop.scene, m.robot, "master" if d["data"] else "commands"))
+            except (InputError, LoopUnavailable) as exc:
+                self.error(self._robot_of(m), f"teleop/enable: {exc}")
 
 
 def _pedal(d: dict) -> bool | None:

@@ -14,6 +14,7 @@ CONSTRAINTS_TOPIC = "/vfi_teleop/constraints"
 CLUTCH_TOPIC = "/footpedals/clutch"
 COAG_TOPIC = "/footpedals/coag"
 OPERATOR_TOPIC = "/console/operator_present"
+TELEOP_TOPIC = "/console/teleop/enable"
 NAMESPACE = re.compile(r"^[A-Za-z][A-Za-z0-9_/]*$")
 
 # per robot: (topic under its namespace, kind, direction); kind names the message (see ``transport``)
@@ -26,7 +27,7 @@ ROBOT_IN = (("servo_cp", "pose"), ("move_cp", "pose"), ("servo_jp", "joint_state
 JAW_IN = (("jaw/servo_jp", "joint_state"), ("jaw/move_jp", "joint_state"))
 MASTER_OUT = (("servo_cf", "wrench"), ("spatial/servo_cf", "wrench"))
 MASTER_IN = (("measured_cp", "pose"), ("gripper/measured_js", "joint_state"))
-PEDALS_IN = ((CLUTCH_TOPIC, "joy"), (COAG_TOPIC, "joy"), (OPERATOR_TOPIC, "joy"))
+PEDALS_IN = ((CLUTCH_TOPIC, "joy"), (COAG_TOPIC, "joy"), (OPERATOR_TOPIC, "joy"), (TELEOP_TOPIC, "bool"))
 
 
 class MapError(ValueError):

@@ -37,7 +37,7 @@ class Ros1Transport:
 
         self._types = {"joint_state": sm.JointState, "pose": gm.PoseStamped, "wrench": gm.WrenchStamped,
                        "string": stdm.String, "string_stamped": StringStamped, "operating_state": OperatingState,
-                       "constraints": Constraints, "joy": sm.Joy}
+                       "constraints": Constraints, "joy": sm.Joy, "bool": stdm.Bool}
         self._m = (gm, sm, stdm, OperatingState, Constraints, ConstraintState)
         self._pubs: list = []
         self._subs: list = []
@@ -128,6 +128,10 @@ class Ros1Transport:
     @staticmethod
     def _read_string_stamped(msg) -> dict:
         return {"string": msg.string}
+
+    @staticmethod
+    def _read_bool(msg) -> dict:
+        return {"data": bool(msg.data)}
 
     @staticmethod
     def _read_joy(msg) -> dict:
