@@ -50,6 +50,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="measure what a control period costs instead: the compiled built-in step, a scene's "
                    "Session.step and period_row in the same run and their ratio, and N = 2..8 PSMs with every "
                    "pair coupled (--steps, --scene)")
+    b.add_argument("--crtk", choices=["ros1"], default=None,
+                   help="measure the ROS bridge instead: a rospy client streams servo_cp to PSM1 at --rate Hz "
+                   "(default 500 here) for --seconds through a real roscore; commands applied, servo_cp to "
+                   "setpoint/measured_cp latency, publish rates, control periods on time")
     b.add_argument("--full", action="store_true",
                    help="with --device: the session's operator console and a watcher open and a recording of "
                    "every period meanwhile, as in use")
@@ -292,6 +296,12 @@ def _bench(args) -> int:
         from .tools.report import update_report, write_report
 
         print(f"wrote {update_report(args.report, args.section) if args.section else write_report(args.report)}")
+        return 0
+    if args.crtk:
+        from .tools.bench_crtk import bench_crtk
+
+        rate = 500.0 if args.rate == 1000 else float(args.rate)
+        print(json.dumps(bench_crtk(args.crtk, seconds=args.seconds, rate=rate, publish_rate=rate)))
         return 0
     if args.device or args.record or args.serve:
         return _served_bench(args)

@@ -371,6 +371,29 @@ def device_stream() -> str:
             "|---|---|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows))
 
 
+def crtk_bridge() -> str:
+    from .bench_crtk import bench_crtk
+
+    with contextlib.redirect_stdout(sys.stderr):
+        r = bench_crtk("ros1", seconds=10.0, rate=500.0, publish_rate=500.0)
+    sp, me, c, hz = r["to_setpoint_ms"], r["to_measured_ms"], r["control"], r["rates_hz"]
+    return ("## ROS bridge\n\n`vfi-teleop bench --crtk ros1 --seconds 10`: `vfi-teleop crtk ros1`'s bridge (the "
+            f"{r['scene']} scene, the control loop in its process, the bridge publishing at "
+            f"{r['publish_rate_hz']:.0f} Hz) and a real roscore; a rospy client under Debian's python3 "
+            f"(`app/tools/crtk_stream_client.py`, the calls of crtk_python_client) streams servo_cp to PSM1 at "
+            f"{r['rate_hz']:.0f} Hz for {r['seconds']:.0f} s. Applied: commands the bridge handed to the session, "
+            "of those sent; back: commands whose setpoint_cp came back (one overtaken by the next within a period "
+            "never shows). Latency: a servo_cp sent to the setpoint_cp equal to it, and to the measured_cp of that "
+            "same period (the tool tip the QP moved toward it), ms. Rates: messages a second the client received. "
+            "Floors: applied >= 99 %, latency p99 < 10 ms, >= 500 Hz for measured_js, measured_cp, servo_cf.\n\n"
+            "| sent | applied % | back % | to setpoint median | p99 | to measured_cp median | p99 | measured_js Hz "
+            "| measured_cp Hz | servo_cf Hz | control on time % |\n|---|---|---|---|---|---|---|---|---|---|---|\n"
+            f"| {r['sent']} | {r['applied_pct']:.2f} | {r['setpoint_back_pct']:.2f} | {sp['median']:.2f} | "
+            f"{sp['p99']:.2f} | {me['median']:.2f} | {me['p99']:.2f} | {hz['measured_js']:.0f} | "
+            f"{hz['measured_cp']:.0f} | {hz['servo_cf']:.0f} | {c['on_time_pct']:.2f} |\n\n"
+            "ROS 2 (rmw_zenoh) is not measured: that transport is not built yet.")
+
+
 def own_code() -> str:
     return ("## Our own code where a library exists\n\n"
             "- `gi` (`controller/gi.py`): a Goldfarb-Idnani QP solver, opt-in only (`--solver gi`); DAQP is the "
@@ -386,7 +409,8 @@ def own_code() -> str:
 
 
 SECTIONS: tuple[Callable[[], str], ...] = (control_step, control_period, scene_steps, kinematics, robot_visuals,
-                                            mesh_open, served_console, many_watchers, recording, device_stream, own_code)
+                                            mesh_open, served_console, many_watchers, recording, device_stream, crtk_bridge,
+                                            own_code)
 
 
 def update_report(path: str | Path, names: list[str]) -> Path:

@@ -1,0 +1,115 @@
+"""Benchmark of the ROS 1 bridge (``vfi-teleop bench --crtk ros1``): a rospy client streams
+servo_cp at 500 Hz for 10 s to a served session's PSM1 through a real roscore.
+
+The session runs as ``vfi-teleop crtk ros1`` runs it (the control loop in a supervised process
+of its own, the bridge in the server's process publishing at ``publish_rate``); the client is
+``crtk_stream_client.py`` under Debian's /usr/bin/python3, as crtk_python_client runs. Reported:
+commands handed to the session (of those sent), commands whose setpoint_cp came back; the
+latency from a servo_cp to the setpoint_cp equal to it and to the measured_cp of that same
+period (median, p99, ms); the rates at which measured_js, measured_cp and servo_cf arrived; the
+control loop's periods on time. Not a test: the numbers depend on the machine and its load.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import tempfile
+import time
+import xmlrpc.client
+from pathlib import Path
+
+import numpy as np
+
+CLIENT = Path(__file__).with_name("crtk_stream_client.py")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _up(uri: str) -> bool:
+    try:
+        xmlrpc.client.ServerProxy(uri).getPid("/bench")
+        return True
+    except OSError:
+        return False
+
+
+def _wait(check, timeout: float, what: str) -> None:
+    end = time.monotonic() + timeout
+    while not check():
+        if time.monotonic() > end:
+            raise RuntimeError(what)
+        time.sleep(0.1)
+
+
+def _ms(values: list[float]) -> dict:
+    a = np.asarray(values) * 1e3
+    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "samples": int(a.size)} if a.size else \
+        {"median": float("nan"), "p99": float("nan"), "samples": 0}
+
+
+def bench_crtk(transport: str = "ros1", seconds: float = 10.0, rate: float = 500.0, publish_rate: float = 500.0,
+               scene: str = "dvrk_peg_transfer") -> dict:
+    if transport != "ros1":
+        raise ValueError(f"--crtk {transport}: only ros1 is measured (see BENCHMARKS.md)")
+    if shutil.which("roscore") is None:
+        raise RuntimeError("roscore is missing: apt-get install ros-core python3-rospy")
+    home = tempfile.mkdtemp(prefix="vfi-bench-ros-")
+    port = _free_port()
+    uri = f"http://127.0.0.1:{port}"
+    os.environ.update(ROS_MASTER_URI=uri, ROS_HOME=home)
+    core = subprocess.Popen(["roscore", "-p", str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        _wait(lambda: _up(uri), 30, "roscore did not start")
+        return _run(uri, home, seconds, rate, publish_rate, scene)
+    finally:
+        os.killpg(core.pid, signal.SIGINT)
+        core.wait(15)
+        shutil.rmtree(home, ignore_errors=True)
+
+
+def _run(uri: str, home: str, seconds: float, rate: float, publish_rate: float, scene: str) -> dict:
+    from ..bridge.debian import PACKAGES
+    from ..bridge.run import BridgeThread, make_transport
+    from ..service.registry import Registry
+    from ..service.serve import warm_up
+
+    warm_up([scene])
+    reg = Registry(control_process=True)
+    transport = make_transport("ros1", "vfi_teleop_bench")
+    bridge = None
+    try:
+        live = reg.create(scene, realtime=True, session_id="bench")
+        bridge = BridgeThread(transport, lambda: live.loop, "bench", rate=publish_rate, say=lambda _: None).start()
+        time.sleep(2.0)
+        before = live.loop.stats()
+        env = {**os.environ, "PYTHONPATH": str(PACKAGES)}
+        run = subprocess.run(["/usr/bin/python3", str(CLIENT), "PSM1", "MTML", str(rate), str(seconds)], env=env,
+                             capture_output=True, text=True, timeout=seconds + 60)
+        after = live.loop.stats()
+        out = json.loads(run.stdout.splitlines()[-1])
+        counters = bridge.bridge.counters
+    finally:
+        if bridge is not None:
+            bridge.stop()
+        transport.close()
+        reg.close()
+    received = counters.received.get("/PSM1/servo_cp", 0)
+    periods = after.periods - before.periods
+    return {"transport": "ros1", "scene": scene, "seconds": seconds, "rate_hz": rate, "publish_rate_hz": publish_rate,
+            "sent": out["sent"], "applied_pct": 100.0 * (received - counters.refused) / max(out["sent"], 1),
+            "setpoint_back_pct": 100.0 * out["seen"] / max(out["sent"], 1),
+            "to_setpoint_ms": _ms(out["to_setpoint_s"]), "to_measured_ms": _ms(out["to_measured_s"]),
+            "rates_hz": out["rates_hz"],
+            "control": {"periods": periods, "on_time_pct": 100.0 * (1 - (after.late_periods - before.late_periods)
+                                                                     / max(periods, 1)),
+                        "realtime_priority": after.realtime_priority}}
