@@ -18,9 +18,9 @@ def make_transport(name: str, node: str = "vfi_teleop", **options):
 
         return Ros1Transport(node)
     if name == "ros2":
-        from .ros2 import Ros2Transport
+        from .debian import RosUnavailable
 
-        return Ros2Transport(node, **options)
+        raise RosUnavailable("the ROS 2 transport (rmw_zenoh's wire format) is not built yet; use ros1")
     raise ValueError(f"transport {name!r}; allowed: {', '.join(TRANSPORTS)}")
 
 
