@@ -1,124 +1,155 @@
 """The control process's side of ``process.ProcessLoop``: a RealtimeLoop whose inbox is the
-pipe to the parent (the messages are listed in ``process``)."""
+pipe to the parent (the messages are ``protocol``'s).
+
+Each period is the step and its row, nothing else: the parent builds snapshots from the rows
+(``readout``). What the child sends besides it sends in a period's slack (``idle``): a
+checkpoint every ``CHECKPOINT_PERIOD`` s, when the time left in the period is more than
+``SLACK_FACTOR`` times what the last one cost (or, on a loop that is never early, once it
+is ``CHECKPOINT_MAX_AGE`` s old), and a heartbeat with the timing samples when it has been
+silent ``BEAT_PERIOD`` s. A command answered (rid != 0) is answered with the state right
+after it (checkpoint and row): commands are rare, and the parent's snapshot must show their
+effect at once, paused or not.
+
+A new process first re-simulates the ``history`` its launch brings (``protocol.Launch``):
+the steps and commands the dead one made after its last checkpoint, up to the last row it
+wrote, without writing their rows again (they are in the ring). The same inputs give the
+same q bit for bit, so it continues from where the readers last saw the robots.
+"""
 
 from __future__ import annotations
 
-import dataclasses
 import signal
 import time
-from collections.abc import Sequence
-from typing import Any
 
-from ..sim.commands import Command
+import numpy as np
+
+from ..sim.commands import Command, Step
 from ..sim.scene import parse_scene
 from ..sim.session import Session
-from ..sim.snapshot import Snapshot
-from .loop import LoopStats, RealtimeLoop
+from .loop import RealtimeLoop
+from .protocol import (Answer, Apply, Beat, Checkpointed, CommandFailed, Crashed, Launch, Pause, Ready, Resume, State,
+                       Stop, TakeCheckpoint, row_bytes)
 from .stream import PeriodRing
 
-STATS_PERIOD = 0.5  # s: how often the child recomputes its timing statistics
+CHECKPOINT_PERIOD = 0.25  # s between two checkpoints: the most a restart re-simulates
+CHECKPOINT_MAX_AGE = 1.0  # s: a checkpoint this old is taken even in a late period
+SLACK_FACTOR = 3.0  # a checkpoint is taken in a period with this many times its cost left
 BEAT_PERIOD = 0.25  # s: the longest the child stays silent
 
 
 class ChildLoop:
-    """The child's side: a RealtimeLoop whose inbox is the pipe."""
+    """The child's side: a RealtimeLoop whose inbox is the pipe (module docstring)."""
 
-    def __init__(self, session: Session, conn, snapshot_period: float, paused: bool, priority: int,
-                 ring: PeriodRing | None = None):
-        self.session, self.conn = session, conn
-        self.loop = RealtimeLoop(session, self.inbox, self.publish, snapshot_period, priority, ring)
+    def __init__(self, session: Session, conn, ring: PeriodRing, paused: bool = False, priority: int = 0):
+        self.session, self.conn, self.ring = session, conn, ring
+        self.loop = RealtimeLoop(session, self.inbox, ring, self.idle, priority)
         self.loop.paused = paused
-        self._outbox: Snapshot | None = None
-        self._stats: tuple[float, LoopStats] = (-1e9, LoopStats())
-        self._sent = time.perf_counter()
-        self._stopped_log: list[dict] | None = None  # the end of a log stopped by "stop_log", to send
-        self._send(("state", session.snapshot(), self.stats(), session.checkpoint(), self._log_out()))  # ready
+        self._row = np.empty(ring.size)
+        self._sent = self._checkpointed = time.perf_counter()
+        self._cost = 2e-4  # s: what a checkpoint costs (measured; a first guess)
+        self.checkpoints = 0  # taken in the slack of a period
 
-    def publish(self, snapshot: Snapshot) -> None:
-        self._outbox = snapshot
+    def begin(self, pending: tuple[Command, ...] = ()) -> None:
+        """Apply ``pending`` (as new commands), tell the parent it runs, and run."""
+        for c in pending:
+            self.apply(c)
+        self._send(Ready(self.state(), self.loop.timing()))
+        self.loop.run()
 
-    def stats(self) -> LoopStats:
-        t, cached = self._stats
-        now = time.perf_counter()
-        if now - t > STATS_PERIOD:
-            cached = self.loop.stats()
-            self._stats = (now, cached)
-        lp = self.loop
-        return dataclasses.replace(cached, late_periods=lp.late_periods, periods=lp.periods,
-                                   failed_solves=self.session.failed_solves, paused=lp.paused,
-                                   realtime_priority=lp.realtime_priority)
+    def state(self) -> State:
+        """The session now, between two periods (checkpoint, row, commands, ring count)."""
+        s = self.session
+        with s.lock:
+            s.period_row(self._row)
+            return State(s.checkpoint(), row_bytes(self._row), s.commands, self.ring.count)
 
-    def _send(self, msg: tuple) -> None:
+    def _send(self, msg) -> None:
         self.conn.send(msg)
         self._sent = time.perf_counter()
 
+    def idle(self, left: float) -> None:
+        """A checkpoint or a heartbeat, when one is due and the period has room for it."""
+        now = time.perf_counter()
+        age = now - self._checkpointed
+        if age >= CHECKPOINT_PERIOD and (left >= SLACK_FACTOR * self._cost or age >= CHECKPOINT_MAX_AGE):
+            self._send(Checkpointed(self.state()))
+            self._checkpointed, done = now, time.perf_counter()
+            self._cost = max(0.5 * self._cost, 0.7 * self._cost + 0.3 * (done - now))
+            self.checkpoints += 1
+        elif now - self._sent >= BEAT_PERIOD and (left > 0.0 or now - self._sent >= 2 * BEAT_PERIOD):
+            self._send(Beat(self.loop.timing()))
+
     def inbox(self, timeout: float) -> None:
-        if self._outbox is not None:  # the checkpoint: the state of the step that completed the snapshot
-            self._send(("state", self._outbox, self.stats(), self.session.checkpoint(), self._log_out()))
-            self._outbox = None
-        elif time.perf_counter() - self._sent > BEAT_PERIOD:
-            self._send(("beat", self.stats()))
         if not self.conn.poll(timeout):
             return
         while self.conn.poll():
-            rid, op = self.conn.recv()
-            error = self._do(op)
-            if rid:
-                s = self.session
-                self._send(("answer", rid, error, s.snapshot(), self.stats(), s.checkpoint(), self._log_out()))
+            msg = self.conn.recv()
+            error = self._do(msg)
+            if msg.rid:
+                self._send(Answer(msg.rid, error, self.state(), self.loop.timing()))
             elif error is not None:
-                self._send(("error", error))
+                self._send(CommandFailed(error))
 
-    def _log_out(self) -> list[dict] | None:
-        """The commands logged since the last message (None: not logging), sent with each
-        state and answer, whose checkpoint is the step they reach."""
-        out, self._stopped_log = self._stopped_log, None
-        more = self.session.take_log()
-        return out if more is None else (out or []) + more
+    def apply(self, command: Command) -> None:
+        """One command, counted (the rows' ``commands``); a Step makes its periods with their rows."""
+        s = self.session
+        s.commands += 1
+        if isinstance(command, Step):
+            for _ in range(command.n):
+                self.loop.period()
+                self.idle(0.0)
+        else:
+            s.apply(command)
 
-    def _do(self, op: Any) -> str | None:
+    def _do(self, msg) -> str | None:
         try:
-            if op == "pause":
-                self.loop.paused = True
-            elif op == "resume":
-                self.loop.paused = False
-            elif op == "stop":
+            if isinstance(msg, Apply):
+                self.apply(msg.command)
+            elif isinstance(msg, (Pause, Resume)):
+                self.loop.paused = isinstance(msg, Pause)
+            elif isinstance(msg, Stop):
                 self.loop.stopping.set()
-            elif op == "start_log":
-                self.session.start_log()
-            elif op == "stop_log":
-                self._stopped_log = self.session.stop_log() or []
-            else:
-                self.session.apply(op)
+            elif not isinstance(msg, TakeCheckpoint):  # answered with the state: the checkpoint
+                return f"unknown message {type(msg).__name__}"
         except Exception as exc:  # noqa: BLE001 - say what failed, keep the loop running
-            return f"{getattr(op, 'op', op)} failed: {type(exc).__name__}: {exc}"
+            what = getattr(getattr(msg, "command", None), "op", type(msg).__name__)
+            return f"{what} failed: {type(exc).__name__}: {exc}"
         return None
 
 
-def child_main(conn, scene: dict, initial: Sequence[Command], snapshot_period: float,
-               checkpoint: dict | None, paused: bool, priority: int, ring: tuple[str, int, int] | None = None,
-               log: bool = False, ring_signal=None) -> None:
-    """The child process: the session (restored from ``checkpoint`` if given, then the
-    commands ``initial``, logged when ``log``: a recording goes on), stepped in real time,
-    writing its period rows to the parent's ring ``ring`` (name, row size, capacity) and
-    signalling them on ``ring_signal`` (the write end of the ring's commit pipe, a Connection). Ctrl-C in a terminal reaches the whole process
-    group; the parent stops the child (or the child ends when the pipe closes), so the child
-    ignores it."""
+def resimulate(session: Session, history: tuple) -> None:
+    """Make again what a dead control process made after its last checkpoint (``Launch``):
+    ints are steps, commands are applied and counted, a Step command is only counted (its
+    steps are the ints after it)."""
+    for item in history:
+        if type(item) is int:
+            session.step(item)
+            continue
+        session.commands += 1
+        if not isinstance(item, Step):
+            session.apply(item)
+
+
+def child_main(conn, launch: Launch, ring_signal=None) -> None:
+    """The control process: the session of ``launch`` (restored, re-simulated), stepped in
+    real time, writing its rows to the parent's ring and signalling them on ``ring_signal``
+    (the write end of the ring's commit pipe, a Connection). Ctrl-C in a terminal reaches the
+    whole process group; the parent stops the child (or the child ends when the pipe
+    closes), so the child ignores it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        session = Session(parse_scene(scene, "control process"))
-        if checkpoint is not None:
-            session.restore(checkpoint)
-        if log:
-            session.start_log()
-        for c in initial:
-            session.apply(c)
-        rows = None if ring is None else PeriodRing.attach(*ring, signal=None if ring_signal is None else ring_signal.fileno())
-        ChildLoop(session, conn, snapshot_period, paused, priority, rows).loop.run()
+        session = Session(parse_scene(launch.scene, "control process"))
+        if launch.start is not None:
+            session.restore(launch.start.checkpoint)
+        session.commands = launch.start.commands if launch.start is not None else launch.commands
+        resimulate(session, launch.history)
+        r = launch.ring
+        ring = PeriodRing.attach(r.name, r.size, r.capacity, signal=None if ring_signal is None else ring_signal.fileno())
+        ChildLoop(session, conn, ring, launch.paused, launch.priority).begin(launch.pending)
     except (BrokenPipeError, EOFError, ConnectionError):  # the parent went away
         pass
     except Exception as exc:
         try:
-            conn.send(("crash", f"{type(exc).__name__}: {exc}"))
+            conn.send(Crashed(f"{type(exc).__name__}: {exc}"))
         finally:
             raise SystemExit(1) from None

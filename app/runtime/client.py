@@ -18,6 +18,7 @@ from ..sim.scene import Scene
 from ..sim.snapshot import Snapshot
 from .inputlog import LogTake
 from .loop import LoopStats
+from .protocol import State
 from .stream import PeriodRing
 
 
@@ -56,20 +57,21 @@ class ControlLoop(Protocol):
     ``scene`` and ``rig`` are static (the robots, for drawing them). ``apply`` hands over a
     command: a master pose is applied before the next period; any other command has been
     applied when ``apply`` returns, and ``snapshot`` shows its effect. ``snapshot`` is the
-    latest published state (at least 30 Hz while running). The ``CommandMethods`` names
+    latest state (of the newest period row while running). The ``CommandMethods`` names
     (``set_master_pose`` ...) are on every implementation. While ``control().state`` is not
     ``running``, ``apply`` raises LoopUnavailable (a reset of a failed loop starts it again).
 
     ``start_log`` / ``take_log`` / ``stop_log``: the input log of a recording (``inputlog``):
-    the checkpoint it starts from, then the commands piece by piece with the step they cover;
-    a reset or ``stop`` ends it.
+    the State it starts from (checkpoint, command count, ring position), then the commands
+    applied since, piece by piece (each period row's ``commands`` says which came before its
+    step); a reset or ``stop`` ends it at a ring position.
     """
 
     scene: Scene
     rig: Rig
     realtime: bool  # steps by itself at dt (False: only when stepped)
     period_layout: PeriodLayout  # the fields of a period row
-    period_ring: PeriodRing  # every period's row while it has a reader (``period_ring.reader()``)
+    period_ring: PeriodRing  # every period's row (``period_ring.reader()``)
 
     def apply(self, command: Command) -> None: ...
 
@@ -90,7 +92,7 @@ class ControlLoop(Protocol):
 
     def stop(self) -> None: ...
 
-    def start_log(self) -> dict: ...
+    def start_log(self) -> State: ...
 
     def take_log(self) -> LogTake: ...
 

@@ -1,17 +1,22 @@
-"""The input log of a control loop while it is recorded: which commands, up to which step.
+"""What a control loop was given, and when: the journal of its commands and the input log of a recording.
 
-A recording holds the period rows of steps s0+1 .. s_end and the commands that made them
-(``Session.start_log``: the checkpoint at step s0, then every command and step). Rows reach
-the recorder through the period ring and commands through the loop, so the recorder needs
-to know how far the commands it has cover the rows: ``LogTake.confirmed`` is the step up
-to which every command has been handed over. A row of a later step may still change: a
-supervised control process that dies restarts from its last checkpoint (``confirmed``) and
-makes the steps after it again, and the rows the dead one made after it are not part of the
-history (nor are the commands it applied after it, which never reached the parent).
+Every command a loop applies gets a number in its ``Journal``, in the order applied (the
+process loop numbers them as it sends them down its pipe, which the child applies in that
+order). The session counts them too (``Session.commands``), and every period row carries the
+count (``commands``): row k's count says which commands came before step k. So the rows and
+the journal together are the whole input history, exactly: which command, before which step.
 
-The log ends when the recording stops, when the session is reset (a recording is of one run
-from one start) and when the loop stops; ``ended`` says why, and ``ring_end`` is the ring's
-count at that moment: rows written after it (of the reset session) are not part of it.
+Two things are made of it. A restart (``history``): the commands and steps between the last
+checkpoint and the last row, re-simulated by the new control process so that it continues
+from the last row readers saw. A recording's input log (``EventLog``): the checkpoint it
+starts from (``protocol.State``), then every command with the step it was applied at and
+the steps between, as ``replay_check`` re-simulates them: ``{"step": s, **command.to_json()}``
+and ``{"op": "step", "n": k}``. A ``Step`` command is not an event of its own there: its
+steps are rows like the others.
+
+``InputLog`` is a loop's side of a recording's log: the journal from its start on, handed
+over piece by piece (``take``), until it ends (the recording stopped, a reset, the loop
+stopped) at a ring position (``ring_end``): rows from there on are not part of it.
 """
 
 from __future__ import annotations
@@ -19,36 +24,83 @@ from __future__ import annotations
 import threading
 from dataclasses import dataclass, field
 
-from ..sim.session import Session
+import numpy as np
+
+from ..sim.commands import Command, Step
+from ..sim.period import PeriodLayout
+from .protocol import State
+
+
+class Journal:
+    """The commands applied so far, numbered from 0; those before ``trim``'s mark are dropped."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._base = 0
+        self._items: list[Command] = []
+
+    @property
+    def count(self) -> int:
+        return self._base + len(self._items)
+
+    def add(self, command: Command) -> int:
+        """Number ``command`` (the next one applied); its index."""
+        with self._lock:
+            self._items.append(command)
+            return self._base + len(self._items) - 1
+
+    def between(self, a: int, b: int) -> list[Command]:
+        """Commands a .. b - 1 (KeyError if some were trimmed)."""
+        with self._lock:
+            if a < self._base:
+                raise KeyError(f"commands before {self._base} were dropped (asked from {a})")
+            return self._items[a - self._base:b - self._base]
+
+    def trim(self, keep_from: int) -> None:
+        """Drop the commands before ``keep_from`` (no restart or log needs them)."""
+        with self._lock:
+            k = max(0, min(keep_from - self._base, len(self._items)))
+            del self._items[:k]
+            self._base += k
+
+
+def history(layout: PeriodLayout, rows: np.ndarray, start: State, journal: Journal) -> tuple[tuple, int]:
+    """What a restart from ``start`` re-simulates to reach the last of ``rows`` (the rows
+    written since ``start``, in order): ``protocol.Launch.history`` items, and the count of
+    commands it covers (the later ones are still to apply)."""
+    counts = layout.field(rows, "commands")[:, 0].astype(np.int64).tolist()
+    items: list = []
+    applied = start.commands
+    for c in counts:
+        if c > applied:
+            items += journal.between(applied, c)
+            applied = c
+        if items and type(items[-1]) is int:
+            items[-1] += 1
+        else:
+            items.append(1)
+    return tuple(items), applied
 
 
 @dataclass
 class LogTake:
-    """Commands handed over since the last take (``Session.start_log``'s event dicts), the
-    step they cover, and, once the log has ended, why and the ring count it ended at."""
+    """Commands handed over since the last take (index -> command) and, once the log has
+    ended, why and the ring position it ended at."""
 
-    events: list[dict] = field(default_factory=list)
-    confirmed: int = 0
+    commands: dict[int, Command] = field(default_factory=dict)
     ended: str | None = None
     ring_end: int | None = None
 
 
 class InputLog:
-    """The commands of a loop's log as they arrive (from another thread or process)."""
+    """A recording's log on a loop's journal, from ``start`` on (module docstring)."""
 
-    def __init__(self, start_step: int):
+    def __init__(self, journal: Journal, start: State):
+        self.journal, self.start = journal, start
         self._lock = threading.Lock()
-        self._events: list[dict] = []
-        self._confirmed = start_step
+        self.taken = start.commands
         self.ended: str | None = None
         self._ring_end: int | None = None
-
-    def add(self, events: list[dict], steps: int) -> None:
-        """Commands through step ``steps`` (ignored once the log has ended)."""
-        with self._lock:
-            if self.ended is None:
-                self._events += events
-                self._confirmed = steps
 
     def end(self, reason: str, ring_count: int) -> None:
         with self._lock:
@@ -57,41 +109,37 @@ class InputLog:
 
     def take(self) -> LogTake:
         with self._lock:
-            out, self._events = self._events, []
-            return LogTake(out, self._confirmed, self.ended, self._ring_end)
+            end = self.journal.count
+            out = dict(zip(range(self.taken, end), self.journal.between(self.taken, end)))
+            self.taken = end
+            return LogTake(out, self.ended, self._ring_end)
 
 
-class SessionLog:
-    """The log of a Session in this process (``SteppedLoop``, ``ThreadLoop``): its period rows
-    are written under the session's lock, so every step logged has its row in the ring."""
+class EventLog:
+    """The events of a recording's input log, made from its rows and the commands before
+    them (module docstring); ``add`` rows in order, each with its commands known."""
 
-    def __init__(self, session: Session, ring):
-        self.session, self.ring = session, ring
-        self.log: InputLog | None = None
+    def __init__(self, layout: PeriodLayout, start: State):
+        self.events: list[dict] = []
+        self.applied, self.steps = start.commands, start.steps
+        self._commands: dict[int, Command] = {}
+        self._at = layout.slices["commands"].start, layout.slices["steps"].start
 
-    def start(self) -> dict:
-        with self.session.lock:
-            if self.log is not None and self.log.ended is None:
-                raise RuntimeError("the input log is already being recorded")
-            start = self.session.start_log()
-            self.log = InputLog(start["steps"])
-            return start
+    def known(self, commands: dict[int, Command]) -> None:
+        self._commands.update(commands)
 
-    def take(self) -> LogTake:
-        if self.log is None:
-            raise RuntimeError("no input log was started")
-        with self.session.lock:
-            if self.log.ended is None:
-                self.log.add(self.session.take_log() or [], self.session.steps)
-        return self.log.take()
-
-    def end(self, reason: str) -> None:
-        """End the log now (before a reset, or when the loop stops)."""
-        with self.session.lock:
-            if self.log is not None and self.log.ended is None:
-                self.log.add(self.session.stop_log() or [], self.session.steps)
-                self.log.end(reason, self.ring.count)
-
-    def stop(self) -> LogTake:
-        self.end("the recording was stopped")
-        return self.take()
+    def add(self, rows: np.ndarray) -> None:
+        """The commands before each row's step, then the step."""
+        ci, si = self._at
+        for c, s in zip(rows[:, ci].astype(np.int64).tolist(), rows[:, si].astype(np.int64).tolist()):
+            for j in range(self.applied, c):
+                cmd = self._commands.pop(j)
+                if not isinstance(cmd, Step):
+                    self.events.append({"step": self.steps, **cmd.to_json()})
+            self.applied = max(self.applied, c)
+            last = self.events[-1] if self.events else None
+            if last is not None and last["op"] == "step":
+                last["n"] += 1
+            else:
+                self.events.append({"step": self.steps, "op": "step", "n": 1})
+            self.steps = s

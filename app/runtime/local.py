@@ -1,17 +1,25 @@
 """Control loops in this process: a session that moves only when stepped, and one stepped in
-real time by a thread of its own."""
+real time by a thread of its own.
+
+Both number the commands they apply in a journal (``inputlog``) and write every step's row
+to their period ring, as the control process does: a recording reads them the same way.
+"""
 
 from __future__ import annotations
 
 import sys
 import threading
 
-from ..sim.commands import Command, CommandMethods, Reset, SetMasterPose, step
+import numpy as np
+
+from ..sim.commands import Command, CommandMethods, Reset, Step, step
 from ..sim.session import Session
 from ..sim.snapshot import Snapshot
 from .client import ControlStatus, LoopUnavailable
-from .inputlog import LogTake, SessionLog
+from .inputlog import InputLog, Journal, LogTake
 from .loop import LoopStats, RealtimeLoop
+from .protocol import State, row_bytes
+from .readout import LatestSnapshot, Readout
 from .stream import PeriodRing
 
 SWITCH_INTERVAL = 0.0002
@@ -30,38 +38,80 @@ class SteppedLoop(CommandMethods):
         self.scene, self.rig = session.scene, session.rig
         self.period_layout = session.period_layout
         self.period_ring = PeriodRing(self.period_layout.size)
-        self._input_log = SessionLog(session, self.period_ring)
+        self.journal = Journal()
+        self._input_log: InputLog | None = None
+        self._row = np.empty(self.period_layout.size)
 
     def apply(self, command: Command) -> None:
-        self._before(command)
-        self.session.apply(command)
-
-    def _before(self, command: Command) -> None:
+        """Apply ``command`` under the session's lock, numbered in the journal (a Step makes
+        its periods with their rows)."""
         if isinstance(command, Reset):
-            self._input_log.end("the session was reset")
+            self._end_log("the session was reset")
+        s = self.session
+        with s.lock:
+            self.journal.add(command)
+            s.commands += 1
+            if isinstance(command, Step):
+                for _ in range(command.n):
+                    self._period()
+            else:
+                s.apply(command)
+            self._applied(command)
+            if not self._logging():
+                self.journal.trim(self.journal.count)
 
-    def start_log(self) -> dict:
-        """Log every command from now on (a recording); the checkpoint the log starts from."""
-        return self._input_log.start()
+    def _applied(self, command: Command) -> None:
+        """After a command, still under the session's lock."""
 
-    def take_log(self) -> LogTake:
-        return self._input_log.take()
-
-    def stop_log(self) -> LogTake:
-        return self._input_log.stop()
+    def _period(self) -> None:
+        s = self.session
+        s.step(1)
+        s.period_row(self.period_ring.slot())
+        self.period_ring.commit()
 
     def step(self, n: int = 1) -> None:
-        """n control periods (each one's row to the ring while it has readers)."""
-        if not self.period_ring.wanted:
-            self.session.step(n)
-            return
+        """n control periods, each one's row to the ring."""
         step(n)  # checked first: all or nothing
         with self.session.lock:
             for _ in range(n):
-                self.session.step(1)
-                self.session.period_row(self.period_ring.slot())
-                self.period_ring.commit()
+                self._period()
 
+    def state(self) -> State:
+        """The session now: its checkpoint, its row, the commands applied and the ring's count."""
+        s = self.session
+        with s.lock:
+            s.period_row(self._row)
+            return State(s.checkpoint(), row_bytes(self._row), s.commands, self.period_ring.count)
+
+    # ------------------------------------------------------------------ input log
+    def _logging(self) -> bool:
+        return self._input_log is not None and self._input_log.ended is None
+
+    def start_log(self) -> State:
+        """Log every command from now on (a recording); the state the log starts from."""
+        with self.session.lock:
+            if self._logging():
+                raise RuntimeError("the input log is already being recorded")
+            start = self.state()
+            self._input_log = InputLog(self.journal, start)
+            return start
+
+    def take_log(self) -> LogTake:
+        if self._input_log is None:
+            raise RuntimeError("no input log was started")
+        return self._input_log.take()
+
+    def stop_log(self) -> LogTake:
+        self._end_log("the recording was stopped")
+        return self.take_log()
+
+    def _end_log(self, reason: str) -> None:
+        """End the log at the rows written so far (under the lock: no step in between)."""
+        with self.session.lock:
+            if self._input_log is not None:
+                self._input_log.end(reason, self.period_ring.count)
+
+    # ------------------------------------------------------------------ ControlLoop
     def snapshot(self) -> Snapshot:
         return self.session.snapshot()
 
@@ -86,23 +136,24 @@ class SteppedLoop(CommandMethods):
 
     def stop(self) -> None:
         """Nothing runs (a log being recorded ends); the period ring's signal pipe is closed."""
-        self._input_log.end("the session's control loop stopped")
+        self._end_log("the session's control loop stopped")
         self.period_ring.close()
 
 
 class ThreadLoop(SteppedLoop):
     """The session stepped at dt by a daemon thread (``RealtimeLoop``); inputs are applied
-    under the session's lock between two periods. If a step raises, the thread ends and the
-    loop is ``failed`` until a reset, which starts a new thread."""
+    under the session's lock between two periods. Snapshots are read from the rows as the
+    process loop's are (``readout``), in the reader's thread. If a step raises, the thread
+    ends and the loop is ``failed`` until a reset, which starts a new thread."""
 
     realtime = True
 
-    def __init__(self, session: Session, snapshot_period: float = 1.0 / 60.0):
+    def __init__(self, session: Session):
         super().__init__(session)
-        self.snapshot_period = snapshot_period
         self._loop = self._realtime_loop()
         self._wake = threading.Event()
-        self._snapshot = session.snapshot()
+        self._latest = LatestSnapshot(Readout(self.scene, self.rig, self.period_layout), self.period_ring)
+        self._latest.state = self.state()
         self._thread: threading.Thread | None = None
 
     def start(self) -> ThreadLoop:
@@ -113,7 +164,7 @@ class ThreadLoop(SteppedLoop):
         return self
 
     def stop(self) -> None:
-        self._input_log.end("the session's control loop stopped")
+        self._end_log("the session's control loop stopped")
         self._loop.stopping.set()
         self._wake.set()
         if self._thread is not None:
@@ -126,17 +177,18 @@ class ThreadLoop(SteppedLoop):
         if status.state == "failed" and not isinstance(command, Reset):
             raise LoopUnavailable(f"the control loop of {self.scene.id!r} failed: {status.last_error}; "
                                   "a reset starts it again from the scene's start", status, None)
-        self._before(command)
-        self.session.apply(command)
-        if not isinstance(command, SetMasterPose):
-            self._publish(self.session.snapshot())
+        super().apply(command)
         if status.state == "failed":
             self._loop = self._realtime_loop()
             self._thread = None
             self.start()
 
+    def _applied(self, command: Command) -> None:
+        if command.op != "pose":  # the slow state changed: snapshots read it from here on
+            self._latest.state = self.state()
+
     def _realtime_loop(self) -> RealtimeLoop:
-        return RealtimeLoop(self.session, self._inbox, self._publish, self.snapshot_period, ring=self.period_ring)
+        return RealtimeLoop(self.session, self._inbox, self.period_ring)
 
     def control(self) -> ControlStatus:
         if self._thread is not None and not self._thread.is_alive() and self._loop.error is not None:
@@ -144,7 +196,10 @@ class ThreadLoop(SteppedLoop):
         return ControlStatus()
 
     def snapshot(self) -> Snapshot:
-        return self._snapshot if self._thread is not None else self.session.snapshot()
+        if self._thread is None:
+            return self.session.snapshot()
+        self._latest.failure = self._loop.failure
+        return self._latest.snapshot()
 
     def stats(self) -> LoopStats:
         return self._loop.stats()
@@ -163,6 +218,3 @@ class ThreadLoop(SteppedLoop):
     def _inbox(self, timeout: float) -> None:
         if timeout > 0.0 and self._wake.wait(timeout):
             self._wake.clear()
-
-    def _publish(self, snapshot: Snapshot) -> None:
-        self._snapshot = snapshot

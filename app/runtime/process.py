@@ -1,39 +1,25 @@
 """A session's control loop in a process of its own, supervised, behind ``ControlLoop``.
 
 In the server's process the control thread would share the GIL with the web server, viser and
-the render threads; alone in a child process it keeps its 1 ms periods. The parent keeps only
-what is static (``scene``, ``rig``: the robots, for drawing) and the child's latest snapshot,
-stats and checkpoint; it never runs a Session of its own.
+the render threads; alone in a child process it keeps its 1 ms periods. The child steps and
+writes every period's row to the shared period ring, nothing more; the parent keeps what is
+static (``scene``, ``rig``), the journal of the commands it sent (``inputlog.Journal``) and
+the child's latest ``State`` (a checkpoint and its row: with every answer, and every
+``child.CHECKPOINT_PERIOD`` s), and builds snapshots from the rows (``readout``) when asked.
+It never steps a Session of its own. The messages are ``protocol``'s.
 
-Supervision. With every snapshot the child sends a checkpoint of the session
-(``Session.checkpoint``: everything a step depends on, bit for bit) one step after it (the
-step that measured the snapshot's constraint states). When the child
-dies (killed, crashed, or silent for ``HANG_AFTER`` s) the parent starts a new one from the
-last checkpoint and sends again the latest pose of each master. The robots continue from the
-state everyone last saw: nothing jumps back, and no published step is integrated twice (the
-steps the dead child made after its last snapshot were never shown and are dropped).
+Supervision. When the child dies (killed, crashed, or silent for ``HANG_AFTER`` s) the parent
+starts a new one from the last State, with the history since: the commands it sent and, from
+the rows' command counts, the step each came before (``inputlog.history``). The new child
+re-simulates that history up to the last row written (the same inputs give the same q bit
+for bit), applies the commands no row covers yet, and continues: the ring's steps go on
+consecutively, nothing jumps back, no step is lost or made twice, no command lost or applied
+twice (a command being answered when the child died is answered once its successor runs).
 ``MAX_CRASHES`` deaths within ``CRASH_WINDOW`` s mark the loop ``failed``; a reset starts it
 again from the scene's start. While it is not running, commands raise LoopUnavailable.
 
-Control processes are forked by a fork server whose preload (``warm``) has imported the
-session and loaded the compiled kernels, so a restart takes ~0.1 s (a spawned interpreter
-needs seconds to import them).
-
-The pipe (the parent has threads, so a child is never forked from it):
-
-* parent -> child: ``(rid, command)``, a ``commands.Command`` or "pause", "resume", "stop".
-  rid 0 (master poses, 20 Hz and up) is not answered; any other rid is answered once the
-  child has applied it, between two control periods.
-* child -> parent: ``("state", snapshot, stats, checkpoint, log)`` at the snapshot rate, sent
-  at the start of the period after the one that completed the snapshot, before any input is
-  applied (so the checkpoint is the state one step after the snapshot's, and no period
-  carries two of the costs);
-  ``("answer", rid, error, snapshot, stats, checkpoint, log)`` with the state after the
-  command. ``log``: while an input log is recorded (``start_log``), the commands applied
-  since the last message, up to the checkpoint's step (None otherwise; see ``inputlog``);
-  ``("beat", stats)`` every ``BEAT_PERIOD`` s when nothing else was sent (paused);
-  ``("error", text)`` for an unanswered command that failed; ``("crash", text)`` before the
-  child exits on an exception.
+Control processes are forked by a supervised, warm fork server (``forkserver``), so a
+restart takes ~0.1 s, also after the fork server itself died.
 """
 
 from __future__ import annotations
@@ -41,25 +27,28 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import logging
-import multiprocessing as mp
 import os
 import signal
 import threading
 import time
 from collections import deque
 from collections.abc import Sequence
-from typing import Any
 
-from ..sim.commands import Command, CommandMethods, Reset, SetMasterPose
-from ..sim.period import PeriodLayout
+from ..sim.commands import Command, CommandMethods, Reset
 from ..sim.errors import InputError
+from ..sim.period import PeriodLayout
 from ..sim.rig import Rig
 from ..sim.scene import Scene
 from ..sim.snapshot import Snapshot
+from . import forkserver
 from .child import child_main
 from .client import ControlStatus, LoopUnavailable
-from .inputlog import InputLog, LogTake
-from .loop import LoopStats, priority_wanted
+from .forkserver import control_context
+from .inputlog import InputLog, Journal, LogTake, history
+from .loop import LoopStats, priority_wanted, stats_of
+from .protocol import (Answer, Apply, Beat, Checkpointed, CommandFailed, Crashed, Launch, Pause, Ready, Resume,
+                       RingSpec, State, Stop, TakeCheckpoint, Timing)
+from .readout import LatestSnapshot, Readout
 from .stream import PeriodRing
 
 log = logging.getLogger("vfi_teleop.control")
@@ -71,26 +60,12 @@ STALE_AFTER = 0.5  # s: stats older than this report rate 0
 MAX_CRASHES = 3
 CRASH_WINDOW = 60.0  # s
 RETRY_AFTER = 1.0  # s: what a command refused during a restart is told
-_context: Any = None
 
-
-def control_context():
-    """The multiprocessing context of control processes: the fork server, preloaded with
-    ``warm`` (spawn where the platform has no fork server)."""
-    global _context
-    if _context is None:
-        if "forkserver" in mp.get_all_start_methods():
-            ctx = mp.get_context("forkserver")
-            ctx.set_forkserver_preload([f"{__package__}.warm"])
-        else:  # pragma: no cover - Windows
-            ctx = mp.get_context("spawn")
-        _context = ctx
-    return _context
+__all__ = ["ProcessLoop", "control_context"]
 
 
 def _exit_reason(proc) -> str:
-    proc.join(1.0)
-    code = proc.exitcode
+    code = forkserver.exit_status(proc)
     if code is None:
         return "closed its pipe"
     if code < 0:
@@ -101,12 +76,23 @@ def _exit_reason(proc) -> str:
     return f"exited with code {code}"
 
 
+class _Ask:
+    """A command or loop operation waiting for its answer."""
+
+    def __init__(self, index: int | None):
+        self.index = index  # its number in the journal (None: not a command)
+        self.done = threading.Event()
+        self.answered = False
+        self.error: str | None = None
+        self.state: State | None = None
+
+
 class ProcessLoop(CommandMethods):
     """``ControlLoop`` with the session in a supervised child process; see the module docstring."""
 
     realtime = True
 
-    def __init__(self, scene: Scene, initial: Sequence[Command] = (), snapshot_period: float = 1.0 / 60.0):
+    def __init__(self, scene: Scene, initial: Sequence[Command] = ()):
         self.scene, self.rig = scene, Rig(scene)
         self.period_layout = PeriodLayout.for_scene(scene, self.rig.robots)
         # every child writes here, restarts too; each commit signalled on a pipe whose write end the child gets
@@ -114,39 +100,41 @@ class ProcessLoop(CommandMethods):
         for c in self._signal:
             os.set_blocking(c.fileno(), False)
         self.period_ring = PeriodRing.shared(self.period_layout.size, signal_fd=self._signal[0].fileno())
-        self.snapshot_period = snapshot_period
         self.command_error: str | None = None  # the last unanswered command that failed
+        self.journal = Journal()
+        self._latest = LatestSnapshot(Readout(scene, self.rig, self.period_layout), self.period_ring)
         self._initial = list(initial)
-        self._snapshot: Snapshot | None = None
-        self._stats = LoopStats()
-        self._checkpoint: dict | None = None
+        self._state: State | None = None
+        self._timing = Timing()
         self._heard = time.monotonic()
         self._proc = self._conn = None
         self._lock = threading.RLock()  # status, answers, pipe replacement
-        self._send_lock = threading.Lock()
+        self._send_lock = threading.Lock()  # the journal's order is the pipe's
         self._ids = itertools.count(1)
-        self._answers: dict[int, list] = {}
+        self._asks: dict[int, _Ask] = {}
         self._status = ControlStatus()
         self._crashes: deque[float] = deque()
         self._crash_text: str | None = None
-        self._poses: dict[str, SetMasterPose] = {}  # the latest pose sent per master since the last reset
         self._fresh: list[Command] | None = None  # the next start is from the scene's start with these
         self._revive = threading.Event()  # a reset of a failed loop, or stop
         self._running = threading.Condition(self._lock)
         self._stopping = False
         self._supervisor: threading.Thread | None = None
         self._input_log: InputLog | None = None
+        self.restart_seconds: float | None = None  # the last restart: from the death noticed to running
 
     # ------------------------------------------------------------------ ControlLoop
     def start(self) -> ProcessLoop:
         """Start the child, wait for its first state, and supervise it."""
         if self._supervisor is not None:
             return self
-        self._launch(self._initial, None, False)
+        self._launch(Launch(self.scene.model_dump(), self._ring_spec(), pending=self._journaled(self._initial),
+                            priority=priority_wanted()))
         self._status = ControlStatus(pid=self._proc.pid)
         self._supervisor = threading.Thread(target=self._supervise, name=f"control-supervisor-{self.scene.id}",
                                             daemon=True)
         self._supervisor.start()
+        forkserver.supervise()
         return self
 
     def stop(self) -> None:
@@ -156,16 +144,16 @@ class ProcessLoop(CommandMethods):
         self._stopping = True
         self._revive.set()
         try:
-            self._ask("stop", timeout=5.0)
+            self._ask(Stop, timeout=5.0)
         except (InputError, LoopUnavailable):
             pass
         self._supervisor.join(10.0)
         self._supervisor = None
         proc = self._proc  # the last child, also one started while stopping
         if proc is not None:
-            proc.join(5.0)
-            if proc.is_alive():
-                proc.kill()
+            if forkserver.exit_status(proc, 5.0) is None:
+                forkserver.kill(proc)
+                forkserver.exit_status(proc, 1.0)
         self.period_ring.close(unlink=True)
         for c in self._signal:
             c.close()
@@ -175,21 +163,19 @@ class ProcessLoop(CommandMethods):
             self._end_log("the session was reset")
         if isinstance(command, Reset) and self._status.state == "failed":
             self._start_fresh(command)
-        elif isinstance(command, SetMasterPose):
-            # a restart resends the pose only: the clutch and jaw of a device sample are in the checkpoint
-            plain = command.jaw is None and command.clutch is None
-            self._poses[command.name] = command if plain else dataclasses.replace(command, jaw=None, clutch=None)
-            self._send(0, command)
+        elif command.op == "pose":
+            self._send(Apply(command), command)  # a master pose is not answered
         else:
-            if isinstance(command, Reset):
-                self._poses.clear()
-            self._ask(command)
+            self._ask(Apply, command)
 
     def snapshot(self) -> Snapshot:
-        return self._snapshot
+        """The latest state: the newest row the child wrote, with the slow state of its last answer."""
+        return self._latest.snapshot()
 
     def stats(self) -> LoopStats:
-        st = self._stats
+        row = self.period_ring.latest(1)
+        failed = int(self.period_layout.scalar(row[0], "failed_solves")) if len(row) else 0
+        st = stats_of(self._timing, time.perf_counter(), failed)
         if self._status.state != "running" or st.paused or time.monotonic() - self._heard > STALE_AFTER:
             st = dataclasses.replace(st, rate_hz=0.0)
         return st
@@ -199,30 +185,27 @@ class ProcessLoop(CommandMethods):
 
     @property
     def paused(self) -> bool:
-        return self._stats.paused
+        return self._timing.paused
 
     def pause(self) -> None:
-        self._ask("pause")
+        self._ask(Pause)
 
     def resume(self) -> None:
-        self._ask("resume")
+        self._ask(Resume)
 
     @property
     def pid(self) -> int | None:
         return self._status.pid
 
     # ------------------------------------------------------------------ input log
-    def start_log(self) -> dict:
-        """Log every command in the child from now on (a recording); the checkpoint it starts from."""
+    def start_log(self) -> State:
+        """Log every command from now on (a recording); the state the log starts from."""
         with self._lock:
             if self._input_log is not None and self._input_log.ended is None:
                 raise RuntimeError("the input log is already being recorded")
-            log = self._input_log = InputLog(-1)  # takes the commands of the answer on
-        try:
-            start = self._ask("start_log")
-        except BaseException:
-            log.end("it did not start", self.period_ring.count)
-            raise
+        start = self._ask(TakeCheckpoint)
+        with self._lock:
+            self._input_log = InputLog(self.journal, start)
         return start
 
     def take_log(self) -> LogTake:
@@ -235,28 +218,26 @@ class ProcessLoop(CommandMethods):
         return self.take_log()
 
     def _end_log(self, reason: str) -> None:
-        """The child's last commands (or, while it is down, those up to the last checkpoint),
-        then the log ends."""
-        log = self._input_log
-        if log is None or log.ended is not None:
-            return
-        try:
-            self._ask("stop_log", timeout=5.0)
-        except (InputError, LoopUnavailable):
-            pass
-        log.end(reason, self.period_ring.count)
+        """End the log at the rows written so far (the journal holds every command before them)."""
+        lg = self._input_log
+        if lg is not None:
+            lg.end(reason, self.period_ring.count)
 
     # ------------------------------------------------------------------ starting
-    def _launch(self, initial: Sequence[Command], checkpoint: dict | None, paused: bool) -> None:
-        """Fork a child (from ``checkpoint`` if given, then ``initial``) and wait for its first state."""
+    def _ring_spec(self) -> RingSpec:
+        return RingSpec(self.period_ring.name, self.period_ring.size, self.period_ring.capacity)
+
+    def _journaled(self, commands: Sequence[Command]) -> tuple[Command, ...]:
+        for c in commands:
+            self.journal.add(c)
+        return tuple(commands)
+
+    def _launch(self, launch: Launch) -> None:
+        """Fork a child for ``launch`` and wait until it runs."""
         ctx = control_context()
         conn, child = ctx.Pipe()
         proc = ctx.Process(target=child_main, name=f"control-{self.scene.id}", daemon=True,
-                           args=(child, self.scene.model_dump(), list(initial), self.snapshot_period, checkpoint,
-                                 paused, priority_wanted(),
-                                 (self.period_ring.name, self.period_ring.size, self.period_ring.capacity),
-                                 self._input_log is not None and self._input_log.ended is None,
-                                 self._signal[1]))
+                           args=(child, launch, self._signal[1]))
         proc.start()
         child.close()
         answered = conn.poll(START_TIMEOUT)
@@ -264,19 +245,21 @@ class ProcessLoop(CommandMethods):
             msg = conn.recv() if answered else None
         except (EOFError, OSError):
             msg = None
-        if msg is None or msg[0] != "state":
-            if msg is not None and msg[0] == "crash":
-                why = msg[1]
+        if not isinstance(msg, Ready):
+            if isinstance(msg, Crashed):
+                why = msg.text
             else:
                 why = _exit_reason(proc) if answered else f"no state in {START_TIMEOUT:.0f} s"
-            proc.kill()
+            forkserver.kill(proc)
+            forkserver.exit_status(proc, 1.0)
             conn.close()
             raise RuntimeError(f"the control process of {self.scene.id!r} did not start ({why})")
         with self._lock:
             old = self._conn
             with self._send_lock:
                 self._proc, self._conn = proc, conn
-            self._take_state(*msg[1:5])
+            self._timing = msg.timing
+            self._take_state(msg.state)
         if old is not None:
             old.close()
 
@@ -285,7 +268,6 @@ class ProcessLoop(CommandMethods):
         with self._lock:
             self._fresh = [command]
             self._crashes.clear()
-            self._poses.clear()
             self._revive.set()
             self._running.wait_for(lambda: self._fresh is None or self._stopping, START_TIMEOUT)
         if self._status.state != "running":
@@ -297,15 +279,17 @@ class ProcessLoop(CommandMethods):
             reason = self._pump(self._conn, self._proc)
             if self._stopping:
                 return
+            t0 = time.monotonic()
             self._died(reason)
-            self._relaunch()
+            if self._relaunch():
+                self.restart_seconds = time.monotonic() - t0
 
     def _pump(self, conn, proc) -> str:
         """Read the child's messages until it dies; why it died."""
         while True:
             try:
                 if not conn.poll(HANG_AFTER):
-                    proc.kill()
+                    forkserver.kill(proc)
                     return f"did not answer for {HANG_AFTER:.0f} s and was killed"
                 msg = conn.recv()
             except (EOFError, OSError):
@@ -313,29 +297,43 @@ class ProcessLoop(CommandMethods):
                 return f"stopped on {text}" if text else _exit_reason(proc)
             self._receive(msg)
 
-    def _receive(self, msg: tuple) -> None:
-        kind = msg[0]
-        if kind == "state":
-            self._take_state(*msg[1:5])
-        elif kind == "answer":
-            _, rid, error, snap, stats, checkpoint, log = msg
-            self._take_state(snap, stats, checkpoint, log)
-            slot = self._answers.get(rid)
-            if slot is not None:
-                slot[1], slot[2] = error, checkpoint
-                slot[0].set()
-        elif kind == "beat":
-            self._stats, self._heard = msg[1], time.monotonic()
-        elif kind == "crash":
-            self._crash_text = msg[1]
-        else:
-            self.command_error = msg[1]
-
-    def _take_state(self, snap: Snapshot, stats: LoopStats, checkpoint: dict, log: list | None = None) -> None:
-        self._snapshot, self._stats, self._checkpoint = snap, stats, checkpoint
+    def _receive(self, msg) -> None:
         self._heard = time.monotonic()
-        if log is not None and self._input_log is not None:
-            self._input_log.add(log, checkpoint["steps"])
+        if isinstance(msg, Answer):
+            self._timing = msg.timing
+            self._take_state(msg.state)
+            self._settle(msg.rid, msg.error, msg.state)
+        elif isinstance(msg, Checkpointed):
+            self._take_state(msg.state)
+        elif isinstance(msg, Beat):
+            self._timing = msg.timing
+            self._latest.failure = msg.timing.failure
+        elif isinstance(msg, Crashed):
+            self._crash_text = msg.text
+        elif isinstance(msg, CommandFailed):
+            self.command_error = msg.text
+
+    def _take_state(self, state: State) -> None:
+        """The newest State: the restart's starting point and the snapshots' slow state; the
+        journal keeps the commands after it (and those a log has not taken yet)."""
+        self._state = self._latest.state = state
+        lg = self._input_log
+        keep = state.commands if lg is None or lg.ended is not None else min(state.commands, lg.taken)
+        self.journal.trim(keep)
+
+    def _settle(self, rid: int, error: str | None, state: State | None) -> None:
+        with self._lock:
+            ask = self._asks.get(rid)
+            if ask is not None:
+                ask.answered, ask.error, ask.state = True, error, state
+                ask.done.set()
+            self._latest.barrier = self._barrier()
+
+    def _barrier(self) -> int | None:
+        """Rows past the earliest command still unanswered are not read: its answer brings
+        the slow state they need."""
+        waiting = [a.index for a in self._asks.values() if a.index is not None and not a.answered]
+        return min(waiting) if waiting else None
 
     def _died(self, reason: str) -> None:
         now = time.monotonic()
@@ -349,13 +347,22 @@ class ProcessLoop(CommandMethods):
                 error += f" ({len(self._crashes)} times within {CRASH_WINDOW:.0f} s)"
             self._status = dataclasses.replace(self._status, state="failed" if failed else "restarting",
                                                last_error=error, pid=None)
-            for slot in self._answers.values():
-                slot[0].set()  # their commands may be lost: _ask says so
+            if failed:
+                self._release(None)
         log.warning("session loop %r: %s; %s", self.scene.id, error, "failed" if failed else "restarting")
 
-    def _relaunch(self) -> None:
-        """Start a new child: from the last checkpoint, or, after a reset of a failed loop, from
-        the scene's start. While failed, first wait for that reset."""
+    def _release(self, state: State | None) -> None:
+        """The waiting asks once a new child runs (``state``; None: the loop failed): their
+        commands are in its history or were applied by it; a loop operation (pause, resume)
+        may not have been, and says so."""
+        for a in self._asks.values():
+            if not a.answered:
+                a.answered, a.state = state is not None and a.index is not None, state
+                a.done.set()
+
+    def _relaunch(self) -> bool:
+        """Start a new child: from the last State and its history, or, after a reset of a
+        failed loop, from the scene's start. While failed, first wait for that reset."""
         while not self._stopping:
             fresh = self._fresh
             if self._status.state == "failed" and fresh is None:
@@ -363,10 +370,7 @@ class ProcessLoop(CommandMethods):
                 self._revive.clear()
                 continue
             try:
-                if fresh is not None:
-                    self._launch(fresh, None, False)
-                else:
-                    self._launch(self._unseen_poses(), self._checkpoint, self._stats.paused)
+                self._launch(self._fresh_launch(fresh) if fresh is not None else self._restart_launch())
             except (RuntimeError, OSError) as exc:
                 self._died(f"could not be restarted: {exc}")
                 if self._status.state == "failed":
@@ -375,15 +379,34 @@ class ProcessLoop(CommandMethods):
             with self._lock:
                 self._status = dataclasses.replace(self._status, state="running", restarts=self._status.restarts + 1,
                                                    pid=self._proc.pid)
+                self._release(self._state)
+                self._latest.barrier = self._barrier()
             self._settle_fresh()
-            return
+            return True
+        return False
 
-    def _unseen_poses(self) -> list[SetMasterPose]:
-        """The latest pose of each master that the last checkpoint does not hold already (sent
-        after it: the dead child applied it, its successor must too; the others would count twice)."""
-        held = (self._checkpoint or {}).get("masters", {})
-        return [c for n, c in self._poses.items()
-                if n not in held or (list(c.position), list(c.wxyz)) != (held[n]["position"], held[n]["wxyz"])]
+    def _fresh_launch(self, commands: list[Command]) -> Launch:
+        with self._send_lock:
+            base = self.journal.count
+            pending = self._journaled(commands)
+        return Launch(self.scene.model_dump(), self._ring_spec(), commands=base, pending=pending,
+                      priority=priority_wanted())
+
+    def _restart_launch(self) -> Launch:
+        """From the last State: the history up to the last row written, then the commands no
+        row covers yet (applied by the dead child after its last row, or never received)."""
+        base = self._state
+        with self.period_ring.reader(at=base.ring_count) as reader:
+            rows = reader.take()
+            lost = reader.lost
+        if lost:  # more rows than the ring holds since the last State: continue from it instead
+            log.warning("session loop %r: %d rows since the last checkpoint were overwritten; the restart "
+                        "repeats the steps after it", self.scene.id, lost)
+            rows = rows[:0]
+        past, covered = history(self.period_layout, rows, base, self.journal)
+        pending = tuple(self.journal.between(covered, self.journal.count))
+        return Launch(self.scene.model_dump(), self._ring_spec(), start=base, history=past, pending=pending,
+                      paused=self._timing.paused, priority=priority_wanted())
 
     def _settle_fresh(self) -> None:
         with self._lock:
@@ -399,36 +422,45 @@ class ProcessLoop(CommandMethods):
         return LoopUnavailable(f"the control loop of {self.scene.id!r} is restarting ({st.last_error}){doing}; "
                                f"try again in {RETRY_AFTER:.0f} s", st, RETRY_AFTER)
 
-    def _check(self, op: Any) -> None:
-        if self._stopping and op != "stop":
+    def _check(self, stopping_ok: bool = False) -> None:
+        if self._stopping and not stopping_ok:
             raise InputError(f"the control loop of {self.scene.id!r} was stopped")
         if self._status.state != "running":
             raise self._unavailable()
 
-    def _send(self, rid: int, op: Any) -> None:
-        self._check(op)
-        try:
-            with self._send_lock:
-                self._conn.send((rid, op))
-        except (BrokenPipeError, OSError):
-            raise self._unavailable() from None
+    def _send(self, msg, command: Command | None = None, ask: _Ask | None = None) -> None:
+        """Send ``msg``; a command is journaled in pipe order (the rows count it)."""
+        self._check(isinstance(msg, Stop))
+        with self._send_lock:
+            if command is not None:
+                index = self.journal.add(command)
+                if ask is not None:
+                    ask.index = index
+                    self._latest.barrier = self._barrier()
+            try:
+                self._conn.send(msg)
+            except (BrokenPipeError, OSError):
+                pass  # the child is dead: a journaled command is applied by its successor
 
-    def _ask(self, op: Any, timeout: float = ANSWER_TIMEOUT) -> dict:
-        """Send one command or loop operation and wait until the child has applied it; the
-        checkpoint of its answer (the state right after it)."""
+    def _ask(self, kind, command: Command | None = None, timeout: float = ANSWER_TIMEOUT) -> State:
+        """Send one command (``kind`` Apply) or loop operation and wait until the child has
+        applied it; the State of its answer (the state right after it)."""
         rid = next(self._ids)
+        ask = _Ask(None)
         with self._lock:
-            self._check(op)
-            slot = self._answers[rid] = [threading.Event(), False, None]  # False: no answer (yet)
+            self._check(kind is Stop)
+            self._asks[rid] = ask
         try:
-            self._send(rid, op)
-            if not slot[0].wait(timeout):
+            self._send(kind(command, rid) if command is not None else kind(rid), command, ask)
+            if not ask.done.wait(timeout):
                 raise InputError(f"the control process of {self.scene.id!r} did not answer in {timeout} s")
         finally:
             with self._lock:
-                self._answers.pop(rid, None)
-        if slot[1] is False:
-            raise self._unavailable(f"; {getattr(op, 'op', op)} may not have been applied")
-        if slot[1] is not None:
-            raise InputError(slot[1])
-        return slot[2]
+                self._asks.pop(rid, None)
+                self._latest.barrier = self._barrier()
+        if not ask.answered:
+            what = command.op if command is not None else kind.__name__.lower()
+            raise self._unavailable(f"; {what} may not have been applied")
+        if ask.error is not None:
+            raise InputError(ask.error)
+        return ask.state

@@ -1,17 +1,23 @@
 """Recording a control loop's periods to MCAP, in a thread of the server, off the control loop.
 
-The control loop (thread or process) writes every period's row to its period ring while the
-ring has a reader; a thread of its own copies new rows out of the ring every ``POLL`` s (so
-a flush that waits seconds for the disk cannot let the ring overrun), and the recorder's
-thread keeps those of the recording (steps after the start, subsampled to ``rate_hz`` by
-step, deterministically) and writes them (``mcap_writer``) once the input log covers them
-(``inputlog``: a control process that restarts from its checkpoint makes the steps after it
-again; its rows replace the dead one's). The file is flushed every ``FLUSH_PERIOD`` s, so it is a complete MCAP up to then.
+The control loop (thread or process) writes every period's row to its period ring; a thread
+of its own copies new rows out of the ring every ``POLL`` s (so a flush that waits seconds
+for the disk cannot let the ring overrun), and the recorder's thread makes the input log of
+them (``inputlog.EventLog``: each row's command count says which of the loop's journaled
+commands came before its step) and writes them (``mcap_writer``), subsampled to ``rate_hz``
+by step, deterministically. The rows and the log are made of the same rows, so the log
+covers exactly the rows written, whatever the machine's load: a restarted control process
+continues the ring's steps, and a recorder that falls behind writes late, never wrongly.
+The file is flushed every ``FLUSH_PERIOD`` s, so it is a complete MCAP up to then.
 
 It stops when asked, when the loop's log ends (a reset, the loop stopped), when the loop has
-failed, at the per-recording cap (``max_bytes``), when ``room()`` says there is no room
-(the store's total cap, a disk near full) or when the disk refuses a write; ``reason`` says
-which. The input log goes into the file as an attachment when it closes.
+failed, at the per-recording cap (``max_bytes``), when ``room()`` says there is no room (the
+store's total cap, a disk near full), when the disk refuses a write, or when rows were lost
+(the recorder more than a ring behind: the rows after the gap could not be logged exactly);
+``reason`` says which. A stop asked for writes the rows taken so far for at most
+``STOP_BUDGET`` s (a loaded machine may have left a backlog to encode; the rest is not
+recorded, and the end metadata counts it in ``rows_lost``), then closes the file with its
+input log: the stop returns with the file complete.
 """
 
 from __future__ import annotations
@@ -27,12 +33,14 @@ import numpy as np
 from ..sim.channels import ChannelSet, keep_step
 from ..sim.mcap_writer import DiskFull, RecordingWriter, end_metadata, input_log, iso, start_metadata
 from .client import ControlLoop
-from .inputlog import LogTake
+from .inputlog import EventLog, LogTake
 
 log = logging.getLogger("vfi_teleop.recorder")
 
 POLL = 0.05  # s between two takes of the ring (50 rows at 1 kHz; the ring holds 4 s)
 FLUSH_PERIOD = 0.5  # s: the file is complete on disk at least this often
+STOP_BUDGET = 0.5  # s: how long a stop asked for may spend writing the rows taken before it
+BLOCK = 200  # rows encoded at once
 
 
 class Recorder:
@@ -55,24 +63,25 @@ class Recorder:
         self._stop = threading.Event()
         self._stop_reason = "the recording was stopped"
         self._thread: threading.Thread | None = None
-        self._pending: list[np.ndarray] = []
-        self._drained: list[tuple[int, np.ndarray]] = []  # (ring position of the first, rows) not yet kept
+        self._stop_asked: float | None = None  # monotonic time of the stop asked for
+        self._drained: list[tuple[int, np.ndarray]] = []  # (ring position of the first, rows) not yet taken
         self._drain_lock = threading.Lock()
         self._done = threading.Event()
-        self._events: list[dict] = []
+        self._backlog = np.empty((0, self.layout.size))  # rows taken, not yet logged and written
+        self._next = 0  # ring position of the next row the recording needs
+        self._gap = False  # rows were lost: the recording ends before them
         self.rows_lost = 0
         self.cpu_seconds: float | None = None
 
     # ------------------------------------------------------------------ control
     def start(self) -> Recorder:
         """Open the file and start logging and taking rows (raises, with nothing left open, if it cannot)."""
-        self.reader = self.loop.period_ring.reader()
-        try:
-            self.start_checkpoint = self.loop.start_log()
-        except BaseException:
-            self.reader.close()
-            raise
-        self.start_step = self.written_step = int(self.start_checkpoint["steps"])
+        start = self.loop.start_log()
+        self.start_checkpoint = start.checkpoint
+        self.reader = self.loop.period_ring.reader(at=start.ring_count)
+        self._next = start.ring_count
+        self.events = EventLog(self.layout, start)
+        self.start_step = self.written_step = start.steps
         self.start_time = float(self.start_checkpoint["t"])
         try:
             channels = ChannelSet.for_robots(self.layout, self.loop.rig.robots, self.loop.scene)
@@ -91,6 +100,7 @@ class Recorder:
         """Stop and close the file (returns once it is closed, or after ``timeout`` s)."""
         if not self._stop.is_set():
             self._stop_reason = reason
+            self._stop_asked = time.monotonic()
             self._stop.set()
         if self._thread is not None and threading.current_thread() is not self._thread:
             self._thread.join(timeout)
@@ -144,11 +154,14 @@ class Recorder:
                 self.on_end(self)
 
     def _pump(self) -> str | None:
-        """Take the log and the rows, write what the log covers; why to stop, or None."""
-        take = self.loop.take_log()
-        self._take(take)
+        """Take the rows and the log, write them; why to stop, or None."""
+        take = self._take()
+        self._process()
         if take.ended is not None:
             return take.ended
+        if self._gap:
+            return (f"rows were lost: the recorder fell more than the ring's {self.loop.period_ring.capacity} "
+                    "periods behind (the recording ends before them)")
         status = self.loop.control()
         if status.state == "failed":
             return f"the control loop failed: {status.last_error}"
@@ -175,40 +188,55 @@ class Recorder:
             rows = self.reader.take()
             if rows.shape[0]:
                 self._drained.append((self.reader.position - rows.shape[0], rows))
-            self.rows_lost = self.reader.lost
 
-    def _rows(self) -> tuple[np.ndarray, np.ndarray]:
-        """Every row drained since the last call, up to now, and their ring positions."""
+    def _take(self) -> LogTake:
+        """The rows drained so far into the backlog (up to a gap, or to the log's end), then
+        the log: every command before those rows is in it (journaled before it was applied)."""
         self._drain()
         with self._drain_lock:
             blocks, self._drained = self._drained, []
-        if not blocks:
-            return np.empty((0, self.layout.size)), np.empty(0, np.int64)
-        return (np.concatenate([b for _, b in blocks]),
-                np.concatenate([np.arange(p, p + b.shape[0]) for p, b in blocks]))
+        for pos, rows in blocks:
+            if self._gap:
+                break
+            if pos != self._next:  # rows pos .. were overwritten before they were copied
+                self.rows_lost += pos - self._next
+                self._gap = True
+                break
+            self._backlog = np.concatenate([self._backlog, rows]) if self._backlog.shape[0] else rows
+            self._next = pos + rows.shape[0]
+        take = self.loop.take_log()
+        self.events.known(take.commands)
+        if take.ring_end is not None and self._next > take.ring_end:  # rows of after the log's end
+            cut = self._backlog.shape[0] - (self._next - take.ring_end)
+            self._backlog, self._next = self._backlog[:max(0, cut)], take.ring_end
+        return take
 
-    def _take(self, take: LogTake) -> None:
-        self._events += take.events
-        rows, positions = self._rows()  # after the log's take: every row up to take.confirmed is here
-        if take.ring_end is not None:
-            rows = rows[positions < take.ring_end]
-        steps = self.layout.field(rows, "steps")[:, 0].astype(np.int64).tolist()
-        for row, step in zip(rows, steps):
-            if step <= self.written_step:
-                continue  # before the start
-            while self._pending and self._pending[-1][0] >= step:
-                self._pending.pop()  # a restarted control process makes these steps again
-            if keep_step(step, self.dt, self.rate_hz):
-                self._pending.append((step, row))
-        ready = [r for s, r in self._pending if s <= take.confirmed]
-        if ready:
-            self._pending = self._pending[len(ready):]
-            self.writer.write_rows(np.array(ready))
-        self.written_step = max(self.written_step, take.confirmed)  # every row up to it was in this take
+    def _process(self, deadline: float | None = None) -> None:
+        """Log and write the backlog, a block at a time, until it is done, a stop is asked
+        for (``deadline`` None: the stop then takes over) or ``deadline`` (monotonic s)."""
+        while self._backlog.shape[0]:
+            if deadline is None and self._stop.is_set() or deadline is not None and time.monotonic() > deadline:
+                return
+            block, self._backlog = self._backlog[:BLOCK], self._backlog[BLOCK:]
+            self.events.add(block)
+            steps = self.layout.field(block, "steps")[:, 0].astype(np.int64)
+            kept = [keep_step(int(s), self.dt, self.rate_hz) for s in steps.tolist()]
+            if any(kept):
+                self.writer.write_rows(block[np.array(kept)])
+            self.written_step = int(steps[-1])
 
     def _finish(self, reason: str) -> None:
         take = self.loop.stop_log()
-        self._take(take)
+        self._take()
+        self.events.known(take.commands)
+        asked = self._stop_asked if self._stop_asked is not None else time.monotonic()
+        self._process(asked + STOP_BUDGET)
+        dropped = self._backlog.shape[0]
+        if dropped:
+            reason += (f" (the last {dropped} rows, {dropped * self.dt:.3f} s, were not recorded: the recorder was "
+                       "behind)")
+            self.rows_lost += dropped
+            self._backlog = self._backlog[:0]
         self.writer.close(self._input_log(), self._end_metadata(reason))
         self.state, self.reason = "stopped", reason
 
@@ -229,4 +257,4 @@ class Recorder:
         return end_metadata(self.writer, reason, self.written_step, self.duration, self.rows_lost)
 
     def _input_log(self) -> dict:
-        return input_log(self.loop.scene, self.start_checkpoint, self._events, self.rate_hz, self.written_step)
+        return input_log(self.loop.scene, self.start_checkpoint, self.events.events, self.rate_hz, self.written_step)

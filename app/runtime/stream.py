@@ -7,9 +7,10 @@ number of readers, no locks: a reader copies first and checks the count again af
 so a row overwritten while it was copied is counted as lost, never returned torn.
 
 ``PeriodRing.shared`` puts the ring in shared memory, so the control process writes it and
-the server's process reads it (the pipe carries commands and snapshots, not 1 kHz rows).
-The loop writes rows only while the ring has a reader (``wanted``): nobody pays for them
-otherwise. Readers live in the process that made the ring.
+the server's process reads it (the pipe carries commands, not 1 kHz rows). The loop writes
+every period's row, read or not: the rows are the loop's output (snapshots are built from
+them, a restart re-simulates up to the last of them). Readers live in the process that made
+the ring.
 
 A reader that must answer as soon as a row is there (a device stream: the force goes back
 within the period) waits on ``signal_fd`` instead of polling: while the ring has a ``waiter``,
@@ -82,11 +83,6 @@ class PeriodRing:
         """Rows written so far."""
         return int(self._count[0])
 
-    @property
-    def wanted(self) -> bool:
-        """Does anyone read the rows (should the loop write them)?"""
-        return self._readers[0] > 0.0
-
     def slot(self) -> np.ndarray:
         """The row to write next (a view); ``commit`` makes it visible."""
         return self.rows[self.count % self.slots]
@@ -109,12 +105,20 @@ class PeriodRing:
         with self._lock:
             self._waiters[0] = max(0.0, self._waiters[0] - 1.0)
 
-    def reader(self, from_start: bool = False) -> PeriodReader:
-        """A reader of the rows written from now on (or of those still in the ring); close it
-        when done (a ring without readers is not written)."""
+    def reader(self, from_start: bool = False, at: int | None = None) -> PeriodReader:
+        """A reader of the rows written from now on (or of those still in the ring, or from
+        ring position ``at``); close it when done."""
         with self._lock:
             self._readers[0] += 1.0
-        return PeriodReader(self, max(0, self.count - self.capacity) if from_start else self.count)
+        start = at if at is not None else max(0, self.count - self.capacity) if from_start else self.count
+        return PeriodReader(self, start)
+
+    def latest(self, k: int = 1) -> np.ndarray:
+        """Copies of the last ``k`` rows committed ((k, size), oldest first; fewer if fewer
+        were written). The slot being written is never among them."""
+        end = self.count
+        idx = np.arange(max(0, end - k), end) % self.slots
+        return self.rows[idx]
 
     def _drop_reader(self) -> None:
         with self._lock:

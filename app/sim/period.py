@@ -7,7 +7,8 @@ sits in a row, ``Session.period_row`` fills one row after each step, and ``field
 them back by name (views into the row, or into a block of rows).
 
 Row: time, steps, solver (ok, solve time, failed solves, index into ``available_solvers``),
-parameters, operator present; per robot q, q_dot, tip pose, desired pose; per master pose,
+parameters, operator present, commands (how many commands the control loop had applied by this
+period: ``Session.commands``, counted by the runtime's journal); per robot q, q_dot, tip pose, desired pose; per master pose,
 force, clutch and the stamp of the last pose input (its ``t``, NaN when none came with one),
 teleoperation state (index into ``FOLLOW_STATES``), jaw command and jaw (NaN without a jaw),
 pose inputs applied so far; per constraint enabled, distance, safe distance, violation (NaN
@@ -23,7 +24,7 @@ import numpy as np
 
 GLOBAL_FIELDS = (("time", 1), ("steps", 1), ("ok", 1), ("solve_time", 1), ("failed_solves", 1), ("solver", 1),
                  ("alpha", 1), ("beta", 1), ("eta", 1), ("eta_d", 1), ("eta_f", 1), ("eta_V", 1),
-                 ("operator_present", 1))
+                 ("operator_present", 1), ("commands", 1))
 ROBOT_FIELDS = (("q", "n"), ("q_dot", "n"), ("tip_position", 3), ("tip_wxyz", 4), ("desired_position", 3),
                 ("desired_wxyz", 4))
 MASTER_FIELDS = (("position", 3), ("wxyz", 4), ("force", 3), ("clutch", 1), ("stamp", 1), ("state", 1),

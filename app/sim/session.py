@@ -60,6 +60,7 @@ class Session(cmd.CommandMethods):
         self.robots = self.rig.robots
         self.lock = threading.RLock()
         self._log: list[dict] | None = None
+        self.commands = 0  # commands a control loop has applied (its journal's count; period_row writes it)
         self._period: PeriodLayout | None = None
         self._plan: list[tuple] | None = None
         self.built = dict(zip((cs.id for cs in scene.constraints), self.rig.build_constraints()))
@@ -325,7 +326,8 @@ class Session(cmd.CommandMethods):
         res, p = self.last, self.params
         parts = [np.array((self.t, self.steps, 1.0 if res is None or res.ok else 0.0, res.solve_time if res else 0.0,
                            self.failed_solves, _solver_index(self.qp.solver), p.alpha, p.beta, p.eta, p.eta_d,
-                           self.impedance.eta_f, self.impedance.eta_V, 1.0 if self.operator_present else 0.0))]
+                           self.impedance.eta_f, self.impedance.eta_V, 1.0 if self.operator_present else 0.0,
+                           self.commands))]
         for i, (q, k, tgt) in enumerate(zip(self.q, self.kins, self.targets)):  # period.ROBOT_FIELDS
             parts += (q, res.q_dot[i] if res is not None else np.zeros(q.shape), k.block[lay_T], k.block[lay_R],
                       tgt.t_d, tgt.r_d)

@@ -136,7 +136,6 @@ def test_registry_runs_realtime_sessions_in_processes_when_asked():
 def test_a_period_reader_gets_every_control_period_in_order(fresh):
     lay = fresh.period_layout
     with fresh.period_ring.reader() as reader:
-        assert fresh.period_ring.wanted
         got = []
         assert wait_for(lambda: got.append(reader.take()) or sum(len(r) for r in got) >= 500, timeout=10.0)
     rows = np.concatenate(got)
@@ -145,17 +144,16 @@ def test_a_period_reader_gets_every_control_period_in_order(fresh):
     np.testing.assert_allclose(lay.field(rows, "time")[:, 0], steps * fresh.scene.controller.dt, rtol=0, atol=1e-12)
     name = fresh.scene.masters[0].name
     assert np.allclose(lay.field(rows, f"master/{name}/position")[-1], fresh.snapshot().master(name).position)
-    assert not fresh.period_ring.wanted  # no reader: the loop stops writing rows
-    n = fresh.period_ring.count
-    time.sleep(0.2)
-    assert fresh.period_ring.count == n
+    n = fresh.period_ring.count  # read or not, every period has its row: the loop's output
+    assert wait_for(lambda: fresh.period_ring.count > n + 50, timeout=5.0)
 
 
-def test_a_stepped_loop_writes_a_row_per_step_while_read():
+def test_a_stepped_loop_writes_a_row_per_step():
     lp = start_loop(load_scene(SCENE), realtime=False)
     lp.step(3)
-    assert lp.period_ring.count == 0
+    assert lp.period_ring.count == 3
     with lp.period_ring.reader() as reader:
         lp.step(7)
+        lp.apply(commands.step(2))  # a Step command: its periods have rows too
         rows = reader.take()
-    assert lp.period_layout.field(rows, "steps")[:, 0].tolist() == [4, 5, 6, 7, 8, 9, 10]
+    assert lp.period_layout.field(rows, "steps")[:, 0].tolist() == [4, 5, 6, 7, 8, 9, 10, 11, 12]
