@@ -148,3 +148,63 @@ def test_a_crash_in_one_session_leaves_another_running():
     finally:
         a.stop()
         b.stop()
+
+
+def _rows_through(lp: ProcessLoop, reader, until) -> np.ndarray:
+    """The rows ``reader`` takes until ``until()`` (taken as they come: the ring holds 4 s)."""
+    got = []
+    assert wait_for(lambda: got.append(reader.take()) or until(), timeout=20.0)
+    got.append(reader.take())
+    return np.concatenate(got)
+
+
+def _continuous(lp: ProcessLoop, rows: np.ndarray, robot: str) -> None:
+    """Every step once, in order; q moves by at most its joint speed limits in a step."""
+    lay = lp.period_layout
+    steps = lay.field(rows, "steps")[:, 0]
+    assert np.all(np.diff(steps) == 1.0), np.flatnonzero(np.diff(steps) != 1.0)
+    assert np.all(np.diff(lay.field(rows, "commands")[:, 0]) >= 0.0)
+    q = lay.field(rows, f"robot/{robot}/q")
+    r = next(r for r in lp.rig.robots if r.name == robot)
+    assert np.all(np.abs(np.diff(q, axis=0)) <= r.qd_max * lp.scene.controller.dt * 1.001 + 1e-12)
+
+
+def test_a_restart_after_sigkill_continues_from_the_last_row_with_no_step_lost_or_repeated(loop):
+    name = loop.snapshot().masters[0].name
+    robot = loop.snapshot().master(name).robot
+    p0 = np.array(loop.snapshot().master(name).position)
+    ring = loop.period_ring
+    with ring.reader() as reader:
+        loop.set_master_pose(name, p0 + [0.03, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0])  # the tool moves ~15 mm
+        before = _rows_through(loop, reader, lambda: loop.snapshot().steps > 150)
+        kill(loop)
+        assert running_again(loop, 1)
+        n = ring.count
+        after = _rows_through(loop, reader, lambda: ring.count > n + 300)
+        assert reader.lost == 0
+    rows = np.concatenate([before, after])
+    _continuous(loop, rows, robot)  # through the restart: the new child went on from the dead one's last row
+    assert loop.snapshot().master(name).position == tuple((p0 + [0.03, 0.0, 0.0]).tolist())
+    assert loop.restart_seconds is not None and loop.restart_seconds < 30.0
+
+
+def test_with_its_fork_server_killed_a_child_killed_by_sigkill_says_so_and_restarts_from_its_last_row(loop):
+    from app.runtime import forkserver
+
+    assert wait_for(lambda: forkserver.standby_pid() is not None, timeout=10.0)
+    server = forkserver.server_pid()
+    os.kill(server, signal.SIGKILL)
+    assert wait_for(lambda: forkserver.server_pid() not in (None, server), timeout=10.0)  # the standby took over
+    robot = loop.rig.robots[0].name
+    ring = loop.period_ring
+    with ring.reader() as reader:
+        before = _rows_through(loop, reader, lambda: loop.snapshot().steps > 100)
+        kill(loop)
+        assert running_again(loop, 1, timeout=30.0)
+        n = ring.count
+        after = _rows_through(loop, reader, lambda: ring.count > n + 200)
+    st = loop.control()
+    assert "was killed by SIGKILL" in st.last_error, st.last_error  # not "exited with code 255"
+    _continuous(loop, np.concatenate([before, after]), robot)
+    loop.set_params(beta=0.7)  # forked by the new fork server: commands work
+    assert loop.snapshot().params.beta == 0.7
