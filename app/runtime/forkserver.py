@@ -71,15 +71,17 @@ def standby_pid() -> int | None:
 
 
 def supervise() -> None:
-    """Once a control process runs (the fork server is warm): start the standby and the
-    watcher (idempotent)."""
+    """Start the fork server, its standby and the watcher (idempotent): before the first
+    control process, so that both warm at the server's start, not during a restart."""
     global _watching
-    if _context is None or _context.get_start_method() != "forkserver" or not hasattr(os, "pidfd_open"):
+    control_context()
+    if _context.get_start_method() != "forkserver" or not hasattr(os, "pidfd_open"):
         return
     with _lock:
         if _watching:
             return
         _watching = True
+    _fs.ensure_running()
     _start_standby()
     threading.Thread(target=_watch, name="control-forkserver-watch", daemon=True).start()
 

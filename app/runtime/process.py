@@ -128,13 +128,13 @@ class ProcessLoop(CommandMethods):
         """Start the child, wait for its first state, and supervise it."""
         if self._supervisor is not None:
             return self
+        forkserver.supervise()  # the standby warms with the fork server: restarts later find it warm
         self._launch(Launch(self.scene.model_dump(), self._ring_spec(), pending=self._journaled(self._initial),
                             priority=priority_wanted()))
         self._status = ControlStatus(pid=self._proc.pid)
         self._supervisor = threading.Thread(target=self._supervise, name=f"control-supervisor-{self.scene.id}",
                                             daemon=True)
         self._supervisor.start()
-        forkserver.supervise()
         return self
 
     def stop(self) -> None:
