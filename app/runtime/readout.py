@@ -121,7 +121,7 @@ class Readout:
         """The master's per-period fields from the row, the rest as loaded; a master registered
         to a camera carried by a robot maps through the camera's pose now."""
         m.position, m.wxyz, m.force = np.array(row[f["position"]]), np.array(row[f["wxyz"]]), np.array(row[f["force"]])
-        m.clutch = row[f["clutch"]][0] != 0.0
+        m.clutch = bool(row[f["clutch"]][0] != 0.0)
         m.follow.state = FOLLOW_STATES[int(row[f["state"]][0])]
         m.jaw_command, m.jaw, m.poses = float(row[f["jaw_command"]][0]), float(row[f["jaw"]][0]), int(row[f["poses"]][0])
         if m.registration == "camera" and self.scene.camera.robot is not None:

@@ -5,6 +5,7 @@ rows give a recording's events and a restart's history."""
 
 from __future__ import annotations
 
+import json
 import pickle
 import threading
 import time
@@ -49,6 +50,7 @@ def test_a_snapshot_read_from_a_row_and_its_checkpoint_is_the_sessions_bit_for_b
         for part in ("time", "steps", "robots", "masters", "constraints", "params", "operator_present", "camera"):
             assert getattr(got, part) == getattr(want, part), (k, part)
         assert got.solver == want.solver
+        assert json.dumps(got.to_json()) == json.dumps(want.to_json())  # plain Python values, as the API sends
         before = row.copy()
 
 
