@@ -52,6 +52,8 @@ class Journal:
     def between(self, a: int, b: int) -> list[Command]:
         """Commands a .. b - 1 (KeyError if some were trimmed)."""
         with self._lock:
+            if a >= b:
+                return []
             if a < self._base:
                 raise KeyError(f"commands before {self._base} were dropped (asked from {a})")
             return self._items[a - self._base:b - self._base]
@@ -101,17 +103,24 @@ class InputLog:
         self.taken = start.commands
         self.ended: str | None = None
         self._ring_end: int | None = None
+        self._journal_end: int | None = None  # the journal's count when it ended
 
     def end(self, reason: str, ring_count: int) -> None:
         with self._lock:
             if self.ended is None:
-                self.ended, self._ring_end = reason, ring_count
+                self.ended, self._ring_end, self._journal_end = reason, ring_count, self.journal.count
+
+    def needs_from(self) -> int | None:
+        """The first command the log still needs from the journal (None: none, it is over)."""
+        with self._lock:
+            done = self._journal_end is not None and self.taken >= self._journal_end
+            return None if done else self.taken
 
     def take(self) -> LogTake:
         with self._lock:
-            end = self.journal.count
+            end = self.journal.count if self._journal_end is None else self._journal_end
             out = dict(zip(range(self.taken, end), self.journal.between(self.taken, end)))
-            self.taken = end
+            self.taken = max(self.taken, end)
             return LogTake(out, self.ended, self._ring_end)
 
 

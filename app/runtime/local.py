@@ -57,8 +57,8 @@ class SteppedLoop(CommandMethods):
             else:
                 s.apply(command)
             self._applied(command)
-            if not self._logging():
-                self.journal.trim(self.journal.count)
+            needs = None if self._input_log is None else self._input_log.needs_from()
+            self.journal.trim(self.journal.count if needs is None else needs)
 
     def _applied(self, command: Command) -> None:
         """After a command, still under the session's lock."""

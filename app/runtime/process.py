@@ -317,9 +317,8 @@ class ProcessLoop(CommandMethods):
         """The newest State: the restart's starting point and the snapshots' slow state; the
         journal keeps the commands after it (and those a log has not taken yet)."""
         self._state = self._latest.state = state
-        lg = self._input_log
-        keep = state.commands if lg is None or lg.ended is not None else min(state.commands, lg.taken)
-        self.journal.trim(keep)
+        needs = None if self._input_log is None else self._input_log.needs_from()
+        self.journal.trim(state.commands if needs is None else min(state.commands, needs))
 
     def _settle(self, rid: int, error: str | None, state: State | None) -> None:
         with self._lock:

@@ -95,21 +95,29 @@ def test_three_deaths_fail_the_loop_commands_get_503_with_the_reason_and_reset_s
     reg.delete(other["id"])
 
 
-def test_a_command_to_a_hung_loop_is_a_503_with_retry_after_and_the_loop_comes_back(api, session):
+def test_a_command_to_a_hung_loop_is_applied_by_the_restarted_one_and_one_during_a_restart_is_a_503(api, session):
     _, c = api
     sid, h = session
     pid = control(c, sid)["pid"]
     os.kill(pid, signal.SIGSTOP)  # hung: it answers nothing until the supervisor kills it
     try:
+        # the command is journaled: the restarted process applies it (no command lost), then it is answered
         r = c.patch(f"/api/sessions/{sid}/params", headers=h, json={"beta": 0.2})
-        body = assert_error(r, 503, "control")
-        assert body["control"]["state"] == "restarting" and r.headers["Retry-After"] == "1"
-        assert "did not answer" in body["error"] and "may not have been applied" in body["error"]
-        assert body["allowed"] == "retry after 1 s"
+        assert r.status_code == 200, r.text
+        st = control(c, sid)
+        assert st["state"] == "running" and st["restarts"] == 1 and "did not answer" in st["last_error"]
+        assert c.get(f"/api/sessions/{sid}/state").json()["params"]["beta"] == 0.2
     finally:
         try:
             os.kill(pid, signal.SIGKILL)
         except ProcessLookupError:
             pass
+    os.kill(control(c, sid)["pid"], signal.SIGKILL)
+    assert wait_for(lambda: control(c, sid)["state"] != "running" or control(c, sid)["restarts"] == 2, timeout=10.0)
+    r = c.patch(f"/api/sessions/{sid}/params", headers=h, json={"beta": 0.3})
+    if r.status_code != 200:  # refused while restarting (a restart takes ~0.1 s: it may be done already)
+        body = assert_error(r, 503, "control")
+        assert body["control"]["state"] == "restarting" and r.headers["Retry-After"] == "1"
+        assert body["allowed"] == "retry after 1 s"
     assert wait_for(lambda: control(c, sid)["state"] == "running", timeout=10.0)
-    assert c.patch(f"/api/sessions/{sid}/params", headers=h, json={"beta": 0.2}).status_code == 200
+    assert c.patch(f"/api/sessions/{sid}/params", headers=h, json={"beta": 0.3}).status_code == 200
