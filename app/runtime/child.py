@@ -27,8 +27,22 @@ from ..sim.commands import Command, Step
 from ..sim.scene import parse_scene
 from ..sim.session import Session
 from .loop import RealtimeLoop
-from .protocol import (Answer, Apply, Beat, Checkpointed, CommandFailed, Crashed, Launch, Pause, Ready, Resume, State,
-                       Stop, TakeCheckpoint, row_bytes)
+from .protocol import (
+    Answer,
+    Apply,
+    Beat,
+    Checkpointed,
+    CommandFailed,
+    Crashed,
+    Launch,
+    Pause,
+    Ready,
+    Resume,
+    State,
+    Stop,
+    TakeCheckpoint,
+    row_bytes,
+)
 from .stream import PeriodRing
 
 CHECKPOINT_PERIOD = 0.25  # s between two checkpoints: the most a restart re-simulates

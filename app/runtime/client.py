@@ -21,7 +21,6 @@ from .loop import LoopStats
 from .protocol import State
 from .stream import PeriodRing
 
-
 ControlState = Literal["running", "restarting", "failed"]
 
 

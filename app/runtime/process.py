@@ -46,8 +46,23 @@ from .client import ControlStatus, LoopUnavailable
 from .forkserver import control_context
 from .inputlog import InputLog, Journal, LogTake, history
 from .loop import LoopStats, priority_wanted, stats_of
-from .protocol import (Answer, Apply, Beat, Checkpointed, CommandFailed, Crashed, Launch, Pause, Ready, Resume,
-                       RingSpec, State, Stop, TakeCheckpoint, Timing)
+from .protocol import (
+    Answer,
+    Apply,
+    Beat,
+    Checkpointed,
+    CommandFailed,
+    Crashed,
+    Launch,
+    Pause,
+    Ready,
+    Resume,
+    RingSpec,
+    State,
+    Stop,
+    TakeCheckpoint,
+    Timing,
+)
 from .readout import LatestSnapshot, Readout
 from .stream import PeriodRing
 

@@ -32,7 +32,15 @@ from ..sim.masters import build_masters
 from ..sim.period import PeriodLayout
 from ..sim.rig import Rig
 from ..sim.scene import Scene
-from ..sim.snapshot import CameraState, ConstraintState, Params, Pose, RobotState, Snapshot, SolverState
+from ..sim.snapshot import (
+    CameraState,
+    ConstraintState,
+    Params,
+    Pose,
+    RobotState,
+    Snapshot,
+    SolverState,
+)
 from ..sim.snapshot import as_tuple as _tuple
 from .protocol import State
 from .stream import PeriodRing

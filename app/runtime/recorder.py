@@ -31,7 +31,14 @@ from pathlib import Path
 import numpy as np
 
 from ..sim.channels import ChannelSet, keep_step
-from ..sim.mcap_writer import DiskFull, RecordingWriter, end_metadata, input_log, iso, start_metadata
+from ..sim.mcap_writer import (
+    DiskFull,
+    RecordingWriter,
+    end_metadata,
+    input_log,
+    iso,
+    start_metadata,
+)
 from .client import ControlLoop
 from .inputlog import EventLog, LogTake
 
