@@ -67,6 +67,7 @@ class Session(Driving, CommandMethods):
         self.robots = self.rig.robots
         self.lock = threading.RLock()
         self._log: list[dict] | None = None
+        self.commands = 0  # commands a control loop has applied (its journal's count; period_row writes it)
         self._period: PeriodLayout | None = None
         self._plan: list[tuple] | None = None
         self.built = dict(zip((cs.id for cs in scene.constraints), self.rig.build_constraints()))
@@ -377,6 +378,13 @@ class Session(Driving, CommandMethods):
         return self._result
 
     @property
+    def solved(self) -> bool:
+        """Did the last step solve (True before the first)?"""
+        if self._last is not None:
+            return self.qp.solved(self._last[1], self._last[2], self._last[3])
+        return self._result is None or self._result.ok
+
+    @property
     def solve_time(self) -> float:
         """s: the last step's compiled call (0 before the first step)."""
         if self._last is not None:
@@ -490,6 +498,7 @@ class Session(Driving, CommandMethods):
         else:  # not stepped yet
             ws, prog, ok, q_dot, D = np.zeros(0), None, True, np.zeros(self.qp.N), np.zeros(0)
         h[HEAD["time"]], h[HEAD["steps"]], h[HEAD["failed_solves"]] = self.t, self.steps, self.failed_solves
+        h[HEAD["commands"]] = self.commands
         h[HEAD["ok"]], h[HEAD["solve_time"]] = 1.0 if ok else 0.0, self.solve_time
         plan, limits = self._row_plan(prog)
         write_row(out, h, self._q, q_dot, self._blocks, self.qp.robot_table, self._tg, self._scripted, self._M, plan,
