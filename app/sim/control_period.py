@@ -34,15 +34,12 @@ from controller.workspace import segment
 from robots._kernel import _jit as jit
 from robots._kernel import robot_kinematics
 
-from .period import GLOBAL_FIELDS
 
 PLAN_KIND, PLAN_ENABLED, PLAN_START, PLAN_ROWS, PLAN_SQUARED, PLAN_SIGN, PLAN_D_SAFE, PLAN_COL, PLAN_N, \
     PLAN_LIMIT = range(10)
 PLAN_COLS = 10
 ROWS_REPORT, LIMITS_REPORT, UNMEASURED = 0.0, 1.0, 2.0
 """PLAN_KIND: a VFI's rows in the step, a robot's joint limits, or a VFI without rows now."""
-HEAD = len(GLOBAL_FIELDS)
-"""The row's global fields, written by the Session into ``head``."""
 
 
 @jit
@@ -77,7 +74,7 @@ def write_row(row, head, q, q_dot, blocks, robots, targets, scripted, M, plan, l
     per constraint enabled, distance, safe distance, violation and active (``period``), from
     the step's rows' D and its workspace ``ws`` (read only when the step was ``ok``)."""
     N = q.shape[0]
-    o = HEAD
+    o = head.shape[0]  # not HEAD: numba would keep a cached value of another module's constant
     row[:o] = head
     for i in range(robots.shape[0]):
         n, c0, b0 = robots[i, lay.ROBOT_N], robots[i, lay.ROBOT_COL], robots[i, lay.ROBOT_BLOCK]

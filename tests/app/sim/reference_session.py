@@ -78,7 +78,8 @@ def reference_row(s: Session) -> np.ndarray:
                         ("solve_time", s.solve_time), ("failed_solves", s.failed_solves),
                         ("solver", float(solvers.index(s.qp.solver))), ("alpha", p.alpha), ("beta", p.beta),
                         ("eta", p.eta), ("eta_d", p.eta_d), ("eta_f", s.impedance.eta_f),
-                        ("eta_V", s.impedance.eta_V), ("operator_present", 1.0 if s.operator_present else 0.0)):
+                        ("eta_V", s.impedance.eta_V), ("operator_present", 1.0 if s.operator_present else 0.0),
+                        ("commands", s.commands)):
         put(name, value)
     for i, (r, q, k, tg) in enumerate(zip(s.robots, s.q, s.kins, s.targets)):
         put(f"robot/{r.name}/q", q)
