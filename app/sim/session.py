@@ -10,6 +10,10 @@ jaws), the operator's presence, the parameters, the constraints, the camera and 
     q -> kinematics -> Problem (6) -> q_dot -> q += q_dot dt
     impedance, eq. (7) -> force per following master; its jaw toward its command at jaw_rate
 
+all in one compiled call on flat arrays (``control_period``); a robot a script drives
+(``scripted``, ``driving``) takes its desired pose from the script's motion instead of its
+master. ``period_row`` writes the period's row (``period``) from the same arrays.
+
 Inputs are ``commands`` (checked against the scene when they are built) given to ``apply``;
 the same scene, commands and number of steps give the same q bit for bit. ``apply`` and
 ``snapshot`` take the session's lock, so a control thread and other threads can share it.
@@ -22,7 +26,6 @@ import math
 import threading
 import time
 from functools import lru_cache
-from typing import NamedTuple
 
 import numpy as np
 
@@ -49,13 +52,6 @@ from .snapshot import as_tuple as _tuple
 
 HEAD = {name: k for k, (name, _) in enumerate(GLOBAL_FIELDS)}
 """Index of each global field of the period row in ``Session._head``."""
-
-
-class DeferredSnapshot(NamedTuple):
-    """A snapshot without its constraint states, and the kinematics it was taken at."""
-
-    snapshot: Snapshot
-    kins: list
 
 
 class Session(Driving, CommandMethods):
@@ -410,32 +406,6 @@ class Session(Driving, CommandMethods):
         """The state now, as typed immutable values (SI units)."""
         with self.lock:
             return self._snapshot(tuple(self._constraint_state(cs) for cs in self.scene.constraints))
-
-    def deferred_snapshot(self) -> DeferredSnapshot:
-        """The state now but for the constraint states, which ``complete_snapshot`` adds after
-        the next step: a real-time loop spreads the cost of a snapshot over two periods."""
-        with self.lock:
-            return DeferredSnapshot(self._snapshot(()), self.kins)
-
-    def complete_snapshot(self, d: DeferredSnapshot) -> Snapshot:
-        """``d``'s snapshot with its constraint states, when this session has made exactly one
-        step since: that step's QP measured the enabled constraints at ``d``'s kinematics (the
-        same reports ``snapshot`` makes, from the QP's own rows); the others are measured there
-        now. After anything else (a reset, a restore) the snapshot of now."""
-        with self.lock:
-            res = self.last
-            if d.snapshot.steps + 1 != self.steps or res is None or not res.ok:
-                return self.snapshot()
-            measured = {rep.id: rep for rep in res.constraints if rep.enabled and math.isfinite(rep.distance)}
-            q = [np.array(r.q) for r in d.snapshot.robots]
-            states = []
-            for cs in self.scene.constraints:
-                rep = measured.get(cs.id) if self.enabled[cs.id] else None
-                if rep is None:
-                    spec = self.specs[cs.id]
-                    rep = spec.report(self.built[cs.id], q[self.scene.robot_index(spec.robots[0])], d.kins)
-                states.append(self._constraint_state(cs, rep))
-            return dataclasses.replace(d.snapshot, constraints=tuple(states))
 
     def _snapshot(self, constraints: tuple[ConstraintState, ...]) -> Snapshot:
         robots = tuple(self._robot_state(i) for i in range(len(self.robots)))
