@@ -11,7 +11,9 @@ $(VENV)/bin/python:
 
 $(STAMP): pyproject.toml | $(VENV)/bin/python
 	$(VENV)/bin/python -m pip install --quiet --upgrade pip
-	$(VENV)/bin/python -m pip install --quiet -e '.[test]'
+	$(VENV)/bin/python -m pip install --quiet 'torch==2.13.0'  # the CPU build, before anything that needs torch
+	$(VENV)/bin/python -m pip install --quiet -e '.[test,learn,train,sweep,datasets,lerobot-load]'
+	$(VENV)/bin/python -m pip install --quiet --no-deps 'lerobot==0.4.4'  # its dataset class (see pyproject.toml)
 	touch $(STAMP)
 
 run: $(STAMP)
