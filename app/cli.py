@@ -101,6 +101,14 @@ def build_parser() -> argparse.ArgumentParser:
     x = sub.add_parser("export", help="write a recording's channels as CSV files (one per channel)")
     x.add_argument("path", metavar="FILE.mcap", help="an MCAP file (a recording of ours, or any ROS 2 MCAP)")
     x.add_argument("--csv", required=True, metavar="DIR", help="the folder for the CSV files")
+    w = sub.add_parser("sweep", help="a parameter study: every point of SPEC.toml's grid (and random samples) as a "
+                       "Ray task; a results table (Parquet, CSV) and plots")
+    w.add_argument("path", metavar="SPEC.toml", help="the sweep file (see README, Learning and studies)")
+    w.add_argument("--address", default=None, help="an existing Ray cluster (e.g. ray://head:10001 or auto); "
+                   "default: start Ray on this machine")
+    w.add_argument("--out", default=None, metavar="DIR", help="the folder for the results (default sweep_NAME)")
+    w.add_argument("--cpus", type=_positive_int, default=None, help="without --address: CPUs Ray may use here "
+                   "(default all)")
     return p
 
 
@@ -209,6 +217,12 @@ def _experiment(args) -> int:
     return run(args.name, args.json, args.out)
 
 
+def _sweep(args) -> int:
+    from .tools.sweep_tasks import run
+
+    return run(args)
+
+
 def _served_bench(args) -> int:
     """``bench --device``, ``--record`` or ``--serve``: one JSON line on stdout."""
     from .sim.scene import DEFAULT_SCENE, load_scene
@@ -282,7 +296,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return {"bench": _bench, "serve": _serve, "scenes": _scenes, "experiment": _experiment,
                 "check": _check, "replay": _replay_or_export,
-                "export": _replay_or_export}[args.command](args)
+                "export": _replay_or_export, "sweep": _sweep}[args.command](args)
     except (ValueError, OSError) as exc:
         print(f"vfi-teleop {args.command}: {exc}", file=sys.stderr)
         return 2

@@ -202,8 +202,9 @@ def dvrk_waypoints(overlap: float = 0.010) -> tuple[list[np.ndarray], float]:
 
 
 def run_dvrk_beta(betas=(0.5, 0.99, 0.01), out: Path | None = None, speed: float = 0.04,
-                  hold: float = 1.0, overlap: float = 0.010) -> dict:
-    """Sec. V-A for each beta; JSON-ready results (mm and N in the report fields)."""
+                  hold: float = 1.0, overlap: float = 0.010, scene=None) -> dict:
+    """Sec. V-A for each beta; JSON-ready results (mm and N in the report fields). ``scene``:
+    the dVRK scene with other parameters (a sweep's point; the targets stay the paper's)."""
     targets, probe_d = dvrk_waypoints(overlap)
     transit = [np.array([t[0], t[1], TRANSIT_HEIGHT]) for t in targets]
     path: list[np.ndarray] = []
@@ -211,7 +212,7 @@ def run_dvrk_beta(betas=(0.5, 0.99, 0.01), out: Path | None = None, speed: float
         if i > 0:
             path += [transit[i - 1], transit[i]]
         path.append(t)
-    scene = load_scene(DVRK_SCENE)
+    scene = load_scene(DVRK_SCENE) if scene is None else scene
     d_safe = next(c.d_safe for c in scene.constraints if c.id == "shaft_shaft")
     runs = []
     total = 0
@@ -303,9 +304,9 @@ def infant_waypoints(scene) -> dict[str, list[np.ndarray]]:
     return out
 
 
-def run_infant(out: Path | None = None, speed: float = 0.03, hold: float = 0.8) -> dict:
-    """Sec. V-B in simulation; JSON-ready results."""
-    scene = load_scene(INFANT_SCENE)
+def run_infant(out: Path | None = None, speed: float = 0.03, hold: float = 0.8, scene=None) -> dict:
+    """Sec. V-B in simulation; JSON-ready results (``scene``: the infant scene with other parameters)."""
+    scene = load_scene(INFANT_SCENE) if scene is None else scene
     s = Session(scene)
     waypoints = infant_waypoints(scene)
     spheres = {c.id: c for c in s.constraints if c.id.endswith("entry_sphere")}
