@@ -98,9 +98,16 @@ def build_parser() -> argparse.ArgumentParser:
                    "recorded channels: exit 0 when bit for bit the same, 1 with the first difference")
     r.add_argument("--host", default="127.0.0.1", help="address of the replay console (default 127.0.0.1)")
     r.add_argument("--port", type=_port, default=8090, help="port of the replay console (default 8090)")
-    x = sub.add_parser("export", help="write a recording's channels as CSV files (one per channel)")
-    x.add_argument("path", metavar="FILE.mcap", help="an MCAP file (a recording of ours, or any ROS 2 MCAP)")
-    x.add_argument("--csv", required=True, metavar="DIR", help="the folder for the CSV files")
+    x = sub.add_parser("export", help="write a recording's channels as CSV files (one per channel), or recordings "
+                       "as a LeRobot dataset (one episode each)")
+    x.add_argument("path", metavar="FILE.mcap", nargs="+",
+                   help="an MCAP file (a recording of ours, or any ROS 2 MCAP); with --lerobot one or more recordings")
+    to = x.add_mutually_exclusive_group(required=True)
+    to.add_argument("--csv", metavar="DIR", help="the folder for the CSV files")
+    to.add_argument("--lerobot", metavar="DIR", help="a new folder for a LeRobot dataset (format v3.0) of the "
+                    "recordings")
+    x.add_argument("--task", default=None, help="with --lerobot: the episodes' task text (default: from the "
+                   "recording: the experiment, or the scene)")
     w = sub.add_parser("sweep", help="a parameter study: every point of SPEC.toml's grid (and random samples) as a "
                        "Ray task; a results table (Parquet, CSV) and plots")
     w.add_argument("path", metavar="SPEC.toml", help="the sweep file (see README, Learning and studies)")

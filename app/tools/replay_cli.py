@@ -1,4 +1,5 @@
-"""``vfi-teleop replay FILE.mcap [--check]`` and ``vfi-teleop export FILE.mcap --csv DIR``."""
+"""``vfi-teleop replay FILE.mcap [--check]`` and ``vfi-teleop export FILE.mcap --csv DIR`` (or
+``FILE.mcap... --lerobot DIR``)."""
 
 from __future__ import annotations
 
@@ -49,11 +50,24 @@ def export(path: str, out: str) -> int:
     return 0
 
 
+def export_lerobot(paths: list[str], out: str, task: str | None) -> int:
+    from ..learn.lerobot_export import export_lerobot as write
+
+    folder = write(paths, out, task)
+    print(f"wrote a LeRobot dataset of {len(paths)} episode(s) in {folder}")
+    return 0
+
+
 def run(args) -> int:
     """The replay and export commands; a bad file: exit 2 and one line saying why."""
     try:
         if args.command == "export":
-            return export(args.path, args.csv)
+            if args.lerobot is not None:
+                return export_lerobot(args.path, args.lerobot, args.task)
+            if len(args.path) != 1:
+                print("vfi-teleop export: --csv exports one file at a time", file=sys.stderr)
+                return 2
+            return export(args.path[0], args.csv)
         if args.check:
             return check(args.path)
         return serve_replay(args.path, args.host, args.port)
