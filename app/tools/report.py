@@ -371,6 +371,67 @@ def device_stream() -> str:
             "|---|---|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows))
 
 
+LEARN_EPISODES = 100
+LEARN_STEPS = 200  # steps an episode (10 s at 20 Hz)
+
+
+def learning_envs() -> str:
+    """Random actions in vfi_teleop/PegTransfer-v0 with the QP's VFIs and without (the unsafe
+    baseline), in two processes; env steps a second for one env and a vector of 2 (async)."""
+    import time
+    from concurrent.futures import ProcessPoolExecutor
+
+    import gymnasium as gym
+
+    import app.learn  # noqa: F401
+
+    from ..learn.safety import random_violations
+
+    with ProcessPoolExecutor(2) as pool:
+        futures = {safe: pool.submit(random_violations, LEARN_EPISODES, LEARN_STEPS, safe, 0) for safe in (True, False)}
+        res = {safe: f.result() for safe, f in futures.items()}
+    env = gym.make("vfi_teleop/PegTransfer-v0")
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    for _ in range(20):
+        env.step(env.action_space.sample())
+    n = 400
+    t0 = time.perf_counter()
+    for _ in range(n):
+        env.step(env.action_space.sample())
+    one = n / (time.perf_counter() - t0)
+    vec = gym.make_vec("vfi_teleop/PegTransfer-v0", num_envs=2, vectorization_mode="async")
+    vec.reset(seed=0)
+    for _ in range(10):
+        vec.step(vec.action_space.sample())
+    t0 = time.perf_counter()
+    for _ in range(n // 2):
+        vec.step(vec.action_space.sample())
+    two = n / (time.perf_counter() - t0)
+    vec.close()
+    from ..sim.scene import load_scene
+
+    kinds = {c.id: c.kind for c in load_scene("dvrk_peg_transfer").constraints}
+    rows = []
+    for cid, w in res[True]["worst"].items():
+        u = res[False]["worst"][cid]
+        rows.append(f"| {cid} | {kinds[cid]} | {1e6 * w:.3f} | {res[True]['violating_steps'][cid]} | "
+                    f"{1e3 * u:.2f} | {res[False]['violating_steps'][cid]} |")
+    steps = res[True]["steps"]
+    return ("## Learning environments\n\n"
+            f"`app.learn.safety.random_violations`: {LEARN_EPISODES} episodes of {LEARN_STEPS} uniformly random "
+            "actions (20 Hz, 5 mm steps of the left tool's desired position) in `vfi_teleop/PegTransfer-v0`, with the "
+            "QP's VFIs (the safety layer) and without them (`safe=False`, the same env with the constraints off; joint "
+            f"limits stay). {steps} steps each. A step's violation is its worst: every control period's QP rows for "
+            "the constraints in the QP and the state after the step for all (without the QP only the latter, at "
+            "20 Hz, so the unsafe column is a lower bound). Failed solves: "
+            f"{res[True]['failed_solves']} with the QP, {res[False]['failed_solves']} without.\n\n"
+            "| constraint | kind | worst with the QP (um) | steps > 1 um | worst without (mm) | steps > 1 um |\n"
+            "|---|---|---|---|---|---|\n" + "\n".join(rows) +
+            f"\n\nEnv steps a second (each step is 50 control periods of Problem (6) and the period rows): "
+            f"**{one:.0f}** for one env, **{two:.0f}** for a vector of 2 (`gymnasium.make_vec`, async, 2 processes).")
+
+
 def own_code() -> str:
     return ("## Our own code where a library exists\n\n"
             "- `gi` (`controller/gi.py`): a Goldfarb-Idnani QP solver, opt-in only (`--solver gi`); DAQP is the "
@@ -386,7 +447,8 @@ def own_code() -> str:
 
 
 SECTIONS: tuple[Callable[[], str], ...] = (control_step, control_period, scene_steps, kinematics, robot_visuals,
-                                            mesh_open, served_console, many_watchers, recording, device_stream, own_code)
+                                            mesh_open, served_console, many_watchers, recording, device_stream,
+                                            learning_envs, own_code)
 
 
 def update_report(path: str | Path, names: list[str]) -> Path:
