@@ -1,11 +1,12 @@
 """Train a policy on the reach task with Stable-Baselines3's PPO and plot its learning curve.
 
     pip install -e '.[train]'      # gymnasium and stable-baselines3 (torch: install torch first)
-    python examples/train_reach_ppo.py --steps 30000 --out docs/reach_ppo.png
+    python examples/train_reach_ppo.py --steps 40000 --out docs/reach_ppo.png
 
 The left PSM of the dVRK scene reaches goals drawn 30 mm around its start (some under the board,
 behind the tip-board VFI); the observation is the env's Dict flattened into one Box. The curve is
-the mean return of each rollout's finished episodes against the environment steps.
+the mean return of each rollout's finished episodes against the environment steps (observations
+normalised by VecNormalize: the positions are centimetres apart in metres).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ def make_env():
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--steps", type=int, default=30000, help="environment steps to train (default 30000)")
+    p.add_argument("--steps", type=int, default=40000, help="environment steps to train (default 30000)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="docs/reach_ppo.png", help="the learning curve (PNG); its data beside it (JSON)")
     args = p.parse_args(argv)
@@ -36,6 +37,7 @@ def main(argv=None) -> int:
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     torch.set_num_threads(1)
 
@@ -56,7 +58,8 @@ def main(argv=None) -> int:
                 self.points.append((self.num_timesteps, float(np.mean(self.finished))))
                 self.finished = []
 
-    env = Monitor(make_env())
+    # positions are centimetres apart in metres: the policy sees them normalised (running mean and std)
+    env = VecNormalize(DummyVecEnv([lambda: Monitor(make_env())]), norm_obs=True, norm_reward=False)
     model = PPO("MlpPolicy", env, n_steps=1000, batch_size=100, learning_rate=3e-4, gamma=0.98, seed=args.seed,
                 verbose=0, device="cpu")
     curve = Curve()

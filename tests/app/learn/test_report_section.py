@@ -1,0 +1,26 @@
+"""The report's Learning environments section (what make bench writes into BENCHMARKS.md)."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+pytest.importorskip("gymnasium", reason="the [learn] extra (make test installs it)")
+
+from app.tools import report  # noqa: E402
+
+
+def test_the_section_reports_both_columns_for_every_enabled_constraint_and_the_speeds(monkeypatch):
+    monkeypatch.setattr(report, "LEARN_EPISODES", 3)
+    monkeypatch.setattr(report, "LEARN_STEPS", 120)
+    text = report.learning_envs()
+    assert text.startswith("## Learning environments")
+    assert "learning_envs" in [f.__name__ for f in report.SECTIONS]
+    rows = {m.group(1): m.groups() for m in re.finditer(
+        r"^\| (\S+) \| (\S+) \| ([\d.]+) \| (\d+) \| ([\d.]+) \| (\d+) \|$", text, re.M)}
+    assert {"shaft_shaft", "left_tip_board", "right_tip_board"} <= set(rows)
+    for cid in ("shaft_shaft", "left_tip_board", "right_tip_board"):
+        assert float(rows[cid][2]) <= 1.0 and rows[cid][3] == "0"  # um, with the QP
+    assert float(rows["left_tip_board"][4]) > 1.0  # mm into the board without it
+    assert re.search(r"\*\*\d+\*\* for one env, \*\*\d+\*\* for a vector of 2", text)
