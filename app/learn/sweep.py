@@ -457,7 +457,8 @@ def run_sweep(sweep: Sweep, out: str | Path, tasks: dict[str, Callable], address
     started = False
     if not ray.is_initialized():
         if address is None:
-            ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False,
+            # "local": a Ray of its own, even when another one runs on this machine (ray.init() would join it)
+            ray.init(address="local", num_cpus=num_cpus, include_dashboard=False, log_to_driver=False,
                      object_store_memory=OBJECT_STORE, runtime_env=_runtime_env())
         else:
             ray.init(address=address, log_to_driver=False, runtime_env=_runtime_env())
