@@ -50,39 +50,44 @@ def build_parser() -> argparse.ArgumentParser:
                    help="measure what a control period costs instead: the compiled built-in step, a scene's "
                    "Session.step and period_row in the same run and their ratio, and N = 2..8 PSMs with every "
                    "pair coupled (--steps, --scene)")
+    b.add_argument("--crtk", choices=["ros1"], default=None,
+                   help="measure the ROS bridge instead: a rospy client streams servo_cp to PSM1 at --rate Hz "
+                   "(default 500 here) for --seconds through a real roscore; commands applied, servo_cp to "
+                   "setpoint/measured_cp latency, publish rates, control periods on time")
     b.add_argument("--full", action="store_true",
                    help="with --device: the session's operator console and a watcher open and a recording of "
                    "every period meanwhile, as in use")
+    b.add_argument("--capacity", action="store_true",
+                   help="measure admission instead: serve as `serve` does, add realtime sessions (--scene) one at a "
+                   "time until the server refuses one; at each count periods on time per session (min, median), "
+                   "GET /api/scenes and PUT pose latency (median, p99) for --seconds; the refusal at the end")
     b.add_argument("--rate", type=_positive_int, default=1000, help="with --device: samples a second (default 1000)")
     b.add_argument("--seconds", type=_positive_int, default=10,
-                   help="with --serve, --record or --device: how long to measure (s)")
+                   help="with --serve, --record or --device: how long to measure (s); with --capacity: at each count")
     b.add_argument("--report", metavar="FILE", default=None,
                    help="run every benchmark and write the markdown report FILE (make bench: BENCHMARKS.md)")
     b.add_argument("--section", action="append", default=[], metavar="NAME",
                    help="with --report: run only this section (e.g. device_stream; repeatable) and replace it in FILE")
     s = sub.add_parser("serve", help="run the console, the HTTP API (/docs) and the landing page")
-    s.add_argument("--scene", default=None, help="scene of the start-up session: an id (default dvrk_peg_transfer; "
-                   "see `vfi-teleop scenes`) or a scene file PATH.toml")
-    s.add_argument("--scenes-dir", action="append", default=[], metavar="DIR",
-                   help="add every *.toml of DIR to the scene list (repeatable)")
-    s.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1, this machine only)")
-    s.add_argument("--port", type=_port, default=8080, help="the one port of the API, the landing page and "
-                   "every console (default 8080)")
-    s.add_argument("--root-path", type=_root_path, default="", metavar="/PREFIX",
-                   help="serve every page and link below /PREFIX, behind a reverse proxy (with or without "
-                   "stripping the prefix)")
-    s.add_argument("--certfile", default=None, help="TLS certificate (PEM): serve https and wss")
-    s.add_argument("--keyfile", default=None, help="the certificate's private key (PEM)")
-    s.add_argument("--sessions-per-minute", type=_positive_int, default=30, metavar="N",
-                   help="new sessions one client address may open a minute (API, demo and share links; "
-                   "default 30)")
-    s.add_argument("--recordings-dir", default=None, metavar="DIR",
-                   help="where sessions' MCAP recordings are kept (default ~/.local/share/vfi-teleop/recordings, "
-                   "or $VFI_TELEOP_DATA_DIR/recordings)")
-    s.add_argument("--recording-max-mb", type=_positive_int, default=1024, metavar="MB",
-                   help="a recording stops at this size (default 1024 MiB)")
-    s.add_argument("--recordings-max-mb", type=_positive_int, default=10240, metavar="MB",
-                   help="recordings stop, and none starts, once the folder holds this much (default 10240 MiB)")
+    _serve_options(s)
+    k = sub.add_parser("crtk", help="serve a session and bridge it to ROS: the dVRK's CRTK topics for its robots "
+                       "(PSM1, ...) and masters (MTML, MTMR), over ROS 1 or ROS 2 (rmw_zenoh)")
+    k.add_argument("transport", choices=["ros1", "ros2", "msgs-path"],
+                   help="ros1: a ROS 1 master (ROS_MASTER_URI); ros2: rmw_zenoh's wire format (a zenoh router, "
+                   "--zenoh); msgs-path: print the folder of the ROS 1 crtk_msgs for a client's PYTHONPATH")
+    k.add_argument("--session", default="default", metavar="ID",
+                   help="the id of the session served and bridged (default: default)")
+    k.add_argument("--map", default=None, metavar="NAME=NS,...",
+                   help="CRTK namespaces of the scene's robots and masters, e.g. psm_left=PSM1,left=MTML "
+                   "(default: robots PSM1, PSM2, ... in scene order; masters MTML/MTMR by their names)")
+    k.add_argument("--rate", type=float, default=200.0, metavar="HZ",
+                   help="publish rate of measured_js, measured_cp, setpoint_*, jaw, servo_cf and constraints "
+                   "(default 200; at most the control rate)")
+    k.add_argument("--node", default="vfi_teleop", help="the ROS node name (default vfi_teleop)")
+    k.add_argument("--zenoh", default="tcp/127.0.0.1:7447", metavar="ENDPOINT",
+                   help="ros2: the zenoh router to connect to (default tcp/127.0.0.1:7447, rmw_zenoh's)")
+    k.add_argument("--domain", type=int, default=0, metavar="ID", help="ros2: the ROS_DOMAIN_ID (default 0)")
+    _serve_options(k)
     sc = sub.add_parser("scenes", help="list the scenes: id, title, description (and why one is unavailable)")
     sc.add_argument("--scenes-dir", action="append", default=[], metavar="DIR", help="also list the scenes of DIR")
     c = sub.add_parser("check", help="validate a scene file without serving it (exit 1 and file:key: problem lines "
@@ -117,6 +122,35 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--cpus", type=_positive_int, default=None, help="without --address: CPUs Ray may use here "
                    "(default all)")
     return p
+
+
+def _serve_options(s: argparse.ArgumentParser) -> None:
+    """The options of ``serve`` (also those of ``crtk``, which serves too)."""
+    s.add_argument("--scene", default=None, help="scene of the start-up session: an id (default dvrk_peg_transfer; "
+                   "see `vfi-teleop scenes`) or a scene file PATH.toml")
+    s.add_argument("--scenes-dir", action="append", default=[], metavar="DIR",
+                   help="add every *.toml of DIR to the scene list (repeatable)")
+    s.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1, this machine only)")
+    s.add_argument("--port", type=_port, default=8080, help="the one port of the API, the landing page and "
+                   "every console (default 8080)")
+    s.add_argument("--root-path", type=_root_path, default="", metavar="/PREFIX",
+                   help="serve every page and link below /PREFIX, behind a reverse proxy (with or without "
+                   "stripping the prefix)")
+    s.add_argument("--certfile", default=None, help="TLS certificate (PEM): serve https and wss")
+    s.add_argument("--keyfile", default=None, help="the certificate's private key (PEM)")
+    s.add_argument("--sessions-per-minute", type=_positive_int, default=30, metavar="N",
+                   help="new sessions one client address may open a minute (API, demo and share links; "
+                   "default 30)")
+    s.add_argument("--recordings-dir", default=None, metavar="DIR",
+                   help="where sessions' MCAP recordings are kept (default ~/.local/share/vfi-teleop/recordings, "
+                   "or $VFI_TELEOP_DATA_DIR/recordings)")
+    s.add_argument("--recording-max-mb", type=_positive_int, default=1024, metavar="MB",
+                   help="a recording stops at this size (default 1024 MiB)")
+    s.add_argument("--recordings-max-mb", type=_positive_int, default=10240, metavar="MB",
+                   help="recordings stop, and none starts, once the folder holds this much (default 10240 MiB)")
+    s.add_argument("--max-realtime", type=_positive_int, default=None, metavar="N",
+                   help="realtime sessions at most (default: as many as this machine holds on time, measured at "
+                   "start from the control loops' load; see README); stepped sessions are not counted")
 
 
 def _port(text: str) -> int:
@@ -160,7 +194,7 @@ def _catalog(dirs: list[str], scene: str | None = None) -> str | None:
     return scene
 
 
-def _serve(args) -> int:
+def _serve(args, session_id: str = "default", alongside=None) -> int:
     from .service.recordings import RecordingStore
     from .service.serve import ServeError, serve
     from .sim.errors import SceneError
@@ -177,12 +211,40 @@ def _serve(args) -> int:
                      root_path=args.root_path, certfile=args.certfile, keyfile=args.keyfile,
                      app_options={"sessions_per_minute": args.sessions_per_minute},
                      recordings=RecordingStore(args.recordings_dir, args.recording_max_mb * 2**20,
-                                               args.recordings_max_mb * 2**20))
+                                               args.recordings_max_mb * 2**20),
+                     max_realtime=args.max_realtime, session_id=session_id, alongside=alongside)
     except ServeError as exc:
         print(f"vfi-teleop serve: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 0
+
+
+def _crtk(args) -> int:
+    """``vfi-teleop crtk ros1|ros2``: serve, and bridge the start-up session to ROS."""
+    from .bridge.run import BridgeThread, make_transport
+
+    if args.transport == "msgs-path":
+        from .bridge.debian import PACKAGES
+
+        print(PACKAGES)
+        return 0
+    from .bridge.naming import parse_map
+
+    mapping = parse_map(args.map)
+    options = {"endpoint": args.zenoh, "domain": args.domain} if args.transport == "ros2" else {}
+    transport = make_transport(args.transport, args.node, **options)  # fails at once when ROS is missing
+
+    def alongside(registry, live):
+        def lookup(sid=live.id):
+            found = registry.peek(sid)
+            return None if found is None else found.loop
+        return BridgeThread(transport, lookup, live.id, mapping, args.rate).start().stop
+
+    try:
+        return _serve(args, args.session, alongside)
+    finally:
+        transport.close()
 
 
 def _scenes(args) -> int:
@@ -231,7 +293,7 @@ def _sweep(args) -> int:
 
 
 def _served_bench(args) -> int:
-    """``bench --device``, ``--record`` or ``--serve``: one JSON line on stdout."""
+    """``bench --device``, ``--record``, ``--capacity`` or ``--serve``: one JSON line on stdout."""
     from .sim.scene import DEFAULT_SCENE, load_scene
 
     scene = args.scene or DEFAULT_SCENE
@@ -245,6 +307,10 @@ def _served_bench(args) -> int:
             from .tools.bench_record import bench_record
 
             out = bench_record(scene, seconds=args.seconds)
+        elif args.capacity:
+            from .tools.bench_capacity import bench_capacity
+
+            out = bench_capacity(scene, seconds=args.seconds)
         else:
             from .tools.bench_serve import bench_serve
 
@@ -263,7 +329,13 @@ def _bench(args) -> int:
 
         print(f"wrote {update_report(args.report, args.section) if args.section else write_report(args.report)}")
         return 0
-    if args.device or args.record or args.serve:
+    if args.crtk:
+        from .tools.bench_crtk import bench_crtk
+
+        rate = 500.0 if args.rate == 1000 else float(args.rate)
+        print(json.dumps(bench_crtk(args.crtk, seconds=args.seconds, rate=rate, publish_rate=rate)))
+        return 0
+    if args.device or args.record or args.capacity or args.serve:
         return _served_bench(args)
     if args.period:
         from .sim.scene import DEFAULT_SCENE, load_scene
@@ -301,10 +373,15 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     try:
-        return {"bench": _bench, "serve": _serve, "scenes": _scenes, "experiment": _experiment,
+        return {"bench": _bench, "serve": _serve, "crtk": _crtk, "scenes": _scenes, "experiment": _experiment,
                 "check": _check, "replay": _replay_or_export,
                 "export": _replay_or_export, "sweep": _sweep}[args.command](args)
     except (ValueError, OSError) as exc:
+        print(f"vfi-teleop {args.command}: {exc}", file=sys.stderr)
+        return 2
+    except RuntimeError as exc:  # ROS or zenoh missing or unreachable: what to install or start
+        if type(exc).__name__ not in ("RosUnavailable", "ZenohUnavailable"):
+            raise
         print(f"vfi-teleop {args.command}: {exc}", file=sys.stderr)
         return 2
 

@@ -6,7 +6,8 @@ from __future__ import annotations
 import sys
 import threading
 
-from ..sim.commands import Command, CommandMethods, Reset, SetMasterPose, step
+from ..sim.commands import Command, Reset, SetMasterPose, step
+from ..sim.methods import CommandMethods
 from ..sim.session import Session
 from ..sim.snapshot import Snapshot
 from .client import ControlStatus, LoopUnavailable
@@ -33,6 +34,12 @@ class SteppedLoop(CommandMethods):
         self._input_log = SessionLog(session, self.period_ring)
 
     def apply(self, command: Command) -> None:
+        self._before(command)
+        self.session.apply(command)
+
+    def stream(self, command: Command) -> None:
+        """Apply a streamed command (a script's servo_cp at hundreds a second) without
+        publishing a snapshot for it; it raises as ``apply`` does."""
         self._before(command)
         self.session.apply(command)
 

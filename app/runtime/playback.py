@@ -12,7 +12,8 @@ import threading
 import time
 from pathlib import Path
 
-from ..sim.commands import Command, CommandMethods
+from ..sim.commands import Command
+from ..sim.methods import CommandMethods
 from ..sim.errors import InputError
 from ..sim.replay import RecordedRun
 from ..sim.snapshot import Snapshot
@@ -100,6 +101,8 @@ class ReplayLoop(CommandMethods):
 
     def apply(self, command: Command) -> None:
         raise InputError("a replay shows a recording and cannot be commanded")
+
+    stream = apply
 
     def stats(self) -> LoopStats:
         return LoopStats(paused=not self.playing)

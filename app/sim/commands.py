@@ -7,10 +7,8 @@ learns of bad input at once, and the control loop applies commands between two p
 without failing. Commands are plain data: a recording logs them (``to_json``) and a replay
 applies them again (``from_json``), bit for bit.
 
-``CommandMethods`` gives any object with ``scene``, ``rig`` and ``apply(command)`` (the Session,
-the control loops) the familiar methods ``set_master_pose``, ``set_clutch``, ``set_params``,
-``set_constraint_enabled``, ``set_constraint_geometry``, ``reset`` and the teleoperation ones
-``set_jaw``, ``set_operator_present``, ``set_locks``, ``set_alignment``, ``set_registration``.
+``methods.CommandMethods`` gives the Session and the control loops a named method per command;
+``scripted`` adds the CRTK commands of scripted robots (registered here, ``register``).
 """
 
 from __future__ import annotations
@@ -397,77 +395,3 @@ def step(n: Any) -> Step:
     if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_STEPS_PER_CALL:
         raise InputError(f"steps: expected a whole number in [1, {MAX_STEPS_PER_CALL}], got {n!r}")
     return Step(n)
-
-
-class CommandMethods:
-    """Named methods for the commands, on anything with ``scene``, ``rig`` and ``apply(command)``."""
-
-    scene: Any
-    rig: Any
-
-    def apply(self, command: Command) -> None:
-        raise NotImplementedError
-
-    def set_master_pose(self, name: str, position: Any, wxyz: Any) -> None:
-        self.apply(master_pose(self.scene, name, position, wxyz))
-
-    def set_clutch(self, name: str, engaged: bool) -> None:
-        self.apply(clutch(self.scene, name, engaged))
-
-    def set_params(self, **values: Any) -> None:
-        self.apply(params(self.scene, values))
-
-    def set_constraint_enabled(self, cid: str, enabled: bool) -> None:
-        self.apply(constraint_enabled(self.scene, cid, enabled))
-
-    def set_constraint_geometry(self, cid: str, **values: Any) -> None:
-        self.apply(constraint_geometry(self.scene, cid, values))
-
-    def reset(self, masters: dict[str, dict] | None = None) -> None:
-        self.apply(reset(self.scene, masters))
-
-    def set_jaw(self, name: str, angle: float) -> None:
-        self.apply(jaw(self.rig, name, angle))
-
-    def set_operator_present(self, present: bool) -> None:
-        self.apply(operator_present(present))
-
-    def set_locks(self, name: str, translation: bool | None = None, rotation: bool | None = None) -> None:
-        self.apply(locks(self.scene, name, translation, rotation))
-
-    def set_alignment(self, name: str, mode: str | None = None, tolerance: float | None = None) -> None:
-        self.apply(alignment(self.scene, name, mode, tolerance))
-
-    def set_registration(self, name: str, frame: str) -> None:
-        self.apply(registration(self.scene, name, frame))
-
-    # the CRTK commands of scripted robots (``scripted``), by robot name
-    def servo_cp(self, robot: str, position: Any, wxyz: Any) -> None:
-        self.apply(_scripted().servo_cp(self.scene, robot, position, wxyz))
-
-    def move_cp(self, robot: str, position: Any, wxyz: Any) -> None:
-        self.apply(_scripted().move_cp(self.scene, robot, position, wxyz))
-
-    def servo_jp(self, robot: str, q: Any) -> None:
-        self.apply(_scripted().servo_jp(self.rig, robot, q))
-
-    def move_jp(self, robot: str, q: Any) -> None:
-        self.apply(_scripted().move_jp(self.rig, robot, q))
-
-    def jaw_servo_jp(self, robot: str, angle: Any) -> None:
-        self.apply(_scripted().jaw_servo_jp(self.rig, robot, angle))
-
-    def jaw_move_jp(self, robot: str, angle: Any) -> None:
-        self.apply(_scripted().jaw_move_jp(self.rig, robot, angle))
-
-    def state_command(self, robot: str, command: str) -> None:
-        self.apply(_scripted().state_command(self.scene, robot, command))
-
-    def set_driver(self, robot: str, driver: str) -> None:
-        self.apply(_scripted().driver(self.scene, robot, driver))
-
-
-def _scripted():
-    from . import scripted  # it builds on this module's Command
-
-    return scripted

@@ -3,9 +3,10 @@
 ``vfi-teleop bench --report BENCHMARKS.md`` (what ``make bench`` runs) times the control step
 (built-in dVRK-shaped problem, each solver), the full scene steps, the robots' kinematics and
 the served console (control periods on time, render rate, gizmo latency), the device stream
-(samples applied, round trip, force updates), and writes the
-figures with the machine, the date and the command. Each section is one function returning
-markdown, so a new benchmark is one more entry of ``SECTIONS``.
+(samples applied, round trip, force updates), the admission of realtime sessions (periods on
+time and API latencies at each count, the refusal), and writes the figures with the machine,
+the date and the command. Each section is one function returning markdown, so a new benchmark
+is one more entry of ``SECTIONS``.
 """
 
 from __future__ import annotations
@@ -432,6 +433,69 @@ def learning_envs() -> str:
             f"**{one:.0f}** for one env, **{two:.0f}** for a vector of 2 (`gymnasium.make_vec`, async, 2 processes).")
 
 
+CAPACITY_SECONDS = 10
+
+
+def _ms(d: dict) -> str:
+    return "-" if d["median"] is None else f"{d['median']:.1f} | {d['p99']:.1f}"
+
+
+def capacity() -> str:
+    from ..sim.scene import DEFAULT_SCENE
+    from .bench_capacity import bench_capacity
+
+    with contextlib.redirect_stdout(sys.stderr):
+        r = bench_capacity(DEFAULT_SCENE, seconds=CAPACITY_SECONDS)
+    rows = []
+    for c in r["counts"]:
+        o, cap = c["on_time_pct"], c["capacity"] or {}
+        create = "-" if c["create_s"] is None else f"{c['create_s']:.2f}"
+        rows.append(f"| {c['realtime_sessions']} | {o['min']:.2f} | {o['median']:.2f} | {_ms(c['scenes_ms'])} | "
+                    f"{_ms(c['pose_ms'])} | {create} | {cap.get('load_cores') or 0:.2f} |")
+    first = (r["counts"][0]["capacity"] or {}) if r["counts"] else {}
+    refusal = r["refusal"]
+    end = (f"The next realtime session: HTTP {refusal['status']}, \"{refusal['body']['error']}\"" if refusal
+           else "No refusal: the server's session bound was reached first.")
+    return ("## Capacity: realtime sessions admitted\n\n"
+            f"`vfi-teleop bench --capacity --seconds {CAPACITY_SECONDS}` on the {DEFAULT_SCENE} scene: `vfi-teleop "
+            "serve` as a user runs it (control loops in processes of their own at real-time priority), its start-up "
+            "session recording every period; realtime sessions added through `POST /api/sessions` one at a time "
+            "until the server refuses one (its admission rule: README, Security and deployment). At each count, "
+            f"for {CAPACITY_SECONDS} s, a client in its own process asks `GET /api/scenes` 5 times a second and "
+            "sends the start-up session's `PUT .../pose` 20 times a second. On time: each session's 1 ms periods "
+            "started before their deadline (min and median over the sessions). Latencies in ms; create: the "
+            "`POST` that added the count's last session (s); load: the loops' utilisation the server counts "
+            f"(cores; budget {first.get('budget_cores') or 0:.2f} of {r['cores']} cores, a new session estimated at "
+            f"{first.get('estimate_cores') or 0:.2f}). Floors at full admission: >= 99 % on time, scenes p99 < 100 "
+            "ms, pose p99 < 50 ms.\n\n"
+            "| realtime sessions | on time % min | on time % median | scenes median | scenes p99 | pose median | "
+            "pose p99 | create s | load cores |\n|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows)
+            + "\n\n" + end)
+
+
+def crtk_bridge() -> str:
+    from .bench_crtk import bench_crtk
+
+    with contextlib.redirect_stdout(sys.stderr):
+        r = bench_crtk("ros1", seconds=10.0, rate=500.0, publish_rate=500.0)
+    sp, me, c, hz = r["to_setpoint_ms"], r["to_measured_ms"], r["control"], r["rates_hz"]
+    return ("## ROS bridge\n\n`vfi-teleop bench --crtk ros1 --seconds 10`: `vfi-teleop crtk ros1`'s bridge (the "
+            f"{r['scene']} scene, the control loop in its process, the bridge publishing at "
+            f"{r['publish_rate_hz']:.0f} Hz) and a real roscore; a rospy client under Debian's python3 "
+            f"(`app/tools/crtk_stream_client.py`, the calls of crtk_python_client) streams servo_cp to PSM1 at "
+            f"{r['rate_hz']:.0f} Hz for {r['seconds']:.0f} s. Applied: commands the bridge handed to the session, "
+            "of those sent; back: commands whose setpoint_cp came back (one overtaken by the next within a period "
+            "never shows). Latency: a servo_cp sent to the setpoint_cp equal to it, and to the measured_cp of that "
+            "same period (the tool tip the QP moved toward it), ms. Rates: messages a second the client received. "
+            "Floors: applied >= 99 %, latency p99 < 10 ms, >= 500 Hz for measured_js, measured_cp, servo_cf.\n\n"
+            "| sent | applied % | back % | to setpoint median | p99 | to measured_cp median | p99 | measured_js Hz "
+            "| measured_cp Hz | servo_cf Hz | control on time % |\n|---|---|---|---|---|---|---|---|---|---|---|\n"
+            f"| {r['sent']} | {r['applied_pct']:.2f} | {r['setpoint_back_pct']:.2f} | {sp['median']:.2f} | "
+            f"{sp['p99']:.2f} | {me['median']:.2f} | {me['p99']:.2f} | {hz['measured_js']:.0f} | "
+            f"{hz['measured_cp']:.0f} | {hz['servo_cf']:.0f} | {c['on_time_pct']:.2f} |\n\n"
+            "ROS 2 (rmw_zenoh) is not measured: that transport is not built yet.")
+
+
 def own_code() -> str:
     return ("## Our own code where a library exists\n\n"
             "- `gi` (`controller/gi.py`): a Goldfarb-Idnani QP solver, opt-in only (`--solver gi`); DAQP is the "
@@ -448,7 +512,7 @@ def own_code() -> str:
 
 SECTIONS: tuple[Callable[[], str], ...] = (control_step, control_period, scene_steps, kinematics, robot_visuals,
                                             mesh_open, served_console, many_watchers, recording, device_stream,
-                                            learning_envs, own_code)
+                                            capacity, crtk_bridge, learning_envs, own_code)
 
 
 def update_report(path: str | Path, names: list[str]) -> Path:

@@ -22,8 +22,8 @@ from ..service.registry import LiveSession
 from ..sim import commands
 from ..sim.scene import CATALOG, scene_entries, scene_ids
 from ..sim.snapshot import Snapshot
-from .deps import (Live, NewSession, Operator, base_url, describe, prefix, registry_of, scene_info, session_links,
-                   state_json)
+from .deps import (Live, NewSession, Operator, base_url, describe, entry_info, prefix, registry_of, scene_info,
+                   session_links, state_json)
 from .errors import ApiError, finite
 from .models import (Alignment, Clutch, ConstraintEdit, CreateSession, Jaw, Locks, MasterPose, OperatorPresence, Params,
                      Registration, Step)
@@ -69,7 +69,8 @@ def _params_of(snap: Snapshot) -> dict:
             description="Every scene of the server's catalog; one that cannot be loaded now has available: false, "
             "its problem and how to make it available (install).")
 def list_scenes(request: Request) -> list[dict]:
-    return [scene_info(e.id, prefix(request)) for e in scene_entries() if e.duplicate_of is None]
+    root = prefix(request)
+    return [entry_info(e, root) for e in scene_entries() if e.duplicate_of is None]
 
 
 @router.get("/scenes/{scene_id}", summary="One scene")
@@ -85,10 +86,24 @@ def scene_picture(scene_id: str) -> Response:
     return Response(scene_svg(scene_id), media_type="image/svg+xml", headers={"Cache-Control": "public, max-age=300"})
 
 
+@router.get("/capacity", summary="How many realtime sessions run and how many this server holds on time",
+            description="realtime: realtime sessions live; fits: how many this server holds on time (the load "
+            "rule, or --max-realtime); sessions and max_sessions: live sessions of any kind and their bound; "
+            "admits_realtime, admits_stepped: whether POST /api/sessions would admit one now; the load rule's "
+            "budget, load and estimate for a new session (cores). scene: the scene of the new session (default "
+            "the default scene).")
+def capacity(request: Request, scene: str | None = None) -> dict:
+    if scene is not None:
+        _known_scene(scene)
+    return registry_of(request).capacity(scene).to_json()
+
+
 @router.post("/sessions", status_code=201, summary="Create a session", dependencies=[NewSession],
              description="Returns its id, operator token and links: console_url (operator, carries the token), "
              "watch_url (read-only), share_url (a short link that opens a new session in this configuration). "
-             "New sessions per client address are limited (429 past the budget, 30 a minute by default).")
+             "New sessions per client address are limited (429 past the budget, 30 a minute by default). A "
+             "realtime session past what the server holds on time is refused with 503, saying how many run and "
+             "fit (GET /api/capacity); a stepped one (realtime: false) may still be possible.")
 def create_session(body: CreateSession, request: Request) -> dict:
     live = registry_of(request).create(body.scene, body.overrides.normalized(), realtime=body.realtime, origin="api")
     return {"id": live.id, "scene": live.scene_id, "realtime": live.is_realtime, "token": live.token,
