@@ -419,21 +419,23 @@ def _flat_point(point: dict) -> dict:
 
 
 class Bar:
-    """``runs N: done D, failed F, left L [####    ]`` on stderr (a line per change when not a terminal)."""
+    """``runs N: done D, failed F, cancelled C, left L [####    ]`` on stderr (a line per change
+    when not a terminal)."""
 
     def __init__(self, total: int, stream=sys.stderr):
         self.total, self.stream = total, stream
         self.tty = hasattr(stream, "isatty") and stream.isatty()
         self.last = None
 
-    def show(self, done: int, failed: int, end: bool = False) -> None:
-        left = self.total - done - failed
-        state = (done, failed)
+    def show(self, done: int, failed: int, cancelled: int = 0, end: bool = False) -> None:
+        left = self.total - done - failed - cancelled
+        state = (done, failed, cancelled)
         if state == self.last and not end:
             return
         self.last = state
-        k = int(25 * (done + failed) / max(self.total, 1))
-        text = f"runs {self.total}: done {done}, failed {failed}, left {left} [{'#' * k:<25}]"
+        k = int(25 * (self.total - left) / max(self.total, 1))
+        text = (f"runs {self.total}: done {done}, failed {failed}"
+                + (f", cancelled {cancelled}" if cancelled else "") + f", left {left} [{'#' * k:<25}]")
         if self.tty:
             self.stream.write("\r" + text + ("\n" if end else ""))
         else:
@@ -466,13 +468,18 @@ def run_sweep(sweep: Sweep, out: str | Path, tasks: dict[str, Callable], address
     bar = bar or Bar(len(sweep.points))
     rows: dict[int, dict] = {}
     cancelled = False
+
+    def show(end: bool = False) -> None:
+        st = [r["status"] for r in rows.values()]
+        bar.show(st.count("ok"), st.count("error"), st.count("cancelled"), end)
+
     try:
         remote = ray.remote(max_retries=sweep.max_retries, retry_exceptions=False, num_cpus=1,
                             resources=resources or None)(_remote_run)
         scene_ref = ray.put(sweep.scene)
         pending = {remote.remote(i, sweep.task, scene_ref, p, tasks, None if rec_dir is None else str(rec_dir)): i
                    for i, p in enumerate(sweep.points)}
-        bar.show(0, 0)
+        show()
         try:
             while pending:
                 ready, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
@@ -483,22 +490,20 @@ def run_sweep(sweep: Sweep, out: str | Path, tasks: dict[str, Callable], address
                     except Exception as exc:  # noqa: BLE001 - out of retries (a worker killed each time)
                         rows[i] = {"run": i, **_flat_point(sweep.points[i]), "status": "error",
                                    "error": f"{type(exc).__name__}: {str(exc).splitlines()[0]}"}
-                bar.show(sum(r["status"] == "ok" for r in rows.values()),
-                         sum(r["status"] != "ok" for r in rows.values()))
+                show()
         except KeyboardInterrupt:
             cancelled = True
-            for ref in pending:
-                ray.cancel(ref, force=True)
+            for ref in pending:  # not force: a forced cancel kills workers, and Ray may then abort the driver
+                ray.cancel(ref)
             for i in pending.values():
                 rows[i] = {"run": i, **_flat_point(sweep.points[i]), "status": "cancelled",
                            "error": "cancelled (Ctrl-C)"}
-        bar.show(sum(r["status"] == "ok" for r in rows.values()), sum(r["status"] != "ok" for r in rows.values()),
-                 end=True)
+        show(end=True)
+        table = [rows[i] for i in sorted(rows)]
+        write_results(table, sweep, out)  # before Ray stops: what is done is kept whatever happens next
     finally:
         if started:
             ray.shutdown()
-    table = [rows[i] for i in sorted(rows)]
-    write_results(table, sweep, out)
     return {"rows": table, "cancelled": cancelled, "out": out}
 
 

@@ -157,7 +157,7 @@ def test_ctrl_c_cancels_the_runs_not_done_and_keeps_the_table_of_those_done(tmp_
             if "done 2," in line:
                 proc.send_signal(signal.SIGINT)
                 break
-        rest, _ = proc.communicate(timeout=120)
+        _, rest = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
