@@ -474,8 +474,9 @@ def run_sweep(sweep: Sweep, out: str | Path, tasks: dict[str, Callable], address
         bar.show(st.count("ok"), st.count("error"), st.count("cancelled"), end)
 
     try:
+        # SPREAD: the runs go to every node of a cluster, not first to fill the driver's
         remote = ray.remote(max_retries=sweep.max_retries, retry_exceptions=False, num_cpus=1,
-                            resources=resources or None)(_remote_run)
+                            resources=resources or None, scheduling_strategy="SPREAD")(_remote_run)
         scene_ref = ray.put(sweep.scene)
         pending = {remote.remote(i, sweep.task, scene_ref, p, tasks, None if rec_dir is None else str(rec_dir)): i
                    for i, p in enumerate(sweep.points)}
