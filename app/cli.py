@@ -103,9 +103,24 @@ def build_parser() -> argparse.ArgumentParser:
                    "recorded channels: exit 0 when bit for bit the same, 1 with the first difference")
     r.add_argument("--host", default="127.0.0.1", help="address of the replay console (default 127.0.0.1)")
     r.add_argument("--port", type=_port, default=8090, help="port of the replay console (default 8090)")
-    x = sub.add_parser("export", help="write a recording's channels as CSV files (one per channel)")
-    x.add_argument("path", metavar="FILE.mcap", help="an MCAP file (a recording of ours, or any ROS 2 MCAP)")
-    x.add_argument("--csv", required=True, metavar="DIR", help="the folder for the CSV files")
+    x = sub.add_parser("export", help="write a recording's channels as CSV files (one per channel), or recordings "
+                       "as a LeRobot dataset (one episode each)")
+    x.add_argument("path", metavar="FILE.mcap", nargs="+",
+                   help="an MCAP file (a recording of ours, or any ROS 2 MCAP); with --lerobot one or more recordings")
+    to = x.add_mutually_exclusive_group(required=True)
+    to.add_argument("--csv", metavar="DIR", help="the folder for the CSV files")
+    to.add_argument("--lerobot", metavar="DIR", help="a new folder for a LeRobot dataset (format v3.0) of the "
+                    "recordings")
+    x.add_argument("--task", default=None, help="with --lerobot: the episodes' task text (default: from the "
+                   "recording: the experiment, or the scene)")
+    w = sub.add_parser("sweep", help="a parameter study: every point of SPEC.toml's grid (and random samples) as a "
+                       "Ray task; a results table (Parquet, CSV) and plots")
+    w.add_argument("path", metavar="SPEC.toml", help="the sweep file (see README, Learning and studies)")
+    w.add_argument("--address", default=None, help="an existing Ray cluster (e.g. ray://head:10001 or auto); "
+                   "default: start Ray on this machine")
+    w.add_argument("--out", default=None, metavar="DIR", help="the folder for the results (default sweep_NAME)")
+    w.add_argument("--cpus", type=_positive_int, default=None, help="without --address: CPUs Ray may use here "
+                   "(default all)")
     return p
 
 
@@ -271,6 +286,12 @@ def _experiment(args) -> int:
     return run(args.name, args.json, args.out)
 
 
+def _sweep(args) -> int:
+    from .tools.sweep_tasks import run
+
+    return run(args)
+
+
 def _served_bench(args) -> int:
     """``bench --device``, ``--record``, ``--capacity`` or ``--serve``: one JSON line on stdout."""
     from .sim.scene import DEFAULT_SCENE, load_scene
@@ -354,7 +375,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return {"bench": _bench, "serve": _serve, "crtk": _crtk, "scenes": _scenes, "experiment": _experiment,
                 "check": _check, "replay": _replay_or_export,
-                "export": _replay_or_export}[args.command](args)
+                "export": _replay_or_export, "sweep": _sweep}[args.command](args)
     except (ValueError, OSError) as exc:
         print(f"vfi-teleop {args.command}: {exc}", file=sys.stderr)
         return 2
