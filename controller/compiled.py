@@ -30,8 +30,27 @@ from ._jit import jit
 from .assembly import all_finite, joint_bounds_into, predictions_into, robot_objective_into, vfi_inequalities_into
 from .gi import solve_qp
 from .layout import (
-    ALPHA, DT, ETA, ETA_D, GAIN_LIMIT, GAIN_WEIGHT, INF, J_R, J_T, JOINT_LAMBDA, JOINT_Q_MAX, JOINT_Q_MIN,
-    JOINT_QD_MAX, TIP_R, REG, ROBOT_COL, ROBOT_N, ROW_D_SAFE, ROW_D_SAFE_DOT, ROW_SIGN, TIP_T,
+    ALPHA,
+    DT,
+    ETA,
+    ETA_D,
+    GAIN_LIMIT,
+    GAIN_WEIGHT,
+    INF,
+    J_R,
+    J_T,
+    JOINT_LAMBDA,
+    JOINT_Q_MAX,
+    JOINT_Q_MIN,
+    JOINT_QD_MAX,
+    REG,
+    ROBOT_COL,
+    ROBOT_N,
+    ROW_D_SAFE,
+    ROW_D_SAFE_DOT,
+    ROW_SIGN,
+    TIP_R,
+    TIP_T,
 )
 from .rows import measure_rows, robot_block
 from .workspace import fill, segment

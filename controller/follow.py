@@ -30,8 +30,8 @@ import math
 
 import numpy as np
 
-from .dq import Array
 from . import master_side as ms
+from .dq import Array
 from .master_side import rotation_angle
 from .tasks import _qmul
 from .teleop import MasterSlaveMapping

@@ -14,8 +14,21 @@ import numpy as np
 
 from .dq import Array
 from .layout import (
-    JOINT_COLS, JOINT_LAMBDA, JOINT_Q_MAX, JOINT_Q_MIN, JOINT_QD_MAX, KIND_A, KIND_B, KIND_COLS, KIND_GEOMETRY,
-    ROW_COLS, ROW_D_SAFE, ROW_D_SAFE_DOT, ROW_PARAMS, ROW_SIGN, PARAMS,
+    JOINT_COLS,
+    JOINT_LAMBDA,
+    JOINT_Q_MAX,
+    JOINT_Q_MIN,
+    JOINT_QD_MAX,
+    KIND_A,
+    KIND_B,
+    KIND_COLS,
+    KIND_GEOMETRY,
+    PARAMS,
+    ROW_COLS,
+    ROW_D_SAFE,
+    ROW_D_SAFE_DOT,
+    ROW_PARAMS,
+    ROW_SIGN,
 )
 
 

@@ -42,8 +42,24 @@ from . import compiled, daqp_native, gi, program
 from .constraints import VFI, ConstraintReport, JointLimits, report
 from .distances import FEATURES
 from .dq import Array
-from .layout import (ALPHA, DT, ETA, ETA_D, GAIN_COLS, GAIN_LIMIT, GAIN_WEIGHT, INF, REG, ROBOT_BLOCK,
-                     ROBOT_COL, ROBOT_COLS, ROBOT_N, SETTINGS, block_size, pack)
+from .layout import (
+    ALPHA,
+    DT,
+    ETA,
+    ETA_D,
+    GAIN_COLS,
+    GAIN_LIMIT,
+    GAIN_WEIGHT,
+    INF,
+    REG,
+    ROBOT_BLOCK,
+    ROBOT_COL,
+    ROBOT_COLS,
+    ROBOT_N,
+    SETTINGS,
+    block_size,
+    pack,
+)
 from .solvers import INF as SOLVER_INF
 from .solvers import Backend, make_backend
 from .workspace import Workspace

@@ -15,9 +15,33 @@ import numpy as np
 from ._jit import jit
 from .distances import dot, line_from_points, point_line_gradient, point_point_gradient, segment_pair_kernel
 from .layout import (
-    J_A, J_B, J_L, J_M, J_T, KIND_A, KIND_B, KIND_GEOMETRY, LINE_POINT, PARAMS, PLANE, POINT, ROBOT_BLOCK, ROBOT_COL,
-    ROBOT_N, ROW_PARAMS, ROWS, SEGMENT_END_TOLERANCE, SHAFT, SHAFT_A, SHAFT_B, SHAFT_L, SHAFT_M, SHAFT_SHAFT, TIP_T,
-    TIP_TIP, VALUES,
+    J_A,
+    J_B,
+    J_L,
+    J_M,
+    J_T,
+    KIND_A,
+    KIND_B,
+    KIND_GEOMETRY,
+    LINE_POINT,
+    PARAMS,
+    PLANE,
+    POINT,
+    ROBOT_BLOCK,
+    ROBOT_COL,
+    ROBOT_N,
+    ROW_PARAMS,
+    ROWS,
+    SEGMENT_END_TOLERANCE,
+    SHAFT,
+    SHAFT_A,
+    SHAFT_B,
+    SHAFT_L,
+    SHAFT_M,
+    SHAFT_SHAFT,
+    TIP_T,
+    TIP_TIP,
+    VALUES,
 )
 
 

@@ -23,7 +23,6 @@ import numpy as np
 from .daqp_native import EXITFLAGS, PRIMAL_TOL
 from .dq import Array
 
-
 INF = 1e30
 
 

@@ -26,9 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .distances import dot
 from .dq import Array
 from .master_side import rotation_angle
-from .distances import dot
 
 
 def profile_time(distance: float, v_max: float, a_max: float) -> float:

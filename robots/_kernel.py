@@ -51,8 +51,8 @@ import os
 
 import numpy as np
 
-from controller.dq import shepperd
 from controller import layout as lay
+from controller.dq import shepperd
 from controller.layout import ROWS, VALUES
 
 try:  # pragma: no cover - exercised by whichever mode the suite runs in

@@ -31,7 +31,6 @@ from pathlib import Path
 import numpy as np
 
 from .urdf_writer import (
-    write_main,
     Visual,
     box_at,
     cylinder_between,
@@ -40,6 +39,7 @@ from .urdf_writer import (
     mdh_fixed,
     robot_xml,
     sphere_at,
+    write_main,
 )
 
 PI = math.pi

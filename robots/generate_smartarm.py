@@ -29,7 +29,6 @@ from pathlib import Path
 import numpy as np
 
 from .urdf_writer import (
-    write_main,
     Visual,
     box_at,
     cylinder_between,
@@ -39,6 +38,7 @@ from .urdf_writer import (
     robot_xml,
     sphere_at,
     trans,
+    write_main,
 )
 
 PI = math.pi

@@ -7,8 +7,6 @@ from collections.abc import Mapping
 from operator import itemgetter
 from types import MappingProxyType
 
-import numpy as np
-
 from controller import layout as lay
 from controller.dq import Array
 from controller.layout import ROWS, VALUES

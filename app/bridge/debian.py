@@ -34,8 +34,8 @@ def import_rospy():
         if os.path.isdir(folder) and folder not in sys.path:
             sys.path.append(folder)
     try:
-        import rospy  # noqa: F401
         import geometry_msgs.msg  # noqa: F401
+        import rospy  # noqa: F401
         import sensor_msgs.msg  # noqa: F401
     except ImportError as exc:
         raise RosUnavailable(f"ROS 1's Python is not installed ({exc.name} is missing): {INSTALL}") from None

@@ -34,15 +34,15 @@ import viser
 from ..runtime import ControlLoop, LoopUnavailable
 from ..sim.errors import InputError
 from ..sim.snapshot import Snapshot
+from .editing import ShapeGizmos
 from .endoscope import Endoscope
 from .gate import Gate
 from .masters import MasterHandles
 from .panel import Panel, PanelActions
 from .plots import Plots
 from .recording import RecordControls, TimelineControls
-from .stage import add_floor, set_stage
-from .editing import ShapeGizmos
 from .robot import RobotVisual, ToolVisual, set_pose
+from .stage import add_floor, set_stage
 from .world import ConstraintVisuals, WorldVisual
 
 log = logging.getLogger("vfi_teleop.console")

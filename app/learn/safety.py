@@ -3,8 +3,6 @@ of every constraint (the BENCHMARKS section and its test)."""
 
 from __future__ import annotations
 
-import numpy as np
-
 
 def random_violations(episodes: int = 100, steps: int = 400, safe: bool = True, seed: int = 0,
                       scene: str = "dvrk_peg_transfer") -> dict:

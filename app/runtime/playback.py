@@ -13,8 +13,8 @@ import time
 from pathlib import Path
 
 from ..sim.commands import Command
-from ..sim.methods import CommandMethods
 from ..sim.errors import InputError
+from ..sim.methods import CommandMethods
 from ..sim.replay import RecordedRun
 from ..sim.snapshot import Snapshot
 from .client import ControlStatus

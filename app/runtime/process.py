@@ -35,8 +35,8 @@ from collections import deque
 from collections.abc import Sequence
 
 from ..sim.commands import Command, Reset
-from ..sim.methods import CommandMethods
 from ..sim.errors import InputError
+from ..sim.methods import CommandMethods
 from ..sim.period import PeriodLayout
 from ..sim.rig import Rig
 from ..sim.scene import Scene

@@ -34,7 +34,6 @@ from controller.workspace import segment
 from robots._kernel import _jit as jit
 from robots._kernel import robot_kinematics
 
-
 PLAN_KIND, PLAN_ENABLED, PLAN_START, PLAN_ROWS, PLAN_SQUARED, PLAN_SIGN, PLAN_D_SAFE, PLAN_COL, PLAN_N, \
     PLAN_LIMIT = range(10)
 PLAN_COLS = 10

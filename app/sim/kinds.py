@@ -28,8 +28,16 @@ from typing import Annotated, Any, ClassVar, Literal, Union
 import numpy as np
 from pydantic import Field, StrictBool, ValidationError, field_validator
 
-from controller import (ConstraintReport, Cuboid, JointLimits, LineToPoint, PointToPlane, PointToPoint, ShaftToShaft,
-                        TipToTip)
+from controller import (
+    ConstraintReport,
+    Cuboid,
+    JointLimits,
+    LineToPoint,
+    PointToPlane,
+    PointToPoint,
+    ShaftToShaft,
+    TipToTip,
+)
 from controller.dq import rotation_matrix
 
 from .errors import SceneError, problem_line

@@ -116,14 +116,14 @@ def build_masters(scene, rig, kins, frame_rotation) -> dict[str, Master]:
     """The scene's masters at their start poses, engaged on their tools' poses ``kins``;
     ``frame_rotation(frame)``: the world rotation of a registration frame (world, camera)."""
     out = {}
-    for ms in scene.masters:
-        i = scene.robot_index(ms.robot)
-        r_frame = np.array(ms.registration_wxyz)
-        mapping = MasterSlaveMapping(ms.motion_scale, qmul(frame_rotation(ms.registration), r_frame))
-        pos, r = np.array(ms.start.position), np.array(ms.start.wxyz)
+    for spec in scene.masters:
+        i = scene.robot_index(spec.robot)
+        r_frame = np.array(spec.registration_wxyz)
+        mapping = MasterSlaveMapping(spec.motion_scale, qmul(frame_rotation(spec.registration), r_frame))
+        pos, r = np.array(spec.start.position), np.array(spec.start.wxyz)
         mapping.engage(pos, r, kins[i].tip.t, kins[i].rotation.r)
-        follow = FollowMachine(mapping, ms.alignment, ms.alignment_tolerance)
+        follow = FollowMachine(mapping, spec.alignment, spec.alignment_tolerance)
         jaw = rig.jaw_home(i)
-        out[ms.name] = Master(ms.name, i, mapping, follow, pos, r, np.zeros(3), np.zeros(3), pos.copy(),
-                              ms.registration, r_frame, jaw, jaw)
+        out[spec.name] = Master(spec.name, i, mapping, follow, pos, r, np.zeros(3), np.zeros(3), pos.copy(),
+                                spec.registration, r_frame, jaw, jaw)
     return out

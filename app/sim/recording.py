@@ -23,8 +23,8 @@ import numpy as np
 
 from . import commands
 from .channels import ChannelSet, keep_step
-from .mcap_writer import RecordingWriter, end_metadata, input_log, start_metadata
 from .errors import InputError
+from .mcap_writer import RecordingWriter, end_metadata, input_log, start_metadata
 from .scene import parse_scene
 from .session import Session
 

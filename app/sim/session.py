@@ -41,12 +41,12 @@ from . import commands as cmd
 from .camera import scene_camera_pose
 from .control_period import period, row_plan, write_row
 from .driving import Driving
-from .methods import CommandMethods
 from .masters import Master, build_masters
+from .methods import CommandMethods
 from .period import GLOBAL_FIELDS, PeriodLayout
-from .scripted import DRIVERS, OPERATING_STATES, RobotDriver
 from .rig import Rig
 from .scene import Scene, load_scene
+from .scripted import DRIVERS, OPERATING_STATES, RobotDriver
 from .snapshot import CameraState, ConstraintState, Params, Pose, RobotState, Snapshot, SolverState
 from .snapshot import as_tuple as _tuple
 

@@ -69,11 +69,10 @@ def bench_device(scene: str = "dvrk_peg_transfer", seconds: float = 10.0, rate: 
             return bench_device(scene, seconds, rate, process, True, tmp)
     from ..console import Console
     from ..runtime.loop import priority_wanted
+    from ..service.recordings import RecordingStore
     from ..service.registry import Registry
     from ..service.serve import control_process_wanted
     from ..web.app import running
-
-    from ..service.recordings import RecordingStore
 
     store = None if recordings_dir is None else RecordingStore(Path(recordings_dir))
     reg = Registry(console_factory=Console, control_process=control_process_wanted() if process is None else process,

@@ -47,9 +47,10 @@ def _open(scene) -> float:
 
 def bench_open(scene_ref: str, reopens: int = REOPENS) -> dict:
     """first_s, reopen_s (median of ``reopens``) and the size of the scene's mesh files."""
+    from robots.meshes import link_meshes
+
     from ..sim.rig import Rig
     from ..sim.scene import load_scene, load_scene_file
-    from robots.meshes import link_meshes
 
     scene = load_scene_file(scene_ref) if scene_ref.endswith(".toml") else load_scene(scene_ref)
     old = os.environ.get("VFI_TELEOP_CACHE_DIR")

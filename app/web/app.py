@@ -14,8 +14,8 @@ from fastapi.staticfiles import StaticFiles
 from ..service.registry import Registry
 from ..service.serve import ServerThread, bind_socket
 from .consoles import router as consoles_router
-from .device import router as device_router
 from .deps import STATIC_DIR, TOKEN_HELP, prefix
+from .device import router as device_router
 from .errors import FiniteJSONResponse, install_error_handlers
 from .limits import SESSIONS_PER_MINUTE, BodyLimit, RateLimit
 from .links import router as links_router

@@ -14,8 +14,8 @@ from fastapi import Depends, Request
 from starlette.requests import HTTPConnection
 
 from ..service.registry import LiveSession, Registry
-from ..sim.robot_spec import describe as describe_robot
 from ..sim.catalog import SceneEntry
+from ..sim.robot_spec import describe as describe_robot
 from ..sim.scene import CATALOG, load_scene
 from .errors import ApiError
 

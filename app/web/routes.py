@@ -22,11 +22,33 @@ from ..service.registry import LiveSession
 from ..sim import commands
 from ..sim.scene import CATALOG, scene_entries, scene_ids
 from ..sim.snapshot import Snapshot
-from .deps import (Live, NewSession, Operator, base_url, describe, entry_info, prefix, registry_of, scene_info,
-                   session_links, state_json)
+from .deps import (
+    Live,
+    NewSession,
+    Operator,
+    base_url,
+    describe,
+    entry_info,
+    prefix,
+    registry_of,
+    scene_info,
+    session_links,
+    state_json,
+)
 from .errors import ApiError, finite
-from .models import (Alignment, Clutch, ConstraintEdit, CreateSession, Jaw, Locks, MasterPose, OperatorPresence, Params,
-                     Registration, Step)
+from .models import (
+    Alignment,
+    Clutch,
+    ConstraintEdit,
+    CreateSession,
+    Jaw,
+    Locks,
+    MasterPose,
+    OperatorPresence,
+    Params,
+    Registration,
+    Step,
+)
 from .pictures import scene_svg
 
 MAX_STREAM_RATE = 60.0

@@ -13,11 +13,11 @@ from typing import NamedTuple
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from controller import distances as dist
-from controller.distances import PairDistance
 from controller.constraints import (
     Cuboid,
     LineToPoint,
@@ -26,6 +26,7 @@ from controller.constraints import (
     ShaftToShaft,
     TipToTip,
 )
+from controller.distances import PairDistance
 from controller.dq import rotation_matrix
 from controller.primitives import Point, plane_from_frame, point_jacobian, segment_from_points
 

@@ -7,9 +7,10 @@ DQ Robotics as an oracle.
 
 from __future__ import annotations
 
-import numpy as np
 import dqrobotics as dqr
-from hypothesis import given, settings, strategies as st
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from controller import dq

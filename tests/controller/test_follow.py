@@ -9,8 +9,16 @@ import numpy as np
 import pytest
 
 from controller.dq import qmul, rotate
-from controller.follow import (ALIGNING, CLUTCHED, DISABLED, FOLLOWING, FollowMachine, next_state, rate_limited,
-                               rotation_angle)
+from controller.follow import (
+    ALIGNING,
+    CLUTCHED,
+    DISABLED,
+    FOLLOWING,
+    FollowMachine,
+    next_state,
+    rate_limited,
+    rotation_angle,
+)
 from controller.teleop import MasterSlaveMapping
 from tests.controller.test_teleop import R_REG, engaged_mapping, q_axis
 

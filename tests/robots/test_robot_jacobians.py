@@ -9,7 +9,7 @@ import pytest
 
 import robots
 from controller.dq import quaternion_from_matrix
-from controller.primitives import line_from_frame, point_jacobian, rotation_jacobian, segment_from_points, Point
+from controller.primitives import Point, line_from_frame, point_jacobian, rotation_jacobian, segment_from_points
 from robots import Robot
 from robots.models import PSM_URDF, SMARTARM_URDF
 

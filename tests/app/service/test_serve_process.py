@@ -22,10 +22,10 @@ import pytest
 
 from app.tools.bench_serve import ViserWsClient
 from app.web.consoles import COOKIE
+from tests.polling import wait_for
 
 INPUT_KEYS = ("name", "position", "wxyz", "clutch", "motion_scale", "jaw_command", "locks", "registration", "poses")
 """A master's JSON state that only its operator changes (the force follows the settling robot)."""
-from tests.polling import wait_for
 
 ROOT = Path(__file__).resolve().parents[3]
 

@@ -16,9 +16,9 @@ from app.sim.scene import parse_scene
 from app.sim.session import Session
 from controller.follow import rotation_angle
 
-ROOT = Path(__file__).resolve().parents[3]
-
 from .reference_session import ReferenceSession, reference_row
+
+ROOT = Path(__file__).resolve().parents[3]
 
 
 @pytest.fixture

@@ -29,7 +29,6 @@ from app.sim.replay import RecordedRun
 from app.sim.scene import load_scene
 from app.sim.session import Session
 
-
 JAW_OPEN = 0.6  # rad, the first master's jaw command from the 13th input on
 
 

@@ -13,8 +13,8 @@ import pytest
 from fastapi.testclient import TestClient
 
 from app.service.registry import Registry
-from app.web.app import create_app
 from app.sim.commands import MAX_STEPS_PER_CALL
+from app.web.app import create_app
 
 SCENE = "dvrk_peg_transfer"
 
