@@ -171,7 +171,10 @@ def test_point_to_point_distance_jacobian_and_residual(chain):
         p, p_dot, p_at = moving_point(rng)
         pt = tip(chain, q)
         out = dist.point_to_point(pt, p, p_dot)
-        D_of = lambda x, pp=p: float(np.sum((tip(chain, x).t - pp) ** 2))
+
+        def D_of(x, pp=p):
+            return float(np.sum((tip(chain, x).t - pp) ** 2))
+
         assert out.D == pytest.approx(D_of(q), abs=1e-14)
         assert_jacobian(out.J, finite_difference(D_of, q))
         zeta_fd = time_derivative(lambda tau: float(np.sum((pt.t - p_at(tau)) ** 2)))
@@ -190,7 +193,10 @@ def test_point_to_line_distance_jacobian_and_residual(chain):
         l, m, l_dot, m_dot, at = moving_line(rng)
         pt = tip(chain, q)
         out = dist.point_to_line(pt, l, m, l_dot, m_dot)
-        D_of = lambda x: point_line_sq(tip(chain, x).t, l, m)
+
+        def D_of(x):
+            return point_line_sq(tip(chain, x).t, l, m)
+
         assert out.D == pytest.approx(D_of(q), abs=1e-12)
         assert_jacobian(out.J, finite_difference(D_of, q))
         zeta_fd = time_derivative(lambda tau: point_line_sq(pt.t, *at(tau)))
@@ -239,7 +245,10 @@ def test_point_to_plane_signed_distance_jacobian_and_residual(chain):
         n, d_pi, n_dot, d_pi_dot, at = moving_plane(rng)
         pt = tip(chain, q)
         out = dist.point_to_plane(pt, n, d_pi, n_dot, d_pi_dot)
-        D_of = lambda x: float(tip(chain, x).t @ n - d_pi)
+
+        def D_of(x):
+            return float(tip(chain, x).t @ n - d_pi)
+
         # signed, not squared: the distance of the orthogonal projection along n
         foot = pt.t - out.D * n
         assert foot @ n == pytest.approx(d_pi, abs=1e-12)
@@ -269,7 +278,10 @@ def test_plane_to_point_signed_distance_jacobian_and_residual(chain):
 
         pl = plane_of(q)
         out = dist.plane_to_point(pl, p, p_dot)
-        D_of = lambda x: float(p @ plane_of(x).n - plane_of(x).d_pi)
+
+        def D_of(x):
+            return float(p @ plane_of(x).n - plane_of(x).d_pi)
+
         assert out.D == pytest.approx(D_of(q), abs=1e-14)
         assert_jacobian(out.J, finite_difference(D_of, q))
         zeta_fd = time_derivative(lambda tau: float(p_at(tau) @ pl.n - pl.d_pi))
@@ -287,7 +299,10 @@ def test_point_to_point_pair_jacobians_of_both_robots(two_chains):
     c1, c2 = two_chains
     for q1, q2 in zip(qs(c1), qs(c2, seed=1)):
         out = dist.point_to_point_pair(tip(c1, q1), tip(c2, q2))
-        D_of = lambda x, y: float(np.sum((tip(c1, x).t - tip(c2, y).t) ** 2))
+
+        def D_of(x, y):
+            return float(np.sum((tip(c1, x).t - tip(c2, y).t) ** 2))
+
         assert out.D == pytest.approx(D_of(q1, q2), abs=1e-14)
         J1, J2 = pair_fd(D_of, q1, q2)
         assert out.J1.shape == (c1.n,) and out.J2.shape == (c2.n,)
@@ -726,7 +741,10 @@ def test_point_to_point_sphere_restricted_row(chain):
     c.p_dot = np.array([0.1, -0.2, 0.05])
     (row,) = rows(c, [k])
     assert row.sign == -1.0 and row.D_safe == pytest.approx(0.0036, abs=1e-16)
-    D_along = lambda x, tau: float(np.sum((tip(chain, x).t - p - tau * c.p_dot) ** 2))
+
+    def D_along(x, tau):
+        return float(np.sum((tip(chain, x).t - p - tau * c.p_dot) ** 2))
+
     assert_jacobian(row.J[0], finite_difference(lambda x: D_along(x, 0.0), q))
     assert row.zeta == pytest.approx(time_derivative(lambda tau: D_along(q, tau)), abs=1e-8)
     check_row_semantics(row, 0, "restricted", D_along, q, rng)
