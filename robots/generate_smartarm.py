@@ -166,10 +166,12 @@ def smartarm_urdf() -> str:
         )
     )
     parts.append(link_xml("forceps_tip_link"))
-    parts.append(joint_xml("forceps_tip_joint", "fixed", "forceps_yaw_link", "forceps_tip_link", trans(0, 0, YAW_TO_TIP)))
+    parts.append(joint_xml("forceps_tip_joint", "fixed", "forceps_yaw_link", "forceps_tip_link",
+                           trans(0, 0, YAW_TO_TIP)))
     parts.append(link_xml("grasp_link"))
     parts.append(
-        joint_xml("grasp", "revolute", "forceps_yaw_link", "grasp_link", np.eye(4), GRASP_LIMITS, 2.0, axis=(0.0, 1.0, 0.0))
+        joint_xml("grasp", "revolute", "forceps_yaw_link", "grasp_link", np.eye(4), GRASP_LIMITS, 2.0,
+                  axis=(0.0, 1.0, 0.0))
     )
     for k, mult, side in ((1, 0.5, 1.0), (2, -0.5, -1.0)):
         lo, hi = sorted((mult * GRASP_LIMITS[0], mult * GRASP_LIMITS[1]))

@@ -137,7 +137,8 @@ def _rgba(visual, materials: dict) -> tuple[int, int, int, int] | None:
     return tuple(int(round(255 * float(c))) for c in color.rgba)
 
 
-def link_meshes(robot, max_faces: int = MAX_FACES, cache: Path | None = None) -> dict[str, list[tuple[np.ndarray, MeshPart]]]:
+def link_meshes(robot, max_faces: int = MAX_FACES,
+                cache: Path | None = None) -> dict[str, list[tuple[np.ndarray, MeshPart]]]:
     """link -> [(4 x 4 pose of the part in the link frame, part)] for the URDF's mesh visuals."""
     materials = {m.name: m for m in robot.urdf.robot.materials}
     out: dict[str, list] = {}
@@ -151,5 +152,6 @@ def link_meshes(robot, max_faces: int = MAX_FACES, cache: Path | None = None) ->
             rgba = _rgba(v, materials)
             T = np.asarray(v.origin if v.origin is not None else np.eye(4), float)
             for part in load_mesh(robot.resources[mesh.filename], scale, max_faces, cache):
-                out.setdefault(link.name, []).append((T, part if rgba is None else MeshPart(part.vertices, part.faces, rgba)))
+                out.setdefault(link.name, []).append(
+                    (T, part if rgba is None else MeshPart(part.vertices, part.faces, rgba)))
     return out

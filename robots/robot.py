@@ -145,7 +145,8 @@ class Robot:
         self.model, self.data = model, model.createData()
 
         # base pose: placements of what hangs from the universe, kept for set_base
-        self._root_joints = [(j, pin.SE3(model.jointPlacements[j])) for j in range(1, model.njoints) if model.parents[j] == 0]
+        self._root_joints = [(j, pin.SE3(model.jointPlacements[j])) for j in range(1, model.njoints)
+                             if model.parents[j] == 0]
         self._root_frames = [(i, pin.SE3(f.placement)) for i, f in enumerate(model.frames) if f.parentJoint == 0]
         self.base_position = np.zeros(3)
         self.base_wxyz = np.array([1.0, 0.0, 0.0, 0.0])
@@ -326,7 +327,8 @@ class Robot:
         """
         q = np.array(q, dtype=float)  # our own copy: it is also the result's q
         if q.shape != self._q_shape:
-            raise ValueError(f"q for {self.name!r} has shape {q.shape}; expected ({self.n},) in order {list(self.joint_names)}")
+            raise ValueError(f"q for {self.name!r} has shape {q.shape}; "
+                             f"expected ({self.n},) in order {list(self.joint_names)}")
         if self.compiled:
             W = _empty(self._block_size)
             robot_kinematics(q, self._fk, W)
@@ -391,7 +393,8 @@ class Robot:
             default = 0.0 if lim is None else min(max(0.0, lim.lower), lim.upper)
             cfg[j] = float(extra.pop(j, default))
         if extra:
-            raise ValueError(f"unknown display joints {sorted(extra)} for {self.name!r}; display joints: {list(self.display_joints)}")
+            raise ValueError(f"unknown display joints {sorted(extra)} for {self.name!r}; "
+                             f"display joints: {list(self.display_joints)}")
         return {j: cfg[j] for j in self.visual_joint_names if j in cfg}
 
     def display_vector(self, q: Array, extra: Mapping[str, float] | None = None) -> Array:

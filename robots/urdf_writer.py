@@ -169,12 +169,14 @@ def joint_xml(
 ) -> str:
     """A ``<joint>`` with origin T (parent link frame), ``axis`` (child frame; DH: z) and
     limits (rad or m; velocity rad/s or m/s)."""
-    lines = [f'  <joint name="{name}" type="{kind}">', f"    <parent link=\"{parent}\"/>", f"    <child link=\"{child}\"/>"]
+    lines = [f'  <joint name="{name}" type="{kind}">', f"    <parent link=\"{parent}\"/>",
+             f"    <child link=\"{child}\"/>"]
     lines.append(f"    {origin_xml(T)}")
     if kind != "fixed":
         lines.append(f'    <axis xyz="{_fmt(axis)}"/>')
         lo, hi = limits if limits is not None else (0.0, 0.0)
-        lines.append(f'    <limit lower="{_fmt([lo])}" upper="{_fmt([hi])}" effort="1.0" velocity="{_fmt([velocity or 1.0])}"/>')
+        lines.append(f'    <limit lower="{_fmt([lo])}" upper="{_fmt([hi])}" effort="1.0" '
+                     f'velocity="{_fmt([velocity or 1.0])}"/>')
     if mimic is not None:
         lines.append(f'    <mimic joint="{mimic[0]}" multiplier="{_fmt([mimic[1]])}" offset="0.0"/>')
     lines.append("  </joint>")
@@ -186,7 +188,8 @@ def materials_xml(materials: dict[str, tuple[float, float, float, float]]) -> st
     return "\n".join(f'  <material name="{k}"><color rgba="{_fmt(v)}"/></material>' for k, v in materials.items())
 
 
-def robot_xml(name: str, comment: str, materials: dict[str, tuple[float, float, float, float]], parts: Sequence[str]) -> str:
+def robot_xml(name: str, comment: str, materials: dict[str, tuple[float, float, float, float]],
+              parts: Sequence[str]) -> str:
     """The whole URDF document text."""
     body = "\n".join(parts)
     return (

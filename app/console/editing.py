@@ -29,7 +29,8 @@ HOLD_S = 0.5  # a gizmo dragged less than this ago is not moved to the snapshot'
 def gizmo_pose(geometry: dict) -> tuple[np.ndarray, np.ndarray] | None:
     """(position, wxyz) of the gizmo of a constraint with this live geometry; None: no gizmo."""
     if "normal" in geometry:
-        return np.asarray(geometry["point"], float), quaternion_from_matrix(frame_from_z(np.asarray(geometry["normal"])))
+        return (np.asarray(geometry["point"], float),
+                quaternion_from_matrix(frame_from_z(np.asarray(geometry["normal"]))))
     if "wxyz" in geometry:
         return np.asarray(geometry["center"], float), np.asarray(geometry["wxyz"], float)
     if "center" in geometry:

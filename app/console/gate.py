@@ -123,7 +123,8 @@ class Gate:
         if isinstance(msg, GuiUpdateMessage):
             extra = set(msg.updates) - GUI_PROPERTIES
             if extra:
-                return False, f"{kind}.updates: only {', '.join(sorted(GUI_PROPERTIES))} may change, got {sorted(extra)}"
+                return False, (f"{kind}.updates: only {', '.join(sorted(GUI_PROPERTIES))} may change, "
+                               f"got {sorted(extra)}")
             if not _finite(msg.updates):
                 return False, f"{kind}.updates: every number must be finite"
         return True, None

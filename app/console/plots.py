@@ -97,7 +97,8 @@ class Plots:
                 r.clear()
         self._last_t = t
         robots = {r.name: r for r in snap.robots}
-        self.rings["error"].push([t] + [1e3 * robots[n].tracking_error_m if n in robots else np.nan for n in self.tools])
+        self.rings["error"].push([t] + [1e3 * robots[n].tracking_error_m if n in robots else np.nan
+                                        for n in self.tools])
         masters = {m.name: m for m in snap.masters}
         self.rings["force"].push([t] + [masters[n].force_n if n in masters else np.nan for n in self.masters])
         cons = {c.id: c for c in snap.constraints}

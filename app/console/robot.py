@@ -262,7 +262,8 @@ class RobotVisual:
         values = dict(zip(self.robot.visual_joint_names, np.asarray(cfg, float).tolist()))
         out = {self.root_link: self._base}
         for name, parent, child, jtype, origin, axis, mimic in self._joints:
-            out[child] = out.get(parent, self._base) @ _joint_transform(origin, jtype, axis, _value(values, name, mimic))
+            out[child] = out.get(parent, self._base) @ _joint_transform(origin, jtype, axis,
+                                                                        _value(values, name, mimic))
         self.world = out
         return out
 

@@ -38,8 +38,8 @@ class TeleopPanel:
             self.present.on_update(panel._guarded("present", lambda ev: loop.set_operator_present(self.present.value)))
             self.endoscope = None
             if snap.camera is not None and endoscope is not None:
-                self.endoscope = gui.add_checkbox("Endoscope view", False,
-                                                  hint="look through the scene's camera (its frustum in the normal view)")
+                self.endoscope = gui.add_checkbox(
+                    "Endoscope view", False, hint="look through the scene's camera (its frustum in the normal view)")
                 self.endoscope.on_update(panel._guarded("endoscope", lambda ev: endoscope(self.endoscope.value)))
             for m in snap.masters:
                 self.masters[m.name] = self._master(gui, m, snap, align, device_link)

@@ -191,7 +191,8 @@ def export_lerobot(paths: list, out, task: str | None = None) -> Path:
             for stat in ep_stats[0][feat]:
                 ep[f"stats/{feat}/{stat}"] = [s[feat][stat].tolist() for s in ep_stats]
         pq.write_table(pa.table(ep), part / "meta" / "episodes" / "chunk-000" / "file-000.parquet")
-        pq.write_table(pa.table({"task_index": list(range(len(tasks))), "__index_level_0__": tasks}).replace_schema_metadata(
+        pq.write_table(pa.table({"task_index": list(range(len(tasks))),
+                                 "__index_level_0__": tasks}).replace_schema_metadata(
             {"pandas": json.dumps({"index_columns": ["__index_level_0__"], "column_indexes": [], "columns": [
                 {"name": "task_index", "field_name": "task_index", "pandas_type": "int64", "numpy_type": "int64",
                  "metadata": None},

@@ -158,7 +158,8 @@ def child_main(conn, launch: Launch, ring_signal=None) -> None:
         session.commands = launch.start.commands if launch.start is not None else launch.commands
         resimulate(session, launch.history)
         r = launch.ring
-        ring = PeriodRing.attach(r.name, r.size, r.capacity, signal=None if ring_signal is None else ring_signal.fileno())
+        ring = PeriodRing.attach(r.name, r.size, r.capacity,
+                                 signal=None if ring_signal is None else ring_signal.fileno())
         ChildLoop(session, conn, ring, launch.paused, launch.priority).begin(launch.pending)
     except (BrokenPipeError, EOFError, ConnectionError):  # the parent went away
         pass

@@ -136,7 +136,8 @@ class Readout:
         m.position, m.wxyz, m.force = np.array(row[f["position"]]), np.array(row[f["wxyz"]]), np.array(row[f["force"]])
         m.clutch = bool(row[f["clutch"]][0] != 0.0)
         m.follow.state = FOLLOW_STATES[int(row[f["state"]][0])]
-        m.jaw_command, m.jaw, m.poses = float(row[f["jaw_command"]][0]), float(row[f["jaw"]][0]), int(row[f["poses"]][0])
+        m.jaw_command, m.jaw, m.poses = (float(row[f["jaw_command"]][0]), float(row[f["jaw"]][0]),
+                                         int(row[f["poses"]][0]))
         if m.registration == "camera" and self.scene.camera.robot is not None:
             m.mapping.set_registration(qmul(camera[1], m.r_frame))
         return m.state(self.robots[m.robot].name, r_d)

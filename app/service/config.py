@@ -243,7 +243,8 @@ def overrides_to_query(overrides: dict[str, Any]) -> str:
         items.append(("enable", ",".join(on)))
     for cid, values in overrides.get("geometry", {}).items():
         for name, v in values.items():
-            items.append((f"geometry.{cid}.{name}", ",".join(repr(float(x)) for x in (v if isinstance(v, list) else [v]))))
+            items.append((f"geometry.{cid}.{name}",
+                          ",".join(repr(float(x)) for x in (v if isinstance(v, list) else [v]))))
     for name, pose in overrides.get("masters", {}).items():
         items.append((f"master.{name}", ",".join(repr(float(x)) for x in (*pose["position"], *pose["wxyz"]))))
     return urlencode(items, safe=",")

@@ -162,7 +162,8 @@ class RecordingStore:
         total = self.total_bytes()
         if total >= self.max_total_bytes:
             return (f"the recordings folder holds {total / MiB:.1f} MiB, its cap is {self.max_total_bytes / MiB:g} "
-                    "MiB (serve --recordings-max-mb); delete recordings with DELETE /api/sessions/{id}/recordings/{rid}")
+                    "MiB (serve --recordings-max-mb); delete recordings with "
+                    "DELETE /api/sessions/{id}/recordings/{rid}")
         probe = self.root if self.root.is_dir() else next((p for p in self.root.parents if p.is_dir()), Path("/"))
         free = shutil.disk_usage(probe).free
         if free < self.reserve_bytes:

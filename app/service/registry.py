@@ -4,8 +4,9 @@ Each live session is a control loop (``app.runtime``) on one scene: stepped on r
 in real time in a thread or a process of its own. A realtime session gets an operator
 console when the registry has a console factory, and lazily, on the first watch request, a
 read-only watch console. Consoles listen on ``CONSOLE_HOST`` (loopback) only: browsers reach
-them through the web server, which checks the operator token and relays each websocket. Every session has an operator token (``secrets.token_urlsafe(16)``)
-needed to change it; reading its state needs none. The number of live sessions is bounded;
+them through the web server, which checks the operator token and relays each websocket.
+Every session has an operator token (``secrets.token_urlsafe(16)``) needed to change it;
+reading its state needs none. The number of live sessions is bounded;
 past the bound ``create`` raises SessionLimitError (unless an idle session can be evicted).
 With an ``Admission`` (``serve`` gives one) realtime sessions are also bounded by what the
 machine holds on time (``admission``): past that ``create`` and ``switch_scene`` raise

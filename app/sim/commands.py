@@ -292,7 +292,8 @@ def jaw(rig, name: str, angle: Any) -> SetJaw:
     return SetJaw(name, jaw_angle(rig, name, angle))
 
 
-def device_sample(rig, name: str, position: Any, wxyz: Any, t: Any, jaw: Any = None, clutch: Any = None) -> SetMasterPose:
+def device_sample(rig, name: str, position: Any, wxyz: Any, t: Any, jaw: Any = None,
+                  clutch: Any = None) -> SetMasterPose:
     """One sample of an input device: the master pose (``master_pose``, with its time stamp
     ``t``), and optionally the jaw command and the clutch pedal, all checked."""
     c = master_pose(rig.scene, name, position, wxyz, t)
@@ -308,7 +309,8 @@ def operator_present(present: Any) -> SetOperatorPresent:
 def locks(scene, name: str, translation: Any = None, rotation: Any = None) -> SetLocks:
     _master(scene, name)
     if translation is None and rotation is None:
-        raise InputError("lock: give translation or rotation (true: lock, false: unlock); allowed: translation, rotation")
+        raise InputError("lock: give translation or rotation (true: lock, false: unlock); "
+                         "allowed: translation, rotation")
     return SetLocks(name, None if translation is None else _bool(translation, "translation"),
                     None if rotation is None else _bool(rotation, "rotation"))
 

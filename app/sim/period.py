@@ -73,7 +73,8 @@ class PeriodLayout:
     @classmethod
     def for_scene(cls, scene, robots) -> PeriodLayout:
         """The layout of a scene's rows (``robots``: its Robot objects, in scene order)."""
-        return cls.of([(r.name, r.n) for r in robots], [m.name for m in scene.masters], [c.id for c in scene.constraints])
+        return cls.of([(r.name, r.n) for r in robots], [m.name for m in scene.masters],
+                      [c.id for c in scene.constraints])
 
     def field(self, rows: np.ndarray, name: str) -> np.ndarray:
         """The values of ``name`` in a row (k,) or a block of rows (m, k): a view."""

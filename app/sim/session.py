@@ -464,7 +464,8 @@ class Session(Driving, CommandMethods):
             step_out, pre, finite, code, _ = last
             ws, prog, ok = pre.ws, pre.program.spans, self.qp.solved(pre, finite, code)
             N = self.qp.N
-            q_dot, D = step_out[:N], step_out[2 * N + 7 * len(self.robots):2 * N + 7 * len(self.robots) + len(pre.kinds)]
+            q_dot, D = (step_out[:N],
+                        step_out[2 * N + 7 * len(self.robots):2 * N + 7 * len(self.robots) + len(pre.kinds)])
         else:  # not stepped yet
             ws, prog, ok, q_dot, D = np.zeros(0), None, True, np.zeros(self.qp.N), np.zeros(0)
         h[HEAD["time"]], h[HEAD["steps"]], h[HEAD["failed_solves"]] = self.t, self.steps, self.failed_solves

@@ -120,7 +120,8 @@ def scene_steps() -> str:
             f"`vfi-teleop bench --steps {STEPS} --scene ID --solver daqp,gi`: a scene's whole `Session.step` "
             "(mapping, kinematics, QP, integration, impedance) while every master circles 20 mm at 0.5 Hz. "
             "Times in us.\n\n"
-            "| scene | solver | step median | step p99 | solve median | solve p99 | failed |\n|---|---|---|---|---|---|---|\n"
+            "| scene | solver | step median | step p99 | solve median | solve p99 | failed |\n"
+            "|---|---|---|---|---|---|---|\n"
             + "\n".join(rows))
 
 
@@ -318,7 +319,8 @@ def recording() -> str:
         with _env(VFI_TELEOP_RT_PRIORITY=priority), contextlib.redirect_stdout(sys.stderr):
             r = bench_record(DEFAULT_SCENE, seconds=RECORD_SECONDS)
         w, c = r["without_recording"], r["recording"]
-        rows.append(f"| {'yes' if c['realtime_priority'] else 'no'} | {w['on_time_pct']:.2f} | {c['on_time_pct']:.2f} | "
+        rows.append(f"| {'yes' if c['realtime_priority'] else 'no'} | {w['on_time_pct']:.2f} | "
+                    f"{c['on_time_pct']:.2f} | "
                     f"{r['mb_per_minute']:.1f} | {r['recorder_cpu_pct']:.1f} | {r['rows_lost']} | "
                     f"{'yes' if r['bit_for_bit'] else 'NO'} |")
     e = encoder_costs()
@@ -354,7 +356,8 @@ def device_stream() -> str:
         stop = f"{r['recording_stop_s']:.2f}" if full else "-"
         rows.append(f"| {'yes' if c['realtime_priority'] else 'no'} | {'yes' if full else 'no'} | {r['sent']} | "
                     f"{r['applied_pct']:.2f} | {r['drove_a_period_pct']:.1f} | {rt['median']:.2f} | {rt['p99']:.2f} | "
-                    f"{r['force_updates_hz']:.0f} | {c['on_time_pct']:.2f} | {1e3 * c['step_ms_median']:.0f} | {stop} |")
+                    f"{r['force_updates_hz']:.0f} | {c['on_time_pct']:.2f} | {1e3 * c['step_ms_median']:.0f} | "
+                    f"{stop} |")
     return (f"## Device stream\n\n`vfi-teleop bench --device [--full] --seconds {SERVE_SECONDS}` on the "
             f"{DEFAULT_SCENE} scene, served as `serve` serves it (the control loop in its process, the operator "
             "console running): a simulated device in a process of its own (`app.device`: a hand moving the left "

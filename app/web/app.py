@@ -63,7 +63,8 @@ def _offline_docs(app: FastAPI) -> None:
         return get_swagger_ui_html(openapi_url=root + app.openapi_url, title="vfi-teleop API",
                                    swagger_js_url=f"{root}/docs-assets/swagger-ui-bundle.js",
                                    swagger_css_url=f"{root}/docs-assets/swagger-ui.css",
-                                   swagger_favicon_url=f"{root}/static/favicon.svg" if (STATIC_DIR / "favicon.svg").exists()
+                                   swagger_favicon_url=f"{root}/static/favicon.svg"
+                                   if (STATIC_DIR / "favicon.svg").exists()
                                    else f"{root}/docs-assets/favicon-32x32.png")
 
 

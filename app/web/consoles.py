@@ -97,7 +97,8 @@ async def _page(console, path: str, request: Request) -> Response:
     url = f"http://{console.host}:{console.port}/{path}"
     headers = {"accept-encoding": request.headers.get("accept-encoding", "identity")}
     try:
-        async with httpx.AsyncClient(timeout=UPSTREAM_TIMEOUT) as client, client.stream("GET", url, headers=headers) as r:
+        async with (httpx.AsyncClient(timeout=UPSTREAM_TIMEOUT) as client,
+                    client.stream("GET", url, headers=headers) as r):
             body = b"".join([chunk async for chunk in r.aiter_raw()])
     except httpx.HTTPError as exc:
         raise ApiError(503, f"the console did not answer ({type(exc).__name__}); try again", "console", None) from None

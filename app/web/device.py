@@ -359,7 +359,8 @@ def device_page(id: str, name: str, request: Request) -> HTMLResponse:
         return HTMLResponse(f"<p>unknown master {escape(name)!s}; masters: {escape(', '.join(names))}</p>",
                             status_code=404)
     if not live.check_token(request.query_params.get("token")):
-        return HTMLResponse(f"""<!doctype html><html lang="en"><meta charset="utf-8"><title>Operator access needed</title>
+        return HTMLResponse('<!doctype html><html lang="en"><meta charset="utf-8">'
+                            f"""<title>Operator access needed</title>
 <body style="font-family:system-ui,sans-serif;max-width:44em;margin:3em auto"><h1>This page needs the operator link</h1>
 <p>Driving master <code>{escape(name)}</code> of session <code>{escape(id)}</code> needs the session's operator
 token: open the link from the operator console's Teleoperation panel (it ends in <code>?token=...</code>).</p>

@@ -24,7 +24,8 @@ MEDIA_TYPE = "application/octet-stream"
 
 
 class StartRecording(Strict):
-    rate_hz: FiniteFloat | None = Field(None, description="rows per second of simulated time; null: every control period")
+    rate_hz: FiniteFloat | None = Field(
+        None, description="rows per second of simulated time; null: every control period")
 
 
 def _store(request: Request):

@@ -209,8 +209,8 @@ def put_lock(live: Operator, name: str, body: Locks) -> dict:
 
 @router.put("/sessions/{id}/masters/{name}/alignment", summary="A master's orientation alignment (operator)",
             description="mode offset: the orientation offset of engaging is kept; absolute: after engaging (operator "
-            "present, clutch released) the master must come within tolerance (rad) of its tool's orientation setpoint in "
-            "its registration frame before it drives the tool (state aligning until then).")
+            "present, clutch released) the master must come within tolerance (rad) of its tool's orientation "
+            "setpoint in its registration frame before it drives the tool (state aligning until then).")
 def put_alignment(live: Operator, name: str, body: Alignment) -> dict:
     _known_master(live, name)
     live.loop.apply(commands.alignment(live.scene, name, body.mode, body.tolerance))

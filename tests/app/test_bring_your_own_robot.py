@@ -54,8 +54,8 @@ def test_check_passes_and_prints_the_summary(scene_file):
     assert r.returncode == 0, r.stdout + r.stderr
     out = r.stdout
     assert "robot 'arm': 7 DOF, joints joint1, joint2, joint3, joint4, joint5, joint6, joint7" in out
-    assert re.search(r"tip \[0\.4096, 0\.0, 0\.0813\] m, shaft \[0\.4096, 0\.0, 0\.3313\] -> \[0\.4096, 0\.0, 0\.0813\] m",
-                     out), out
+    assert re.search(r"tip \[0\.4096, 0\.0, 0\.0813\] m, "
+                     r"shaft \[0\.4096, 0\.0, 0\.3313\] -> \[0\.4096, 0\.0, 0\.0813\] m", out), out
     assert "constraint 'trocar' (entry-sphere, safe zone): distance 0.0 mm, safe distance 3.0 mm" in out
     assert "constraint 'floor' (tip-plane, restricted zone): distance 81.3 mm, safe distance 5.0 mm" in out
     assert "warning" not in out and out.strip().endswith(f"{scene_file}: ok")

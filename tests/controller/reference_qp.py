@@ -107,7 +107,8 @@ class ReferenceQP:
         return rows, tuple(layout)
 
     def executed(self, q):
-        return self.q_step >= 0.0 and math.sqrt(float((q - self.q_next) @ (q - self.q_next))) <= 0.1 * self.q_step + 1e-12
+        return (self.q_step >= 0.0
+                and math.sqrt(float((q - self.q_next) @ (q - self.q_next))) <= 0.1 * self.q_step + 1e-12)
 
     def step(self, q, kins, targets) -> ReferenceStep:
         P = self.params

@@ -387,8 +387,10 @@ def test_parallel_distance_gradient_matches_finite_differences_of_the_parallel_f
         # move a point of the line along k: dm = e_k x l, keeps the Pluecker condition
         dm = np.cross(np.eye(3)[k], l)
         h = 1e-6
-        fd1 = (dist.line_line_gradient(l, m1 + h * dm, l, m2)[0] - dist.line_line_gradient(l, m1 - h * dm, l, m2)[0]) / (2 * h)
-        fd2 = (dist.line_line_gradient(l, m1, l, m2 + h * dm)[0] - dist.line_line_gradient(l, m1, l, m2 - h * dm)[0]) / (2 * h)
+        fd1 = (dist.line_line_gradient(l, m1 + h * dm, l, m2)[0]
+               - dist.line_line_gradient(l, m1 - h * dm, l, m2)[0]) / (2 * h)
+        fd2 = (dist.line_line_gradient(l, m1, l, m2 + h * dm)[0]
+               - dist.line_line_gradient(l, m1, l, m2 - h * dm)[0]) / (2 * h)
         assert g_m1 @ dm == pytest.approx(fd1, abs=1e-8)
         assert g_m2 @ dm == pytest.approx(fd2, abs=1e-8)
 
@@ -424,7 +426,8 @@ def test_near_parallel_lines_give_a_finite_distance_close_to_the_true_one(angle)
         assert np.isfinite(D) and all(np.all(np.isfinite(g)) for g in grads)
         # the infinite lines are d apart; beyond the parallel tolerance the general formula
         # is exact, below it the parallel formula is off by at most |p| * angle
-        tol = 1e-6 * d if angle ** 2 >= dist.PARALLEL_TOLERANCE else 2 * angle * (1 + np.linalg.norm(p1) + np.linalg.norm(p2))
+        tol = (1e-6 * d if angle ** 2 >= dist.PARALLEL_TOLERANCE
+               else 2 * angle * (1 + np.linalg.norm(p1) + np.linalg.norm(p2)))
         assert np.sqrt(D) == pytest.approx(d, abs=tol)
         assert parallel == (angle ** 2 < dist.PARALLEL_TOLERANCE)
 

@@ -41,7 +41,8 @@ from .chain import RandomChain, finite_difference
 from .test_distances import canonical_segments
 
 TOL = 1e-9
-AXES = {"i": (i_, np.array([1.0, 0.0, 0.0])), "j": (j_, np.array([0.0, 1.0, 0.0])), "k": (k_, np.array([0.0, 0.0, 1.0]))}
+AXES = {"i": (i_, np.array([1.0, 0.0, 0.0])), "j": (j_, np.array([0.0, 1.0, 0.0])),
+        "k": (k_, np.array([0.0, 0.0, 1.0]))}
 
 
 def close(a, b, tol=TOL):
@@ -293,7 +294,8 @@ def L8(line):
 def attached_segment(frame, oa, ob):
     a = frame.t + frame.R @ oa
     b = frame.t + frame.R @ ob
-    return segment_from_points(Point(a, point_jacobian(frame.t, frame.J6, a)), Point(b, point_jacobian(frame.t, frame.J6, b)))
+    return segment_from_points(Point(a, point_jacobian(frame.t, frame.J6, a)),
+                               Point(b, point_jacobian(frame.t, frame.J6, b)))
 
 
 def dq_segment_args(seg):

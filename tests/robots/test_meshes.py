@@ -114,7 +114,8 @@ def test_a_collada_file_of_a_real_robot_loads_with_its_colours(cache):
     colours = {p.rgba[:3] for p in parts}
     assert {(255, 255, 255), (64, 64, 64)} <= colours
     assert sum(len(p.faces) for p in parts) <= 1.02 * MAX_FACES  # small parts keep 12 triangles
-    lo, hi = np.min([p.vertices.min(axis=0) for p in parts], axis=0), np.max([p.vertices.max(axis=0) for p in parts], axis=0)
+    lo, hi = (np.min([p.vertices.min(axis=0) for p in parts], axis=0),
+              np.max([p.vertices.max(axis=0) for p in parts], axis=0))
     assert 0.1 < np.max(hi - lo) < 0.3  # metres: a 15 cm link, not millimetres
 
 

@@ -23,7 +23,8 @@ JOINTS = [
 
 def write_arm_urdf(path: Path, branch: bool = False) -> Path:
     """The 7-DOF arm with a tool; ``branch`` adds a QP joint on a side branch off link 2."""
-    links = ['<link name="base"/>'] + [f'<link name="l{i}"><visual><geometry><box size="0.02 0.02 0.1"/></geometry></visual></link>' for i in range(1, 8)]
+    links = ['<link name="base"/>'] + [f'<link name="l{i}"><visual><geometry><box size="0.02 0.02 0.1"/></geometry>'
+                                       '</visual></link>' for i in range(1, 8)]
     joints = []
     for i, (axis, xyz, rpy, kind, lo, hi, vel) in enumerate(JOINTS, start=1):
         parent = "base" if i == 1 else f"l{i - 1}"
@@ -48,7 +49,8 @@ def write_arm_urdf(path: Path, branch: bool = False) -> Path:
     if branch:  # a QP joint that does not carry the tool
         links.append('<link name="side"/>')
         joints.insert(2, '<joint name="side_joint" type="revolute"><parent link="l2"/><child link="side"/>'
-                         '<origin xyz="0.1 0 0"/><axis xyz="1 0 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>')
+                         '<origin xyz="0.1 0 0"/><axis xyz="1 0 0"/>'
+                         '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint>')
     path.write_text('<?xml version="1.0"?>\n<robot name="arm7">\n' + "\n".join(links + joints) + "\n</robot>\n")
     return path
 
@@ -101,7 +103,8 @@ def test_reversed_shaft_ends_keep_the_line_directed_from_a_to_b(tmp_path, config
         np.testing.assert_allclose(s.line.m, np.cross(s.a.t, s.line.l), atol=1e-12)
 
 
-def test_a_qp_joint_on_a_side_branch_has_zero_columns_and_fd_still_matches(tmp_path, configurations, jacobians_match_fd):
+def test_a_qp_joint_on_a_side_branch_has_zero_columns_and_fd_still_matches(tmp_path, configurations,
+                                                                            jacobians_match_fd):
     robot = Robot.from_urdf(write_arm_urdf(tmp_path / "tree.urdf", branch=True), "tip", "tool", "-y", (0.0, 0.2),
                             display_joints=("gripper",), frames=(("marker", "side", (0.0, 0.05, 0.0)),))
     assert robot.n == 8 and "side_joint" in robot.joint_names

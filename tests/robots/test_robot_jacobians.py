@@ -20,7 +20,8 @@ def with_frames(model: str, base=None) -> Robot:
     if model == "psm":
         return Robot.from_urdf(PSM_URDF, "tool_tip_link", "outer_roll_link", "z", (-0.2, 0.0),
                                display_joints=("jaw",), base=base, name="psm_f",
-                               frames=("outer_wrist_pitch_link", ("clevis", "outer_wrist_yaw_link", (0.001, 0.002, -0.003))))
+                               frames=("outer_wrist_pitch_link",
+                                       ("clevis", "outer_wrist_yaw_link", (0.001, 0.002, -0.003))))
     return Robot.from_urdf(SMARTARM_URDF, "forceps_tip_link", "forceps_base_link", "z", (0.04, 0.19),
                            display_joints=("grasp",), base=base, name="sa_f",
                            frames=("link4", ("holder", "forceps_base_link", (0.0, 0.01, 0.02))))

@@ -38,7 +38,8 @@ def test_visuals_are_primitives_with_defined_materials(committed):
     assert not list(root.iter("mesh"))
     for v in root.iter("visual"):
         assert v.find("material").get("name") in materials
-        assert all(0.0 <= float(c) <= 1.0 for c in root.find(f"material[@name='{v.find('material').get('name')}']/color").get("rgba").split())
+        assert all(0.0 <= float(c) <= 1.0
+                   for c in root.find(f"material[@name='{v.find('material').get('name')}']/color").get("rgba").split())
 
 
 def test_psm_instrument_shaft_is_8_mm_and_smartarm_forceps_3_mm():

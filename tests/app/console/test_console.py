@@ -317,7 +317,8 @@ def test_robot_visual_poses_links_like_yourdfpy_and_the_shaft_like_the_controlle
         v = RobotVisual(_NullScene(), r, "/r")
         assert v._pin is not None  # the fast path is used for the shipped robots
         lo, hi = (0.0, 0.0) if not r.display_joints else (
-            float(r.urdf.joint_map[r.display_joints[0]].limit.lower), float(r.urdf.joint_map[r.display_joints[0]].limit.upper))
+            float(r.urdf.joint_map[r.display_joints[0]].limit.lower),
+            float(r.urdf.joint_map[r.display_joints[0]].limit.upper))
         for _ in range(5):
             q = r.q_min + rng.random(r.n) * (r.q_max - r.q_min)
             jaw = float(lo + rng.random() * (hi - lo)) if r.display_joints else None

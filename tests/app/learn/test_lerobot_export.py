@@ -53,7 +53,8 @@ def _lerobot():
     except RuntimeError:
         for op in ("nms", "qnms"):
             try:
-                torch.library.define(f"torchvision::{op}", "(Tensor dets, Tensor scores, float iou_threshold) -> Tensor")
+                torch.library.define(f"torchvision::{op}",
+                                     "(Tensor dets, Tensor scores, float iou_threshold) -> Tensor")
             except RuntimeError:
                 pass
         import sys

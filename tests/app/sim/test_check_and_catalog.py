@@ -186,7 +186,8 @@ def test_a_repeated_id_is_refused_and_changes_nothing(tmp_path):
 def unavailable_scene(folder: Path) -> Path:
     text = good_scene(folder).read_text().replace(
         'urdf = "arm.urdf"', 'package_dirs = [{ python = "no-such-distribution-here", path = "share" }]\n'
-        'urdf = "arm.urdf"').replace('id = "two_joint"', 'id = "needs_pkg"\ninstall = "pip install no-such-distribution-here"')
+        'urdf = "arm.urdf"').replace('id = "two_joint"',
+                                     'id = "needs_pkg"\ninstall = "pip install no-such-distribution-here"')
     path = folder / "needs.toml"
     (folder / "good.toml").unlink()
     path.write_text(text)

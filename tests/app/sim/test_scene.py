@@ -299,7 +299,8 @@ def test_nan_value_in_toml_file(tmp_path):
     with pytest.raises(SceneError) as info:
         load_scene_file(path)
     msg = str(info.value)
-    assert msg.splitlines() == [f"{path}:controller.eta: Input should be a finite number (no NaN or infinity) (got nan)"]
+    assert msg.splitlines() == [
+        f"{path}:controller.eta: Input should be a finite number (no NaN or infinity) (got nan)"]
 
 
 def test_infinite_value_names_the_element(dvrk_dict):

@@ -226,8 +226,10 @@ def test_wrist_constraints_report_the_wrist_to_shaft_distance(dvrk):
         return float(np.min(np.linalg.norm(P[:, None, :] - A[None, ::4, :], axis=2)))
 
     want = {
-        "left_wrist_right_shaft": sampled(left["shaft"]["b"], left["tip"]["position"], right["shaft"]["a"], right["shaft"]["b"]),
-        "right_wrist_left_shaft": sampled(left["shaft"]["a"], left["shaft"]["b"], right["shaft"]["b"], right["tip"]["position"]),
+        "left_wrist_right_shaft": sampled(left["shaft"]["b"], left["tip"]["position"],
+                                          right["shaft"]["a"], right["shaft"]["b"]),
+        "right_wrist_left_shaft": sampled(left["shaft"]["a"], left["shaft"]["b"],
+                                          right["shaft"]["b"], right["tip"]["position"]),
     }
     for cid, d in want.items():
         c = _constraint(snap, cid)

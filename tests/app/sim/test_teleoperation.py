@@ -170,8 +170,8 @@ def test_alignment_and_tolerance_change_live_and_bad_values_are_refused(dvrk_dic
     s.set_alignment("left", mode="offset")
     assert s.snapshot().master("left").state == "following"
     before = s.checkpoint()
-    for kw, field in [({"mode": "tilted"}, "mode"), ({"tolerance": 0.0}, "tolerance"), ({"tolerance": 4.0}, "tolerance"),
-                      ({"tolerance": math.nan}, "tolerance"), ({}, "alignment")]:
+    for kw, field in [({"mode": "tilted"}, "mode"), ({"tolerance": 0.0}, "tolerance"),
+                      ({"tolerance": 4.0}, "tolerance"), ({"tolerance": math.nan}, "tolerance"), ({}, "alignment")]:
         with pytest.raises(InputError, match=f"^{field}: "):
             s.set_alignment("left", **kw)
     assert s.checkpoint() == before

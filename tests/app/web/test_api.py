@@ -476,7 +476,8 @@ def test_a_body_over_1_mib_is_a_413_and_changes_nothing(client, session, registr
                           headers={"Content-Type": "application/json"})  # no Content-Length: counted as it comes
     assert_error(chunked, 413)
     assert state(client, sid) == before and len(registry.list()) == n
-    ok = client.patch(f"/api/sessions/{sid}/params", content='{"beta": 0.3}', headers={**h, "Content-Type": "application/json"})
+    ok = client.patch(f"/api/sessions/{sid}/params", content='{"beta": 0.3}',
+                      headers={**h, "Content-Type": "application/json"})
     assert ok.status_code == 200
 
 

@@ -143,7 +143,8 @@ def test_everything_works_below_a_prefix_behind_a_path_stripping_proxy(consoles)
                 share = c.get(body["share_url"], follow_redirects=False)
                 assert share.status_code == 303 and share.headers["location"].startswith(f"{PREFIX}/console/")
                 # links opened on the server itself, with the prefix, work too (a proxy that keeps it)
-                assert httpx.get(f"http://127.0.0.1:{srv.port}{PREFIX}/api/sessions/{sid}", timeout=10).status_code == 200
+                assert httpx.get(f"http://127.0.0.1:{srv.port}{PREFIX}/api/sessions/{sid}",
+                                 timeout=10).status_code == 200
                 ws = ViserWsClient(body["console_url"], headers={"Cookie": f"{COOKIE}={page.cookies[COOKIE]}"})
                 try:
                     assert urlsplit(ws.url).path == f"{PREFIX}/console/{sid}"  # the socket, through the proxy
