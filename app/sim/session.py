@@ -41,12 +41,12 @@ from . import commands as cmd
 from .camera import scene_camera_pose
 from .control_period import period, row_plan, write_row
 from .driving import Driving
-from .methods import CommandMethods
 from .masters import Master, build_masters
+from .methods import CommandMethods
 from .period import GLOBAL_FIELDS, PeriodLayout
-from .scripted import DRIVERS, OPERATING_STATES, RobotDriver
 from .rig import Rig
 from .scene import Scene, load_scene
+from .scripted import DRIVERS, OPERATING_STATES, RobotDriver
 from .snapshot import CameraState, ConstraintState, Params, Pose, RobotState, Snapshot, SolverState
 from .snapshot import as_tuple as _tuple
 
@@ -464,7 +464,8 @@ class Session(Driving, CommandMethods):
             step_out, pre, finite, code, _ = last
             ws, prog, ok = pre.ws, pre.program.spans, self.qp.solved(pre, finite, code)
             N = self.qp.N
-            q_dot, D = step_out[:N], step_out[2 * N + 7 * len(self.robots):2 * N + 7 * len(self.robots) + len(pre.kinds)]
+            q_dot, D = (step_out[:N],
+                        step_out[2 * N + 7 * len(self.robots):2 * N + 7 * len(self.robots) + len(pre.kinds)])
         else:  # not stepped yet
             ws, prog, ok, q_dot, D = np.zeros(0), None, True, np.zeros(self.qp.N), np.zeros(0)
         h[HEAD["time"]], h[HEAD["steps"]], h[HEAD["failed_solves"]] = self.t, self.steps, self.failed_solves

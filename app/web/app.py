@@ -14,8 +14,8 @@ from fastapi.staticfiles import StaticFiles
 from ..service.registry import Registry
 from ..service.serve import ServerThread, bind_socket
 from .consoles import router as consoles_router
-from .device import router as device_router
 from .deps import STATIC_DIR, TOKEN_HELP, prefix
+from .device import router as device_router
 from .errors import FiniteJSONResponse, install_error_handlers
 from .limits import SESSIONS_PER_MINUTE, BodyLimit, RateLimit
 from .links import router as links_router
@@ -63,7 +63,8 @@ def _offline_docs(app: FastAPI) -> None:
         return get_swagger_ui_html(openapi_url=root + app.openapi_url, title="vfi-teleop API",
                                    swagger_js_url=f"{root}/docs-assets/swagger-ui-bundle.js",
                                    swagger_css_url=f"{root}/docs-assets/swagger-ui.css",
-                                   swagger_favicon_url=f"{root}/static/favicon.svg" if (STATIC_DIR / "favicon.svg").exists()
+                                   swagger_favicon_url=f"{root}/static/favicon.svg"
+                                   if (STATIC_DIR / "favicon.svg").exists()
                                    else f"{root}/docs-assets/favicon-32x32.png")
 
 
