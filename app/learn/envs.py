@@ -211,19 +211,17 @@ class TeleopEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("render() without a render_mode: give render_mode='rgb_array' or 'human' to make()")
             return None
-        from .render import draw, show
-
-        frame = draw(self)
-        if self.render_mode == "human":
-            self._figure = show(frame, self._figure)
+        if self.render_mode == "human":  # the console, on the env's own session (its URL printed once)
+            if self._figure is None:
+                self._figure = open_console(self.session)
             return None
-        return frame
+        from .render import draw
+
+        return draw(self)
 
     def close(self):
         if self._figure is not None:
-            from .render import close
-
-            close(self._figure)
+            self._figure.stop()
             self._figure = None
 
     # ------------------------------------------------------------------ helpers
@@ -391,3 +389,17 @@ def _box(workspace, n: int) -> np.ndarray:
 
 def _unknown(name, names):
     raise ValueError(f"robots: unknown robot {name!r}; robots: {', '.join(names)}")
+
+
+def open_console(session):
+    """The viser console of ``session`` (a loop that the env steps), on a free loopback port;
+    prints its URL to stderr."""
+    import sys
+
+    from ..console import Console
+    from ..runtime import SteppedLoop
+
+    console = Console(SteppedLoop(session), port=0)
+    print(f"vfi-teleop: the environment's console: {console.url}", file=sys.stderr, flush=True)
+    return console
+

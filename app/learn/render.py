@@ -55,30 +55,3 @@ def draw(env) -> np.ndarray:
     fig.tight_layout()
     canvas.draw()
     return np.asarray(canvas.buffer_rgba())[..., :3].copy()
-
-
-def show(frame: np.ndarray, figure=None):
-    """``frame`` in a window (an interactive matplotlib backend); returns the window's figure."""
-    import matplotlib.pyplot as pyplot
-
-    if pyplot.get_backend().lower() == "agg":
-        for backend in ("TkAgg", "QtAgg"):
-            try:
-                pyplot.switch_backend(backend)
-                break
-            except (ImportError, RuntimeError):
-                continue
-    if figure is None:
-        figure = pyplot.figure("vfi-teleop env")
-        figure.add_subplot(1, 1, 1).axis("off")
-        figure._image = figure.axes[0].imshow(frame)
-    else:
-        figure._image.set_data(frame)
-    pyplot.pause(0.001)
-    return figure
-
-
-def close(figure) -> None:
-    import matplotlib.pyplot as pyplot
-
-    pyplot.close(figure)

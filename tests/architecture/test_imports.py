@@ -15,7 +15,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("controller", "robots", "app")
 LAYERS = {  # a module may import modules of its own layer or of lower ones
-    "controller": 0, "robots": 1, "app.sim": 2, "app.learn": 2.5, "app.runtime": 3, "app.service": 4, "app.web": 5,
+    "controller": 0, "robots": 1, "app.sim": 2, "app.learn": 5.5, "app.runtime": 3, "app.service": 4, "app.web": 5,
     "app.console": 5, "app.tools": 6, "app.cli": 7, "app.__main__": 8, "app": 8,
     "app.device": 0,  # the device client: it talks to a server over a socket (see the test below)
     "app.bridge": 4,  # a client of a session, like a device: sim, runtime, device; never the server

@@ -135,3 +135,22 @@ def test_peg_transfer_counts_the_pegs_a_scripted_policy_reaches():
         if term:
             break
     assert info["pegs_reached"] == 4 and term and info["is_success"]
+
+
+def test_human_rendering_opens_the_console_on_the_envs_own_session():
+    """render_mode="human": a viser console serves the env's session; its snapshots follow the env's steps."""
+    import httpx
+
+    env = gym.make("vfi_teleop/Reach-v0", render_mode="human")
+    try:
+        env.reset(seed=3)
+        env.step(env.action_space.sample())
+        console = env.unwrapped._figure
+        assert httpx.get(console.url, timeout=30.0).status_code == 200
+        steps = env.unwrapped.session.steps
+        assert steps > 0 and console.loop.snapshot().steps == steps
+        env.step(env.action_space.sample())
+        assert console.loop.snapshot().steps > steps
+    finally:
+        env.close()
+    assert env.unwrapped._figure is None
