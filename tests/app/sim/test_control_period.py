@@ -82,8 +82,7 @@ def test_the_compiled_period_equals_the_readable_one_bit_for_bit(scene_id):
         same = (row == ref) | (np.isnan(row) & np.isnan(ref))
         assert same.all(), (k, [n for n, sl in lay.slices.items() if not same[sl].all()])
         states |= {m.follow.state for m in a.masters.values()}
-    assert states == {"disabled", "following", "clutched", "aligning"} or states >= {"disabled", "following",
-                                                                                       "clutched"}
+    assert {"disabled", "following", "clutched"} <= states  # the events went through every state they cause
     ca, cb = a.checkpoint(), b.checkpoint()
     assert ca == cb
     assert a.snapshot().to_json() | {"solver": None} == b.snapshot().to_json() | {"solver": None}
