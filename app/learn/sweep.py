@@ -494,8 +494,11 @@ def run_sweep(sweep: Sweep, out: str | Path, tasks: dict[str, Callable], address
                 show()
         except KeyboardInterrupt:
             cancelled = True
-            for ref in pending:  # not force: a forced cancel kills workers, and Ray may then abort the driver
-                ray.cancel(ref)
+            if not started:  # on a cluster of someone else's: stop our runs there (not force: Ray may abort)
+                for ref in pending:
+                    ray.cancel(ref)
+            # a Ray of our own: its shutdown below ends the runs; cancelling them first raced with runs
+            # finishing and Ray aborted the driver ("Tried to complete task that was not pending")
             for i in pending.values():
                 rows[i] = {"run": i, **_flat_point(sweep.points[i]), "status": "cancelled",
                            "error": "cancelled (Ctrl-C)"}
