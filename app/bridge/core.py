@@ -101,12 +101,14 @@ class Bridge:
         self.reader = None
         self._lock = threading.Lock()  # attach/detach against the callbacks
         self._errors: dict[tuple[str, str], float] = {}
-        self._control = "running"
+        self._control: tuple[str, int] | None = None  # the loop's (state, restarts) last said
 
     # ------------------------------------------------------------------ attach
     def attach(self, loop) -> None:
         """Open every topic of ``loop``'s scene and start reading its rows."""
         scene, rig = loop.scene, loop.rig
+        st = loop.control()
+        self._control = (st.state, st.restarts)  # what the loop is at attach: nothing to say yet
         rs, ms = naming.names(scene, rig.robots, self.mapping)
         self.robots, self.masters = rs, ms
         self.by_robot = {r.robot: r for r in rs}
@@ -197,16 +199,23 @@ class Bridge:
             self.detach()
             self.attach(loop)
             return None
-        state = loop.control().state
-        if state != self._control:
-            self._control = state
-            why = loop.control().last_error or ""
-            self.status_all({"running": "the session's control loop runs again",
-                             "restarting": f"the session's control loop is restarting ({why}); it continues "
-                                           "from its last state",
-                             "failed": f"the session's control loop failed ({why}); a reset of the session starts "
-                                       "it again"}[state])
+        st = loop.control()
+        seen = (st.state, st.restarts)
+        if seen != self._control:
+            # a restart done between two checks (it takes ~0.1 s) shows only in the restart count: say both
+            if st.state == "running" and self._control is not None and st.restarts > self._control[1] \
+                    and self._control[0] != "restarting":
+                self.status_all(self._status_text("restarting", st.last_error))
+            self._control = seen
+            self.status_all(self._status_text(st.state, st.last_error))
         return None
+
+    @staticmethod
+    def _status_text(state: str, why: str | None) -> str:
+        why = why or ""
+        return {"running": "the session's control loop runs again",
+                "restarting": f"the session's control loop is restarting ({why}); it continues from its last state",
+                "failed": f"the session's control loop failed ({why}); a reset of the session starts it again"}[state]
 
     def _relay_events(self) -> None:
         for text in self.transport.events():
