@@ -38,9 +38,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..recording.channels import WORLD
 from ..runtime import LoopUnavailable
 from ..sim import commands, scripted
-from ..sim.channels import WORLD
 from ..sim.errors import InputError
 from . import naming
 

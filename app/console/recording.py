@@ -17,7 +17,7 @@ from typing import Any
 
 import viser
 
-from ..runtime.playback import SPEEDS
+from ..recording.playback import SPEEDS
 
 SYNC_HZ = 4.0
 

@@ -35,9 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..recording.reader import RecordingFile, RecordingFileError
+from ..recording.replay import RecordedRun
 from ..sim.errors import InputError
-from ..sim.mcap_reader import RecordingFile, RecordingFileError
-from ..sim.replay import RecordedRun
 
 CODEBASE_VERSION = "v3.0"
 QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)

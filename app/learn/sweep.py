@@ -337,15 +337,13 @@ def env_task(task: dict, scene: Scene, record: Path | None) -> dict:
         obs, info = env.reset(seed=task["seed"] + e)
         env.action_space.seed(task["seed"] + e)
         if record is not None and e == 0:  # the first episode: a recording is one run from one start
-            from ..sim.recording import McapRecording
+            from ..recording.stepped import McapRecording
 
             rate = 1.0 / (u.periods * u.session.params.dt)
             rec = McapRecording(u.session, record, {"sweep_task": task["env"]}, rate_hz=rate)
         total = 0.0
         for _ in range(task["steps"]):
             obs, r, term, trunc, info = env.step(policy(obs))
-            if rec is not None:
-                rec.period()
             total += r
             for c in ids:
                 worst[c] = max(worst.get(c, 0.0), info["violation"][c])

@@ -8,11 +8,7 @@ the journal together are the whole input history, exactly: which command, before
 
 Two things are made of it. A restart (``history``): the commands and steps between the last
 checkpoint and the last row, re-simulated by the new control process so that it continues
-from the last row readers saw. A recording's input log (``EventLog``): the checkpoint it
-starts from (``protocol.State``), then every command with the step it was applied at and
-the steps between, as ``replay_check`` re-simulates them: ``{"step": s, **command.to_json()}``
-and ``{"op": "step", "n": k}``. A ``Step`` command is not an event of its own there: its
-steps are rows like the others.
+from the last row readers saw. And a recording's input log (``app.recording.events``).
 
 ``InputLog`` is a loop's side of a recording's log: the journal from its start on, handed
 over piece by piece (``take``), until it ends (the recording stopped, a reset, the loop
@@ -26,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..sim.commands import Command, Step
+from ..sim.commands import Command
 from ..sim.period import PeriodLayout
 from .protocol import State
 
@@ -122,33 +118,3 @@ class InputLog:
             out = dict(zip(range(self.taken, end), self.journal.between(self.taken, end)))
             self.taken = max(self.taken, end)
             return LogTake(out, self.ended, self._ring_end)
-
-
-class EventLog:
-    """The events of a recording's input log, made from its rows and the commands before
-    them (module docstring); ``add`` rows in order, each with its commands known."""
-
-    def __init__(self, layout: PeriodLayout, start: State):
-        self.events: list[dict] = []
-        self.applied, self.steps = start.commands, start.steps
-        self._commands: dict[int, Command] = {}
-        self._at = layout.slices["commands"].start, layout.slices["steps"].start
-
-    def known(self, commands: dict[int, Command]) -> None:
-        self._commands.update(commands)
-
-    def add(self, rows: np.ndarray) -> None:
-        """The commands before each row's step, then the step."""
-        ci, si = self._at
-        for c, s in zip(rows[:, ci].astype(np.int64).tolist(), rows[:, si].astype(np.int64).tolist()):
-            for j in range(self.applied, c):
-                cmd = self._commands.pop(j)
-                if not isinstance(cmd, Step):
-                    self.events.append({"step": self.steps, **cmd.to_json()})
-            self.applied = max(self.applied, c)
-            last = self.events[-1] if self.events else None
-            if last is not None and last["op"] == "step":
-                last["n"] += 1
-            else:
-                self.events.append({"step": self.steps, "op": "step", "n": 1})
-            self.steps = s

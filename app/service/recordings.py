@@ -24,7 +24,7 @@ import threading
 import time
 from pathlib import Path
 
-from ..runtime.recorder import Recorder
+from ..recording.recorder import Recorder
 from ..sim.scene import CATALOG
 
 MiB = 2**20

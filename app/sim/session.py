@@ -62,7 +62,7 @@ class Session(Driving, CommandMethods):
         self.rig = Rig(scene)
         self.robots = self.rig.robots
         self.lock = threading.RLock()
-        self._log: list[dict] | None = None
+        self.watcher = None  # told of each command applied and period made (a recording: ``app.recording.stepped``)
         self.commands = 0  # commands a control loop has applied (its journal's count; period_row writes it)
         self._period: PeriodLayout | None = None
         self._plan: list[tuple] | None = None
@@ -108,10 +108,9 @@ class Session(Driving, CommandMethods):
         state-dependent refusal can raise: a scripted robot's motion command while it is not ENABLED
         (``scripted``: InputError, and nothing changed)."""
         with self.lock:
-            steps = self.steps
-            self._HANDLERS[type(command)](self, command)  # a refused command raises InputError: not logged
-            if self._log is not None:
-                self._log_event(command, steps)
+            self._HANDLERS[type(command)](self, command)  # a refused command raises InputError: not recorded
+            if self.watcher is not None and type(command) is not cmd.Step:
+                self.watcher.applied(command)
             if type(command) not in (cmd.Step, cmd.SetMasterPose):
                 self._command_changed()
 
@@ -263,6 +262,8 @@ class Session(Driving, CommandMethods):
     def _steps(self, c: cmd.Step) -> None:
         for _ in range(c.n):
             self._step_once()
+            if self.watcher is not None:
+                self.watcher.stepped()
 
     _HANDLERS = {cmd.Reset: _reset, cmd.SetMasterPose: _pose, cmd.SetClutch: _clutch, cmd.SetParams: _params,
                  cmd.SetConstraintEnabled: _constraint, cmd.SetConstraintGeometry: _geometry, cmd.Step: _steps,
@@ -523,41 +524,6 @@ class Session(Driving, CommandMethods):
             if "drivers" in st:
                 self.drivers = [RobotDriver.load(d) for d in st["drivers"]]
             self._command_changed()
-
-    def start_log(self) -> dict:
-        """Log every command from now on; returns the checkpoint the log starts from."""
-        with self.lock:
-            self._log = []
-            return self.checkpoint()
-
-    def log(self) -> list[dict] | None:
-        """The commands applied since ``start_log`` (None when not logging)."""
-        with self.lock:
-            return None if self._log is None else [dict(e) for e in self._log]
-
-    def take_log(self) -> list[dict] | None:
-        """The commands applied since ``start_log`` or the last take, and log on (None when not
-        logging): a recording collects its log piece by piece."""
-        with self.lock:
-            if self._log is None:
-                return None
-            out, self._log = self._log, []
-            return out
-
-    def stop_log(self) -> list[dict] | None:
-        """The commands not taken yet; logging stops (None when it was not logging)."""
-        with self.lock:
-            out, self._log = self._log, None
-            return out
-
-    def _log_event(self, command: cmd.Command, steps: int) -> None:
-        last = self._log[-1] if self._log else None
-        if isinstance(command, cmd.Step) and last is not None and last["op"] == "step":
-            last["n"] += command.n  # consecutive steps: one event
-        else:
-            self._log.append({"step": steps, **command.to_json()})
-
-
 
 
 @lru_cache(maxsize=32)

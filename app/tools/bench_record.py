@@ -16,9 +16,9 @@ import threading
 import time
 from pathlib import Path
 
+from ..recording.check import check_recording
 from ..service.recordings import RecordingStore
 from ..service.registry import Registry
-from ..sim.replay_check import check_recording
 from ..sim.scene import DEFAULT_SCENE
 
 
@@ -83,9 +83,9 @@ def encoder_costs(rows: int = 2000) -> dict:
     from mcap_ros2.decoder import DecoderFactory
     from mcap_ros2.writer import Writer as Ros2Writer
 
-    from ..sim import ros2
-    from ..sim.channels import ChannelSet
-    from ..sim.mcap_writer import RecordingWriter
+    from ..recording import ros2
+    from ..recording.channels import ChannelSet
+    from ..recording.writer import RecordingWriter
     from ..sim.session import Session
 
     s = Session.from_id(DEFAULT_SCENE)

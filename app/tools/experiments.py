@@ -30,7 +30,7 @@ import numpy as np
 
 from controller.distances import segment_to_segment_pair
 
-from ..sim.recording import McapRecording
+from ..recording.stepped import McapRecording
 from ..sim.scene import load_scene
 from ..sim.session import Session
 
@@ -92,11 +92,10 @@ def _master_for_slave_target(session: Session, master: str, t_slave: np.ndarray)
 
 def drive(session: Session, waypoints: dict[str, list[np.ndarray]], speed: float, hold: float,
           sample: Callable[[], None], progress: Callable[[], None] | None = None,
-          sample_every: int = 10, recording: McapRecording | None = None) -> list[int]:
+          sample_every: int = 10) -> list[int]:
     """Move masters so their slaves' targets go through ``waypoints[master]`` (m, slave
     frame) together, at ``speed`` (m/s, slave side, the longest move sets the pace),
-    holding ``hold`` s at each; returns the step index at the end of each hold. Each period
-    goes to ``recording`` when given."""
+    holding ``hold`` s at each; returns the step index at the end of each hold."""
     dt = session.params.dt
     names = list(waypoints)
     starts = {n: session.masters[n].mapping.desired(session.masters[n].position, session.masters[n].wxyz)[0]
@@ -113,8 +112,6 @@ def drive(session: Session, waypoints: dict[str, list[np.ndarray]], speed: float
                 target = starts[n] + a * (goals[n] - starts[n])
                 session.set_master_pose(n, _master_for_slave_target(session, n, target), session.masters[n].wxyz)
             session.step(1)
-            if recording is not None:
-                recording.period()
             if session.steps % sample_every == 0:
                 sample()
             if progress is not None:
@@ -231,7 +228,7 @@ def run_dvrk_beta(betas=(0.5, 0.99, 0.01), out: Path | None = None, speed: float
 
         bar = Progress(path_steps(s, {"left": path}, speed, hold), f"dvrk-beta beta={b}")
         rec = _recording(s, out, f"dvrk_beta_{b}.mcap", {"experiment": "dvrk-beta", "beta": b})
-        ends = drive(s, {"left": path}, speed, hold, sample, _ticker(bar), recording=rec)
+        ends = drive(s, {"left": path}, speed, hold, sample, _ticker(bar))
         if rec is not None:
             rec.close()
         bar.close()
@@ -334,7 +331,7 @@ def run_infant(out: Path | None = None, speed: float = 0.03, hold: float = 0.8, 
 
     bar = Progress(path_steps(s, waypoints, speed, hold), "infant")
     rec = _recording(s, out, "infant.mcap", {"experiment": "infant"})
-    drive(s, waypoints, speed, hold, sample, _ticker(bar), sample_every=1, recording=rec)
+    drive(s, waypoints, speed, hold, sample, _ticker(bar), sample_every=1)
     if rec is not None:
         rec.close()
     bar.close()

@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..sim import ros2
-from ..sim.channels import ChannelSet
-from ..sim.mcap_reader import RecordingFile, RecordingFileError
+from ..recording import ros2
+from ..recording.channels import ChannelSet
+from ..recording.reader import RecordingFile, RecordingFileError
 from ..sim.period import PeriodLayout
 from ..sim.rig import Rig
 

@@ -11,7 +11,7 @@ from ..sim.errors import InputError, SceneError
 
 def check(path: str) -> int:
     """Re-simulate and compare: 0 when bit for bit the same, 1 with the first difference."""
-    from ..sim.replay_check import check_recording
+    from ..recording.check import check_recording
 
     result = check_recording(path)
     print(result.text(path))
@@ -22,7 +22,7 @@ def serve_replay(path: str, host: str, port: int, ready: threading.Event | None 
                  stop: threading.Event | None = None) -> int:
     """Serve the replay console of ``path`` until interrupted (or ``stop`` is set)."""
     from ..console import Console
-    from ..runtime.playback import ReplayLoop
+    from ..recording.playback import ReplayLoop
 
     loop = ReplayLoop.open(path)
     console = Console(loop, host=host, port=port, timeline=loop)

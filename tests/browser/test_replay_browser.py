@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from app.tools.replay_cli import serve_replay
-from tests.app.sim.test_recording_mcap import record
+from tests.app.recording.test_recording_mcap import record
 from tests.browser.test_console_browser import VIEWPORT, _rgb, _settle
 from tests.polling import wait_for
 

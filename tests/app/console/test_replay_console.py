@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 
 from app.console import Console
-from app.runtime.playback import ReplayLoop
-from tests.app.sim.test_recording_mcap import record
+from app.recording.playback import ReplayLoop
+from tests.app.recording.test_recording_mcap import record
 from tests.polling import wait_for
 
 

@@ -16,7 +16,7 @@ import pytest
 pytest.importorskip("pyarrow", reason="the [datasets] extra (make test installs it)")
 
 from app.cli import main  # noqa: E402
-from app.sim.recording import McapRecording  # noqa: E402
+from app.recording.stepped import McapRecording  # noqa: E402
 from app.sim.session import Session  # noqa: E402
 
 
@@ -30,7 +30,6 @@ def _record(path, n=120, jaw=0.3, rate_hz=100.0):
         a = 2 * math.pi * k / n
         s.set_master_pose("left", p0 + 0.01 * np.array([math.cos(a) - 1, math.sin(a), 0.0]), m.wxyz)
         s.step(1)
-        rec.period()
     rec.close()
     return path
 

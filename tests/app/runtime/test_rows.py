@@ -13,10 +13,11 @@ import time
 import numpy as np
 import pytest
 
+from app.recording.events import EventLog
 from app.runtime import protocol as p
 from app.runtime.child import CHECKPOINT_PERIOD, ChildLoop, resimulate
 from app.runtime.forkserver import control_context
-from app.runtime.inputlog import EventLog, Journal, history
+from app.runtime.inputlog import Journal, history
 from app.runtime.readout import Readout
 from app.runtime.stream import PeriodRing
 from app.sim import commands

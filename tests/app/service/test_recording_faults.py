@@ -16,9 +16,9 @@ import psutil
 import pytest
 from mcap.reader import make_reader
 
+from app.recording.check import check_recording
 from app.service.recordings import RecordingStore
 from app.service.registry import Registry
-from app.sim.replay_check import check_recording
 from tests.app.service.test_serve_process import free_port
 from tests.polling import wait_for
 
@@ -198,8 +198,8 @@ def test_a_flush_that_waits_five_seconds_for_the_disk_loses_no_row(tmp_path, mon
     350 rows missing). The ring holds 4 s; the rows are copied out of it by a thread of their
     own, so the recording keeps every row and replays bit for bit. The stall is a stand-in
     (the writer's flush sleeps 5 s once): a disk cannot be made slow here."""
-    import app.runtime.recorder as recorder_module
-    from app.sim.mcap_writer import RecordingWriter
+    import app.recording.recorder as recorder_module
+    from app.recording.writer import RecordingWriter
 
     class SlowDisk(RecordingWriter):
         flushes = 0

@@ -10,9 +10,10 @@ import sys
 import numpy as np
 import pytest
 
+from app.recording.check import replayed
+from app.recording.stepped import McapRecording
 from app.sim import commands
 from app.sim.errors import InputError
-from app.sim.recording import replay, save_recording, start_recording
 from app.sim.scene import SCENES_DIR, load_scene, parse_scene
 from app.sim.session import Session
 
@@ -50,14 +51,14 @@ def test_reset_returns_to_the_scene_geometry_and_checkpoints_keep_edits():
 
 def test_recorded_geometry_edits_replay_bit_for_bit(tmp_path):
     s = Session(load_scene("dvrk_peg_transfer"))
-    start = start_recording(s)
+    path = tmp_path / "rec.mcap"
+    rec = McapRecording(s, path)
     s.set_master_pose("left", [-0.14, -0.10, 0.0], [1, 0, 0, 0])
     s.step(300)
     s.set_constraint_geometry("left_tip_board", point=[0.0, 0.0, 0.01])
     s.step(300)
-    path = tmp_path / "rec.json"
-    save_recording(s, start, path)
-    again = replay(path)
+    rec.close()
+    again = replayed(path)
     for a, b in zip(again.q, s.q):
         np.testing.assert_array_equal(a, b)
     assert again.snapshot().constraint("left_tip_board").geometry["point"] == [0.0, 0.0, 0.01]

@@ -11,9 +11,11 @@ import sys
 import numpy as np
 import pytest
 
+from app.recording.check import replayed
+from app.recording.reader import RecordingFile
+from app.recording.stepped import McapRecording
 from app.sim.commands import MAX_STEPS_PER_CALL
 from app.sim.errors import InputError
-from app.sim.recording import replay, save_recording, start_recording
 from app.sim.scene import SCENES_DIR, load_scene, parse_scene
 from app.sim.session import Session
 from controller import distances as dist
@@ -635,11 +637,11 @@ def test_after_reset_the_session_steps_like_a_fresh_one(dvrk):
 # ---------------------------------------------------------------------------- record and replay
 def _recorded(dvrk, tmp_path, drive) -> tuple[Session, Session]:
     s = Session(dvrk)
-    start = start_recording(s)
+    path = tmp_path / "rec.mcap"
+    rec = McapRecording(s, path)
     drive(s)
-    path = tmp_path / "rec.json"
-    save_recording(s, start, path)
-    return s, replay(path)
+    rec.close()
+    return s, replayed(path)
 
 
 def test_replay_gives_bit_identical_state(dvrk, tmp_path):
@@ -656,20 +658,23 @@ def test_replay_gives_bit_identical_state(dvrk, tmp_path):
     assert _no_timing(r.snapshot().to_json()) == _no_timing(s.snapshot().to_json())
 
 
-def test_recording_file_holds_the_scene_events_and_final_state(dvrk, tmp_path):
+def test_recording_file_holds_the_scene_the_start_and_every_event(dvrk, tmp_path):
     s = Session(dvrk)
-    start = start_recording(s)
+    s.step(3)
+    path = tmp_path / "rec.mcap"
+    rec = McapRecording(s, path)
+    start = s.checkpoint()
     s.set_master_pose("left", L0 + [0.01, 0.0, 0.0], IDENTITY)
     s.step(7)
     s.set_clutch("left", True)
-    path = tmp_path / "rec.json"
-    save_recording(s, start, path)
-    data = json.loads(path.read_text())
-    assert parse_scene(data["scene"], str(path)) == dvrk
-    assert [e["op"] for e in data["events"]] == ["pose", "step", "clutch"]
-    assert data["events"][1] == {"step": 0, "op": "step", "n": 7}
-    assert data["events"][2]["step"] == 7
-    assert _no_timing(data["final"]) == _no_timing(json.loads(json.dumps(s.snapshot().to_json())))
+    rec.close()
+    log = RecordingFile(path).input_log()
+    assert parse_scene(log["scene"], str(path)) == dvrk
+    assert log["start"] == json.loads(json.dumps(start))
+    assert [e["op"] for e in log["events"]] == ["pose", "step", "clutch"]
+    assert log["events"][1] == {"step": 3, "op": "step", "n": 7}
+    assert log["events"][2]["step"] == 10
+    assert replayed(path).checkpoint() == s.checkpoint()
 
 
 def test_replay_of_non_unit_quaternion_inputs_is_bit_identical(dvrk, tmp_path):
@@ -685,14 +690,14 @@ def test_replay_of_non_unit_quaternion_inputs_is_bit_identical(dvrk, tmp_path):
 
 
 def test_replay_of_a_recording_started_mid_session(dvrk, tmp_path):
-    """start_recording after the session has run: the replayed state must still equal the recorded one."""
+    """A recording started after the session has run: the replayed state must still equal the recorded one."""
     s = Session(dvrk)
     _script(s, chunks=8)
-    start = start_recording(s)
+    path = tmp_path / "rec.mcap"
+    rec = McapRecording(s, path)
     _script(s, chunks=8)
-    path = tmp_path / "rec.json"
-    save_recording(s, start, path)
-    r = replay(path)
+    rec.close()
+    r = replayed(path)
     assert r.snapshot().to_json()["steps"] == s.snapshot().to_json()["steps"]
     assert all(np.array_equal(a, b) for a, b in zip(s.q, r.q))
 
@@ -707,21 +712,24 @@ def test_replay_from_a_checkpoint_taken_while_a_constraint_is_active(dvrk, tmp_p
     board = next(c for c in s.snapshot().to_json()["constraints"] if c["id"] == "left_tip_board")
     assert board["distance"] < 2 * board["safe_distance"] + 1e-3  # active: near its safe distance
     assert s.qp.prediction_state() is not None
-    start = start_recording(s)
+    path = tmp_path / "rec.mcap"
+    rec = McapRecording(s, path)
     for k in range(20):
         s.set_master_pose("left", L0 + [0.002 * k, 0.0, -0.08], IDENTITY)
         s.step(10)
-    path = tmp_path / "rec.json"
-    save_recording(s, start, path)
-    r = replay(path)
+    rec.close()
+    r = replayed(path)
     assert all(np.array_equal(a, b) for a, b in zip(s.q, r.q))
 
 
-def test_save_recording_without_start_is_an_input_error(dvrk, tmp_path):
+def test_a_second_recording_of_a_recorded_session_is_an_input_error(dvrk, tmp_path):
     s = Session(dvrk)
-    with pytest.raises(InputError, match="start_recording"):
-        save_recording(s, s.checkpoint(), tmp_path / "rec.json")
-    assert not (tmp_path / "rec.json").exists()
+    rec = McapRecording(s, tmp_path / "a.mcap")
+    with pytest.raises(InputError, match="already being recorded"):
+        McapRecording(s, tmp_path / "b.mcap")
+    assert not (tmp_path / "b.mcap").exists()
+    rec.close()
+    McapRecording(s, tmp_path / "b.mcap").close()  # once closed, the session can be recorded again
 
 
 # ---------------------------------------------------------------------------- infant scene

@@ -10,10 +10,11 @@ import math
 import numpy as np
 import pytest
 
+from app.recording.check import replayed
+from app.recording.stepped import McapRecording
 from app.sim import commands
 from app.sim.camera import project
 from app.sim.errors import InputError, SceneError
-from app.sim.recording import replay, save_recording, start_recording
 from app.sim.scene import parse_scene
 from app.sim.session import Session
 from controller.dq import qmul, rotation_matrix
@@ -341,7 +342,7 @@ def test_period_rows_carry_the_states_jaws_presence_and_active_constraints(dvrk_
 
 def test_the_new_inputs_replay_bit_for_bit(dvrk_dict, tmp_path):
     s = Session(parse_scene(dvrk_dict))
-    start = start_recording(s)
+    rec = McapRecording(s, tmp_path / "r.mcap")
     s.set_jaw("left", 0.7)
     s.set_locks("right", rotation=True)
     s.set_registration("left", "camera")
@@ -353,8 +354,8 @@ def test_the_new_inputs_replay_bit_for_bit(dvrk_dict, tmp_path):
     s.set_alignment("right", mode="absolute")
     s.set_master_pose("left", L0 + [0.02, 0.01, 0], IDENTITY)
     s.step(100)
-    save_recording(s, start, tmp_path / "r.json")
-    again = replay(tmp_path / "r.json")
+    rec.close()
+    again = replayed(tmp_path / "r.mcap")
     assert [q.tolist() for q in again.q] == [q.tolist() for q in s.q]
     assert again.checkpoint() == s.checkpoint()
     restored = Session(s.scene)

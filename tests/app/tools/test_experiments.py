@@ -135,8 +135,8 @@ def test_experiment_cli_rejects_an_unusable_out_folder(tmp_path, capsys):
 def test_experiments_write_their_runs_as_mcap_that_replays_bit_for_bit(dvrk, infant):
     from mcap.reader import make_reader
 
-    from app.sim.replay import RecordedRun
-    from app.sim.replay_check import check_recording
+    from app.recording.check import check_recording
+    from app.recording.replay import RecordedRun
 
     result, out = infant
     run = RecordedRun(out / "infant.mcap", max_rate_hz=1000.0)

@@ -16,11 +16,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import commands, ros2
+from ..sim import commands
+from ..sim.scene import parse_scene
+from ..sim.session import Session
+from . import ros2
 from .channels import ChannelSet, keep_step
-from .mcap_reader import RecordingFile
-from .scene import parse_scene
-from .session import Session
+from .reader import RecordingFile
 
 NOT_COMPARED = ("solve_time",)
 
@@ -47,9 +48,22 @@ def resimulate(log: dict, path: str = "<recording>") -> tuple[ChannelSet, Iterat
     return channels, _messages(session, channels, log)
 
 
-def _messages(session: Session, channels: ChannelSet, log: dict):
-    dt, rate, end = session.params.dt, log.get("rate_hz"), log.get("end_step")
-    row = np.empty((1, session.period_layout.size))
+def replayed(path) -> Session:
+    """A fresh session at the recording's start with its input log applied: the recorded
+    session at the end of the recording, bit for bit (RecordingFileError as ``check_recording``)."""
+    rf = RecordingFile(path)
+    rf.require_ours("replay")
+    log = rf.input_log()
+    session = Session(parse_scene(log["scene"], f"{path} (input log scene)"))
+    session.restore(log["start"])
+    for _ in _periods(session, log):
+        pass
+    return session
+
+
+def _periods(session: Session, log: dict) -> Iterator[None]:
+    """Apply the log's commands and make its periods, yielding after each period."""
+    end = log.get("end_step")
     for ev in log["events"]:
         ev = {k: v for k, v in ev.items() if k != "step"}
         if ev["op"] != "step":
@@ -59,10 +73,17 @@ def _messages(session: Session, channels: ChannelSet, log: dict):
             if end is not None and session.steps >= end:
                 return
             session.step(1)
-            if keep_step(session.steps, dt, rate):
-                session.period_row(row[0])
-                for i, ns, seq, data in channels.encode(row):
-                    yield i, ns, seq, bytes(data)
+            yield
+
+
+def _messages(session: Session, channels: ChannelSet, log: dict):
+    dt, rate = session.params.dt, log.get("rate_hz")
+    row = np.empty((1, session.period_layout.size))
+    for _ in _periods(session, log):
+        if keep_step(session.steps, dt, rate):
+            session.period_row(row[0])
+            for i, ns, seq, data in channels.encode(row):
+                yield i, ns, seq, bytes(data)
 
 
 def check_recording(path) -> CheckResult:

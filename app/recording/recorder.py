@@ -30,17 +30,17 @@ from pathlib import Path
 
 import numpy as np
 
-from ..sim.channels import ChannelSet, keep_step
-from ..sim.mcap_writer import (
+from ..runtime.client import ControlLoop
+from ..runtime.inputlog import LogTake
+from .channels import ChannelSet, keep_step
+from .events import EventLog, input_log
+from .writer import (
     DiskFull,
     RecordingWriter,
     end_metadata,
-    input_log,
     iso,
     start_metadata,
 )
-from .client import ControlLoop
-from .inputlog import EventLog, LogTake
 
 log = logging.getLogger("vfi_teleop.recorder")
 

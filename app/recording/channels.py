@@ -30,8 +30,8 @@ import numpy as np
 
 from controller.solvers import available_solvers
 
+from ..sim.period import PeriodLayout
 from . import ros2
-from .period import PeriodLayout
 
 FOLLOW_STATES = ("disabled", "aligning", "following", "clutched")
 """Follow states of a master; a layout with a ``master/<name>/state`` field holds an index

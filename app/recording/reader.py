@@ -21,9 +21,9 @@ from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
-from .errors import InputError
-from .mcap_writer import END_METADATA, INPUT_LOG, METADATA
-from .scene import Scene, parse_scene
+from ..sim.errors import InputError
+from ..sim.scene import Scene, parse_scene
+from .writer import END_METADATA, INPUT_LOG, METADATA
 
 MAGIC = b"\x89MCAP0\r\n"
 

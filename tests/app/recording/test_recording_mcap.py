@@ -19,13 +19,13 @@ from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer as Ros2Writer
 
 from app.cli import main
+from app.recording import ros2
+from app.recording.channels import ChannelSet
+from app.recording.recorder import Recorder
+from app.recording.replay import RecordedRun
+from app.recording.writer import INPUT_LOG
 from app.runtime import SteppedLoop
-from app.runtime.recorder import Recorder
-from app.sim import ros2
-from app.sim.channels import ChannelSet
 from app.sim.commands import SetJaw
-from app.sim.mcap_writer import INPUT_LOG
-from app.sim.replay import RecordedRun
 from app.sim.scene import load_scene
 from app.sim.session import Session
 

@@ -216,13 +216,6 @@ def end_metadata(writer: RecordingWriter, reason: str, end_step: int, duration: 
             "duration": repr(duration)}
 
 
-def input_log(scene, start: dict, events: list[dict], rate_hz: float | None, end_step: int) -> dict:
-    """The input log attachment: what ``replay_check`` re-simulates (the scene, the checkpoint
-    at the start, every command and step after it, the rate and the last step recorded)."""
-    return {"format_version": FORMAT_VERSION, "scene": scene.model_dump(), "start": start, "events": events,
-            "rate_hz": rate_hz, "end_step": end_step}
-
-
 def iso(t: float) -> str:
     """A wall-clock time (s since the epoch) in ISO 8601, UTC."""
     return datetime.fromtimestamp(t, timezone.utc).isoformat(timespec="milliseconds")

@@ -12,14 +12,14 @@ import threading
 import time
 from pathlib import Path
 
+from ..runtime.client import ControlStatus
+from ..runtime.loop import LoopStats
+from ..runtime.stream import PeriodRing
 from ..sim.commands import Command
 from ..sim.errors import InputError
 from ..sim.methods import CommandMethods
-from ..sim.replay import RecordedRun
 from ..sim.snapshot import Snapshot
-from .client import ControlStatus
-from .loop import LoopStats
-from .stream import PeriodRing
+from .replay import RecordedRun
 
 SPEEDS = (0.25, 0.5, 1.0, 2.0, 4.0)
 

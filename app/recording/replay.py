@@ -18,12 +18,12 @@ import numpy as np
 
 from controller.solvers import available_solvers
 
+from ..sim.period import PeriodLayout
+from ..sim.rig import Rig
+from ..sim.snapshot import ConstraintState, MasterState, Params, Pose, RobotState, Snapshot, SolverState
 from . import ros2
 from .channels import FOLLOW_STATES, ChannelSet
-from .mcap_reader import RecordingFile, RecordingFileError
-from .period import PeriodLayout
-from .rig import Rig
-from .snapshot import ConstraintState, MasterState, Params, Pose, RobotState, Snapshot, SolverState
+from .reader import RecordingFile, RecordingFileError
 
 
 class RecordedRun:
