@@ -53,9 +53,9 @@ class EventLog:
         self.applied = max(self.applied, count)
 
 
-def input_log(scene, start: dict, events: list[dict], rate_hz: float | None, end_step: int | None) -> dict:
-    """The input log attachment: what ``check`` re-simulates (the scene, the checkpoint
+def input_log(scene: dict, start: dict, events: list[dict], rate_hz: float | None, end_step: int | None) -> dict:
+    """The input log attachment: what ``check`` re-simulates (the scene's dump, the checkpoint
     at the start, every command and step after it, the rate and the last step recorded: the
     re-simulation stops there; None: at the end of the events)."""
-    return {"format_version": FORMAT_VERSION, "scene": scene.model_dump(), "start": start, "events": events,
+    return {"format_version": FORMAT_VERSION, "scene": scene, "start": start, "events": events,
             "rate_hz": rate_hz, "end_step": end_step}

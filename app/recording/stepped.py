@@ -82,5 +82,5 @@ class McapRecording:
         s.watcher = None
         self._write()
         self.events.commands_before(self._count)  # those after the last period: applied, so part of the end state
-        log = input_log(s.scene, self.start, self.events.events, self.rate_hz, None)  # the whole run: no end to cut at
+        log = input_log(s.scene.model_dump(), self.start, self.events.events, self.rate_hz, None)  # no end to cut at
         self.writer.close(log, end_metadata(self.writer, reason, s.steps, self._periods * s.params.dt))

@@ -1,6 +1,6 @@
 """The recordings of a server's sessions: one folder on the server, bounded, never a client's path.
 
-    <root>/<session id>/<recording id>.mcap   the recording (``runtime.recorder``)
+    <root>/<session id>/<recording id>.mcap   the recording (``app.recording.recorder``)
     <root>/<session id>/<recording id>.json   what the API lists about it
 
 ``root`` is ``serve --recordings-dir`` (default ``$VFI_TELEOP_DATA_DIR/recordings``, else

@@ -3,9 +3,9 @@
 A served session's control loop (in its process, as ``serve`` runs it) is driven by an
 operator's master poses at 20 Hz; for ``seconds`` s it runs without a recording, then for
 ``seconds`` s while recording every period (``rate_hz`` None) through the server's recorder.
-Reported: periods on time in both windows, the file size per minute of recording, the
-recorder thread's CPU time per second (the server's cost), rows lost, and whether the file
-replays bit for bit.
+Reported: periods on time in both windows, the file size per minute of recording, the CPU
+time per second of the server's recorder thread (the server's cost) and of the recording
+with its process, rows lost, and whether the file replays bit for bit.
 """
 
 from __future__ import annotations
@@ -67,6 +67,7 @@ def bench_record(scene: str = DEFAULT_SCENE, seconds: float = 60.0, rate_hz: flo
                     "mb_per_minute": done["size"] / 1e6 / minutes if minutes else None,
                     "messages": done["messages"], "rows": done["rows"], "rows_lost": done["rows_lost"],
                     "recorder_cpu_pct": 100.0 * rec.cpu_seconds / max(done["duration"], 1e-9),
+                    "server_cpu_pct": 100.0 * rec.server_cpu_seconds / max(done["duration"], 1e-9),
                     "bit_for_bit": ok, "state": done["state"], "reason": done["reason"]}
         finally:
             stop.set()

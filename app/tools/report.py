@@ -321,7 +321,8 @@ def recording() -> str:
         w, c = r["without_recording"], r["recording"]
         rows.append(f"| {'yes' if c['realtime_priority'] else 'no'} | {w['on_time_pct']:.2f} | "
                     f"{c['on_time_pct']:.2f} | "
-                    f"{r['mb_per_minute']:.1f} | {r['recorder_cpu_pct']:.1f} | {r['rows_lost']} | "
+                    f"{r['mb_per_minute']:.1f} | {r['server_cpu_pct']:.1f} | {r['recorder_cpu_pct']:.1f} | "
+                    f"{r['rows_lost']} | "
                     f"{'yes' if r['bit_for_bit'] else 'NO'} |")
     e = encoder_costs()
     return ("## Recording\n\n"
@@ -329,14 +330,16 @@ def recording() -> str:
             "session's control loop in its process, an operator's master poses at 20 Hz, first "
             f"{RECORD_SECONDS} s without a recording, then {RECORD_SECONDS} s recording every control period "
             f"(1 kHz, {e['messages_per_period']} messages a period: the CRTK channels, /constraints, /controller) "
-            "as MCAP (zstd chunks, flushed every 0.5 s) by the server's recorder thread. Size: MB per minute of "
-            "recording. Recorder CPU: its thread's CPU time per second of recording (in the server's process, "
-            "not the control process). Bit for bit: `vfi-teleop replay --check` on the file. Floor: >= 99 % on "
+            "as MCAP (zstd chunks, flushed every 0.5 s) by the recording's own process (`app/recording/encoder.py`). "
+            "Size: MB per minute of recording. Server CPU: the server's recorder thread's CPU time per second of "
+            "recording (copying rows out of the ring and sending them). Recording CPU: that and the recording "
+            "process's (encoding, writing). Bit for bit: `vfi-teleop replay --check` on the file. Floor: >= 99 % on "
             "time while recording, with priority.\n\n"
-            "| real-time priority | on time % without | on time % recording | MB / min | recorder CPU % | rows lost | "
-            "bit for bit |\n|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n\n"
+            "| real-time priority | on time % without | on time % recording | MB / min | server CPU % | "
+            "recording CPU % | rows lost | bit for bit |\n|---|---|---|---|---|---|---|---|\n"
+            + "\n".join(rows) + "\n\n"
             f"Encoding one period's {e['messages_per_period']} messages (us): our block CDR encoder "
-            f"(`app/sim/ros2.py`) {e['ours_us']:.0f}, the same messages through mcap-ros2-support's encoder "
+            f"(`app/recording/ros2.py`) {e['ours_us']:.0f}, the same messages through mcap-ros2-support's encoder "
             f"{e['mcap_ros2_us']:.0f} (its encoder and the writer), the `mcap` writer's add_message alone "
             f"{e['add_message_us']:.0f}. At 1 kHz mcap-ros2-support's per-message Python cost alone would be "
             f"{e['mcap_ros2_us'] / 10:.0f} % of a core, so the recorder encodes CDR itself, a block of periods at "
@@ -509,7 +512,7 @@ def own_code() -> str:
             "falls back to it.\n"
             "- Compiled forward kinematics (`robots/_kernel.py`) instead of pinocchio per step: see Robot kinematics.\n"
             "- The console's link poses (`app/console/robot.py`) instead of yourdfpy's scene graph: see above.\n"
-            "- The CDR encoding of recordings (`app/sim/ros2.py`) instead of mcap-ros2-support's encoder: see "
+            "- The CDR encoding of recordings (`app/recording/ros2.py`) instead of mcap-ros2-support's encoder: see "
             "Recording (the files are still written by the `mcap` library, decoded by mcap-ros2-support).")
 
 

@@ -11,7 +11,7 @@ FIELDS = {
     # crtk_msgs (collaborative-robotics/crtk_msgs): the same fields, so the same MD5 sums
     "crtk_msgs/OperatingState": "std_msgs/Header header\nstring state\nbool is_homed\nbool is_busy\n",
     "crtk_msgs/StringStamped": "std_msgs/Header header\nstring string\n",
-    # vfi_teleop_msgs: the recordings' /constraints message (app/sim/ros2.py), in ROS 1 form
+    # vfi_teleop_msgs: the recordings' /constraints message (app/recording/ros2.py), in ROS 1 form
     "vfi_teleop_msgs/ConstraintState": (
         "# one constraint of the scene (a VFI of Problem (6), or a robot's joint limits)\n"
         "string id\nstring kind\nbool enabled\n"

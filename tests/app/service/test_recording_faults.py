@@ -91,7 +91,7 @@ def test_a_control_process_killed_mid_recording_restarts_and_the_recording_stays
             if i == 20:
                 live.loop.set_params(beta=0.2)
         done = reg.recordings.stop(live.id, info["id"])
-        assert done["state"] == "stopped" and live.loop.control().restarts == 1
+        assert done["state"] == "stopped" and live.loop.control().restarts == 1, done["reason"]
         path = reg.recordings.root / live.id / f"{info['id']}.mcap"
         result = check_recording(path)
         assert result.ok, result.difference
@@ -193,37 +193,42 @@ def test_a_full_disk_refusing_a_write_leaves_the_file_complete_up_to_its_last_fl
         reg.close()
 
 
-def test_a_flush_that_waits_five_seconds_for_the_disk_loses_no_row(tmp_path, monkeypatch):
+def test_a_recording_process_stopped_for_five_seconds_loses_no_row(tmp_path):
     """A loaded disk can hold an fdatasync for seconds (seen in CI right after a large install:
-    350 rows missing). The ring holds 4 s; the rows are copied out of it by a thread of their
-    own, so the recording keeps every row and replays bit for bit. The stall is a stand-in
-    (the writer's flush sleeps 5 s once): a disk cannot be made slow here."""
-    import app.recording.recorder as recorder_module
-    from app.recording.writer import RecordingWriter
-
-    class SlowDisk(RecordingWriter):
-        flushes = 0
-
-        def flush(self):
-            SlowDisk.flushes += 1
-            if SlowDisk.flushes == 2:
-                time.sleep(5.0)
-            super().flush()
-
-    monkeypatch.setattr(recorder_module, "RecordingWriter", SlowDisk)
+    350 rows missing), and a loaded machine can leave the recording process without a core.
+    Here it is stopped for real (SIGSTOP) for 5 s, longer than the ring's 4 s: the server's
+    thread keeps copying the rows out of the ring, they wait for the process, and the
+    recording keeps every row and replays bit for bit."""
     reg = _registry(tmp_path)
     try:
         live = reg.create("dvrk_peg_transfer")
         info = reg.recordings.start(live)
+        pid = reg.recordings._recorders[(live.id, info["id"])].pid
         m = live.scene.masters[0]
         for i in range(70):  # 7 s of master motion, through the stall
             p = list(m.start.position)
             p[2] -= 0.0002 * i
             live.loop.set_master_pose(m.name, p, m.start.wxyz)
+            if i == 10:
+                os.kill(pid, signal.SIGSTOP)
+                stopped = _proc_state(pid)
+            if i == 60:
+                os.kill(pid, signal.SIGCONT)
             time.sleep(0.1)
         done = reg.recordings.stop(live.id, info["id"])
     finally:
         reg.close()
-    assert SlowDisk.flushes >= 3 and done["rows_lost"] == 0
+    assert stopped == "T"  # it was stopped
+    assert done["state"] == "stopped" and done["rows_lost"] == 0, done["reason"]
     assert done["duration"] > 6.5
     assert check_recording(reg.recordings.root / live.id / f"{info['id']}.mcap").ok
+
+
+def _proc_state(pid: int) -> str:
+    """The process's state letter in /proc (T: stopped by a signal)."""
+    for _ in range(100):
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        if state in "Tt":
+            return "T"
+        time.sleep(0.01)
+    return state
