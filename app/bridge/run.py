@@ -18,9 +18,9 @@ def make_transport(name: str, node: str = "vfi_teleop", **options):
 
         return Ros1Transport(node)
     if name == "ros2":
-        from .debian import RosUnavailable
+        from .ros2 import Ros2Transport
 
-        raise RosUnavailable("the ROS 2 transport (rmw_zenoh's wire format) is not built yet; use ros1")
+        return Ros2Transport(node, **options)
     raise ValueError(f"transport {name!r}; allowed: {', '.join(TRANSPORTS)}")
 
 
