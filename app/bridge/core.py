@@ -102,6 +102,7 @@ class Bridge:
         self._lock = threading.Lock()  # attach/detach against the callbacks
         self._errors: dict[tuple[str, str], float] = {}
         self._control: tuple[str, int] | None = None  # the loop's (state, restarts) last said
+        self._next_pub = -math.inf  # the session time (s) the next periodic publication is due at
 
     # ------------------------------------------------------------------ attach
     def attach(self, loop) -> None:
@@ -122,7 +123,7 @@ class Bridge:
         self._gripper: dict[str, float] = {}
         self._mtm_frame = {m.master: f"{m.ns}_base" for m in ms}
         self._jaw_range = {r.robot: rig.jaw_range(r.index) for r in rs if r.jaw}
-        self._last_pub = -math.inf
+        self._next_pub = -math.inf  # the session time (s) the next periodic publication is due at
         with self._lock:
             self.loop = loop
             self.reader = loop.period_ring.reader()
@@ -236,12 +237,24 @@ class Bridge:
         changes = [c for row in rows for c in self._operating_states(row)]
         row = rows[-1]
         t = float(row[self.fields.time])
-        if changes or t - self._last_pub >= 0.999 / self.rate or t < self._last_pub:
-            self._last_pub = t
+        if self._due(t) or changes:
             self.publish_state(row, now)  # before a change of state: a client told "idle" has the final setpoint
         wall = time.monotonic()
         for i, st in changes:
             self._publish_op(i, now, st, wall)
+        return True
+
+    def _due(self, t: float) -> bool:
+        """Whether the row of session time ``t`` is published: deadlines 1/rate s apart on a fixed
+        grid, so a look that comes late (rows taken two at a time) publishes and the next deadline
+        stays where it was (publishing from the late row's time instead lost ~5 % of 500 Hz); the
+        grid starts again at ``t`` when the session's time went back or the bridge fell behind."""
+        period = 1.0 / self.rate
+        if t < self._next_pub - 1.5 * period or t > self._next_pub + 2.0 * period:
+            self._next_pub = t
+        if t < self._next_pub - 1e-3 * period:
+            return False
+        self._next_pub += period
         return True
 
     # ------------------------------------------------------------------ out

@@ -5,6 +5,7 @@ from __future__ import annotations
 import threading
 import time
 
+import numpy as np
 import pytest
 
 from app.bridge import naming
@@ -103,3 +104,18 @@ def test_the_default_names_and_a_map():
         naming.names(scene, robots, {"psm_left": "PSM2"})
     with pytest.raises(naming.MapError, match="NAME=NAMESPACE"):
         naming.parse_map("psm_left")
+
+
+@pytest.mark.parametrize("rate", [500.0, 200.0])
+def test_the_publish_rate_holds_when_rows_come_in_bunches(rate):
+    """Rows of a 1 kHz loop taken 1, 2 or 3 at a time (20 % of the looks late): the state is
+    published at the rate asked for, not less (deadlines on a grid, no drift)."""
+    b = Bridge(object(), lambda: None, "s", rate=rate, say=lambda _: None)
+    rng = np.random.default_rng(3)
+    times = np.arange(10_000) * 1e-3  # 10 s of rows
+    published, i = 0, 0
+    while i < len(times):
+        i = min(i + int(rng.choice([1, 2, 3], p=[0.8, 0.15, 0.05])), len(times))  # the bunch's last row is looked at
+        published += b._due(float(times[i - 1]))
+    assert abs(published - rate * 10.0) <= 0.01 * rate * 10.0, published
+    assert b._due(0.0)  # the session's time went back (a reset): published at once, a new grid
