@@ -50,10 +50,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="measure what a control period costs instead: the compiled built-in step, a scene's "
                    "Session.step and period_row in the same run and their ratio, and N = 2..8 PSMs with every "
                    "pair coupled (--steps, --scene)")
-    b.add_argument("--crtk", choices=["ros1"], default=None,
-                   help="measure the ROS bridge instead: a rospy client streams servo_cp to PSM1 at --rate Hz "
-                   "(default 500 here) for --seconds through a real roscore; commands applied, servo_cp to "
-                   "setpoint/measured_cp latency, publish rates, control periods on time")
+    b.add_argument("--crtk", choices=["ros1", "ros2"], default=None,
+                   help="measure the ROS bridge instead: a client streams servo_cp to PSM1 at --rate Hz (default 500 "
+                   "here) for --seconds, ros1: rospy through a real roscore, ros2: zenoh-ros2-sdk through a zenoh "
+                   "router; commands applied, servo_cp to measured_cp latency, publish rates, control periods on time")
     b.add_argument("--full", action="store_true",
                    help="with --device: the session's operator console and a watcher open and a recording of "
                    "every period meanwhile, as in use")

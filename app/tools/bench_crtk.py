@@ -1,5 +1,7 @@
-"""Benchmark of the ROS 1 bridge (``vfi-teleop bench --crtk ros1``): a rospy client streams
-servo_cp at 500 Hz for 10 s to a served session's PSM1 through a real roscore.
+"""Benchmark of the ROS bridge (``vfi-teleop bench --crtk ros1|ros2``): a client streams servo_cp
+at 500 Hz for 10 s to a served session's PSM1, through a real roscore (ros1) or a zenoh router
+(ros2: ``app.bridge.zenohd`` in a process of its own, the client zenoh-ros2-sdk's,
+``crtk_ros2_client.py``, as a ROS 2 script without ROS 2 runs).
 
 The session runs as ``vfi-teleop crtk ros1`` runs it (the control loop in a supervised process
 of its own, the bridge in the server's process publishing at ``publish_rate``); the client is
@@ -26,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 CLIENT = Path(__file__).with_name("crtk_stream_client.py")
+ROS2_CLIENT = Path(__file__).with_name("crtk_ros2_client.py")
 
 
 def _free_port() -> int:
@@ -58,8 +61,10 @@ def _ms(values: list[float]) -> dict:
 
 def bench_crtk(transport: str = "ros1", seconds: float = 10.0, rate: float = 500.0, publish_rate: float = 500.0,
                scene: str = "dvrk_peg_transfer") -> dict:
+    if transport == "ros2":
+        return _bench_ros2(seconds, rate, publish_rate, scene)
     if transport != "ros1":
-        raise ValueError(f"--crtk {transport}: only ros1 is measured (see BENCHMARKS.md)")
+        raise ValueError(f"--crtk {transport}: allowed: ros1, ros2")
     if shutil.which("roscore") is None:
         raise RuntimeError("roscore is missing: apt-get install ros-core python3-rospy")
     home = tempfile.mkdtemp(prefix="vfi-bench-ros-")
@@ -79,34 +84,66 @@ def bench_crtk(transport: str = "ros1", seconds: float = 10.0, rate: float = 500
 
 def _run(uri: str, home: str, seconds: float, rate: float, publish_rate: float, scene: str) -> dict:
     from ..bridge.debian import PACKAGES
+
+    env = {**os.environ, "PYTHONPATH": str(PACKAGES)}
+    command = ["/usr/bin/python3", str(CLIENT), "PSM1", "MTML", str(rate), str(seconds)]
+    return _measure("ros1", {}, command, env, seconds, rate, publish_rate, scene)
+
+
+def _bench_ros2(seconds: float, rate: float, publish_rate: float, scene: str) -> dict:
+    import sys
+
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    root = Path(__file__).resolve().parents[2]
+    router = subprocess.Popen([sys.executable, "-m", "app.bridge.zenohd", endpoint], cwd=root, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+    try:
+        if "routing on" not in router.stdout.readline():
+            raise RuntimeError(f"the zenoh router on {endpoint} did not start")
+        command = [sys.executable, str(ROS2_CLIENT), "stream", endpoint.rsplit(":", 1)[1], "PSM1",
+                   json.dumps({"rate": rate, "seconds": seconds})]
+        return _measure("ros2", {"endpoint": endpoint}, command, dict(os.environ), seconds, rate, publish_rate, scene)
+    finally:
+        router.terminate()
+        router.wait(15)
+
+
+def _measure(transport_name: str, options: dict, command: list[str], env: dict, seconds: float, rate: float,
+             publish_rate: float, scene: str) -> dict:
+    """A served session bridged on ``transport_name``; ``command`` streams servo_cp and prints what it saw."""
     from ..bridge.run import BridgeThread, make_transport
     from ..service.registry import Registry
     from ..service.serve import warm_up
 
     warm_up([scene])
     reg = Registry(control_process=True)
-    transport = make_transport("ros1", "vfi_teleop_bench")
+    transport = make_transport(transport_name, "vfi_teleop_bench", **options)
     bridge = None
     try:
         live = reg.create(scene, realtime=True, session_id="bench")
         bridge = BridgeThread(transport, lambda: live.loop, "bench", rate=publish_rate, say=lambda _: None).start()
         time.sleep(2.0)
         before = live.loop.stats()
-        env = {**os.environ, "PYTHONPATH": str(PACKAGES)}
-        run = subprocess.run(["/usr/bin/python3", str(CLIENT), "PSM1", "MTML", str(rate), str(seconds)], env=env,
-                             capture_output=True, text=True, timeout=seconds + 60)
+        run = subprocess.run(command, env=env, capture_output=True, text=True, timeout=seconds + 120)
         after = live.loop.stats()
         out = json.loads(run.stdout.splitlines()[-1])
+        if "failed" in out:
+            raise RuntimeError(f"the {transport_name} client failed: {out['failed']}")
         counters = bridge.bridge.counters
     finally:
         if bridge is not None:
             bridge.stop()
         transport.close()
         reg.close()
+    return _figures(transport_name, scene, seconds, rate, publish_rate, out, counters, before, after)
+
+
+def _figures(transport, scene, seconds, rate, publish_rate, out, counters, before, after) -> dict:
     received = counters.received.get("/PSM1/servo_cp", 0)
     periods = after.periods - before.periods
-    return {"transport": "ros1", "scene": scene, "seconds": seconds, "rate_hz": rate, "publish_rate_hz": publish_rate,
-            "sent": out["sent"], "applied_pct": 100.0 * (received - counters.refused) / max(out["sent"], 1),
+    return {"transport": transport, "scene": scene, "seconds": seconds, "rate_hz": rate,
+            "publish_rate_hz": publish_rate, "sent": out["sent"],
+            "applied_pct": 100.0 * (received - counters.refused) / max(out["sent"], 1),
             "setpoint_back_pct": 100.0 * out["seen"] / max(out["sent"], 1),
             "to_setpoint_ms": _ms(out["to_setpoint_s"]), "to_measured_ms": _ms(out["to_measured_s"]),
             "rates_hz": out["rates_hz"],
