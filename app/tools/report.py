@@ -476,27 +476,33 @@ def capacity() -> str:
             + "\n\n" + end)
 
 
+def _crtk_row(r: dict) -> str:
+    sp, me, c, hz = r["to_setpoint_ms"], r["to_measured_ms"], r["control"], r["rates_hz"]
+    return (f"| {r['transport']} | {r['sent']} | {r['applied_pct']:.2f} | {r['setpoint_back_pct']:.2f} | "
+            f"{sp['median']:.2f} | {sp['p99']:.2f} | {me['median']:.2f} | {me['p99']:.2f} | {hz['measured_js']:.0f} | "
+            f"{hz['measured_cp']:.0f} | {hz['servo_cf']:.0f} | {c['on_time_pct']:.2f} |")
+
+
 def crtk_bridge() -> str:
     from .bench_crtk import bench_crtk
 
     with contextlib.redirect_stdout(sys.stderr):
-        r = bench_crtk("ros1", seconds=10.0, rate=500.0, publish_rate=500.0)
-    sp, me, c, hz = r["to_setpoint_ms"], r["to_measured_ms"], r["control"], r["rates_hz"]
-    return ("## ROS bridge\n\n`vfi-teleop bench --crtk ros1 --seconds 10`: `vfi-teleop crtk ros1`'s bridge (the "
-            f"{r['scene']} scene, the control loop in its process, the bridge publishing at "
-            f"{r['publish_rate_hz']:.0f} Hz) and a real roscore; a rospy client under Debian's python3 "
-            f"(`app/tools/crtk_stream_client.py`, the calls of crtk_python_client) streams servo_cp to PSM1 at "
-            f"{r['rate_hz']:.0f} Hz for {r['seconds']:.0f} s. Applied: commands the bridge handed to the session, "
+        r1 = bench_crtk("ros1", seconds=10.0, rate=500.0, publish_rate=500.0)
+        r2 = bench_crtk("ros2", seconds=10.0, rate=500.0, publish_rate=500.0)
+    return ("## ROS bridge\n\n`vfi-teleop bench --crtk ros1|ros2 --seconds 10`: `vfi-teleop crtk`'s bridge (the "
+            f"{r1['scene']} scene, the control loop in its process, the bridge publishing at "
+            f"{r1['publish_rate_hz']:.0f} Hz); a client streams servo_cp to PSM1 at {r1['rate_hz']:.0f} Hz for "
+            f"{r1['seconds']:.0f} s. ros1: a real roscore and a rospy client under Debian's python3 "
+            "(`app/tools/crtk_stream_client.py`, the calls of crtk_python_client); ros2: a zenoh router "
+            "(`app.bridge.zenohd`) and a zenoh-ros2-sdk client (`app/tools/crtk_ros2_client.py`, rmw_zenoh's wire "
+            "format; no ROS 2 installation here). Applied: commands the bridge handed to the session, "
             "of those sent; back: commands whose setpoint_cp came back (one overtaken by the next within a period "
             "never shows). Latency: a servo_cp sent to the setpoint_cp equal to it, and to the measured_cp of that "
             "same period (the tool tip the QP moved toward it), ms. Rates: messages a second the client received. "
             "Floors: applied >= 99 %, latency p99 < 10 ms, >= 500 Hz for measured_js, measured_cp, servo_cf.\n\n"
-            "| sent | applied % | back % | to setpoint median | p99 | to measured_cp median | p99 | measured_js Hz "
-            "| measured_cp Hz | servo_cf Hz | control on time % |\n|---|---|---|---|---|---|---|---|---|---|---|\n"
-            f"| {r['sent']} | {r['applied_pct']:.2f} | {r['setpoint_back_pct']:.2f} | {sp['median']:.2f} | "
-            f"{sp['p99']:.2f} | {me['median']:.2f} | {me['p99']:.2f} | {hz['measured_js']:.0f} | "
-            f"{hz['measured_cp']:.0f} | {hz['servo_cf']:.0f} | {c['on_time_pct']:.2f} |\n\n"
-            "ROS 2 (rmw_zenoh) is not measured: that transport is not built yet.")
+            "| transport | sent | applied % | back % | to setpoint median | p99 | to measured_cp median | p99 | "
+            "measured_js Hz | measured_cp Hz | servo_cf Hz | control on time % |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|\n" + _crtk_row(r1) + "\n" + _crtk_row(r2) + "\n")
 
 
 def own_code() -> str:
