@@ -4,6 +4,7 @@ session's period rows and sends it commands; it imports the simulation, the runt
 device client, never the server (``app.cli`` composes it with ``serve``).
 
 ``core``: the transport-independent bridge (state out, commands in); ``naming``: namespaces and
-the topic table; ``ros1``: rospy; ``ros2``: zenoh; ``debian``: reaching Debian's rospy;
-``run``: a bridge in a thread next to a served session.
+the topic table; ``ros1``: rospy; ``ros2``: zenoh in rmw_zenoh's wire format; ``ros2_msgs``: the
+ROS 2 messages (definitions in ``ros2_pkg/``, RIHS01 hashes, CDR); ``zenohd``: a zenoh router;
+``debian``: reaching Debian's rospy; ``run``: a bridge in a thread next to a served session.
 """
