@@ -29,6 +29,7 @@ from __future__ import annotations
 import json
 import os
 import queue
+import re
 import struct
 import threading
 import time
@@ -67,16 +68,22 @@ def attachment(sequence: int, stamp_ns: int, gid: bytes) -> bytes:
     return struct.pack("<qqB", sequence, stamp_ns, len(gid)) + gid
 
 
+ENDPOINT = re.compile(r"^[a-z0-9]+/\S+$")
+
+
 def session_config(zenoh, endpoint: str, listen: str = LISTEN):
+    if not ENDPOINT.match(endpoint):
+        raise ZenohUnavailable(f"--zenoh {endpoint!r} is not a zenoh endpoint; allowed: <protocol>/<address>, "
+                               "e.g. tcp/127.0.0.1:7447")
     conf = zenoh.Config()
     try:
         conf.insert_json5("mode", '"peer"')
         conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
         conf.insert_json5("listen/endpoints", json.dumps([listen]))
         conf.insert_json5("scouting/multicast/enabled", "false")
-    except Exception as exc:  # noqa: BLE001 - zenoh's ZError: a locator it cannot read
-        raise ZenohUnavailable(f"--zenoh {endpoint!r}: {exc}; allowed: a zenoh locator such as "
-                               "tcp/127.0.0.1:7447") from None
+    except Exception:  # noqa: BLE001 - zenoh's ZError (its text names its own source files)
+        raise ZenohUnavailable(f"--zenoh {endpoint!r}: zenoh cannot read it; allowed: <protocol>/<address>, "
+                               "e.g. tcp/127.0.0.1:7447") from None
     return conf
 
 
@@ -90,10 +97,12 @@ class Ros2Transport:
         if not (isinstance(domain, int) and 0 <= domain <= 232):
             raise ValueError(f"--domain {domain!r}: not a ROS_DOMAIN_ID; allowed: an integer 0..232")
         self.node, self.endpoint, self.domain = node, endpoint, domain
+        conf = session_config(zenoh, endpoint)
         try:
-            self.session = zenoh.open(session_config(zenoh, endpoint))
+            self.session = zenoh.open(conf)
         except Exception as exc:  # noqa: BLE001 - a locator zenoh cannot use (bad scheme, port, ...)
-            raise ZenohUnavailable(f"--zenoh {endpoint!r}: {exc}") from None
+            why = str(exc).split(" at /", 1)[0]  # without the path of zenoh's own source file
+            raise ZenohUnavailable(f"--zenoh {endpoint!r}: {why}") from None
         self.zid = str(self.session.zid())
         self._entity = 0  # the node is entity 0 of the session; its topics 1, 2, ...
         self._node_token = self.session.liveliness().declare_token(self._prefix(0, "NN"))
