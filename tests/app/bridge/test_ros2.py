@@ -116,7 +116,9 @@ def bridge(router, graph, tmp_path_factory):
                                  str(port), "--rate", "200", "--recordings-dir", str(out.parent / "rec")], cwd=ROOT,
                                 env=env, stdout=f, stderr=subprocess.STDOUT)
     try:
-        wait_until(lambda: any("%PSM2%status" in t for t in tokens(graph)) and "token=" in out.read_text(), 240,
+        # the last topic the bridge opens: every token is declared once it is there
+        last = "%console%teleop%enable"
+        wait_until(lambda: any(last in t for t in tokens(graph)) and "token=" in out.read_text(), 240,
                    "the bridge did not come up:\n" + (out.read_text() if out.exists() else ""))
         yield {"proc": proc, "out": out}
     finally:
