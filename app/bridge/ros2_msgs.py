@@ -10,7 +10,7 @@ sorted by name, every type it refers to; field type ids of type_description_inte
 no default values) as JSON with ``", "`` and ``": "`` separators, its SHA-256 in hex.
 
 CDR: little endian XCDR1 after the 4-byte encapsulation header, alignment relative to the byte
-after it (``sim.ros2``'s docstring); an empty sequence has no padding for its elements.
+after it (``recording.ros2``'s docstring); an empty sequence has no padding for its elements.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import struct
 from functools import cache
 from pathlib import Path
 
-from ..sim.ros2 import ENCAPSULATION
+from ..recording.ros2 import ENCAPSULATION
 
 FOLDER = Path(__file__).with_name("ros2_pkg")
 """The .msg definitions, laid out as ``<package>/msg/<Type>.msg`` (what a client's registry reads)."""
