@@ -20,7 +20,6 @@ API's (through an SSH tunnel, a container port or a reverse proxy alike).
 from __future__ import annotations
 
 import logging
-import time
 from html import escape
 
 import httpx
@@ -33,6 +32,7 @@ from starlette.requests import HTTPConnection
 from ..service.registry import LiveSession, OnDemandConsole
 from .deps import prefix, registry_of, until_first_ends
 from .errors import ApiError
+from .limits import TokenBucket
 
 router = APIRouter()
 log = logging.getLogger("vfi_teleop.api")
@@ -173,23 +173,6 @@ async def watch_socket(websocket: WebSocket, id: str) -> None:
 
 
 # ------------------------------------------------------------------ the relay
-class _Budget:
-    """A token bucket: ``rate`` messages a second, bursts of ``burst``."""
-
-    def __init__(self, rate: float, burst: int):
-        self.rate, self.burst = rate, burst
-        self.tokens, self.t = float(burst), time.monotonic()
-
-    def take(self) -> bool:
-        now = time.monotonic()
-        self.tokens = min(self.burst, self.tokens + (now - self.t) * self.rate)
-        self.t = now
-        if self.tokens < 1.0:
-            return False
-        self.tokens -= 1.0
-        return True
-
-
 async def relay(ws: WebSocket, console) -> None:
     """Join the browser's socket ``ws`` to the console's own server until either side closes;
     every message the browser sends goes through ``console.admit``."""
@@ -211,7 +194,7 @@ async def relay(ws: WebSocket, console) -> None:
                 await ws.send_text(data)
 
     async def up() -> None:  # browser -> console: what the console admits
-        budget = _Budget(MESSAGE_RATE, MESSAGE_BURST)
+        budget = TokenBucket(MESSAGE_RATE, MESSAGE_BURST)
         while True:
             msg = await ws.receive()
             if msg["type"] == "websocket.disconnect":

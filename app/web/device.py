@@ -59,6 +59,7 @@ from ..sim import commands
 from ..sim.errors import InputError
 from .deps import STATIC_DIR, TOKEN_HELP, prefix, registry_of, until_first_ends
 from .errors import error_body, field_and_allowed
+from .limits import TokenBucket
 
 router = APIRouter()
 
@@ -202,7 +203,7 @@ class DeviceStream:
         self.errors: list[dict] = []
         self.close_reason: str | None = None
         self.strikes, self._strike_t = 0.0, time.monotonic()
-        self.tokens, self._token_t = float(RATE_BURST), time.monotonic()
+        self.budget = TokenBucket(MAX_RATE, RATE_BURST)
         self._fields = self._row_fields()
 
     def _row_fields(self) -> ReplyFields:
@@ -251,7 +252,7 @@ class DeviceStream:
 
     def sample(self, raw: str | bytes) -> None:
         """Check one message and apply it, or queue an error (and count a strike)."""
-        if not self._take_token():
+        if not self.budget.take():
             return self.strike(f"more than {MAX_RATE:g} samples a second", "rate", f"at most {MAX_RATE:g} a second")
         if len(raw) > MAX_MESSAGE:
             return self.strike(f"message of {len(raw)} bytes", "message", f"at most {MAX_MESSAGE} bytes")
@@ -274,15 +275,6 @@ class DeviceStream:
         except LoopUnavailable as exc:  # not the client's fault: no strike
             self.errors.append(error_body(str(exc), "control", "retry after a second", type="error"))
             self.wake.set()
-
-    def _take_token(self) -> bool:
-        now = time.monotonic()
-        self.tokens = min(RATE_BURST, self.tokens + (now - self._token_t) * MAX_RATE)
-        self._token_t = now
-        if self.tokens < 1.0:
-            return False
-        self.tokens -= 1.0
-        return True
 
     def strike(self, error: str, field: str | None, allowed) -> None:
         now = time.monotonic()

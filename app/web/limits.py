@@ -89,3 +89,20 @@ class RateLimit:
     def _forget(self, now: float) -> None:
         for key in [k for k, q in self._events.items() if not q or now - q[-1] >= self.window]:
             del self._events[key]
+
+
+class TokenBucket:
+    """``rate`` messages a second, in bursts of at most ``burst``: ``take`` says whether one more may pass."""
+
+    def __init__(self, rate: float, burst: int):
+        self.rate, self.burst = rate, burst
+        self.tokens, self.t = float(burst), time.monotonic()
+
+    def take(self) -> bool:
+        now = time.monotonic()
+        self.tokens = min(self.burst, self.tokens + (now - self.t) * self.rate)
+        self.t = now
+        if self.tokens < 1.0:
+            return False
+        self.tokens -= 1.0
+        return True
