@@ -1,7 +1,7 @@
 """The bridge between a session and a ROS graph, whatever the transport (``ros1``, ``ros2``).
 
 A client of a session, like a device: it reads every control period's row from the session's
-period ring (``runtime.stream``), publishes the CRTK state of each robot and master from the
+period ring (``runtime.ring``), publishes the CRTK state of each robot and master from the
 latest row at ``rate`` Hz (operating states when they change), and turns the messages it
 receives into the session's commands (``sim.scripted`` for the robots, ``sim.commands`` for the
 masters), checked by the same builders as the API: a refused one is said on the robot's

@@ -12,9 +12,9 @@ import threading
 import time
 from pathlib import Path
 
-from ..runtime.client import ControlStatus
+from ..runtime.interface import ControlStatus
 from ..runtime.loop import LoopStats
-from ..runtime.stream import PeriodRing
+from ..runtime.ring import PeriodRing
 from ..sim.commands import Command
 from ..sim.errors import InputError
 from ..sim.methods import CommandMethods

@@ -34,8 +34,8 @@ from pathlib import Path
 import numpy as np
 
 from ..runtime import forkserver
-from ..runtime.client import ControlLoop
 from ..runtime.inputlog import LogTake
+from ..runtime.interface import ControlLoop
 from .channels import ChannelSet
 from .encoder import STOP_BUDGET, AtCap, Closed, Commands, Failed, Finish, Job, Opened, Progress, Rows, recorder_main
 from .writer import PROVISIONAL_END, iso, start_metadata
@@ -266,7 +266,9 @@ class Recorder:
             raise _Ended(f"the recording process {self._exit()}") from None
 
     def _finish(self, reason: str) -> None:
-        self.loop.stop_log()
+        last = self.loop.stop_log()  # the commands since the last take: before the rows still to take
+        if last.commands:
+            self._tell(Commands(last.commands))
         self._take()
         self._tell(Finish(reason, self.rows_lost))
         deadline = time.monotonic() + CLOSE_TIMEOUT

@@ -1,4 +1,4 @@
-"""Running sessions: control loops behind one interface (``client.ControlLoop``).
+"""Running sessions: control loops behind one interface (``interface.ControlLoop``).
 
 ``SteppedLoop`` (moves only when stepped), ``ThreadLoop`` (a real-time thread here) and
 ``ProcessLoop`` (a real-time process of its own) all take commands, publish snapshots and
@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from ..sim.commands import Command
 from ..sim.scene import Scene
 from ..sim.session import Session
-from .client import ControlLoop, ControlStatus, LoopUnavailable
+from .interface import ControlLoop, ControlStatus, LoopUnavailable
 from .local import SteppedLoop, ThreadLoop
 from .loop import LoopStats
 from .process import ProcessLoop

@@ -43,7 +43,7 @@ from .protocol import (
     TakeCheckpoint,
     row_bytes,
 )
-from .stream import PeriodRing
+from .ring import PeriodRing
 
 CHECKPOINT_PERIOD = 0.25  # s between two checkpoints: the most a restart re-simulates
 CHECKPOINT_MAX_AGE = 1.0  # s: a checkpoint this old is taken even in a late period
@@ -98,7 +98,7 @@ class ChildLoop:
             return
         while self.conn.poll():
             msg = self.conn.recv()
-            error = self._do(msg)
+            error = self._handle(msg)
             if msg.rid:
                 self._send(Answer(msg.rid, error, self.state(), self.loop.timing()))
             elif error is not None:
@@ -115,7 +115,7 @@ class ChildLoop:
         else:
             s.apply(command)
 
-    def _do(self, msg) -> str | None:
+    def _handle(self, msg) -> str | None:
         try:
             if isinstance(msg, Apply):
                 self.apply(msg.command)

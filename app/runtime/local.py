@@ -12,16 +12,16 @@ import threading
 
 import numpy as np
 
-from ..sim.commands import Command, Reset, Step, step
+from ..sim.commands import Command, Reset, Step, advance
 from ..sim.methods import CommandMethods
 from ..sim.session import Session
 from ..sim.snapshot import Snapshot
-from .client import ControlStatus, LoopUnavailable
 from .inputlog import InputLog, Journal, LogTake
+from .interface import ControlStatus, LoopUnavailable
 from .loop import LoopStats, RealtimeLoop
 from .protocol import State, row_bytes
 from .readout import LatestSnapshot, Readout
-from .stream import PeriodRing
+from .ring import PeriodRing
 
 SWITCH_INTERVAL = 0.0002
 """s: GIL hand-over period of the process while a control thread runs (CPython's default,
@@ -76,7 +76,7 @@ class SteppedLoop(CommandMethods):
 
     def step(self, n: int = 1) -> None:
         """n control periods, each one's row to the ring."""
-        step(n)  # checked first: all or nothing
+        advance(n)  # checked first: all or nothing
         with self.session.lock:
             for _ in range(n):
                 self._period()

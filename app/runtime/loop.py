@@ -26,7 +26,7 @@ import numpy as np
 
 from ..sim.session import Session
 from .protocol import Timing
-from .stream import PeriodRing
+from .ring import PeriodRing
 
 RT_PRIORITY = 10
 FAR_BEHIND = 0.05  # s: a loop this late (e.g. a paused debugger) resynchronises instead of catching up

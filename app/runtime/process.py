@@ -43,9 +43,9 @@ from ..sim.scene import Scene
 from ..sim.snapshot import Snapshot
 from . import forkserver
 from .child import child_main
-from .client import ControlStatus, LoopUnavailable
 from .forkserver import control_context
 from .inputlog import InputLog, Journal, LogTake, history
+from .interface import ControlStatus, LoopUnavailable
 from .loop import LoopStats, priority_wanted, stats_of
 from .protocol import (
     Answer,
@@ -65,7 +65,7 @@ from .protocol import (
     Timing,
 )
 from .readout import LatestSnapshot, Readout
-from .stream import PeriodRing
+from .ring import PeriodRing
 
 log = logging.getLogger("vfi_teleop.control")
 
@@ -131,8 +131,8 @@ class ProcessLoop(CommandMethods):
         self._status = ControlStatus()
         self._crashes: deque[float] = deque()
         self._crash_text: str | None = None
-        self._fresh: list[Command] | None = None  # the next start is from the scene's start with these
-        self._revive = threading.Event()  # a reset of a failed loop, or stop
+        self._fresh_start: list[Command] | None = None  # the next start is from the scene's start with these
+        self._reset_asked = threading.Event()  # a reset of a failed loop, or stop
         self._running = threading.Condition(self._lock)
         self._stopping = False
         self._supervisor: threading.Thread | None = None
@@ -158,7 +158,7 @@ class ProcessLoop(CommandMethods):
             return
         self._end_log("the session's control loop stopped")
         self._stopping = True
-        self._revive.set()
+        self._reset_asked.set()
         try:
             self._ask(Stop, timeout=5.0)
         except (InputError, LoopUnavailable):
@@ -289,17 +289,17 @@ class ProcessLoop(CommandMethods):
     def _start_fresh(self, command: Reset) -> None:
         """A reset of a failed loop: start it again from the scene's start, then ``command``."""
         with self._lock:
-            self._fresh = [command]
+            self._fresh_start = [command]
             self._crashes.clear()
-            self._revive.set()
-            self._running.wait_for(lambda: self._fresh is None or self._stopping, START_TIMEOUT)
+            self._reset_asked.set()
+            self._running.wait_for(lambda: self._fresh_start is None or self._stopping, START_TIMEOUT)
         if self._status.state != "running":
             raise self._unavailable()
 
     # ------------------------------------------------------------------ supervision
     def _supervise(self) -> None:
         while not self._stopping:
-            reason = self._pump(self._conn, self._proc)
+            reason = self._read_until_death(self._conn, self._proc)
             if self._stopping:
                 return
             t0 = time.monotonic()
@@ -307,7 +307,7 @@ class ProcessLoop(CommandMethods):
             if self._relaunch():
                 self.restart_seconds = time.monotonic() - t0
 
-    def _pump(self, conn, proc) -> str:
+    def _read_until_death(self, conn, proc) -> str:
         """Read the child's messages until it dies; why it died."""
         while True:
             try:
@@ -386,10 +386,10 @@ class ProcessLoop(CommandMethods):
         """Start a new child: from the last State and its history, or, after a reset of a
         failed loop, from the scene's start. While failed, first wait for that reset."""
         while not self._stopping:
-            fresh = self._fresh
+            fresh = self._fresh_start
             if self._status.state == "failed" and fresh is None:
-                self._revive.wait()
-                self._revive.clear()
+                self._reset_asked.wait()
+                self._reset_asked.clear()
                 continue
             try:
                 self._launch(self._fresh_launch(fresh) if fresh is not None else self._restart_launch())
@@ -432,7 +432,7 @@ class ProcessLoop(CommandMethods):
 
     def _settle_fresh(self) -> None:
         with self._lock:
-            self._fresh = None
+            self._fresh_start = None
             self._running.notify_all()
 
     # ------------------------------------------------------------------ the pipe

@@ -1,7 +1,7 @@
 """The messages between the server (``process.ProcessLoop``) and its control process (``child``).
 
 One frozen type per message, used by both ends, sent pickled down a ``multiprocessing`` pipe.
-A period's row never travels here (the rows go through the shared ``stream.PeriodRing``):
+A period's row never travels here (the rows go through the shared ``ring.PeriodRing``):
 the pipe carries commands down, and up only what the rows do not hold, rarely.
 
 Parent -> child: ``Apply`` (a command; ``rid`` 0: no answer wanted, the master poses),

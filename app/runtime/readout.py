@@ -44,7 +44,7 @@ from ..sim.snapshot import (
 )
 from ..sim.snapshot import as_tuple as _tuple
 from .protocol import State
-from .stream import PeriodRing
+from .ring import PeriodRing
 
 SOLVED, NOT_STEPPED, FAILED = "solved", "not stepped yet", "QP failed: holding still"
 

@@ -393,7 +393,8 @@ def reset(scene, masters: dict[str, dict] | None = None) -> Reset:
                   for n, p in (masters or {}).items()})
 
 
-def step(n: Any) -> Step:
+def advance(n: Any) -> Step:
+    """The command that advances the session ``n`` control periods (``Session.step``)."""
     if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_STEPS_PER_CALL:
         raise InputError(f"steps: expected a whole number in [1, {MAX_STEPS_PER_CALL}], got {n!r}")
     return Step(n)

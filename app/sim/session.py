@@ -116,7 +116,7 @@ class Session(Driving, CommandMethods):
 
     def step(self, n: int = 1) -> None:
         """Advance n control periods."""
-        self.apply(cmd.step(n))
+        self.apply(cmd.advance(n))
 
     def _reset(self, c: cmd.Reset) -> None:
         sc = self.scene

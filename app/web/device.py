@@ -21,7 +21,7 @@ The operator token as on every changing route (``?token=``, ``X-Operator-Token``
   the socket stays open. More than ``MAX_STRIKES`` bad messages (one forgiven a second), or
   samples above ``MAX_RATE`` a second, close it (1008, the reason).
 
-Replies come from the control loop's period ring (``runtime.stream``): each period's row
+Replies come from the control loop's period ring (``runtime.ring``): each period's row
 carries the force, the tip pose, the constraints and the echoed stamp of the sample it used.
 The event loop reads the ring when its commit signal says a row is there (``RowSignal``: one
 reader of the ring's pipe per ring, fanned out to the streams on it), not by polling; while a
@@ -53,7 +53,7 @@ from controller.follow import FOLLOW_STATES
 from ..runtime import LoopUnavailable
 from ..runtime.local import SWITCH_INTERVAL
 from ..runtime.loop import drop_priority, priority_wanted, raise_priority
-from ..runtime.stream import PeriodRing
+from ..runtime.ring import PeriodRing
 from ..service.registry import LiveSession
 from ..sim import commands
 from ..sim.errors import InputError

@@ -91,13 +91,13 @@ def test_paused_and_stepped_the_loop_matches_a_session_given_the_same_commands_b
     for k in range(5):
         for target in (fresh, ref):
             target.set_master_pose(name, p0 + [0.004 * k, -0.002 * k, 0.001 * k], wxyz)
-            target.apply(commands.step(40))
+            target.apply(commands.advance(40))
             target.set_params(beta=0.5 + 0.05 * k)
     snap, want = fresh.snapshot(), ref.snapshot()
     assert snap.steps == want.steps == 200
     assert [r.q for r in snap.robots] == [r.q for r in want.robots]
     with pytest.raises(InputError, match="steps"):
-        commands.step(0)
+        commands.advance(0)
     fresh.resume()
     assert wait_for(lambda: fresh.snapshot().steps > 250, timeout=5.0)
 
@@ -154,6 +154,6 @@ def test_a_stepped_loop_writes_a_row_per_step():
     assert lp.period_ring.count == 3
     with lp.period_ring.reader() as reader:
         lp.step(7)
-        lp.apply(commands.step(2))  # a Step command: its periods have rows too
+        lp.apply(commands.advance(2))  # a Step command: its periods have rows too
         rows = reader.take()
     assert lp.period_layout.field(rows, "steps")[:, 0].tolist() == [4, 5, 6, 7, 8, 9, 10, 11, 12]

@@ -19,7 +19,7 @@ from app.runtime.child import CHECKPOINT_PERIOD, ChildLoop, resimulate
 from app.runtime.forkserver import control_context
 from app.runtime.inputlog import Journal, history
 from app.runtime.readout import Readout
-from app.runtime.stream import PeriodRing
+from app.runtime.ring import PeriodRing
 from app.sim import commands
 from app.sim.session import Session
 

@@ -7,7 +7,7 @@ import multiprocessing as mp
 
 import numpy as np
 
-from app.runtime.stream import PeriodRing
+from app.runtime.ring import PeriodRing
 
 
 def _write(name: str, size: int, capacity: int, n: int) -> None:

@@ -19,7 +19,7 @@ from ..sim.snapshot import Snapshot
 from .inputlog import LogTake
 from .loop import LoopStats
 from .protocol import State
-from .stream import PeriodRing
+from .ring import PeriodRing
 
 ControlState = Literal["running", "restarting", "failed"]
 
