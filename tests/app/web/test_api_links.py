@@ -150,13 +150,16 @@ def test_demo_link_to_an_unknown_scene_is_a_404(client):
     assert r.status_code == 404 and SCENE in r.json()["allowed"]
 
 
-def test_the_papers_demo_links_all_open(client, registry):
-    from app.sim.scene import scene_ids
+def test_the_papers_demo_links_all_open_with_their_beta(client, registry):
+    from app.sim.scene import load_scene
 
-    for url in (f"/demo/{SCENE}?beta=0.5", f"/demo/{SCENE}?beta=0.99", f"/demo/{SCENE}?beta=0.01"):
-        open_link(client, url)
-    if "infant_peg_transfer" in scene_ids():
-        open_link(client, "/demo/infant_peg_transfer")
+    for beta in (0.5, 0.99, 0.01):
+        sid, _ = open_link(client, f"/demo/{SCENE}?beta={beta}")
+        assert state(client, sid)["params"]["beta"] == beta
+    sid, _ = open_link(client, "/demo/infant_peg_transfer")  # the paper's second experiment, built in
+    s = state(client, sid)
+    assert s["scene"] == "infant_peg_transfer"
+    assert s["params"]["beta"] == load_scene("infant_peg_transfer").controller.beta
 
 
 # ------------------------------------------------------------------ share links
@@ -301,8 +304,7 @@ def test_scene_switch_from_the_console_replaces_the_sessions_realtime_loop(clien
     from app.sim.scene import scene_ids
 
     other = [s for s in scene_ids() if s != SCENE]
-    if not other:
-        pytest.skip("only one scene")  # pragma: no cover
+    assert other, "the built-in scenes are more than one"
     body = client.post("/api/sessions", json={"realtime": True}).json()
     live = registry.peek(body["id"])
     client.get(f"/watch/{body['id']}/")
