@@ -13,3 +13,12 @@ def wait_for(pred, timeout=5.0, period=0.02):
         time.sleep(period)
         value = pred()
     return value
+
+
+def until(check, timeout: float, what: str):
+    """Poll ``check`` until it returns a truthy value (returned) or ``timeout`` s pass
+    (TimeoutError saying ``what`` was waited for)."""
+    value = wait_for(check, timeout, period=0.1)
+    if not value:
+        raise TimeoutError(what)
+    return value

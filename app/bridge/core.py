@@ -31,6 +31,7 @@ every topic), ``close()`` and ``events()`` (what happened to its connection, to 
 from __future__ import annotations
 
 import math
+import queue
 import threading
 import time
 from collections.abc import Callable
@@ -455,3 +456,13 @@ def _pedal(d: dict) -> bool | None:
     if len(b) < 1 or b[0] not in (0, 1):
         return None
     return b[0] == 1
+
+
+def drain(q: queue.SimpleQueue) -> list:
+    """Everything in ``q`` now, in order (a transport's ``events``)."""
+    out = []
+    while True:
+        try:
+            out.append(q.get_nowait())
+        except queue.Empty:
+            return out

@@ -16,6 +16,7 @@ import queue
 import threading
 import time
 
+from .core import drain
 from .debian import import_rospy
 
 WATCH = 0.5  # s between looks at the master
@@ -54,12 +55,7 @@ class Ros1Transport:
         return self.rospy.Time.now().to_nsec()
 
     def events(self) -> list[str]:
-        out = []
-        while True:
-            try:
-                out.append(self._events.get_nowait())
-            except queue.Empty:
-                return out
+        return drain(self._events)
 
     def publisher(self, topic: str, kind: str, latch: bool = False):
         pub = self.rospy.Publisher(topic, self._types[kind], queue_size=QUEUE, latch=latch)

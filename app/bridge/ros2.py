@@ -35,6 +35,7 @@ import threading
 import time
 
 from . import ros2_msgs
+from .core import drain
 
 ADMIN = "@ros2_lv"
 QOS = "::,10:,:,:,,"  # rmw_zenoh's QoS part: reliable, volatile, keep last 10, the rest default
@@ -129,12 +130,7 @@ class Ros2Transport:
         return time.time_ns()
 
     def events(self) -> list[str]:
-        out = []
-        while True:
-            try:
-                out.append(self._events.get_nowait())
-            except queue.Empty:
-                return out
+        return drain(self._events)
 
     def publisher(self, topic: str, kind: str, latch: bool = False):
         """``latch`` is not kept by rmw_zenoh's volatile QoS: the bridge re-sends operating_state."""

@@ -12,6 +12,7 @@ from app.bridge import naming
 from app.bridge.core import Bridge
 from app.service.registry import Registry
 from app.sim.scene import load_scene
+from tests.polling import until
 
 
 class FakeTransport:
@@ -40,15 +41,6 @@ class FakeTransport:
         pass
 
 
-def wait_until(check, timeout=20.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if check():
-            return True
-        time.sleep(0.02)
-    raise TimeoutError
-
-
 @pytest.fixture
 def running():
     reg = Registry(control_process=False)
@@ -59,7 +51,7 @@ def running():
     result = {}
     th = threading.Thread(target=lambda: result.setdefault("ended", b.run(stop)), daemon=True)
     th.start()
-    wait_until(lambda: "/PSM1/measured_cp" in t.sent)
+    until(lambda: "/PSM1/measured_cp" in t.sent, 20.0, "measured_cp published")
     yield reg, live, t, b, result, th
     stop.set()
     th.join(5)
@@ -77,7 +69,7 @@ def test_a_deleted_session_is_said_on_status_and_the_bridge_ends(running):
 def test_servo_cp_in_a_disabled_state_is_refused_before_the_loop(running):
     reg, live, t, b, result, th = running
     t.callbacks["/PSM1/state_command"]({"string": "disable"})
-    wait_until(lambda: t.sent["/PSM1/operating_state"][-1][1] == "DISABLED")
+    until(lambda: t.sent["/PSM1/operating_state"][-1][1] == "DISABLED", 20.0, "operating_state DISABLED")
     tip = live.state().robots[0].tip.to_json()
     t.callbacks["/PSM1/servo_cp"]({"frame": "", "position": [tip["position"][0] + 0.01, *tip["position"][1:]],
                                     "wxyz": tip["wxyz"], "stamp": 0.0})

@@ -24,6 +24,8 @@ from pathlib import Path
 import httpx
 import pytest
 
+from tests.polling import until
+
 ROOT = Path(__file__).resolve().parents[3]
 CLIENT = Path(__file__).with_name("ros1_client.py")
 PACKAGES = ROOT / "app" / "bridge" / "ros1_pkg"
@@ -49,16 +51,6 @@ def master_pid(uri: str) -> int | None:
         return None
 
 
-def wait_until(check, timeout: float, what: str):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        value = check()
-        if value:
-            return value
-        time.sleep(0.1)
-    raise TimeoutError(what)
-
-
 class Roscore:
     """A roscore of the test's own (its port, its ROS_HOME), started and killed for real."""
 
@@ -71,7 +63,7 @@ class Roscore:
         env = {**os.environ, "ROS_HOME": str(self.home), "ROS_MASTER_URI": self.uri}
         self.proc = subprocess.Popen(["roscore", "-p", str(self.port)], env=env, stdout=subprocess.DEVNULL,
                                      stderr=subprocess.DEVNULL, start_new_session=True)
-        wait_until(lambda: master_pid(self.uri), 30, "roscore did not start")
+        until(lambda: master_pid(self.uri), 30, "roscore did not start")
 
     def kill(self) -> None:
         if self.proc is not None and self.proc.poll() is None:
@@ -81,7 +73,7 @@ class Roscore:
             except subprocess.TimeoutExpired:
                 os.killpg(self.proc.pid, signal.SIGKILL)
                 self.proc.wait()
-        wait_until(lambda: master_pid(self.uri) is None, 10, "roscore did not stop")
+        until(lambda: master_pid(self.uri) is None, 10, "roscore did not stop")
 
 
 @pytest.fixture(scope="module")
@@ -111,7 +103,7 @@ def bridge(ros, tmp_path_factory):
                                  "--recordings-dir", str(out.parent / "rec")], cwd=ROOT, env=env, stdout=f,
                                 stderr=subprocess.STDOUT)
     try:
-        wait_until(lambda: "/PSM2/status" in topics(ros.uri) and "token=" in out.read_text(), 240,
+        until(lambda: "/PSM2/status" in topics(ros.uri) and "token=" in out.read_text(), 240,
                    "the bridge did not come up:\n" + (out.read_text() if out.exists() else ""))
         token = re.search(r"token=([\w-]+)", out.read_text()).group(1)
         yield {"proc": proc, "base": f"http://127.0.0.1:{port}", "token": token, "out": out}
@@ -215,7 +207,7 @@ def test_the_master_going_away_and_coming_back(ros, bridge):
     ros.kill()
     time.sleep(1.5)
     ros.start()
-    wait_until(lambda: "/PSM1/measured_cp" in topics(ros.uri), 30, "the bridge did not register again")
+    until(lambda: "/PSM1/measured_cp" in topics(ros.uri), 30, "the bridge did not register again")
     out = client(ros, "connect", "PSM1")  # a client that starts after the restart finds the topics
     assert len(out["measured_cp"]) == 3
     assert bridge["proc"].poll() is None

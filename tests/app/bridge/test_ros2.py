@@ -34,22 +34,13 @@ except ImportError:
     pytest.skip("eclipse-zenoh and zenoh-ros2-sdk are missing (pip install -e '.[test]')", allow_module_level=True)
 
 from app.bridge import ros2_msgs  # noqa: E402
+from tests.polling import until  # noqa: E402
 
 
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def wait_until(check, timeout: float, what: str):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        value = check()
-        if value:
-            return value
-        time.sleep(0.1)
-    raise TimeoutError(what)
 
 
 def stop(proc, sig=signal.SIGTERM, timeout: float = 20) -> None:
@@ -118,7 +109,7 @@ def bridge(router, graph, tmp_path_factory):
     try:
         # the last topic the bridge opens: every token is declared once it is there
         last = "%console%teleop%enable"
-        wait_until(lambda: any(last in t for t in tokens(graph)) and "token=" in out.read_text(), 240,
+        until(lambda: any(last in t for t in tokens(graph)) and "token=" in out.read_text(), 240,
                    "the bridge did not come up:\n" + (out.read_text() if out.exists() else ""))
         yield {"proc": proc, "out": out}
     finally:
@@ -186,10 +177,10 @@ def test_bad_input_is_refused_on_error_and_nothing_moves(router, bridge):
 
 def test_the_router_going_away_and_coming_back(router, bridge, graph):
     router.kill()
-    wait_until(lambda: "zenoh router" in bridge["out"].read_text() and "went away" in bridge["out"].read_text(),
+    until(lambda: "zenoh router" in bridge["out"].read_text() and "went away" in bridge["out"].read_text(),
                30, "the bridge did not say the router went away")
     router.start()  # the same port
-    wait_until(lambda: any("%PSM1%measured_cp" in t for t in tokens(graph)), 60,
+    until(lambda: any("%PSM1%measured_cp" in t for t in tokens(graph)), 60,
                "the bridge's topics did not come back")
     out = client(router, "servo_cp", "PSM1", {"offset": [-0.002, 0.0, 0.003], "seconds": 2.0})
     assert math.dist(out["end"], out["goal"]) < 1e-4, out  # a client started after the restart drives it
