@@ -149,9 +149,7 @@ class LiveSession:
     created: float = field(default_factory=time.time)
     last_used: float = field(default_factory=time.monotonic)
     console: Any = None  # an OnDemandConsole (realtime sessions of a registry with a console factory)
-    watch_console: Any = None
-    console_lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
-    watched: float = field(default_factory=time.monotonic)  # the watch console's last browser (or opening)
+    watch_console: OnDemandConsole | None = None  # the read-only one of the watch link
 
     @property
     def scene(self) -> Scene:
@@ -245,6 +243,8 @@ class Registry:
             live = LiveSession(sid, base, loop, secrets.token_urlsafe(16), overrides, origin, pinned)
             if realtime and self.console_factory is not None:
                 live.console = OnDemandConsole(lambda: self._operator_console(live))
+                live.watch_console = OnDemandConsole(lambda: self.console_factory(
+                    live.loop, host=CONSOLE_HOST, port=0, read_only=True, scene_choices=None, on_switch_scene=None))
         except BaseException:
             if loop is not None:
                 loop.stop()
@@ -369,38 +369,17 @@ class Registry:
         live.loop.apply(live.reset_command())
 
     def watch_console(self, live: LiveSession) -> Any:
-        """The read-only console of a realtime session, created on first use (None without a factory)."""
-        if not live.is_realtime or self.console_factory is None:
-            return None
-        with live.console_lock:  # a console takes a while to build: not under the registry's lock
-            if live.watch_console is None:
-                live.watch_console = self.console_factory(live.loop, host=CONSOLE_HOST, port=0, read_only=True,
-                                                          scene_choices=None, on_switch_scene=None)
-            live.watched = time.monotonic()
-            return live.watch_console
+        """The read-only console of a realtime session, built on first use (None without a factory)."""
+        return live.watch_console.get() if live.watch_console is not None else None
 
     def release_unwatched(self, after: float = UNWATCHED_AFTER) -> int:
         """Stop every console that has had no browser for ``after`` s; how many it stopped."""
         n = 0
         for live in self.list():
-            if isinstance(live.console, OnDemandConsole):
-                n += live.console.release_if_unwatched(after)
-            n += self._release_watch(live, after)
+            for c in (live.console, live.watch_console):
+                if isinstance(c, OnDemandConsole):
+                    n += c.release_if_unwatched(after)
         return n
-
-    def _release_watch(self, live: LiveSession, after: float) -> bool:
-        with live.console_lock:
-            watch, now = live.watch_console, time.monotonic()
-            if watch is None:
-                return False
-            if watch.client_count():
-                live.watched = now
-                return False
-            if now - live.watched < after:
-                return False
-            live.watch_console = None
-        watch.stop()
-        return True
 
     def _release_loop(self) -> None:
         while not self._release.wait(RELEASE_PERIOD):
@@ -427,7 +406,7 @@ class Registry:
             live.base, live.loop, live.overrides = base, loop, {}
             watch = live.watch_console
         old.stop()
-        if watch is not None:
+        if watch is not None and watch.built:  # one built later is built on the new loop
             watch.attach(loop)
         return loop
 

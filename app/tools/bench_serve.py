@@ -242,7 +242,7 @@ def bench_serve(scene: str = "dvrk_peg_transfer", seconds: float = 10.0, clients
             if proc.stdout.readline().strip() != "connected":
                 raise RuntimeError("the websocket clients did not connect")
             time.sleep(warmup)  # initial scene transfer, JIT warm-up
-            watch = live.watch_console
+            watch = live.watch_console.get() if live.watch_console.built else None
             st0, frames0, wframes0 = loop.stats(), console.frames, watch.frames if watch is not None else 0
             t_start = time.perf_counter()
             proc.stdin.write("go\n")

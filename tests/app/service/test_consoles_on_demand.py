@@ -65,7 +65,7 @@ def test_an_unwatched_watch_console_is_stopped_and_built_again(registry):
     live = registry.create(SCENE)
     watch = registry.watch_console(live)
     assert watch.read_only and registry.release_unwatched(after=0.0) == 1 and watch.stopped
-    assert live.watch_console is None and registry.watch_console(live) is not watch
+    assert not live.watch_console.built and registry.watch_console(live) is not watch
 
 
 def test_a_deleted_sessions_console_is_not_built_again(registry):

@@ -126,7 +126,7 @@ def test_operator_and_watch_links_open_real_consoles_on_the_api_port():
             r = client.get(f"/operate/{body['id']}?token={body['token']}", follow_redirects=True)
             assert r.status_code == 200 and r.url.path == f"/console/{body['id']}/"
             r = client.get(f"/watch/{body['id']}", follow_redirects=True)
-            watch = live.watch_console
+            watch = live.watch_console.get()
             assert r.status_code == 200 and isinstance(watch, Console) and watch.read_only
             assert watch.host == "127.0.0.1" and body["token"] not in r.text
             # a watcher's gizmo drive is ignored: the master does not move

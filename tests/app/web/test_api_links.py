@@ -202,12 +202,12 @@ def test_unknown_share_code_is_a_404(client):
 def test_watch_link_gives_a_read_only_console_without_the_token(client, registry):
     body = client.post("/api/sessions", json={"realtime": True}).json()
     live = registry.peek(body["id"])
-    assert live.watch_console is None  # lazily, on the first watch request
+    assert not live.watch_console.built  # lazily, on the first watch request
     r = client.get(f"/watch/{body['id']}", follow_redirects=False)
     assert r.status_code == 307 and r.headers["location"] == f"/watch/{body['id']}/"
     r = client.get(f"/watch/{body['id']}/")
     assert r.status_code == 200 and r.text == "<html>watch page /</html>"
-    assert live.watch_console is not None and live.watch_console.read_only is True
+    assert live.watch_console.built and live.watch_console.read_only is True
     assert live.watch_console.on_switch_scene is None
     # a second watcher shares the same watch console
     client.get(f"/watch/{body['id']}/")
@@ -270,7 +270,7 @@ def test_each_realtime_session_gets_an_operator_console_and_delete_stops_it(clie
     assert op is not None and op.read_only is False and op.loop is live.loop
     assert op.scene_choices and SCENE in op.scene_choices
     client.get(f"/watch/{body['id']}/")
-    watch, thread = live.watch_console, live.loop._thread
+    watch, thread = live.watch_console.get(), live.loop._thread
     client.delete(f"/api/sessions/{body['id']}", headers={"X-Operator-Token": body["token"]})
     assert op.stopped and watch.stopped and not thread.is_alive()
 

@@ -112,7 +112,7 @@ def test_the_watch_socket_refuses_every_change_and_a_wrong_token_gets_403(server
     _, _, client = server
     live, body = session
     assert client.get(body["watch_url"]).status_code == 200
-    watch = live.watch_console
+    watch = live.watch_console.get()
     gizmo = live.console.gizmos["left"].name
     p0 = np.array(live.state().master("left").position)
     before = live.state()
