@@ -118,3 +118,22 @@ class InputLog:
             out = dict(zip(range(self.taken, end), self.journal.between(self.taken, end)))
             self.taken = max(self.taken, end)
             return LogTake(out, self.ended, self._ring_end)
+
+
+class InputLogging:
+    """A loop's ``take_log`` and ``stop_log`` (``interface.ControlLoop``), on its ``_input_log``
+    (None until ``start_log``) and its ``_end_log(reason)``."""
+
+    _input_log: InputLog | None
+
+    def _end_log(self, reason: str) -> None:
+        raise NotImplementedError
+
+    def take_log(self) -> LogTake:
+        if self._input_log is None:
+            raise RuntimeError("no input log was started")
+        return self._input_log.take()
+
+    def stop_log(self) -> LogTake:
+        self._end_log("the recording was stopped")
+        return self.take_log()

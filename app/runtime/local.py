@@ -16,7 +16,7 @@ from ..sim.commands import Command, Reset, Step, advance
 from ..sim.methods import CommandMethods
 from ..sim.session import Session
 from ..sim.snapshot import Snapshot
-from .inputlog import InputLog, Journal, LogTake
+from .inputlog import InputLog, InputLogging, Journal
 from .interface import ControlStatus, LoopUnavailable
 from .loop import LoopStats, RealtimeLoop
 from .protocol import State, row_bytes
@@ -28,7 +28,7 @@ SWITCH_INTERVAL = 0.0002
 5 ms, would let a busy render or server thread delay the control thread's wake-up)."""
 
 
-class SteppedLoop(CommandMethods):
+class SteppedLoop(InputLogging, CommandMethods):
     """A Session that moves only when stepped (``step``): headless scripts, tests, the API's
     ``realtime: false`` sessions."""
 
@@ -100,15 +100,6 @@ class SteppedLoop(CommandMethods):
             start = self.state()
             self._input_log = InputLog(self.journal, start)
             return start
-
-    def take_log(self) -> LogTake:
-        if self._input_log is None:
-            raise RuntimeError("no input log was started")
-        return self._input_log.take()
-
-    def stop_log(self) -> LogTake:
-        self._end_log("the recording was stopped")
-        return self.take_log()
 
     def _end_log(self, reason: str) -> None:
         """End the log at the rows written so far (under the lock: no step in between)."""

@@ -44,7 +44,7 @@ from ..sim.snapshot import Snapshot
 from . import forkserver
 from .child import child_main
 from .forkserver import control_context
-from .inputlog import InputLog, Journal, LogTake, history
+from .inputlog import InputLog, InputLogging, Journal, history
 from .interface import ControlStatus, LoopUnavailable
 from .loop import LoopStats, priority_wanted, stats_of
 from .protocol import (
@@ -103,7 +103,7 @@ class _Ask:
         self.state: State | None = None
 
 
-class ProcessLoop(CommandMethods):
+class ProcessLoop(InputLogging, CommandMethods):
     """``ControlLoop`` with the session in a supervised child process; see the module docstring."""
 
     realtime = True
@@ -230,15 +230,6 @@ class ProcessLoop(CommandMethods):
         with self._lock:
             self._input_log = InputLog(self.journal, start)
         return start
-
-    def take_log(self) -> LogTake:
-        if self._input_log is None:
-            raise RuntimeError("no input log was started")
-        return self._input_log.take()
-
-    def stop_log(self) -> LogTake:
-        self._end_log("the recording was stopped")
-        return self.take_log()
 
     def _end_log(self, reason: str) -> None:
         """End the log at the rows written so far (the journal holds every command before them)."""
