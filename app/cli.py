@@ -57,6 +57,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--full", action="store_true",
                    help="with --device: the session's operator console and a watcher open and a recording of "
                    "every period meanwhile, as in use")
+    b.add_argument("--restart", action="store_true",
+                   help="measure supervision instead: SIGKILL a realtime session's control process (and its fork "
+                   "server first), the seconds until it runs again (median, max over 5 each)")
     b.add_argument("--capacity", action="store_true",
                    help="measure admission instead: serve as `serve` does, add realtime sessions (--scene) one at a "
                    "time until the server refuses one; at each count periods on time per session (min, median), "
@@ -328,6 +331,13 @@ def _bench(args) -> int:
         from .tools.report import update_report, write_report
 
         print(f"wrote {update_report(args.report, args.section) if args.section else write_report(args.report)}")
+        return 0
+    if args.restart:
+        from .tools.bench_restart import bench_restart
+
+        with contextlib.redirect_stdout(sys.stderr):
+            out = bench_restart(args.scene or "dvrk_peg_transfer")
+        print(json.dumps(out))
         return 0
     if args.crtk:
         from .tools.bench_crtk import bench_crtk

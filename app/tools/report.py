@@ -486,6 +486,27 @@ def _crtk_row(r: dict) -> str:
             f"{hz['measured_cp']:.0f} | {hz['servo_cf']:.0f} | {c['on_time_pct']:.2f} |")
 
 
+def restarts() -> str:
+    from .bench_restart import bench_restart
+
+    with contextlib.redirect_stdout(sys.stderr):
+        r = bench_restart()
+    rows = []
+    for key, what in (("control_process", "the control process"),
+                      ("fork_server_then_control_process", "its fork server, then the control process")):
+        x = r[key]
+        rows.append(f"| {what} | {x['trials']} | {x['median_s']:.3f} | {x['max_s']:.3f} | {x['continued']} |")
+    return ("## Supervision: a killed process\n\n"
+            f"`vfi-teleop bench --restart` on the {r['scene']} scene: a realtime session's control loop in its "
+            "process (as `serve` runs it), 3 s after its start, gets SIGKILL; then, on new loops, the fork "
+            "server of the control processes is killed first (its warm standby takes over) and then the control "
+            "process. Seconds from the kill until the loop runs again in a new process (the death noticed, the "
+            "fork, the re-simulation up to the last row); continued: the runs whose steps went on with simulated "
+            "time equal to steps x dt. Floor: under 1 s whichever process died. A second fork server death "
+            "within the new standby's warm-up (about 2 s here) waits for it.\n\n"
+            "| killed | runs | median (s) | max (s) | continued |\n|---|---|---|---|---|\n" + "\n".join(rows))
+
+
 def crtk_bridge() -> str:
     from .bench_crtk import bench_crtk
 
@@ -524,7 +545,7 @@ def own_code() -> str:
 
 SECTIONS: tuple[Callable[[], str], ...] = (control_step, control_period, scene_steps, kinematics, robot_visuals,
                                             mesh_open, served_console, many_watchers, recording, device_stream,
-                                            capacity, crtk_bridge, learning_envs, own_code)
+                                            capacity, restarts, crtk_bridge, learning_envs, own_code)
 
 
 def update_report(path: str | Path, names: list[str]) -> Path:
