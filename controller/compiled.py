@@ -18,7 +18,7 @@ segments in ``workspace``):
 in one call; ``daqp_native.step_daqp`` the same around DAQP's C solver;
 ``assemble_step`` + a Python backend + ``finish_step`` serve every other solver.
 The math: ``tasks`` (objective), ``assembly`` (dampers, rows (4), (5), predictions),
-``rows`` (D, J, zeta of each row).
+``constraints`` (D, J, zeta of each row, one kernel per geometry).
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ import numpy as np
 from . import workspace as wsp
 from ._jit import jit
 from .assembly import all_finite, joint_bounds_into, predictions_into, robot_objective_into, vfi_inequalities_into
+from .constraints import measure_rows
 from .gi import solve_qp
 from .layout import (
     ALPHA,
@@ -52,7 +53,7 @@ from .layout import (
     TIP_R,
     TIP_T,
 )
-from .rows import measure_rows, robot_block
+from .rows import robot_block
 from .workspace import fill, segment
 
 

@@ -12,25 +12,53 @@ error and zeta_safe = zeta - D_safe_dot:
 Squared distances (point, line, segment pairs) use D_safe = d_safe^2 and
 D_safe_dot = 2 d_safe d_safe_dot; signed plane distances use d_safe as is.
 
-Each constraint reads robot primitives from per-robot kinematics objects that
-have ``tip`` (Point) and ``shaft`` (Segment) attributes; ``robots`` names the
-indices of the robots it couples, so a shaft-shaft constraint spans both
-robots' columns of the centralized q_dot (eq. 1).
+A constraint geometry is declared once, in this module: a compiled row kernel that gives
+each row's D, its Jacobian row J and zeta from the robots' kinematics blocks (``layout``),
+and a VFI subclass naming that kernel (``row_kind``), its robots, its params and its row
+labels. The base class ``VFI`` derives the rest from them: the rows of the compiled step
+(``program_rows``), the measurement (``measure``: the compiled kernel, the code the real-time
+step runs), the inequalities (``inequalities``) and the report (``measure_report``).
+``GEOMETRIES`` lists the geometries; ``measure_row`` dispatches a row to its kernel. The
+readable Python version of every geometry's rows is the test oracle's
+(``tests/controller/reference_rows.py``).
+
+``robots`` names the indices of the robots a constraint couples, so a shaft-shaft
+constraint spans both robots' columns of the centralized q_dot (eq. 1).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, Literal, NamedTuple, Sequence
+from typing import Any, ClassVar, Literal, NamedTuple, Sequence
 
 import numpy as np
 
-from . import distances as dist
+from . import program
 from ._jit import jit
-from .assembly import joint_bounds_into
+from .assembly import joint_bounds_into, vfi_inequalities_into
+from .distances import FEATURES, dot, point_line_gradient, point_point_gradient, segment_pair_kernel
 from .dq import Array
-from .layout import LINE_POINT, PARAMS, PLANE, POINT, SEGMENT_END_TOLERANCE, SHAFT, SHAFT_SHAFT, TIP_TIP, WRIST
-from .primitives import segment_from_points
+from .layout import (
+    J_L,
+    J_M,
+    J_T,
+    KIND_A,
+    KIND_B,
+    KIND_GEOMETRY,
+    PARAMS,
+    ROBOT_COL,
+    ROW_PARAMS,
+    SEGMENT_END_TOLERANCE,
+    SHAFT,
+    SHAFT_L,
+    SHAFT_M,
+    TIP_T,
+    WRIST,
+    block_dofs,
+    pack,
+    robot_table,
+)
+from .rows import add_chained, robot_block, segment_of
 
 Zone = Literal["restricted", "safe"]
 
@@ -64,12 +92,30 @@ def report(id: str, enabled: bool, d_safe: float, squared: bool, sign: float, D_
 
 
 class ProgramRows(NamedTuple):
-    """A constraint's rows for the compiled assembly: its kind (``layout``), params (k x
-    PARAMS) and a label per row (None: the closest feature of each row, as measured)."""
+    """A constraint's rows for the compiled assembly: its row kind (the kernel of
+    ``measure_row``), params (k x PARAMS) and a label per row (None: the closest feature of
+    each row, as measured)."""
 
     kind: int
     params: Array
     labels: tuple[str, ...] | None
+
+
+class Measured(NamedTuple):
+    """A constraint's k rows as the compiled step measures them: D (k,) in m or m^2, J (k, N)
+    over every robot's columns of q_dot, zeta (k,) (D_dot = J q_dot + zeta), a label per row."""
+
+    D: Array
+    J: Array
+    zeta: Array
+    labels: tuple[str, ...]
+
+
+class Inequalities(NamedTuple):
+    """Rows W q_dot <= w of Problem (6): W (k, N), w (k,)."""
+
+    W: Array
+    w: Array
 
 
 class Versioned:
@@ -91,14 +137,21 @@ class Versioned:
 class VFI(Versioned):
     """Base class: one or more VFI rows between primitives (eqs. 4 and 5).
 
-    Subclasses give ``measure`` (the readable math, one Distance or PairDistance per row)
-    and ``program_rows`` (the same rows for the compiled assembly; a test checks both agree).
+    A subclass (a geometry) names its compiled row kernel (``row_kind``, one of ``GEOMETRIES``'
+    kinds) and gives ``params`` (one row of PARAMS numbers per VFI row, read by its kernel) and
+    ``labels``; this class derives the program rows, the measurement, the inequalities and the
+    report from them, so each geometry's math is written once, in its kernel.
     """
 
+    row_kind: ClassVar[int] = -1  # no kernel: a geometry names its own
+    labels: ClassVar[tuple[str, ...] | None] = ("",)  # per row; None: each row's closest feature
     squared: bool = True
     robots: tuple[int, ...] = ()
 
     def __init__(self, id: str, d_safe: float, zone: Zone, enabled: bool = True):
+        if type(self).row_kind not in ROW_KINDS:
+            raise TypeError(f"constraint {id!r}: {type(self).__name__} names no row kernel (row_kind "
+                            f"{type(self).row_kind!r}); a geometry is one of {', '.join(GEOMETRY_NAMES)}")
         if not np.isfinite(d_safe) or d_safe < 0.0:
             raise ValueError(f"constraint {id!r}: d_safe must be finite and >= 0 m, got {d_safe!r}")
         if zone not in ("restricted", "safe"):
@@ -120,13 +173,53 @@ class VFI(Versioned):
             return self.d_safe**2, 2.0 * self.d_safe * self.d_safe_dot
         return self.d_safe, self.d_safe_dot
 
-    def measure(self, kins: Sequence[Any]) -> list[tuple[Any, str]]:
-        """One (Distance or PairDistance, label) per row at the kinematics kins."""
+    def params(self) -> Array:
+        """(k, PARAMS): the numbers each of the k rows' kernel reads (its workspace primitive)."""
         raise NotImplementedError
 
     def program_rows(self) -> ProgramRows:
-        """The rows for the compiled assembly."""
-        raise NotImplementedError
+        """The rows for the compiled assembly; TypeError for a kind without a kernel."""
+        if type(self).row_kind not in ROW_KINDS:
+            raise TypeError(f"constraint {self.id!r}: row kind {type(self).row_kind!r} has no kernel")
+        return ProgramRows(type(self).row_kind, np.asarray(self.params(), dtype=float), self.labels)
+
+    def measure(self, kins: Sequence[Any]) -> Measured:
+        """The rows at ``kins`` (per robot: a flat ``block``, or ``tip``, ``rotation`` and
+        ``shaft``), measured by the compiled kernel the step runs (any thread)."""
+        blocks = [pack(k) for k in kins]
+        robots = robot_table([block_dofs(b) for b in blocks])
+        kinds, values, span = program.constraint_rows(self, 0, len(kins))
+        k, N = len(kinds), int(robots[-1, ROBOT_COL] + block_dofs(blocks[-1]))
+        J, D, zeta, feature = np.empty((k, N)), np.empty(k), np.empty(k), np.empty(k)
+        measure_rows(J, D, zeta, feature, np.concatenate(blocks), robots, kinds, values)
+        labels = span.labels if span.labels is not None else tuple(FEATURES[int(f)] for f in feature)
+        return Measured(D, J, zeta, labels)
+
+    def inequalities(self, kins: Sequence[Any], eta_d: float) -> Inequalities:
+        """This constraint's rows of Problem (6) at ``kins``, as the compiled step writes them.
+
+        With D, J, zeta of ``measure``, (D_safe, D_safe_dot) of ``D_safe`` and sign -1
+        (restricted zone) or +1 (safe zone), each row is
+
+            sign J q_dot <= -sign [eta_d (D - D_safe) + zeta - D_safe_dot]
+
+        (eq. 4 for sign -1, eq. 5 for +1), scaled so the row of W has unit norm, without the
+        step's discretization feedback (``qp``).
+
+        Args:
+            kins: per robot of the problem, its kinematics (as for ``measure``).
+            eta_d: the VFI gain (1/s).
+
+        Returns:
+            Inequalities(W, w): W (k, N) over every robot's columns, w (k,).
+        """
+        m = self.measure(kins)
+        k, N = m.J.shape
+        W, w, norms = np.empty((k, N)), np.empty(k), np.empty(k)
+        D_safe, D_safe_dot = self.D_safe()
+        vfi_inequalities_into(W, w, norms, m.J, m.D, m.zeta, np.full(k, D_safe), np.full(k, D_safe_dot),
+                              np.full(k, self.sign), np.full(k, np.nan), np.zeros(k), float(eta_d), 1.0)
+        return Inequalities(W, w)
 
     def distance_of(self, D: float) -> float:
         """Distance in m from the measured D (square root of squared distances)."""
@@ -134,20 +227,43 @@ class VFI(Versioned):
 
     def measure_report(self, kins: Sequence[Any]) -> ConstraintReport:
         """The report at ``kins`` (this constraint is not changed; any thread)."""
-        measured = self.measure(kins)
-        return self.report_of([m.D for m, _ in measured], [label for _, label in measured], self.enabled)
+        m = self.measure(kins)
+        return self.report_of(m.D.tolist(), m.labels, self.enabled)
 
     def report_of(self, D_rows: Sequence[float], labels: Sequence[str], enabled: bool) -> ConstraintReport:
         """The report (``report``) of rows measured as D_rows with these labels."""
         return report(self.id, enabled, self.d_safe, self.squared, self.sign, D_rows, labels)
 
 
+# ---------------------------------------------------------------------------- the geometries
+# Each geometry: its row kind, its compiled kernel and its class. A kernel writes its row's
+# Jacobian into Jrow (zeroed, N wide) at robot a's columns ca (and robot b's, cb: the same
+# robot for one-robot rows) and returns (D, zeta, feature): feature indexes
+# ``distances.FEATURES`` for rows labelled by their closest feature, else 0. P is the row's
+# PARAMS params; Va, Ja (Vb, Jb) the values and Jacobian rows of the robots' blocks.
+
+PLANE = 0
+
+
+@jit
+def plane_row(Jrow, P, Va, Ja, ca, Vb, Jb, cb):
+    """Signed d = <t, n> - d_pi of the tip against the plane P = (n, d_pi, n_dot, d_pi_dot):
+    J = n^T J_t, zeta = <t, n_dot> - d_pi_dot."""
+    t = Va[TIP_T:TIP_T + 3]
+    add_chained(Jrow, ca, P[0:3], Ja[J_T:J_T + 3])
+    d = P[0] * t[0] + P[1] * t[1] + P[2] * t[2] - P[3]
+    zeta = P[4] * t[0] + P[5] * t[1] + P[6] * t[2] - P[7]
+    return d, zeta, 0
+
+
 class PointToPlane(VFI):
     """Robot tip against a workspace plane n + eps d_pi: signed d = <t, n> - d_pi.
 
     Restricted zone: the tip stays on the side the normal points to, at least d_safe away.
+    Params: n (3), d_pi, n_dot (3), d_pi_dot.
     """
 
+    row_kind = PLANE
     squared = False
 
     def __init__(self, id: str, robot: int, n: Array, d_pi: float, d_safe: float = 0.0,
@@ -159,24 +275,21 @@ class PointToPlane(VFI):
         self.n_dot = np.zeros(3)
         self.d_pi_dot = 0.0
 
-    def measure(self, kins):
-        k = kins[self.robots[0]]
-        return [(dist.point_to_plane(k.tip, self.n, self.d_pi, self.n_dot, self.d_pi_dot), "")]
-
-    def program_rows(self):
-        row = np.concatenate([self.n, [self.d_pi], self.n_dot, [self.d_pi_dot]])
-        return ProgramRows(PLANE, row[None], ("",))
+    def params(self):
+        return np.concatenate([self.n, [self.d_pi], self.n_dot, [self.d_pi_dot]])[None]
 
 
 class Cuboid(VFI):
-    """Tip inside a box: six restricted point-plane rows with inward normals.
+    """Tip inside a box: six restricted point-plane rows (``plane_row``) with inward normals.
 
     ``center`` (m), ``half_extents`` (m) along the box axes, ``R`` the box axes
     (columns) in the world. Row k keeps <t, n_k> - d_k >= d_safe.
     """
 
+    row_kind = PLANE
     squared = False
     FACES = ("+x", "-x", "+y", "-y", "+z", "-z")
+    labels = tuple(f"wall {f}" for f in FACES)
 
     def __init__(self, id: str, robot: int, center: Array, half_extents: Array,
                  R: Array | None = None, d_safe: float = 0.0, enabled: bool = True):
@@ -199,20 +312,29 @@ class Cuboid(VFI):
         wall = self.center[None, :] - self.normals * np.repeat(self.half_extents, 2)[:, None]
         self.offsets = np.einsum("ij,ij->i", wall, self.normals)
 
-    LABELS = tuple(f"wall {f}" for f in FACES)
-
-    def measure(self, kins):
-        tip = kins[self.robots[0]].tip
-        return [(dist.point_to_plane(tip, n, d), label) for n, d, label in zip(self.normals, self.offsets, self.LABELS)]
-
-    def program_rows(self):
+    def params(self):
         rows = np.zeros((6, PARAMS))
         rows[:, 0:3], rows[:, 3] = self.normals, self.offsets
-        return ProgramRows(PLANE, rows, self.LABELS)
+        return rows
+
+
+POINT = 1
+
+
+@jit
+def point_row(Jrow, P, Va, Ja, ca, Vb, Jb, cb):
+    """D = ||t - p||^2 of the tip against the point p = P[0:3] moving at p_dot = P[3:6]:
+    J = dD/dt^T J_t, zeta = <dD/dp, p_dot>."""
+    D, g_t, g_p = point_point_gradient(Va[TIP_T:TIP_T + 3], P[0:3])
+    add_chained(Jrow, ca, g_t, Ja[J_T:J_T + 3])
+    return D, dot(g_p, P[3:6]), 0
 
 
 class PointToPoint(VFI):
-    """Robot tip against a workspace point p: D = ||t - p||^2 (a sphere of radius d_safe)."""
+    """Robot tip against a workspace point p: D = ||t - p||^2 (a sphere of radius d_safe).
+    Params: p (3), p_dot (3)."""
+
+    row_kind = POINT
 
     def __init__(self, id: str, robot: int, p: Array, d_safe: float,
                  zone: Zone = "restricted", enabled: bool = True):
@@ -221,19 +343,31 @@ class PointToPoint(VFI):
         self.p = np.asarray(p, dtype=float)
         self.p_dot = np.zeros(3)
 
-    def measure(self, kins):
-        return [(dist.point_to_point(kins[self.robots[0]].tip, self.p, self.p_dot), "")]
+    def params(self):
+        return np.concatenate([self.p, self.p_dot, [0.0, 0.0]])[None]
 
-    def program_rows(self):
-        return ProgramRows(POINT, np.concatenate([self.p, self.p_dot, [0.0, 0.0]])[None], ("",))
+
+LINE_POINT = 2
+
+
+@jit
+def line_point_row(Jrow, P, Va, Ja, ca, Vb, Jb, cb):
+    """D = ||p x l - m||^2 of the shaft line l + eps m against the point p = P[0:3] (moving at
+    P[3:6]): J = dD/dl^T J_l + dD/dm^T J_m, zeta = <dD/dp, p_dot>."""
+    D, g_p, g_l, g_m = point_line_gradient(P[0:3], Va[SHAFT_L:SHAFT_L + 3], Va[SHAFT_M:SHAFT_M + 3])
+    add_chained(Jrow, ca, g_l, Ja[J_L:J_L + 3])
+    add_chained(Jrow, ca, g_m, Ja[J_M:J_M + 3])
+    return D, dot(g_p, P[3:6]), 0
 
 
 class LineToPoint(VFI):
-    """Robot shaft line against a workspace point p: D = ||p x l - m||^2.
+    """Robot shaft line against a workspace point p: D = ||p x l - m||^2. Params: p, p_dot.
 
     As a safe zone this is the paper's entry sphere: the shaft stays within
     d_safe (the sphere radius) of the entry point p.
     """
+
+    row_kind = LINE_POINT
 
     def __init__(self, id: str, robot: int, p: Array, d_safe: float,
                  zone: Zone = "safe", enabled: bool = True):
@@ -242,31 +376,64 @@ class LineToPoint(VFI):
         self.p = np.asarray(p, dtype=float)
         self.p_dot = np.zeros(3)
 
-    def measure(self, kins):
-        return [(dist.line_to_point(kins[self.robots[0]].shaft.line, self.p, self.p_dot), "")]
+    def params(self):
+        return np.concatenate([self.p, self.p_dot, [0.0, 0.0]])[None]
 
-    def program_rows(self):
-        return ProgramRows(LINE_POINT, np.concatenate([self.p, self.p_dot, [0.0, 0.0]])[None], ("",))
+
+TIP_TIP = 3
+
+
+@jit
+def tip_tip_row(Jrow, P, Va, Ja, ca, Vb, Jb, cb):
+    """D = ||t_a - t_b||^2 of the tips of robots a and b: each robot's part chained with its J_t."""
+    D, g1, g2 = point_point_gradient(Va[TIP_T:TIP_T + 3], Vb[TIP_T:TIP_T + 3])
+    add_chained(Jrow, ca, g1, Ja[J_T:J_T + 3])
+    add_chained(Jrow, cb, g2, Jb[J_T:J_T + 3])
+    return D, 0.0, 0
 
 
 class TipToTip(VFI):
     """Tips of two robots apart: D = ||t1 - t2||^2, restricted zone (couples both robots)."""
 
+    row_kind = TIP_TIP
+    labels = ("point-point",)
+
     def __init__(self, id: str, robot1: int, robot2: int, d_safe: float, enabled: bool = True):
         super().__init__(id, d_safe, "restricted", enabled)
         self.robots = (robot1, robot2)
 
-    def measure(self, kins):
-        a, b = self.robots
-        return [(dist.point_to_point_pair(kins[a].tip, kins[b].tip), "point-point")]
-
-    def program_rows(self):
-        return ProgramRows(TIP_TIP, np.zeros((1, PARAMS)), ("point-point",))
+    def params(self):
+        return np.zeros((1, PARAMS))
 
 
 SEGMENTS = ("shaft", "wrist")
-"""A tool's segments for ``ShaftToShaft``: the shaft a -> b, and the wrist b -> tip (the
-wrist and jaws beyond the shaft's end, as the straight line from the shaft end to the tip)."""
+"""A tool's segments (``ShaftToShaft``, ``ShaftToPoint``): the shaft a -> b, and the wrist b -> tip
+(the wrist and jaws beyond the shaft's end, as the straight line from the shaft end to the tip)."""
+
+
+def segment_code(id: str, segment: str) -> float:
+    """``layout.SHAFT`` or ``WRIST`` for a name of ``SEGMENTS``; ValueError for another name."""
+    if segment not in SEGMENTS:
+        raise ValueError(f"constraint {id!r}: a segment is one of {list(SEGMENTS)}, got {segment!r}")
+    return float(SHAFT if segment == "shaft" else WRIST)
+
+
+SHAFT_SHAFT = 4
+
+
+@jit
+def segment_pair_row(Jrow, P, Va, Ja, ca, Vb, Jb, cb):
+    """Squared distance of robot a's segment P[0] and robot b's segment P[1] (SHAFT or WRIST),
+    closest-feature form (``distances.segment_pair_kernel``); zeta 0."""
+    a1, Ja1, b1, Jb1, l1, m1, Jl1, Jm1 = segment_of(Va, Ja, P[0])
+    a2, Ja2, b2, Jb2, l2, m2, Jl2, Jm2 = segment_of(Vb, Jb, P[1])
+    D, J1, J2, feature = segment_pair_kernel(a1, Ja1, b1, Jb1, l1, m1, Jl1, Jm1,
+                                             a2, Ja2, b2, Jb2, l2, m2, Jl2, Jm2, SEGMENT_END_TOLERANCE)
+    for j in range(J1.shape[0]):
+        Jrow[ca + j] += J1[j]
+    for j in range(J2.shape[0]):
+        Jrow[cb + j] += J2[j]
+    return D, 0.0, feature
 
 
 class ShaftToShaft(VFI):
@@ -274,8 +441,12 @@ class ShaftToShaft(VFI):
 
     Couples both robots: each row has robot 1's and robot 2's Jacobians side by side.
     ``segments`` names which segment of each robot (``SEGMENTS``; default both shafts);
-    d_safe is typically the sum of the radii plus a margin.
+    d_safe is typically the sum of the radii plus a margin. Each row is labelled by its
+    closest feature. Params: the two segments (SHAFT or WRIST).
     """
+
+    row_kind = SHAFT_SHAFT
+    labels = None
 
     def __init__(self, id: str, robot1: int, robot2: int, d_safe: float, enabled: bool = True,
                  segments: tuple[str, str] = ("shaft", "shaft")):
@@ -285,19 +456,105 @@ class ShaftToShaft(VFI):
             raise ValueError(f"constraint {id!r}: segments must be two of {list(SEGMENTS)}, got {list(segments)!r}")
         self.segments = tuple(segments)
 
-    def segment(self, kins: Sequence[Any], which: int):
-        """Robot ``robots[which]``'s segment (``primitives.Segment``) at the kinematics kins."""
-        k = kins[self.robots[which]]
-        return k.shaft if self.segments[which] == "shaft" else segment_from_points(k.shaft.b, k.tip)
-
-    def measure(self, kins):
-        m = dist.segment_to_segment_pair(self.segment(kins, 0), self.segment(kins, 1), SEGMENT_END_TOLERANCE)
-        return [(m, m.feature)]
-
-    def program_rows(self):
+    def params(self):
         row = np.zeros((1, PARAMS))
-        row[0, :2] = [SHAFT if x == "shaft" else WRIST for x in self.segments]
-        return ProgramRows(SHAFT_SHAFT, row, None)
+        row[0, :2] = [segment_code(self.id, x) for x in self.segments]
+        return row
+
+
+SHAFT_POINT = 5
+
+
+@jit
+def segment_point_row(Jrow, P, Va, Ja, ca, Vb, Jb, cb):
+    """Squared distance of robot a's segment P[0] (SHAFT or WRIST, a -> b) to the point
+    p = P[1:4] moving at p_dot = P[4:7], closest-feature form: with s the parameter of p's
+    projection on the segment, inside (0, 1) the line-point distance D = ||p x l - m||^2
+    (J = dD/dl^T J_l + dD/dm^T J_m, feature "line-point"), at an end e (a or b) the
+    point-point D = ||e - p||^2 (J = dD/de^T J_e, "point-point"); zeta = <dD/dp, p_dot>."""
+    a, J_a, b, J_b, l, m, J_l, J_m = segment_of(Va, Ja, P[0])
+    p = P[1:4]
+    d = b - a
+    L2 = dot(d, d)
+    s = dot(p - a, d) / L2 if L2 > 0.0 else 0.0
+    if SEGMENT_END_TOLERANCE < s < 1.0 - SEGMENT_END_TOLERANCE:
+        D, g_p, g_l, g_m = point_line_gradient(p, l, m)
+        add_chained(Jrow, ca, g_l, J_l)
+        add_chained(Jrow, ca, g_m, J_m)
+        return D, dot(g_p, P[4:7]), 2
+    if s < 0.5:
+        D, g_e, g_p = point_point_gradient(a, p)
+        add_chained(Jrow, ca, g_e, J_a)
+    else:
+        D, g_e, g_p = point_point_gradient(b, p)
+        add_chained(Jrow, ca, g_e, J_b)
+    return D, dot(g_p, P[4:7]), 3
+
+
+class ShaftToPoint(VFI):
+    """A tool segment kept away from a workspace point p (an artery, a nerve modelled as a
+    point): squared segment-point distance, restricted zone by default (a safe zone keeps the
+    segment within d_safe of p). Unlike the shaft's line (``LineToPoint``), the segment ends:
+    a point beyond the tool tip or behind the shaft's start is measured from that end.
+    ``segment``: ``SEGMENTS``. Each row is labelled by its closest feature. Params: the
+    segment (SHAFT or WRIST), p (3), p_dot (3).
+    """
+
+    row_kind = SHAFT_POINT
+    labels = None
+
+    def __init__(self, id: str, robot: int, p: Array, d_safe: float, zone: Zone = "restricted",
+                 enabled: bool = True, segment: str = "shaft"):
+        super().__init__(id, d_safe, zone, enabled)
+        self.robots = (robot,)
+        segment_code(id, segment)
+        self.segment = segment
+        self.p = np.asarray(p, dtype=float)
+        self.p_dot = np.zeros(3)
+
+    def params(self):
+        return np.concatenate([[segment_code(self.id, self.segment)], self.p, self.p_dot, [0.0]])[None]
+
+
+# ---------------------------------------------------------------------------- the dispatch
+
+GEOMETRIES = (PointToPlane, Cuboid, PointToPoint, LineToPoint, TipToTip, ShaftToShaft, ShaftToPoint)
+"""Every geometry; a VFI of another row kind cannot be made (``VFI.__init__``)."""
+ROW_KINDS = frozenset(g.row_kind for g in GEOMETRIES)
+GEOMETRY_NAMES = tuple(g.__name__ for g in GEOMETRIES)
+
+
+@jit
+def measure_row(Jrow, blocks, robots, kind, P):
+    """Write a row's Jacobian into Jrow (zeroed, N wide); return (D, zeta, feature), by the
+    kernel of its kind (the row's entry of the row-kinds table; P: its PARAMS params)."""
+    k, a, b = kind[KIND_GEOMETRY], kind[KIND_A], kind[KIND_B]
+    Va, Ja = robot_block(blocks, robots, a)
+    Vb, Jb = robot_block(blocks, robots, b)
+    ca, cb = robots[a, ROBOT_COL], robots[b, ROBOT_COL]
+    if k == PLANE:
+        return plane_row(Jrow, P, Va, Ja, ca, Vb, Jb, cb)
+    if k == POINT:
+        return point_row(Jrow, P, Va, Ja, ca, Vb, Jb, cb)
+    if k == LINE_POINT:
+        return line_point_row(Jrow, P, Va, Ja, ca, Vb, Jb, cb)
+    if k == TIP_TIP:
+        return tip_tip_row(Jrow, P, Va, Ja, ca, Vb, Jb, cb)
+    if k == SHAFT_SHAFT:
+        return segment_pair_row(Jrow, P, Va, Ja, ca, Vb, Jb, cb)
+    if k == SHAFT_POINT:
+        return segment_point_row(Jrow, P, Va, Ja, ca, Vb, Jb, cb)
+    return np.nan, np.nan, 0  # no kernel (a program no VFI built): non-finite, the robots hold still
+
+
+@jit
+def measure_rows(J, D, zeta, feature, blocks, robots, kinds, rows):
+    """Every row of the program: J (m x N) zeroed and filled, D, zeta, feature (m,)."""
+    for r in range(kinds.shape[0]):
+        for j in range(J.shape[1]):
+            J[r, j] = 0.0
+        D[r], zeta[r], f = measure_row(J[r], blocks, robots, kinds[r], rows[r, ROW_PARAMS:ROW_PARAMS + PARAMS])
+        feature[r] = f
 
 
 class JointLimits(Versioned):

@@ -26,20 +26,14 @@ The tables of one QP (``program.build``; p robots, N joint velocities, m VFI row
   damper gain k_i (negative: the robot has no limits, its q_dot is unbounded);
 * joint table (float, N x JOINT_COLS): JOINT_LAMBDA damping diagonal, JOINT_Q_MIN,
   JOINT_Q_MAX (rad or m), JOINT_QD_MAX (rad/s or m/s);
-* row kinds (int64, m x KIND_COLS): KIND_GEOMETRY one of the kinds below, KIND_A and
+* row kinds (int64, m x KIND_COLS): KIND_GEOMETRY the row's kernel (``constraints``), KIND_A and
   KIND_B the robots of the row (KIND_B = KIND_A for one-robot rows);
 * row values (float, m x ROW_COLS): ROW_PARAMS (PARAMS numbers, per kind below),
   ROW_D_SAFE, ROW_D_SAFE_DOT and ROW_SIGN (-1 restricted zone, eq. 4; +1 safe, eq. 5);
 * settings (float, SETTINGS): ALPHA, ETA (1/s), ETA_D (1/s), DT (s), REG (Hessian
   regularization), INF (the solvers' infinity).
 
-Row kinds and their params:
-
-    PLANE        tip of a - plane n + eps d      n (3), d, n_dot (3), d_dot   signed, m
-    POINT        tip of a - workspace point p    p (3), p_dot (3)             squared, m^2
-    LINE_POINT   shaft line of a - point p       p (3), p_dot (3)             squared
-    TIP_TIP      tip of a - tip of b             -                            squared
-    SHAFT_SHAFT  segment of a - segment of b     which (2): SHAFT or WRIST    squared
+Row kinds, their params and their kernels are the geometries of ``constraints``.
 """
 
 from __future__ import annotations
@@ -71,11 +65,9 @@ ROW_COLS = 11
 ALPHA, ETA, ETA_D, DT, REG, INF = 0, 1, 2, 3, 4, 5
 SETTINGS = 6
 
-# ---- row kinds
-PLANE, POINT, LINE_POINT, TIP_TIP, SHAFT_SHAFT = 0, 1, 2, 3, 4
+# ---- a tool's segments (``constraints.SEGMENTS``)
 SHAFT, WRIST = 0, 1
-"""SHAFT_SHAFT params: the shaft a -> b, or the wrist b -> tip (the straight line from the
-shaft's end to the tool tip)."""
+"""The shaft a -> b, or the wrist b -> tip (the straight line from the shaft's end to the tool tip)."""
 SEGMENT_END_TOLERANCE = 1e-9
 """A closest-point parameter within this of 0 or 1 counts as a segment end."""
 
@@ -85,10 +77,25 @@ def block_size(n: int) -> int:
     return VALUES + ROWS * n
 
 
+def block_dofs(block: Array) -> int:
+    """The number of joints of the robot whose block this is."""
+    return (len(block) - VALUES) // ROWS
+
+
+def robot_table(dofs: list[int]) -> Array:
+    """The robot table (int64, p x ROBOT_COLS) of robots with ``dofs[i]`` joints, blocks and
+    columns of q_dot in this order."""
+    table = np.zeros((len(dofs), ROBOT_COLS), dtype=np.int64)
+    table[:, ROBOT_N] = dofs
+    table[:, ROBOT_COL] = np.concatenate([[0], np.cumsum(dofs)[:-1]])
+    table[:, ROBOT_BLOCK] = np.concatenate([[0], np.cumsum([block_size(n) for n in dofs])[:-1]])
+    return table
+
+
 def pack(k: Any) -> Array:
     """The block of a kinematics object: its own ``block``, or one built from ``tip``,
     ``rotation`` and ``shaft`` (``J6_tip`` and ``tip_R`` are optional and zero when
-    missing: the assembly does not read them)."""
+    missing: the assembly does not read them; so is ``rotation``, which no VFI row reads)."""
     block = getattr(k, "block", None)
     if block is not None:
         return block
@@ -96,7 +103,8 @@ def pack(k: Any) -> Array:
     out = np.zeros(block_size(n))
     V, J = out[:VALUES], out[VALUES:].reshape(ROWS, n)
     s = k.shaft
-    V[TIP_T:TIP_T + 3], V[TIP_R:TIP_R + 4] = k.tip.t, k.rotation.r
+    V[TIP_T:TIP_T + 3] = k.tip.t
+    rotation = getattr(k, "rotation", None)
     V[SHAFT_A:SHAFT_A + 3], V[SHAFT_B:SHAFT_B + 3] = s.a.t, s.b.t
     V[SHAFT_L:SHAFT_L + 3], V[SHAFT_M:SHAFT_M + 3] = s.line.l, s.line.m
     tip_R = getattr(k, "tip_R", None)
@@ -106,7 +114,8 @@ def pack(k: Any) -> Array:
     J6 = getattr(k, "J6_tip", None)
     if J6 is not None:
         J[J_W:J_W + 3] = np.asarray(J6)[3:6]
-    J[J_R:J_R + 4] = k.rotation.J_r
+    if rotation is not None:
+        V[TIP_R:TIP_R + 4], J[J_R:J_R + 4] = rotation.r, rotation.J_r
     J[J_A:J_A + 3], J[J_B:J_B + 3] = s.a.J_t, s.b.J_t
     J[J_L:J_L + 3], J[J_M:J_M + 3] = s.line.J_l, s.line.J_m
     return out

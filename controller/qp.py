@@ -52,13 +52,10 @@ from .layout import (
     GAIN_WEIGHT,
     INF,
     REG,
-    ROBOT_BLOCK,
-    ROBOT_COL,
-    ROBOT_COLS,
-    ROBOT_N,
     SETTINGS,
     block_size,
     pack,
+    robot_table,
 )
 from .solvers import INF as SOLVER_INF
 from .solvers import Backend, make_backend
@@ -204,12 +201,8 @@ class TeleopQP:
         self.N = int(self.offsets[-1])
         self.params.validate(p)
         self._backend: Backend = make_backend(self.solver)
-        self.robot_table = np.zeros((p, ROBOT_COLS), dtype=np.int64)
-        self.robot_table[:, ROBOT_N] = self.dofs
-        self.robot_table[:, ROBOT_COL] = self.offsets[:-1]
-        sizes = [block_size(n) for n in self.dofs]
-        self.robot_table[:, ROBOT_BLOCK] = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-        self._blocks_len = int(sum(sizes))
+        self.robot_table = robot_table(list(self.dofs))
+        self._blocks_len = int(sum(block_size(n) for n in self.dofs))
         self._views: dict[int, tuple] = {}  # slices of ``out`` per number of rows
         self._program: program.Program | None = None
         self.program_builds = 0  # how many times this QP built its program (see ``_current_program``)

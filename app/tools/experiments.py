@@ -322,11 +322,11 @@ def run_infant(out: Path | None = None, speed: float = 0.03, hold: float = 0.8, 
         nonlocal worst_plane, margin
         for i, n in enumerate(names):
             sph = next(c for c in spheres.values() if c.robots[0] == i)
-            d = sph.distance_of(sph.measure(s.kins)[0][0].D)
+            d = sph.distance_of(sph.measure(s.kins).D[0])
             worst_sphere[n] = (max(worst_sphere[n][0], d), max(worst_sphere[n][1], d - sph.d_safe))
             cub = next(c for c in cuboids.values() if c.robots[0] == i)
-            walls = [cub.distance_of(m.D) for m, _ in cub.measure(s.kins)]
-            for w, dw in zip(cub.LABELS, walls):
+            walls = [cub.distance_of(D) for D in cub.measure(s.kins).D]
+            for w, dw in zip(cub.labels, walls):
                 if -dw > worst_plane[0]:
                     worst_plane = (-dw, f"{cub.id} {w}")
             traces[n].add([s.t, d] + walls)

@@ -3,7 +3,7 @@
 Independent of the compiled step (``controller.compiled``, ``rows``, ``assembly``):
 the objective is written here with numpy from the formulas of ``controller.tasks``
 (N_r = H-4(r_d) C4 J_r), the joint bounds from ``JointLimits``' docstring, every VFI
-row from ``VFI.measure`` (the Distance / PairDistance of ``controller.distances``),
+row from the readable rows of ``reference_rows`` (the Distance / PairDistance of ``controller.distances``),
 the rows (4), (5) and the discretization feedback from ``controller.qp``'s docstring,
 and the problem is solved by DAQP's Python binding.
 """
@@ -19,6 +19,8 @@ import numpy as np
 from controller.distances import PairDistance
 from controller.dq import C4, conj, haminus4, qmul
 from controller.qp import HESSIAN_REGULARIZATION
+
+from .reference_rows import measure as reference_measure
 
 INF = 1e30
 
@@ -89,7 +91,7 @@ class ReferenceQP:
         for c in self.constraints:
             if not c.enabled:
                 continue
-            measured = c.measure(kins)
+            measured = reference_measure(c, kins)
             layout.append((c.id, len(measured)))
             D_safe, D_safe_dot = c.D_safe()
             for m, label in measured:

@@ -25,10 +25,12 @@ from controller import (
     TeleopQP,
     TipToTip,
 )
+from controller.constraints import ShaftToPoint
 from controller.layout import pack
 
 from .chain import Arm7, RandomChain
 from .reference_qp import ReferenceQP
+from .reference_rows import measure as reference_measure
 
 
 def constraints(k0, k1):
@@ -45,8 +47,10 @@ def constraints(k0, k1):
     entry.d_safe_dot = 0.001
     tips = TipToTip("tips", 0, 1, float(np.linalg.norm(k0.tip.t - k1.tip.t)) - 0.002)
     shafts = ShaftToShaft("shafts", 0, 1, 0.02)
+    artery = ShaftToPoint("artery", 0, k0.shaft.a.t + 0.6 * (k0.shaft.b.t - k0.shaft.a.t) + [0.0, 0.006, 0.0], 0.004)
+    artery.p_dot = np.array([0.0, -0.004, 0.001])
     del mid
-    return [plane, box, ball, entry, tips, shafts]
+    return [plane, box, ball, entry, tips, shafts, artery]
 
 
 def make_pair(arms, solver: str = "daqp"):
@@ -214,7 +218,7 @@ def test_wrist_segments_compiled_equal_reference_and_finite_differences(segments
         qs = [rng.uniform(a.q_min, a.q_max) * [0.3, 0.3, 1.0, 1.0, 0.8, 0.8] for a in arms]
         qs = [np.clip(q, a.q_min, a.q_max) for q, a in zip(qs, arms)]
         kins = [a.kinematics(q) for a, q in zip(arms, qs)]
-        ref = c.measure(kins)[0][0]
+        ref = reference_measure(c, kins)[0][0]
         args = ([6, 6], [np.full(6, 0.01)] * 2, [None, None], [c], QPParameters())
         qp, oracle = TeleopQP(*args), ReferenceQP(*args)
         targets = [Target(k.tip.t, k.rotation.r) for k in kins]
@@ -226,8 +230,8 @@ def test_wrist_segments_compiled_equal_reference_and_finite_differences(segments
         for col in range(12):
             dq = [np.zeros(6), np.zeros(6)]
             dq[col // 6][col % 6] = h
-            Dp = c.measure([a.kinematics(q + d) for a, q, d in zip(arms, qs, dq)])[0][0].D
-            Dm = c.measure([a.kinematics(q - d) for a, q, d in zip(arms, qs, dq)])[0][0].D
+            Dp = reference_measure(c, [a.kinematics(q + d) for a, q, d in zip(arms, qs, dq)])[0][0].D
+            Dm = reference_measure(c, [a.kinematics(q - d) for a, q, d in zip(arms, qs, dq)])[0][0].D
             assert (Dp - Dm) / (2 * h) == pytest.approx(J[col], abs=1e-7)
 
 

@@ -31,6 +31,7 @@ from controller.dq import rotation_matrix
 from controller.primitives import Point, plane_from_frame, point_jacobian, segment_from_points
 
 from .chain import RandomChain, finite_difference
+from .reference_rows import measure as reference_measure
 
 ATOL = 1e-6
 RTOL = 1e-6
@@ -604,10 +605,10 @@ class Row(NamedTuple):
 
 
 def rows(c, kins):
-    """A constraint's rows from its readable ``measure`` (what the oracle assembles)."""
+    """A constraint's rows from its readable rows (``reference_rows``) (what the oracle assembles)."""
     D_safe, D_safe_dot = c.D_safe()
     out = []
-    for m, _ in c.measure(kins):
+    for m, _ in reference_measure(c, kins):
         if isinstance(m, PairDistance):
             out.append(Row(m.D, 0.0, D_safe, D_safe_dot, c.sign, {c.robots[0]: m.J1, c.robots[1]: m.J2}))
         else:
@@ -616,7 +617,7 @@ def rows(c, kins):
 
 
 def labels(c, kins):
-    return [label for _, label in c.measure(kins)]
+    return [label for _, label in reference_measure(c, kins)]
 
 
 def reference_row(zone, J, D, D_safe, zeta, D_safe_dot, eta=ETA):
@@ -839,8 +840,10 @@ def test_disabled_constraint_reports_enabled_false(chain):
 
 
 def fixed_tip(t, n=4, rng=None):
+    """A tip at t (and a shaft ending there, which the tip's rows do not read)."""
     rng = rng or np.random.default_rng(0)
-    return SimpleNamespace(tip=Point(np.asarray(t, dtype=float), rng.normal(size=(3, n))))
+    tip = Point(np.asarray(t, dtype=float), rng.normal(size=(3, n)))
+    return SimpleNamespace(tip=tip, shaft=segment_from_points(Point(tip.t + [0.0, 0.0, 0.1], tip.J_t), tip))
 
 
 def test_cuboid_tip_at_the_centre_is_half_extents_from_every_wall():
