@@ -13,6 +13,7 @@ import numpy as np
 import viser
 import viser.uplot as uplot
 
+from ..sim.kinds import KIND_OF
 from ..sim.snapshot import Snapshot
 from .world import constraint_margin
 
@@ -70,7 +71,8 @@ class Plots:
         labels = {
             "error": [f"{t} (mm)" for t in self.tools],
             "force": [f"{m} (N)" for m in self.masters],
-            "distance": [f"{cid} ({'mrad|mm' if kind == 'joint-limits' else 'mm'})" for cid, kind in self.constraints],
+            "distance": [f"{cid} ({'mrad|mm' if KIND_OF[kind].JOINT_SPACE else 'mm'})"
+                         for cid, kind in self.constraints],
         }
         titles = {"error": "Tracking error (mm)", "force": "Master force |Gamma| (N)",
                   "distance": "Distance to limit (mm)"}

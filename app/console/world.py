@@ -20,6 +20,7 @@ import viser
 
 from controller.dq import quaternion_from_matrix, rotation_matrix
 
+from ..sim.kinds import KIND_OF
 from ..sim.shapes import BoxEdges, PlaneQuad, Sphere, TipBall, ToolCapsule
 from ..sim.snapshot import ConstraintState
 from .robot import frame_from_z, set_pose
@@ -41,7 +42,7 @@ def constraint_margin(c: ConstraintState, zone: str) -> float | None:
     """Signed distance to the limit (m; < 0 violated) of one constraint state."""
     if c.distance is None:
         return None
-    if c.kind == "joint-limits":
+    if KIND_OF[c.kind].JOINT_SPACE:  # a joint margin
         return float(c.distance)
     return (c.safe_distance - c.distance) if zone == "safe" else (c.distance - c.safe_distance)
 

@@ -154,7 +154,7 @@ class TeleopEnv(gym.Env):
             s.set_params(beta=self.beta)
         if not self.safe:
             for c in self.scene.constraints:
-                if c.kind != "joint-limits" and c.enabled:
+                if not c.JOINT_SPACE and c.enabled:
                     s.set_constraint_enabled(c.id, False)
         self.driver.reset()
         tg = s.targets

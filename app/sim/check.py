@@ -17,8 +17,6 @@ from pathlib import Path
 import numpy as np
 from pydantic import ValidationError
 
-from controller import JointLimits
-
 from .errors import SceneError
 from .rig import Rig
 from .robot_spec import RobotSpec, build_robot
@@ -96,7 +94,7 @@ def _summarise(scene: Scene, rig: Rig, built: list, result: CheckResult) -> None
     for cs, b in zip(scene.constraints, built):
         i = scene.robot_index(cs.robots[0])
         rep = cs.report(b, rig.q_home[i], kins)
-        if isinstance(b, JointLimits):
+        if cs.JOINT_SPACE:
             out.append(f"constraint {cs.id!r} ({cs.kind}): smallest joint margin {rep.distance:.4g} (rad or m)")
         else:
             out.append(f"constraint {cs.id!r} ({cs.kind}, {cs.zone} zone): distance {_mm(rep.distance)}, "

@@ -2,9 +2,11 @@
 
 A kind declares, in one place, its scene name (``kind``), its scene keys (the pydantic
 fields), its cross-references into ``[world]`` (``check``), how it is built from the scene
-(``build``: a controller VFI, whose ``program_rows`` is its compiled row program, or joint
-limits), what it looks like (``shapes``, drawn by the console and the scene picture) and what
-it reports each step (``report``). ``KINDS`` lists them and ``ConstraintSpec`` is the
+(``build``: a controller VFI, a geometry of ``controller.constraints`` whose compiled kernel
+gives its rows and its report, or joint limits), what it looks like (``shapes``, drawn by the
+console and the scene picture), what it reports each step (``report``) and what it is
+(``JOINT_SPACE``: joint limits, bounds on q_dot reported as a joint margin, not a distance).
+``KINDS`` lists them, ``KIND_OF`` finds one by name and ``ConstraintSpec`` is the
 discriminated union the scene schema uses; adding a kind is one class here plus its tests.
 
 ``build``, ``shapes`` and ``report`` take the scene's ``Rig`` (``app.sim.rig``): the robots
@@ -66,6 +68,9 @@ class ConstraintKind(Strict):
 
     ROBOTS: ClassVar[int] = 1
     LIVE: ClassVar[dict[str, str]] = {"d_safe": "d_safe"}  # live key -> the scene key it sets
+    JOINT_SPACE: ClassVar[bool] = False
+    """True for a robot's joint limits: the QP's bounds on its q_dot (not VFI rows), reported
+    as the smallest margin to a limit (rad or m; < 0 outside), drawn as nothing."""
 
     def check(self, world: WorldSpec) -> None:
         """Raise ValueError("key: problem; allowed: ...") for a reference ``world`` lacks."""
@@ -328,6 +333,7 @@ class JointLimitsKind(ConstraintKind):
 
     kind: Literal["joint-limits"]
     LIVE: ClassVar[dict[str, str]] = {}
+    JOINT_SPACE: ClassVar[bool] = True
 
     def build(self, rig):
         r = rig.robots[self._index(rig)]
@@ -340,4 +346,6 @@ class JointLimitsKind(ConstraintKind):
 
 KINDS = (ShaftShaft, TipTip, TipPlane, EntrySphere, TipSphere, WorkspaceCuboid, JointLimitsKind)
 KIND_NAMES = tuple(k.model_fields["kind"].annotation.__args__[0] for k in KINDS)
+KIND_OF = dict(zip(KIND_NAMES, KINDS))
+"""The kind class of each scene name."""
 ConstraintSpec = Annotated[Union[KINDS], Field(discriminator="kind")]  # noqa: UP007 - a tuple of classes

@@ -256,7 +256,7 @@ class Session(Driving, CommandMethods):
     def _set_limits(self) -> None:
         limits = [None] * len(self.robots)
         for cs in self.scene.constraints:
-            if cs.kind == "joint-limits" and self.enabled[cs.id]:
+            if cs.JOINT_SPACE and self.enabled[cs.id]:
                 limits[self.scene.robot_index(cs.robots[0])] = self.built[cs.id]
         self.qp.limits = limits
 

@@ -112,3 +112,8 @@ def test_a_tip_sphere_needs_a_radius(dvrk_dict):
                                     center=[0.0, 0.0, 0.05], d_safe=0.0), "s.toml")
     msg = str(info.value)
     assert "constraints[7].d_safe" in msg and "radius > 0" in msg
+
+
+def test_only_the_joint_limits_kind_is_joint_space():
+    assert [k.model_fields["kind"].annotation.__args__[0] for k in KINDS if k.JOINT_SPACE] == ["joint-limits"]
+
