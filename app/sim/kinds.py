@@ -30,13 +30,14 @@ from typing import Annotated, Any, ClassVar, Literal, Union
 import numpy as np
 from pydantic import Field, StrictBool, ValidationError, field_validator
 
-from controller import (
+from controller.constraints import (
     ConstraintReport,
     Cuboid,
     JointLimits,
     LineToPoint,
     PointToPlane,
     PointToPoint,
+    ShaftToPoint,
     ShaftToShaft,
     TipToTip,
 )
@@ -139,6 +140,15 @@ def _reference(key: str, value: str | None, known: list[str], kind: str) -> None
         raise ValueError(f"{key}: unknown {what} {value!r}; allowed: {', '.join(known) or '(none)'}")
 
 
+def _check_wrist(cs: ConstraintKind, rig, i: int, segment: str, key: str) -> None:
+    """SceneError when constraint ``cs`` names the wrist of robot i, which has none."""
+    if segment == "wrist" and rig.wrist_length(i) < 1e-3:
+        k = [c.id for c in rig.scene.constraints].index(cs.id)
+        raise SceneError(problem_line(rig.source, f"constraints[{k}].{key}", f"robot {rig.robots[i].name!r} "
+                                      f"has no wrist beyond its shaft (its shaft ends at the tool tip); use "
+                                      f"'shaft' for it"))
+
+
 class ShaftShaft(ConstraintKind):
     """Two tool segments apart (segment-segment distance, restricted): ``segments`` names the
     shaft (a -> b) or the wrist (b -> tip) of each robot; d_safe is the radii plus a margin."""
@@ -157,11 +167,7 @@ class ShaftShaft(ConstraintKind):
     def build(self, rig):
         idx = [self._index(rig, 0), self._index(rig, 1)]
         for i, seg in zip(idx, self.segments):
-            if seg == "wrist" and rig.wrist_length(i) < 1e-3:
-                k = [c.id for c in rig.scene.constraints].index(self.id)
-                raise SceneError(problem_line(rig.source, f"constraints[{k}].segments", f"robot {rig.robots[i].name!r} "
-                                              f"has no wrist beyond its shaft (its shaft ends at the tool tip); use "
-                                              f"'shaft' for it"))
+            _check_wrist(self, rig, i, seg, "segments")
         return ShaftToShaft(self.id, idx[0], idx[1], self.d_safe, enabled=self.enabled, segments=tuple(self.segments))
 
     def shapes(self, rig):
@@ -285,6 +291,23 @@ class TipSphere(_SphereKind):
                             self.enabled)
 
 
+class ShaftPoint(_SphereKind):
+    """A tool segment (``segment``: the shaft a -> b, or the wrist b -> tip) kept at least
+    d_safe (the drawn sphere's radius) from a point ``center``, e.g. an artery or a nerve
+    modelled as a point (squared segment-point distance, restricted: the paper's eq. 4). The
+    segment ends where the tool does, so a point beyond the tip is kept from the tip."""
+
+    kind: Literal["shaft-point"]
+    center: Vec3
+    segment: Literal["shaft", "wrist"] = "shaft"
+
+    def build(self, rig):
+        i = self._index(rig)
+        _check_wrist(self, rig, i, self.segment, "segment")
+        return ShaftToPoint(self.id, i, self._center(rig.scene.world), self.d_safe, self.zone, self.enabled,
+                            self.segment)
+
+
 class WorkspaceCuboid(ConstraintKind):
     """The tool tip inside a box of ``[world.boxes]``: six restricted point-plane rows."""
 
@@ -344,7 +367,7 @@ class JointLimitsKind(ConstraintKind):
         return ConstraintReport(self.id, self.enabled, margin, 0.0, max(0.0, -margin), "joint")
 
 
-KINDS = (ShaftShaft, TipTip, TipPlane, EntrySphere, TipSphere, WorkspaceCuboid, JointLimitsKind)
+KINDS = (ShaftShaft, TipTip, TipPlane, EntrySphere, TipSphere, ShaftPoint, WorkspaceCuboid, JointLimitsKind)
 KIND_NAMES = tuple(k.model_fields["kind"].annotation.__args__[0] for k in KINDS)
 KIND_OF = dict(zip(KIND_NAMES, KINDS))
 """The kind class of each scene name."""

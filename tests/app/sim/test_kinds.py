@@ -21,6 +21,7 @@ from app.sim.scene import SCENES_DIR, parse_scene
 from app.sim.session import Session
 from app.sim.shapes import Sphere
 from controller import PointToPoint
+from controller.constraints import ShaftToPoint
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -117,3 +118,39 @@ def test_a_tip_sphere_needs_a_radius(dvrk_dict):
 def test_only_the_joint_limits_kind_is_joint_space():
     assert [k.model_fields["kind"].annotation.__args__[0] for k in KINDS if k.JOINT_SPACE] == ["joint-limits"]
 
+
+def _segment_distance(a, b, p) -> float:
+    s = float(np.clip((p - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0))
+    return float(np.linalg.norm(a + s * (b - a) - p))
+
+
+def test_a_shaft_point_keeps_the_shaft_off_an_artery_while_the_master_pushes_through_it(dvrk_dict):
+    """The new geometry, added as one class of the table and one of ``controller.constraints``:
+    parsed, built, held in closed loop, reported from the compiled rows, drawn as a sphere."""
+    k = Session(parse_scene(dvrk_dict)).kins[0]
+    a, b = k.shaft.a.t, k.shaft.b.t
+    center, r = a + 0.9 * (b - a) + [0.012, 0.0, 0.0], 0.004  # 12 mm ahead (+x) of the left shaft, near its end
+    scene = parse_scene(with_constraint(dvrk_dict, id="artery", kind="shaft-point", robots=["psm_left"],
+                                        center=center.tolist(), d_safe=r), "s.toml")
+    s = Session(scene)
+    assert isinstance(s.built["artery"], ShaftToPoint) and s.built["artery"] in s.qp.constraints
+    closest = []
+    _push_through(s, 0.04, each=lambda s: closest.append(_segment_distance(s.kins[0].shaft.a.t,
+                                                                           s.kins[0].shaft.b.t, center)))
+    assert min(closest) >= r - 1e-6  # held outside (eq. 4)
+    assert min(closest) < r + 5e-4  # and pushed against it
+    rep = s.snapshot().constraint("artery")
+    assert rep.kind == "shaft-point" and rep.enabled and rep.safe_distance == r and rep.violation <= 1e-6
+    assert rep.distance == pytest.approx(closest[-1], abs=1e-12)
+    assert rep.detail in ("line-point", "point-point")
+    assert Rig(scene).shapes["artery"] == (Sphere(tuple(center.tolist()), r),)
+    s.set_constraint_geometry("artery", center=(center + [0.0, 0.05, 0.0]).tolist())
+    assert np.allclose(s.built["artery"].p, center + [0.0, 0.05, 0.0])
+
+
+def test_a_shaft_point_names_a_bad_segment_s_key(dvrk_dict):
+    d = with_constraint(dvrk_dict, id="artery", kind="shaft-point", robots=["psm_left"], center=[0.0, 0.0, 0.05],
+                        d_safe=0.004, segment="elbow")
+    with pytest.raises(SceneError) as info:
+        parse_scene(d, "s.toml")
+    assert "constraints[7].segment" in str(info.value)
