@@ -371,8 +371,8 @@ class _RecordingScene(_NullScene):
 
 
 def test_every_constraint_kind_of_a_scene_is_drawn_from_its_shapes():
-    """Each kind of the table draws through the shape drawings alone (tip-tip and tip-sphere
-    have no drawing code of their own)."""
+    """Each kind of the table draws through the shape drawings alone (tip-tip, tip-sphere and
+    shaft-point have no drawing code of their own)."""
     import copy
 
     from app.console.world import ConstraintVisuals
@@ -384,6 +384,7 @@ def test_every_constraint_kind_of_a_scene_is_drawn_from_its_shapes():
     d["constraints"] += [
         {"id": "tips", "kind": "tip-tip", "robots": ["psm_left", "psm_right"], "d_safe": 0.01},
         {"id": "organ", "kind": "tip-sphere", "robots": ["psm_left"], "center": [0.0, 0.0, 0.02], "d_safe": 0.005},
+        {"id": "artery", "kind": "shaft-point", "robots": ["psm_right"], "center": [0.0, 0.02, 0.05], "d_safe": 0.004},
     ]
     d["world"]["boxes"] = {"box": {"center": [0.0, 0.0, 0.05], "half_extents": [0.05, 0.05, 0.05]}}
     d["world"]["entry_points"] = {"port": [0.0, 0.0, 0.1]}
@@ -398,6 +399,7 @@ def test_every_constraint_kind_of_a_scene_is_drawn_from_its_shapes():
     assert kinds["shaft_shaft"] == ["mesh", "mesh"] and kinds["tips"] == ["sphere", "sphere"]
     assert kinds["left_tip_board"] == ["arrows", "mesh"] and kinds["organ"] == ["sphere"]
     assert kinds["cube"] == ["lines"] and kinds["port"] == ["sphere"] and kinds["left_joint_limits"] == []
+    assert kinds["artery"] == ["sphere"]
     # the shapes that follow a robot are posed from its state
     tips = [np.array([0.01, 0.0, 0.02]), np.array([-0.01, 0.0, 0.03])]
 
