@@ -7,50 +7,26 @@ zeta collects the motion of workspace primitives that does not depend on q
 Point, line and line-line distances are *squared* (m^2) as in DQ Robotics;
 point-plane distances are *signed* and not squared (m).
 
-The building blocks are gradients of D with respect to the primitives' own
-parameters (t, l, m). A distance between a robot primitive and a workspace
-primitive chains the robot part with its Jacobian and the workspace part with its
-velocity (the residual). A distance between two robots' primitives chains each
-part with its own robot's Jacobian; the controller puts them side by side in one
-row of the centralized problem (eq. 1).
+This module holds the building blocks, compiled: gradients of D with respect to the
+primitives' own parameters (t, l, m), the closest features of two segments, and the
+Pluecker line of two moving points. A distance between a robot primitive and a workspace
+primitive chains the robot part with its Jacobian and the workspace part with its velocity
+(the residual); between two robots' primitives it chains each part with its own robot's
+Jacobian, side by side in one row of the centralized problem (eq. 1). Those chains are the
+row kernels of ``constraints`` (one per geometry); the same distances written readably on
+``primitives`` objects, with DQ Robotics' names, are the test oracle's
+(``tests/controller/reference_distances.py``).
 """
 
 from __future__ import annotations
-
-from typing import NamedTuple
 
 import numpy as np
 
 from ._jit import jit
 from .dq import Array
-from .primitives import Line, Plane, Point, Segment
 
 PARALLEL_TOLERANCE = 1e-12
 """Lines with ||l1 x l2||^2 below this are treated as parallel (sin^2 of the angle)."""
-
-_ZERO3 = np.zeros(3)
-
-
-class Distance(NamedTuple):
-    """D (m^2 or m), its Jacobian J (n,) and residual zeta: D_dot = J q_dot + zeta."""
-
-    D: float
-    J: Array
-    zeta: float
-
-
-class PairDistance(NamedTuple):
-    """A distance between primitives on two robots: D_dot = J1 q1_dot + J2 q2_dot.
-
-    ``feature`` names the closest features for segment pairs
-    ("line-line", "point-line", "line-point", "point-point").
-    """
-
-    D: float
-    J1: Array
-    J2: Array
-    feature: str = ""
-
 
 # --- gradients of the distance functions with respect to primitive parameters ---
 
@@ -122,92 +98,6 @@ def line_line_gradient(
     )
 
 
-def _line_chain(line: Line, g_l: Array, g_m: Array) -> Array:
-    return g_l @ line.J_l + g_m @ line.J_m
-
-
-# --- robot primitive against workspace primitive (DQ Robotics names) ---
-
-
-def point_to_point(point: Point, p: Array, p_dot: Array = _ZERO3) -> Distance:
-    """D = ||t - p||^2; J = 2 vec3(t - p)^T J_t; zeta = 2 <t - p, -p_dot>."""
-    D, g_t, g_p = point_point_gradient(point.t, p)
-    return Distance(D, g_t @ point.J_t, float(g_p @ p_dot))
-
-
-def point_to_line(
-    point: Point, l: Array, m: Array, l_dot: Array = _ZERO3, m_dot: Array = _ZERO3
-) -> Distance:
-    """Robot point t, workspace line l + eps m: D = ||t x l - m||^2.
-
-    J = 2 vec3(t x l - m)^T S(l)^T J_t;  zeta = 2 <t x l_dot - m_dot, t x l - m>.
-    """
-    D, g_t, g_l, g_m = point_line_gradient(point.t, l, m)
-    return Distance(D, g_t @ point.J_t, float(g_l @ l_dot + g_m @ m_dot))
-
-
-def line_to_point(line: Line, p: Array, p_dot: Array = _ZERO3) -> Distance:
-    """Robot line l + eps m, workspace point p (the entry sphere): D = ||p x l - m||^2.
-
-    J = 2 vec3(p x l - m)^T (S(p) J_l - J_m);  zeta = 2 <p_dot x l, p x l - m>.
-    """
-    D, g_p, g_l, g_m = point_line_gradient(p, line.l, line.m)
-    return Distance(D, _line_chain(line, g_l, g_m), float(g_p @ p_dot))
-
-
-def line_to_line(
-    line: Line, l2: Array, m2: Array, l2_dot: Array = _ZERO3, m2_dot: Array = _ZERO3
-) -> Distance:
-    """Robot line against a workspace line: squared distance of ``line_line_gradient``."""
-    D, g_l1, g_m1, g_l2, g_m2, _ = line_line_gradient(line.l, line.m, l2, m2)
-    return Distance(D, _line_chain(line, g_l1, g_m1), float(g_l2 @ l2_dot + g_m2 @ m2_dot))
-
-
-def point_to_plane(
-    point: Point, n: Array, d_pi: float, n_dot: Array = _ZERO3, d_pi_dot: float = 0.0
-) -> Distance:
-    """Signed distance d = <t, n> - d_pi from a robot point to a workspace plane.
-
-    J = vec3(n)^T J_t;  zeta = <t, n_dot> - d_pi_dot.
-    """
-    return Distance(
-        float(point.t @ n - d_pi), n @ point.J_t, float(point.t @ n_dot - d_pi_dot)
-    )
-
-
-def plane_to_point(plane: Plane, p: Array, p_dot: Array = _ZERO3) -> Distance:
-    """Signed distance d = <p, n> - d_pi from a robot plane to a workspace point p.
-
-    J = vec3(p)^T J_n - J_dpi;  zeta = <p_dot, n>.
-    """
-    return Distance(
-        float(p @ plane.n - plane.d_pi), p @ plane.J_n - plane.J_dpi, float(p_dot @ plane.n)
-    )
-
-
-# --- primitives on two robots ---
-
-
-def point_to_point_pair(p1: Point, p2: Point) -> PairDistance:
-    """D = ||t1 - t2||^2 between points on robots 1 and 2."""
-    D, g1, g2 = point_point_gradient(p1.t, p2.t)
-    return PairDistance(D, g1 @ p1.J_t, g2 @ p2.J_t, "point-point")
-
-
-def point_to_line_pair(point: Point, line: Line) -> PairDistance:
-    """D = ||t x l - m||^2, point on robot 1 and line on robot 2."""
-    D, g_t, g_l, g_m = point_line_gradient(point.t, line.l, line.m)
-    return PairDistance(D, g_t @ point.J_t, _line_chain(line, g_l, g_m), "point-line")
-
-
-def line_to_line_pair(line1: Line, line2: Line) -> PairDistance:
-    """Squared line-line distance, line on robot 1 and line on robot 2."""
-    D, g_l1, g_m1, g_l2, g_m2, _ = line_line_gradient(line1.l, line1.m, line2.l, line2.m)
-    return PairDistance(
-        D, _line_chain(line1, g_l1, g_m1), _line_chain(line2, g_l2, g_m2), "line-line"
-    )
-
-
 @jit
 def _clamp01(x):
     return min(max(x, 0.0), 1.0)
@@ -276,7 +166,14 @@ def _vecmat(g: Array, J: Array) -> Array:
 
 @jit
 def segment_pair_kernel(a1, Ja1, b1, Jb1, l1, m1, Jl1, Jm1, a2, Ja2, b2, Jb2, l2, m2, Jl2, Jm2, end_tolerance):
-    """(D, J1, J2, feature index into FEATURES) of ``segment_to_segment_pair``, compiled."""
+    """Squared distance of two segments (ends a, b, line l + eps m and their Jacobians) in
+    closest-feature form, and its Jacobians J1, J2 for each segment's robot.
+
+    The closest points are found on the finite segments (``closest_segment_parameters``); the
+    matching infinite-primitive form then gives D: both interior -> line-line; an end of one and
+    the interior of the other -> point-line; two ends -> point-point. Two coplanar segments that
+    do not touch so have a positive distance, where their lines would give 0. Returns (D, J1, J2,
+    feature index into FEATURES)."""
     s, u = closest_segment_parameters(a1, b1, a2, b2)
     end1 = s <= end_tolerance or s >= 1.0 - end_tolerance
     end2 = u <= end_tolerance or u >= 1.0 - end_tolerance
@@ -322,23 +219,3 @@ def line_from_points(a, Ja, b, Jb):
         Jm[1, j] = -(l[2] * y0 - l[0] * y2) + (a[2] * x0 - a[0] * x2)
         Jm[2, j] = -(l[0] * y1 - l[1] * y0) + (a[0] * x1 - a[1] * x0)
     return l, m, Jl, Jm
-
-
-def _segment_args(seg: Segment) -> tuple:
-    c = np.ascontiguousarray
-    return (seg.a.t, c(seg.a.J_t), seg.b.t, c(seg.b.J_t), seg.line.l, seg.line.m, c(seg.line.J_l), c(seg.line.J_m))
-
-
-def segment_to_segment_pair(
-    seg1: Segment, seg2: Segment, end_tolerance: float = 1e-9
-) -> PairDistance:
-    """Squared distance between two shaft segments on two robots, closest-feature form.
-
-    The closest points are found on the finite segments; then the matching
-    infinite-primitive form gives D and its Jacobians: both interior ->
-    line-line; an end of one and the interior of the other -> point-line;
-    two ends -> point-point. Two coplanar shafts that do not touch therefore
-    have a positive distance, where the infinite lines would give 0.
-    """
-    D, J1, J2, k = segment_pair_kernel(*_segment_args(seg1), *_segment_args(seg2), end_tolerance)
-    return PairDistance(D, J1, J2, FEATURES[k])

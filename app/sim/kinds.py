@@ -7,7 +7,8 @@ gives its rows and its report, or joint limits), what it looks like (``shapes``,
 console and the scene picture), what it reports each step (``report``) and what it is
 (``JOINT_SPACE``: joint limits, bounds on q_dot reported as a joint margin, not a distance).
 ``KINDS`` lists them, ``KIND_OF`` finds one by name and ``ConstraintSpec`` is the
-discriminated union the scene schema uses; adding a kind is one class here plus its tests.
+discriminated union the scene schema uses. Adding a kind is one class here (its scene keys,
+build and shapes) plus, for a new geometry, one in ``controller.constraints`` (its rows), and tests.
 
 ``build``, ``shapes`` and ``report`` take the scene's ``Rig`` (``app.sim.rig``): the robots
 placed at their bases, their home configurations and the scene.

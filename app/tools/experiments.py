@@ -28,12 +28,14 @@ from typing import Callable
 
 import numpy as np
 
-from controller.distances import segment_to_segment_pair
+from controller import ShaftToShaft
 
 from ..sim.recording import McapRecording
 from ..sim.scene import load_scene
 from ..sim.session import Session
 
+SHAFTS = ShaftToShaft("shafts", 0, 1, 0.0)
+"""The two tools' shaft segments, measured (by its compiled kernel), not a constraint of a session."""
 DVRK_SCENE = "dvrk_peg_transfer"
 INFANT_SCENE = "infant_peg_transfer"
 
@@ -171,7 +173,7 @@ def _probe_distance(scene, target: np.ndarray, steps: int = 300) -> float:
     m = s.masters["left"]
     s.set_master_pose("left", _master_for_slave_target(s, "left", target), m.wxyz)
     s.step(steps)
-    return math.sqrt(segment_to_segment_pair(s.kins[0].shaft, s.kins[1].shaft).D)
+    return math.sqrt(SHAFTS.measure(s.kins).D[0])
 
 
 def dvrk_waypoints(overlap: float = 0.010) -> tuple[list[np.ndarray], float]:
@@ -226,7 +228,7 @@ def run_dvrk_beta(betas=(0.5, 0.99, 0.01), out: Path | None = None, speed: float
             sn_left, sn_right = s.kins[0].tip.t, s.kins[1].tip.t
             e_l = float(np.linalg.norm(sn_left - s.targets[0].t_d))
             e_r = float(np.linalg.norm(sn_right - s.targets[1].t_d))
-            d = math.sqrt(segment_to_segment_pair(s.kins[0].shaft, s.kins[1].shaft).D)
+            d = math.sqrt(SHAFTS.measure(s.kins).D[0])
             trace.add([s.t, *sn_left, *sn_right, e_l, e_r, float(np.linalg.norm(s.masters["left"].force)), d])
 
         bar = Progress(path_steps(s, {"left": path}, speed, hold), f"dvrk-beta beta={b}")

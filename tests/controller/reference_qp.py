@@ -16,10 +16,10 @@ from typing import NamedTuple
 import daqp
 import numpy as np
 
-from controller.distances import PairDistance
 from controller.dq import C4, conj, haminus4, qmul
 from controller.qp import HESSIAN_REGULARIZATION
 
+from .reference_distances import PairDistance
 from .reference_rows import measure as reference_measure
 
 INF = 1e30

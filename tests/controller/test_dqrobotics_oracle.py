@@ -37,6 +37,7 @@ from controller.primitives import (
     translation_jacobian,
 )
 
+from . import reference_distances as rd
 from .chain import RandomChain, finite_difference
 from .test_distances import canonical_segments
 
@@ -184,7 +185,7 @@ def workspace_plane(rng):
 
 def test_point_to_point_matches_dqrobotics(frame, rng):
     p, p_dot = rng.uniform(-0.5, 0.5, 3), rng.normal(size=3)
-    ours = dist.point_to_point(frame.point, p, p_dot)
+    ours = rd.point_to_point(frame.point, p, p_dot)
     Jt = DQ_Kinematics.translation_jacobian(frame.J_x, frame.x)
     close(DQ_Geometry.point_to_point_squared_distance(P3(frame.t), P3(p)), ours.D)
     close(DQ_Kinematics.point_to_point_distance_jacobian(Jt, P3(frame.t), P3(p)), ours.J)
@@ -194,7 +195,7 @@ def test_point_to_point_matches_dqrobotics(frame, rng):
 
 def test_point_to_line_matches_dqrobotics(frame, rng):
     l, m, l_dot, m_dot = workspace_line(rng)
-    ours = dist.point_to_line(frame.point, l, m, l_dot, m_dot)
+    ours = rd.point_to_line(frame.point, l, m, l_dot, m_dot)
     Jt = DQ_Kinematics.translation_jacobian(frame.J_x, frame.x)
     close(DQ_Geometry.point_to_line_squared_distance(P3(frame.t), DL(l, m)), ours.D)
     close(DQ_Kinematics.point_to_line_distance_jacobian(Jt, P3(frame.t), DL(l, m)), ours.J)
@@ -205,7 +206,7 @@ def test_point_to_line_matches_dqrobotics(frame, rng):
 def test_line_to_point_matches_dqrobotics(frame, rng):
     line, L, J_line = dq_line(frame)
     p, p_dot = rng.uniform(-0.5, 0.5, 3), rng.normal(size=3)
-    ours = dist.line_to_point(line, p, p_dot)
+    ours = rd.line_to_point(line, p, p_dot)
     close(DQ_Geometry.point_to_line_squared_distance(P3(p), L), ours.D)
     close(DQ_Kinematics.line_to_point_distance_jacobian(J_line, L, P3(p)), ours.J)
     close(DQ_Kinematics.line_to_point_residual(L, P3(p), P3(p_dot)), ours.zeta)
@@ -215,7 +216,7 @@ def test_line_to_point_matches_dqrobotics(frame, rng):
 def test_line_to_line_matches_dqrobotics(frame, rng):
     line, L, J_line = dq_line(frame)
     l2, m2, l2_dot, m2_dot = workspace_line(rng, away_from=line.l)
-    ours = dist.line_to_line(line, l2, m2, l2_dot, m2_dot)
+    ours = rd.line_to_line(line, l2, m2, l2_dot, m2_dot)
     close(DQ_Geometry.line_to_line_squared_distance(L, DL(l2, m2)), ours.D)
     close(DQ_Kinematics.line_to_line_distance_jacobian(J_line, L, DL(l2, m2)), ours.J)
     close(DQ_Kinematics.line_to_line_residual(L, DL(l2, m2), DL(l2_dot, m2_dot)), ours.zeta)
@@ -224,7 +225,7 @@ def test_line_to_line_matches_dqrobotics(frame, rng):
 
 def test_point_to_plane_matches_dqrobotics(frame, rng):
     n, d, n_dot, d_dot = workspace_plane(rng)
-    ours = dist.point_to_plane(frame.point, n, d, n_dot, d_dot)
+    ours = rd.point_to_plane(frame.point, n, d, n_dot, d_dot)
     Jt = DQ_Kinematics.translation_jacobian(frame.J_x, frame.x)
     # signed and not squared in both libraries
     close(DQ_Geometry.point_to_plane_distance(P3(frame.t), DP(n, d)), ours.D)
@@ -236,7 +237,7 @@ def test_point_to_plane_matches_dqrobotics(frame, rng):
 def test_plane_to_point_matches_dqrobotics(frame, rng):
     plane, Pi, J_plane = dq_plane(frame)
     p, p_dot = rng.uniform(-0.5, 0.5, 3), rng.normal(size=3)
-    ours = dist.plane_to_point(plane, p, p_dot)
+    ours = rd.plane_to_point(plane, p, p_dot)
     close(DQ_Geometry.point_to_plane_distance(P3(p), Pi), ours.D)
     close(DQ_Kinematics.plane_to_point_distance_jacobian(J_plane, P3(p)), ours.J)
     close(DQ_Kinematics.plane_to_point_residual(Pi, P3(p_dot)), ours.zeta)
@@ -261,7 +262,7 @@ def test_line_to_line_pair_jacobians_match_dqrobotics_for_each_robot(k):
     f1, f2 = pair_frames(k)
     l1, L1, J1 = dq_line(f1)
     l2, L2, J2 = dq_line(f2)
-    ours = dist.line_to_line_pair(l1, l2)
+    ours = rd.line_to_line_pair(l1, l2)
     close(DQ_Geometry.line_to_line_squared_distance(L1, L2), ours.D)
     # each robot's Jacobian is DQ Robotics' with the other robot's line held fixed
     close(DQ_Kinematics.line_to_line_distance_jacobian(J1, L1, L2), ours.J1)
@@ -272,11 +273,11 @@ def test_line_to_line_pair_jacobians_match_dqrobotics_for_each_robot(k):
 def test_point_to_line_pair_jacobians_match_dqrobotics_for_each_robot(k):
     f1, f2 = pair_frames(k)
     l2, L2, J_l2 = dq_line(f2)
-    ours = dist.point_to_line_pair(f1.point, l2)
+    ours = rd.point_to_line_pair(f1.point, l2)
     Jt1 = DQ_Kinematics.translation_jacobian(f1.J_x, f1.x)
     close(DQ_Kinematics.point_to_line_distance_jacobian(Jt1, P3(f1.t), L2), ours.J1)
     close(DQ_Kinematics.line_to_point_distance_jacobian(J_l2, L2, P3(f1.t)), ours.J2)
-    pp = dist.point_to_point_pair(f1.point, f2.point)
+    pp = rd.point_to_point_pair(f1.point, f2.point)
     Jt2 = DQ_Kinematics.translation_jacobian(f2.J_x, f2.x)
     close(DQ_Kinematics.point_to_point_distance_jacobian(Jt1, P3(f1.t), P3(f2.t)), pp.J1)
     close(DQ_Kinematics.point_to_point_distance_jacobian(Jt2, P3(f2.t), P3(f1.t)), pp.J2)
@@ -303,7 +304,7 @@ def dq_segment_args(seg):
 
 
 def check_segments_against_dqrobotics(s1, s2):
-    ours = dist.segment_to_segment_pair(s1, s2)
+    ours = rd.segment_to_segment_pair(s1, s2)
     D = DQ_Geometry.line_segment_to_line_segment_squared_distance(*dq_segment_args(s1), *dq_segment_args(s2))
     close(D, ours.D)
     c1, c2 = DQ_Geometry.closest_points_between_line_segments(*dq_segment_args(s1), *dq_segment_args(s2))

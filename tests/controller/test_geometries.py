@@ -26,8 +26,8 @@ from controller.constraints import (
     ShaftToShaft,
     TipToTip,
 )
-from controller.distances import Distance
 
+from .reference_distances import Distance
 from .reference_rows import measure as reference_measure
 from .test_compiled import psm_pair
 

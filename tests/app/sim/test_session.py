@@ -16,7 +16,7 @@ from app.sim.errors import InputError
 from app.sim.recording import replay, save_recording, start_recording
 from app.sim.scene import SCENES_DIR, load_scene, parse_scene
 from app.sim.session import Session
-from controller import distances as dist
+from tests.controller import reference_distances as rd
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -77,7 +77,7 @@ def _script(s: Session, chunks: int = 40, per_chunk: int = 25) -> None:
 
 def _true_shaft_distance(s: Session) -> float:
     """Shaft-shaft distance (m) at the session's current kinematics, measured independently."""
-    return math.sqrt(dist.segment_to_segment_pair(s.kins[0].shaft, s.kins[1].shaft).D)
+    return math.sqrt(rd.segment_to_segment_pair(s.kins[0].shaft, s.kins[1].shaft).D)
 
 
 def _push_left_into_right(s: Session, steps: int = 1200, dx: float = 0.14, chunk: int = 20, each=None) -> None:
