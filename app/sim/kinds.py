@@ -2,10 +2,13 @@
 
 A kind declares, in one place, its scene name (``kind``), its scene keys (the pydantic
 fields), its cross-references into ``[world]`` (``check``), how it is built from the scene
-(``build``: a controller VFI, whose ``program_rows`` is its compiled row program, or joint
-limits), what it looks like (``shapes``, drawn by the console and the scene picture) and what
-it reports each step (``report``). ``KINDS`` lists them and ``ConstraintSpec`` is the
-discriminated union the scene schema uses; adding a kind is one class here plus its tests.
+(``build``: a controller VFI, a geometry of ``controller.constraints`` whose compiled kernel
+gives its rows and its report, or joint limits), what it looks like (``shapes``, drawn by the
+console and the scene picture), what it reports each step (``report``) and what it is
+(``JOINT_SPACE``: joint limits, bounds on q_dot reported as a joint margin, not a distance).
+``KINDS`` lists them, ``KIND_OF`` finds one by name and ``ConstraintSpec`` is the
+discriminated union the scene schema uses. Adding a kind is one class here (its scene keys,
+build and shapes) plus, for a new geometry, one in ``controller.constraints`` (its rows), and tests.
 
 ``build``, ``shapes`` and ``report`` take the scene's ``Rig`` (``app.sim.rig``): the robots
 placed at their bases, their home configurations and the scene.
@@ -28,13 +31,14 @@ from typing import Annotated, Any, ClassVar, Literal, Union
 import numpy as np
 from pydantic import Field, StrictBool, ValidationError, field_validator
 
-from controller import (
+from controller.constraints import (
     ConstraintReport,
     Cuboid,
     JointLimits,
     LineToPoint,
     PointToPlane,
     PointToPoint,
+    ShaftToPoint,
     ShaftToShaft,
     TipToTip,
 )
@@ -66,6 +70,9 @@ class ConstraintKind(Strict):
 
     ROBOTS: ClassVar[int] = 1
     LIVE: ClassVar[dict[str, str]] = {"d_safe": "d_safe"}  # live key -> the scene key it sets
+    JOINT_SPACE: ClassVar[bool] = False
+    """True for a robot's joint limits: the QP's bounds on its q_dot (not VFI rows), reported
+    as the smallest margin to a limit (rad or m; < 0 outside), drawn as nothing."""
 
     def check(self, world: WorldSpec) -> None:
         """Raise ValueError("key: problem; allowed: ...") for a reference ``world`` lacks."""
@@ -134,6 +141,15 @@ def _reference(key: str, value: str | None, known: list[str], kind: str) -> None
         raise ValueError(f"{key}: unknown {what} {value!r}; allowed: {', '.join(known) or '(none)'}")
 
 
+def _check_wrist(cs: ConstraintKind, rig, i: int, segment: str, key: str) -> None:
+    """SceneError when constraint ``cs`` names the wrist of robot i, which has none."""
+    if segment == "wrist" and rig.wrist_length(i) < 1e-3:
+        k = [c.id for c in rig.scene.constraints].index(cs.id)
+        raise SceneError(problem_line(rig.source, f"constraints[{k}].{key}", f"robot {rig.robots[i].name!r} "
+                                      f"has no wrist beyond its shaft (its shaft ends at the tool tip); use "
+                                      f"'shaft' for it"))
+
+
 class ShaftShaft(ConstraintKind):
     """Two tool segments apart (segment-segment distance, restricted): ``segments`` names the
     shaft (a -> b) or the wrist (b -> tip) of each robot; d_safe is the radii plus a margin."""
@@ -152,11 +168,7 @@ class ShaftShaft(ConstraintKind):
     def build(self, rig):
         idx = [self._index(rig, 0), self._index(rig, 1)]
         for i, seg in zip(idx, self.segments):
-            if seg == "wrist" and rig.wrist_length(i) < 1e-3:
-                k = [c.id for c in rig.scene.constraints].index(self.id)
-                raise SceneError(problem_line(rig.source, f"constraints[{k}].segments", f"robot {rig.robots[i].name!r} "
-                                              f"has no wrist beyond its shaft (its shaft ends at the tool tip); use "
-                                              f"'shaft' for it"))
+            _check_wrist(self, rig, i, seg, "segments")
         return ShaftToShaft(self.id, idx[0], idx[1], self.d_safe, enabled=self.enabled, segments=tuple(self.segments))
 
     def shapes(self, rig):
@@ -280,6 +292,23 @@ class TipSphere(_SphereKind):
                             self.enabled)
 
 
+class ShaftPoint(_SphereKind):
+    """A tool segment (``segment``: the shaft a -> b, or the wrist b -> tip) kept at least
+    d_safe (the drawn sphere's radius) from a point ``center``, e.g. an artery or a nerve
+    modelled as a point (squared segment-point distance, restricted: the paper's eq. 4). The
+    segment ends where the tool does, so a point beyond the tip is kept from the tip."""
+
+    kind: Literal["shaft-point"]
+    center: Vec3
+    segment: Literal["shaft", "wrist"] = "shaft"
+
+    def build(self, rig):
+        i = self._index(rig)
+        _check_wrist(self, rig, i, self.segment, "segment")
+        return ShaftToPoint(self.id, i, self._center(rig.scene.world), self.d_safe, self.zone, self.enabled,
+                            self.segment)
+
+
 class WorkspaceCuboid(ConstraintKind):
     """The tool tip inside a box of ``[world.boxes]``: six restricted point-plane rows."""
 
@@ -328,6 +357,7 @@ class JointLimitsKind(ConstraintKind):
 
     kind: Literal["joint-limits"]
     LIVE: ClassVar[dict[str, str]] = {}
+    JOINT_SPACE: ClassVar[bool] = True
 
     def build(self, rig):
         r = rig.robots[self._index(rig)]
@@ -338,6 +368,8 @@ class JointLimitsKind(ConstraintKind):
         return ConstraintReport(self.id, self.enabled, margin, 0.0, max(0.0, -margin), "joint")
 
 
-KINDS = (ShaftShaft, TipTip, TipPlane, EntrySphere, TipSphere, WorkspaceCuboid, JointLimitsKind)
+KINDS = (ShaftShaft, TipTip, TipPlane, EntrySphere, TipSphere, ShaftPoint, WorkspaceCuboid, JointLimitsKind)
 KIND_NAMES = tuple(k.model_fields["kind"].annotation.__args__[0] for k in KINDS)
+KIND_OF = dict(zip(KIND_NAMES, KINDS))
+"""The kind class of each scene name."""
 ConstraintSpec = Annotated[Union[KINDS], Field(discriminator="kind")]  # noqa: UP007 - a tuple of classes
