@@ -1,6 +1,6 @@
 """Compiled assembly of Problem (6): objective blocks, joint bounds, VFI rows.
 
-Each kernel writes into buffers it is given (``workspace``). The math is the one
+Each kernel writes into buffers it is given (``step_buffers``). The math is the one
 documented in ``tasks`` (objective), ``constraints`` (eqs. 4, 5 and the
 joint-limit dampers) and ``qp`` (the discretization feedback).
 """

@@ -1,10 +1,10 @@
 """Problem (6) assembled, solved and booked in compiled calls.
 
-Inputs of every entry point (the tables are named in ``layout``, the workspace
-segments in ``workspace``):
+Inputs of every entry point (the tables are named in ``layout``, the step buffer
+segments in ``step_buffers``):
 
     out       fresh output (``out_size``): q_dot, q_next, t_tilde, r_tilde, D, feature
-    ws        the QP's workspace array (its problem, and the discretization feedback)
+    ws        the QP's step buffer (its problem, and the discretization feedback)
     q         (N,) joint positions; targets (7 p,): t_d (3), r_d (4) of each robot
     blocks    the robots' kinematics blocks, concatenated
     robots    robot table; gains: robot gains; joints: joint table
@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import workspace as wsp
+from . import step_buffers as wsp
 from ._jit import jit
 from .assembly import all_finite, joint_bounds_into, predictions_into, robot_objective_into, vfi_inequalities_into
 from .constraints import measure_rows
@@ -54,7 +54,7 @@ from .layout import (
     TIP_T,
 )
 from .rows import robot_block
-from .workspace import fill, segment
+from .step_buffers import fill, segment
 
 
 def out_size(N: int, m: int, p: int) -> int:
@@ -75,7 +75,7 @@ def out_views(dofs: list[int], m: int) -> tuple:
 
 @jit
 def _problem(ws, N, m):
-    """(H, f, W, w, lb, ub) views of the workspace."""
+    """(H, f, W, w, lb, ub) views of the step buffer."""
     bl, bu = segment(ws, wsp.BL), segment(ws, wsp.BU)
     return (segment(ws, wsp.H).reshape(N, N), segment(ws, wsp.F), segment(ws, wsp.W).reshape(m, N),
             bu[N:], bl[:N], bu[:N])
@@ -207,7 +207,7 @@ def step_gi(out, ws, q, targets, blocks, robots, gains, joints, kinds, rows, set
 @jit
 def assemble_step(out, ws, q, targets, blocks, robots, gains, joints, kinds, rows, settings, predict):
     """``assemble`` for a solver called from Python; False for non-finite data (then out
-    holds x = 0). The solver writes its solution into the workspace's X, then ``finish_step``."""
+    holds x = 0). The solver writes its solution into the step buffer's X, then ``finish_step``."""
     if assemble(ws, q, targets, blocks, robots, gains, joints, kinds, rows, settings, predict):
         return True
     hold(out, ws, q, settings[DT])
@@ -216,5 +216,5 @@ def assemble_step(out, ws, q, targets, blocks, robots, gains, joints, kinds, row
 
 @jit
 def finish_step(out, ws, q, dt, remember):
-    """``finish`` with the workspace's X as the solution."""
+    """``finish`` with the step buffer's X as the solution."""
     finish(out, ws, q, segment(ws, wsp.X), dt, remember)

@@ -28,11 +28,11 @@ import ctypes
 
 import numpy as np
 
-from . import workspace as wsp
+from . import step_buffers as wsp
 from ._jit import jit
 from .compiled import assemble, finish, hold
 from .layout import DT
-from .workspace import fill, segment
+from .step_buffers import fill, segment
 
 PRIMAL_TOL = 1e-10
 """DAQP's primal feasibility tolerance (its default is 1e-6): rows hold to 1e-10 of their bound."""

@@ -59,7 +59,7 @@ from .layout import (
 )
 from .solvers import INF as SOLVER_INF
 from .solvers import Backend, make_backend
-from .workspace import Workspace
+from .step_buffers import StepBuffers
 
 HESSIAN_REGULARIZATION = 1e-9
 """Added to the Hessian diagonal so it is positive definite even for a weight of 0."""
@@ -126,7 +126,7 @@ GI, DAQP, PYTHON = 0, 1, 2
 
 class Prepared(NamedTuple):
     """The arrays of one compiled step besides q, targets and blocks (``TeleopQP.prepare``):
-    the program and its tables, the workspace ``ws`` and DAQP's ``structs``, gains, settings,
+    the program and its tables, the step buffer ``ws`` and DAQP's ``structs``, gains, settings,
     whether the rows' predictions may be used and kept, and the ``backend``."""
 
     program: program.Program
@@ -209,7 +209,7 @@ class TeleopQP:
         self._settings_key: tuple | None = None
         self._settings = np.zeros(SETTINGS)
         self._gains = np.zeros((p, GAIN_COLS))
-        self._ws: Workspace | None = None
+        self._ws: StepBuffers | None = None
         self._structs = np.zeros(0, dtype=np.int64)  # DAQP's C structs (daqp_native)
         self._layout: tuple | None = None  # the rows of the last step, (id, rows) per enabled constraint
 
@@ -239,7 +239,7 @@ class TeleopQP:
         if st is None:
             return
         self._layout = tuple((cid, k) for cid, k in st["layout"])
-        ws = self._workspace(len(st["pred"]))
+        ws = self._buffers(len(st["pred"]))
         ws.pred[:], ws.bound[:] = st["pred"], st["bound"]
         if st["q_next"] is not None:
             ws.q_next[:] = st["q_next"][0]
@@ -258,10 +258,10 @@ class TeleopQP:
             return np.zeros(0, dtype=bool)
         return ws.w - ws.W @ ws.x <= tol
 
-    def _workspace(self, m: int) -> Workspace:
+    def _buffers(self, m: int) -> StepBuffers:
         """The step's buffers for m VFI rows (kept while m stays the same)."""
         if self._ws is None or self._ws.m != m:
-            self._ws = Workspace(self.N, m, len(self.dofs))
+            self._ws = StepBuffers(self.N, m, len(self.dofs))
             self._structs = daqp_native.structs(self.N, m) if daqp_native.AVAILABLE else self._structs
         return self._ws
 
@@ -308,7 +308,7 @@ class TeleopQP:
         """What one compiled step reads besides q, targets and blocks (``Prepared``); the
         program and settings are rebuilt only when they changed. Call once per step."""
         prog = self._current_program()
-        ws = self._workspace(len(prog.kinds))
+        ws = self._buffers(len(prog.kinds))
         settings, gains = self._settings_for(prog)
         remember = self.discretization == "predictive"
         predict = remember and prog.layout == self._layout
@@ -339,7 +339,7 @@ class TeleopQP:
         else:
             finite, status, solve_time = compiled.assemble_step(out, pre.ws, *args), "solved", 0.0
             if finite:
-                sol = self._backend.solve_workspace(self._ws)
+                sol = self._backend.solve_buffers(self._ws)
                 self._ws.x[:] = 0.0 if sol.x is None else sol.x
                 compiled.finish_step(out, pre.ws, q_all, self.params.dt, pre.remember)
                 status, solve_time = sol.status, sol.solve_time
@@ -350,8 +350,8 @@ class TeleopQP:
         """Did a compiled step (``pre.backend`` GI or DAQP) with this outcome solve?"""
         return finite and (code == gi.SOLVED if pre.backend == GI else code >= 1)
 
-    def workspace_buffer(self) -> Array:
-        """The last step's workspace array (``workspace``; empty before the first step)."""
+    def step_buffer(self) -> Array:
+        """The last step's step buffer (``step_buffers``; empty before the first step)."""
         return np.zeros(0) if self._ws is None else self._ws.buf
 
     def out_size(self, pre: Prepared) -> int:

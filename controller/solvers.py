@@ -52,8 +52,8 @@ class Backend:
     def _solve(self, H, f, W, w, lb, ub) -> tuple[Array | None, str]:
         raise NotImplementedError
 
-    def solve_workspace(self, ws) -> Solution:
-        """Solve the problem held in a ``compiled.Workspace`` (H, f, W, w, lb, ub)."""
+    def solve_buffers(self, ws) -> Solution:
+        """Solve the problem held in a ``step_buffers.StepBuffers`` (H, f, W, w, lb, ub)."""
         return self.solve(ws.H, ws.f, ws.W, ws.w, ws.lb, ws.ub)
 
 
@@ -119,8 +119,8 @@ class DAQPBackend(Backend):
             return None, f"daqp: {EXITFLAGS.get(exitflag, f'exit flag {exitflag}')}"
         return np.asarray(x, dtype=float), "solved"
 
-    def solve_workspace(self, ws) -> Solution:
-        """The workspace already holds DAQP's stacked bounds bu = [ub; w], bl = [lb; -inf]."""
+    def solve_buffers(self, ws) -> Solution:
+        """The step buffer already holds DAQP's stacked bounds bu = [ub; w], bl = [lb; -inf]."""
         return self._timed(self._call, ws.H, ws.f, ws.W, ws.bu, ws.bl)
 
 

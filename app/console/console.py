@@ -79,7 +79,7 @@ class Console:
                  timeline: Any = None, device_link: Callable[[str], str] | None = None):
         self.read_only = read_only or timeline is not None
         self.recordings = None if self.read_only else recordings  # the session's (registry.SessionRecordings)
-        self.timeline = timeline  # a replay (runtime.playback.ReplayLoop, also the loop shown)
+        self.timeline = timeline  # a replay (recording.playback.ReplayLoop, also the loop shown)
         self.device_link = device_link
         self.render_hz, self.robot_hz = (WATCH_RENDER_HZ, WATCH_ROBOT_HZ) if self.read_only else (RENDER_HZ, ROBOT_HZ)
         self.gate = Gate(self.read_only)

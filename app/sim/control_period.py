@@ -26,11 +26,11 @@ import numpy as np
 
 from controller import layout as lay
 from controller import master_side as ms
-from controller import workspace as wsp
+from controller import step_buffers as wsp
 from controller.compiled import step_gi
 from controller.daqp_native import step_daqp
 from controller.qp import ACTIVE_TOL, GI
-from controller.workspace import segment
+from controller.step_buffers import segment
 from robots._kernel import _jit as jit
 from robots._kernel import robot_kinematics
 

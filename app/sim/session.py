@@ -458,7 +458,7 @@ class Session(Driving, CommandMethods):
         h, last = self._head, self._last
         if last is None and self._result is not None:  # a step from Python: its result's arrays
             res = self._result
-            step_out, ws, prog, ok = None, self.qp.workspace_buffer(), res.spans, res.ok
+            step_out, ws, prog, ok = None, self.qp.step_buffer(), res.spans, res.ok
             q_dot = np.concatenate(res.q_dot)
             D = res.D
         elif last is not None:

@@ -43,7 +43,7 @@ def sizes(N: int, m: int, p: int) -> tuple[int, ...]:
 
 @jit
 def segment(buf, k):
-    """Segment k of the workspace array ``buf`` (a view)."""
+    """Segment k of the step buffer ``buf`` (a view)."""
     return buf[int(buf[k]):int(buf[k + 1])]
 
 
@@ -54,8 +54,8 @@ def fill(a, v):
         a[i] = v
 
 
-class Workspace:
-    """The workspace array of one QP (``buf``) with its segments as named views.
+class StepBuffers:
+    """The step buffer of one QP (``buf``) with its segments as named views.
 
     ``m`` is the number of VFI rows it was made for; a QP makes a new one when m changes.
     """
