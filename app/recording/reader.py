@@ -3,7 +3,7 @@ input log and messages, with a clear error for a file that is not one.
 
 A complete file has a summary: channels, metadata and attachments are found through its
 indexes. A file whose writer was killed ends with the provisional end of its last flush
-(``mcap_writer``): complete but unindexed, read in order. A file cut anywhere else (a copy
+(``writer``): complete but unindexed, read in order. A file cut anywhere else (a copy
 that stopped, a kill during a write) is read in order with mcap's stream reader
 (``mcap.stream_reader.StreamReader``) up to its last complete record; ``truncated`` then
 says where it ended. Messages are always read in file order (the order of the steps).

@@ -8,7 +8,7 @@ magic bytes. The next flush writes its data over that end and a new end after it
 ``mcap.reader.make_reader`` reads (it falls back to reading the records in order) and that
 ends at the last flush: a process killed at any moment loses at most the data since then. A
 kill during the write itself can leave a partial chunk after the last complete one, which
-``mcap_reader`` (mcap's stream reader) reads up to. ``close`` writes the real summary and
+``reader`` (mcap's stream reader) reads up to. ``close`` writes the real summary and
 footer (indexed: seeking readers, Foxglove, ros2 bag).
 
 A write the disk refuses (ENOSPC, a quota) puts the previous end back and truncates the file
