@@ -177,7 +177,6 @@ def test_sigterm_stops_serve_cleanly_with_its_control_processes_and_shared_memor
     """As systemd or ``docker stop`` stop it: exit 0, every session closed (before, uvicorn's
     re-raised SIGTERM killed serve first: its period rings stayed in /dev/shm and Python warned
     of leaked shared memory)."""
-    shm_before = set(os.listdir("/dev/shm"))
     port = free_port()
     proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port)], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -186,7 +185,9 @@ def test_sigterm_stops_serve_cleanly_with_its_control_processes_and_shared_memor
         assert wait_for(lambda: "landing" in (proc.stdout.readline() or "landing"), timeout=120.0)
         assert httpx.get(f"http://127.0.0.1:{port}/api/sessions/default/state", timeout=30.0).status_code == 200
         children = psutil.Process(proc.pid).children(recursive=True)
-        assert set(os.listdir("/dev/shm")) - shm_before  # the session's period ring
+        ours = {os.path.basename(m.path) for m in psutil.Process(proc.pid).memory_maps()
+                if m.path.startswith("/dev/shm/")}  # the session's period ring, as serve maps it
+        assert ours
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=30)
     finally:
@@ -196,4 +197,4 @@ def test_sigterm_stops_serve_cleanly_with_its_control_processes_and_shared_memor
     assert "leaked" not in err and "Traceback" not in err, err
     gone, alive = psutil.wait_procs(children, timeout=10)
     assert not alive, f"left running after SIGTERM: {alive}"
-    assert set(os.listdir("/dev/shm")) <= shm_before
+    assert not ours & set(os.listdir("/dev/shm"))  # gone: unlinked at the exit
