@@ -31,8 +31,8 @@ import numpy as np
 from ..runtime.protocol import State
 from ..sim.commands import Command
 from ..sim.period import PeriodLayout
-from .channels import ChannelSet, keep_step
-from .events import EventLog, input_log
+from .channels import ChannelSet
+from .events import EventLog, input_log, record_block
 from .writer import DiskFull, RecordingWriter, end_metadata
 
 FLUSH_PERIOD = 0.5  # s: the file is complete on disk at least this often
@@ -190,12 +190,7 @@ class Encoder:
             self.backlog[0] = rest
         else:
             self.backlog.pop(0)
-        self.events.add(block)
-        steps = self.job.layout.field(block, "steps")[:, 0].astype(np.int64).tolist()
-        kept = np.array([keep_step(s, self.job.dt, self.job.rate_hz) for s in steps], dtype=bool)
-        if kept.any():
-            self.writer.write_rows(block[kept])
-        self.written_step = steps[-1]
+        self.written_step = record_block(block, self.events, self.writer, self.job.dt, self.job.rate_hz)
 
     def _check_cap(self) -> None:
         """Once the file could have reached ``max_bytes``, flush to learn its size (the chunk in

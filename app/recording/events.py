@@ -15,7 +15,8 @@ import numpy as np
 from ..runtime.protocol import State
 from ..sim.commands import Command, Step
 from ..sim.period import PeriodLayout
-from .writer import FORMAT_VERSION
+from .channels import keep_step
+from .writer import FORMAT_VERSION, RecordingWriter
 
 
 class EventLog:
@@ -51,6 +52,18 @@ class EventLog:
             if not isinstance(cmd, Step):
                 self.events.append({"step": self.steps, **cmd.to_json()})
         self.applied = max(self.applied, count)
+
+
+def record_block(block: np.ndarray, events: EventLog, writer: RecordingWriter, dt: float,
+                 rate_hz: float | None) -> int:
+    """Rows of consecutive periods into the input log, and those kept at ``rate_hz`` (of
+    simulated time; None: every one) into the file; the last row's step."""
+    events.add(block)
+    steps = writer.channels.layout.field(block, "steps")[:, 0].astype(np.int64).tolist()
+    kept = np.array([keep_step(s, dt, rate_hz) for s in steps], dtype=bool)
+    if kept.any():
+        writer.write_rows(block[kept])
+    return steps[-1]
 
 
 def input_log(scene: dict, start: dict, events: list[dict], rate_hz: float | None, end_step: int | None) -> dict:

@@ -23,8 +23,8 @@ from ..runtime.protocol import State
 from ..sim.commands import Command
 from ..sim.errors import InputError
 from ..sim.session import Session
-from .channels import ChannelSet, keep_step
-from .events import EventLog, input_log
+from .channels import ChannelSet
+from .events import EventLog, input_log, record_block
 from .writer import RecordingWriter, end_metadata, start_metadata
 
 BLOCK = 200  # rows encoded together
@@ -66,12 +66,8 @@ class McapRecording:
             self._write()
 
     def _write(self) -> None:
-        block = self._rows[:self._n]
-        self.events.add(block)
-        steps = self.session.period_layout.field(block, "steps")[:, 0].astype(np.int64).tolist()
-        kept = np.array([keep_step(s, self.session.params.dt, self.rate_hz) for s in steps], dtype=bool)
-        if kept.any():
-            self.writer.write_rows(block[kept])
+        if self._n:
+            record_block(self._rows[:self._n], self.events, self.writer, self.session.params.dt, self.rate_hz)
         self._n = 0
 
     def close(self, reason: str = "the run ended") -> None:
