@@ -10,12 +10,12 @@ import os
 import signal
 import subprocess
 import sys
-import threading
-import time
 from pathlib import Path
 
 import httpx
 import pytest
+
+from tests.app.service.test_serve_process import printed
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -26,18 +26,8 @@ def served(tmp_path_factory):
                              "--recordings-dir", str(tmp_path_factory.mktemp("recordings"))],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
-    errors: list[str] = []
-    threading.Thread(target=lambda: errors.extend(iter(proc.stderr.readline, "")), daemon=True).start()
-    lines: dict[str, str] = {}
     try:
-        deadline = time.monotonic() + 120
-        while "capacity" not in lines and time.monotonic() < deadline:
-            line = proc.stdout.readline()
-            if not line:
-                break
-            key, _, value = line.partition(":")
-            lines[key.strip()] = value.strip()
-        assert "capacity" in lines, (lines, errors)
+        lines, errors = printed(proc, "capacity")
         base = lines["landing"].split()[0].rstrip("/")
         token = lines["operator"].split("?token=")[1].split()[0]
         with httpx.Client(base_url=base, timeout=120.0) as client:

@@ -36,24 +36,32 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def printed(proc, last: str, timeout: float = 120.0) -> tuple[dict[str, str], list[str]]:
+    """What a started ``serve`` printed up to its ``last`` line, as {key: value} of its
+    ``key: value`` lines, and its stderr lines (still collected after)."""
+    lines: dict[str, str] = {}
+    errors: list[str] = []
+    threading.Thread(target=lambda: errors.extend(iter(proc.stderr.readline, "")), daemon=True).start()
+    deadline = time.monotonic() + timeout
+    while last not in lines and time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        key, _, value = line.partition(":")
+        lines[key.strip()] = value.strip()
+    assert last in lines, (lines, errors)
+    return lines, errors
+
+
+
 @pytest.fixture(scope="module")
 def served():
     port = free_port()
     proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--host", "0.0.0.0", "--port", str(port)],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
-    lines: dict[str, str] = {}
-    errors: list[str] = []  # its stderr, line by line
-    threading.Thread(target=lambda: errors.extend(iter(proc.stderr.readline, "")), daemon=True).start()
     try:
-        deadline = time.monotonic() + 120
-        while "landing" not in lines and time.monotonic() < deadline:
-            line = proc.stdout.readline()
-            if not line:
-                break
-            key, _, value = line.partition(":")
-            lines[key.strip()] = value.strip()
-        assert "landing" in lines, (lines, errors)
+        lines, errors = printed(proc, "landing")
         with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30.0) as client:
             yield proc, port, lines, errors, client
     finally:
