@@ -149,6 +149,7 @@ class LiveSession:
     last_used: float = field(default_factory=time.monotonic)
     console: Any = None  # an OnDemandConsole (realtime sessions of a registry with a console factory)
     watch_console: OnDemandConsole | None = None  # the read-only one of the watch link
+    remote: Any = None  # the remote arms' and masters' links (app.bridge.remote.status.RemoteLinks), or None
 
     @property
     def scene(self) -> Scene:
