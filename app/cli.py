@@ -38,10 +38,10 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("serve", help="run the console, the HTTP API (/docs) and the landing page")
     _serve_options(s)
     k = sub.add_parser("crtk", help="serve a session and bridge it to ROS: the dVRK's CRTK topics for its robots "
-                       "(PSM1, ...) and masters (MTML, MTMR), over ROS 1 or ROS 2 (rmw_zenoh)")
+                       "(PSM1, ...) and masters (MTML, MTMR), over ROS 1 or ROS 2 (rmw_zenoh, or DDS)")
     k.add_argument("transport", choices=["ros1", "ros2", "msgs-path"],
-                   help="ros1: a ROS 1 master (ROS_MASTER_URI); ros2: rmw_zenoh's wire format (a zenoh router, "
-                   "--zenoh); msgs-path: print the folder of the ROS 1 crtk_msgs for a client's PYTHONPATH")
+                   help="ros1: a ROS 1 master (ROS_MASTER_URI); ros2: ROS 2, over rmw_zenoh's wire format (a zenoh "
+                   "router, --zenoh) or DDS (--rmw dds); msgs-path: print the folder of the ROS 1 crtk_msgs for a client's PYTHONPATH")
     k.add_argument("--session", default="default", metavar="ID",
                    help="the id of the session served and bridged (default: default)")
     k.add_argument("--map", default=None, metavar="NAME=NS,...",
@@ -51,6 +51,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="publish rate of measured_js, measured_cp, setpoint_*, jaw, servo_cf and constraints "
                    "(default 200; at most the control rate)")
     k.add_argument("--node", default="vfi_teleop", help="the ROS node name (default vfi_teleop)")
+    k.add_argument("--rmw", choices=["zenoh", "dds"], default="zenoh",
+                   help="ros2: the middleware's wire format: zenoh (rmw_zenoh_cpp's, through a zenoh router; default) "
+                   "or dds (ROS 2's default middleware, as rmw_cyclonedds_cpp maps a node onto DDS; Cyclone DDS, "
+                   "this machine only unless CYCLONEDDS_URI says otherwise)")
     k.add_argument("--zenoh", default="tcp/127.0.0.1:7447", metavar="ENDPOINT",
                    help="ros2: the zenoh router to connect to (default tcp/127.0.0.1:7447, rmw_zenoh's)")
     k.add_argument("--domain", type=int, default=0, metavar="ID", help="ros2: the ROS_DOMAIN_ID (default 0)")
@@ -269,7 +273,7 @@ def _crtk(args) -> int:
     from .bridge.naming import parse_map
 
     mapping = parse_map(args.map)
-    options = {"endpoint": args.zenoh, "domain": args.domain} if args.transport == "ros2" else {}
+    options = {"rmw": args.rmw, "endpoint": args.zenoh, "domain": args.domain} if args.transport == "ros2" else {}
     transport = make_transport(args.transport, args.node, **options)  # fails at once when ROS is missing
 
     def alongside(registry, live):
@@ -348,8 +352,8 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError) as exc:
         print(f"vfi-teleop {args.command}: {exc}", file=sys.stderr)
         return 2
-    except RuntimeError as exc:  # ROS or zenoh missing or unreachable: what to install or start
-        if type(exc).__name__ not in ("RosUnavailable", "ZenohUnavailable"):
+    except RuntimeError as exc:  # ROS, zenoh or Cyclone DDS missing or unreachable: what to install or start
+        if type(exc).__name__ not in ("RosUnavailable", "ZenohUnavailable", "DdsUnavailable"):
             raise
         print(f"vfi-teleop {args.command}: {exc}", file=sys.stderr)
         return 2

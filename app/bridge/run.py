@@ -11,16 +11,27 @@ from .core import DEFAULT_RATE, Bridge
 TRANSPORTS = ("ros1", "ros2")
 
 
-def make_transport(name: str, node: str = "vfi_teleop", **options):
-    """The transport ``name`` (RosUnavailable / ZenohUnavailable when its libraries are missing)."""
+RMWS = ("zenoh", "dds")
+
+
+def make_transport(name: str, node: str = "vfi_teleop", rmw: str = "zenoh", endpoint: str = "tcp/127.0.0.1:7447",
+                   domain: int = 0):
+    """The transport ``name`` (ROS 2: over ``rmw``), RosUnavailable / ZenohUnavailable / DdsUnavailable when
+    its libraries are missing; ``endpoint``: the zenoh router (zenoh only)."""
     if name == "ros1":
         from .ros1 import Ros1Transport
 
         return Ros1Transport(node)
-    if name == "ros2":
+    if name == "ros2" and rmw == "zenoh":
         from .ros2 import Ros2Transport
 
-        return Ros2Transport(node, **options)
+        return Ros2Transport(node, endpoint, domain)
+    if name == "ros2" and rmw == "dds":
+        from .dds import DdsTransport
+
+        return DdsTransport(node, domain)
+    if name == "ros2":
+        raise ValueError(f"--rmw {rmw!r}; allowed: {', '.join(RMWS)}")
     raise ValueError(f"transport {name!r}; allowed: {', '.join(TRANSPORTS)}")
 
 

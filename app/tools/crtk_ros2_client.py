@@ -144,10 +144,12 @@ def scenario_stream(c: Client, args: dict) -> dict:
                          for k in ("measured_js", "measured_cp", "/MTML/servo_cf")}}
 
 
-def main(scenarios: dict) -> None:
+def main(scenarios: dict, client=Client) -> None:
+    """Run ``argv``'s scenario with a ``client`` (this module's on zenoh: PORT is the router's; the DDS
+    one's: PORT is the ROS_DOMAIN_ID) and print what it returned as one JSON line."""
     scenario, port, ns = sys.argv[1], int(sys.argv[2]), sys.argv[3]
     args = json.loads(sys.argv[4]) if len(sys.argv) > 4 else {}
-    c = Client(port, ns)
+    c = client(port, ns)
     try:
         out = scenarios[scenario](c, args)
     except Exception as exc:  # noqa: BLE001 - the caller reports it

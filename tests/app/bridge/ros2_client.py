@@ -3,12 +3,16 @@ given the bridge's .msg folder). One process per run; one JSON object printed.
 
     python ros2_client.py SCENARIO PORT NAMESPACE [ARGS as JSON]
 
+With ``VFI_TEST_RMW=dds`` the client is a Cyclone DDS participant (``app/tools/crtk_dds_client.py``) and
+PORT is the ROS_DOMAIN_ID.
+
 Scenarios: read (measured_cp and operating_state), servo_cp (stream a pose for a while, report
 where measured_cp ended and the constraints' violation), bad (commands the bridge must refuse:
 what error said, where the tool ended).
 """
 
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -17,6 +21,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[3]))
 from app.tools.crtk_ros2_client import Client, main, ready, where, xyzw  # noqa: E402
+
+if os.environ.get("VFI_TEST_RMW") == "dds":
+    from app.tools.crtk_dds_client import Client  # noqa: E402, F811
 
 
 def scenario_read(c: Client, args: dict) -> dict:
@@ -64,4 +71,4 @@ def scenario_bad(c: Client, args: dict) -> dict:
 
 
 if __name__ == "__main__":
-    main({"read": scenario_read, "servo_cp": scenario_servo_cp, "bad": scenario_bad})
+    main({"read": scenario_read, "servo_cp": scenario_servo_cp, "bad": scenario_bad}, Client)
