@@ -41,7 +41,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "(PSM1, ...) and masters (MTML, MTMR), over ROS 1 or ROS 2 (rmw_zenoh, or DDS)")
     k.add_argument("transport", choices=["ros1", "ros2", "msgs-path"],
                    help="ros1: a ROS 1 master (ROS_MASTER_URI); ros2: ROS 2, over rmw_zenoh's wire format (a zenoh "
-                   "router, --zenoh) or DDS (--rmw dds); msgs-path: print the folder of the ROS 1 crtk_msgs for a client's PYTHONPATH")
+                   "router, --zenoh) or DDS (--rmw dds); msgs-path: print the folder of the ROS 1 crtk_msgs for a "
+                   "client's PYTHONPATH")
     k.add_argument("--session", default="default", metavar="ID",
                    help="the id of the session served and bridged (default: default)")
     k.add_argument("--map", default=None, metavar="NAME=NS,...",
@@ -138,8 +139,9 @@ def _bench_parser(sub) -> None:
     _bench_scene(m)
     m = modes.add_parser("crtk", help="the ROS bridge: a client streams servo_cp to PSM1; commands applied, "
                          "servo_cp to measured_cp latency, publish rates, control periods on time")
-    m.add_argument("transport", choices=["ros1", "ros2"], help="ros1: rospy through a real roscore; ros2: "
-                   "zenoh-ros2-sdk through a zenoh router")
+    m.add_argument("transport", choices=["ros1", "ros2", "dds"], help="ros1: rospy through a real roscore; ros2: "
+                   "zenoh-ros2-sdk through a zenoh router; dds: ROS 2 on DDS (crtk ros2 --rmw dds), a Cyclone DDS "
+                   "client")
     _bench_seconds(m, 10)
     m.add_argument("--rate", type=_positive_float, default=500.0, metavar="HZ",
                    help="servo_cp commands a second, and the bridge's publish rate (default 500)")

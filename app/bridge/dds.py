@@ -72,8 +72,8 @@ def topic_name(topic: str) -> str:
 @cache
 def idl_type(type_name: str) -> type:
     """The Cyclone type of ``pkg/msg/Type``, its fields from the ``.msg`` file, named as ROS 2 names it in DDS."""
-    from cyclonedds.idl import IdlStruct
     import cyclonedds.idl.types as t
+    from cyclonedds.idl import IdlStruct
 
     def field_type(f: msgdef.Field):
         base = _PRIMITIVES.get(f.type) or idl_type(f.type)

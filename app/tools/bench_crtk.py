@@ -1,8 +1,10 @@
-"""Benchmark of the ROS bridge (``vfi-teleop bench crtk ros1|ros2``).
+"""Benchmark of the ROS bridge (``vfi-teleop bench crtk ros1|ros2|dds``).
 
 A client streams servo_cp at 500 Hz for 10 s to a served session's PSM1, through a real
-roscore (ros1) or a zenoh router (ros2: ``app.bridge.zenohd`` in a process of its own, the
-client zenoh-ros2-sdk's, ``crtk_ros2_client.py``, as a ROS 2 script without ROS 2 runs).
+roscore (ros1), a zenoh router (ros2: ``app.bridge.zenohd`` in a process of its own, the
+client zenoh-ros2-sdk's, ``crtk_ros2_client.py``, as a ROS 2 script without ROS 2 runs), or
+DDS (dds: the bridge as ``crtk ros2 --rmw dds``, the client a Cyclone DDS participant,
+``crtk_dds_client.py``, as a ROS 2 node on rmw_cyclonedds would be).
 
 The session runs as ``vfi-teleop crtk ros1`` runs it (the control loop in a supervised process
 of its own, the bridge in the server's process publishing at ``publish_rate``); the client is
@@ -30,6 +32,7 @@ import numpy as np
 
 CLIENT = Path(__file__).with_name("crtk_stream_client.py")
 ROS2_CLIENT = Path(__file__).with_name("crtk_ros2_client.py")
+DDS_CLIENT = Path(__file__).with_name("crtk_dds_client.py")
 
 
 def _free_port() -> int:
@@ -64,8 +67,10 @@ def bench_crtk(transport: str = "ros1", seconds: float = 10.0, rate: float = 500
                scene: str = "dvrk_peg_transfer") -> dict:
     if transport == "ros2":
         return _bench_ros2(seconds, rate, publish_rate, scene)
+    if transport == "dds":
+        return _bench_dds(seconds, rate, publish_rate, scene)
     if transport != "ros1":
-        raise ValueError(f"--crtk {transport}: allowed: ros1, ros2")
+        raise ValueError(f"--crtk {transport}: allowed: ros1, ros2, dds")
     if shutil.which("roscore") is None:
         raise RuntimeError("roscore is missing: apt-get install ros-core python3-rospy")
     home = tempfile.mkdtemp(prefix="vfi-bench-ros-")
@@ -107,6 +112,20 @@ def _bench_ros2(seconds: float, rate: float, publish_rate: float, scene: str) ->
     finally:
         router.terminate()
         router.wait(15)
+
+
+def _bench_dds(seconds: float, rate: float, publish_rate: float, scene: str) -> dict:
+    import random
+    import sys
+
+    from .crtk_dds_client import LOCALHOST
+
+    domain = random.Random().randrange(100, 200)
+    command = [sys.executable, str(DDS_CLIENT), "stream", str(domain), "PSM1",
+               json.dumps({"rate": rate, "seconds": seconds})]
+    out = _measure("ros2", {"rmw": "dds", "domain": domain}, command, {**os.environ, "CYCLONEDDS_URI": LOCALHOST},
+                   seconds, rate, publish_rate, scene)
+    return {**out, "transport": "dds"}
 
 
 def _measure(transport_name: str, options: dict, command: list[str], env: dict, seconds: float, rate: float,

@@ -221,17 +221,20 @@ def crtk_bridge() -> str:
     with contextlib.redirect_stdout(sys.stderr):
         r1 = bench_crtk("ros1", seconds=10.0, rate=500.0, publish_rate=500.0)
         r2 = bench_crtk("ros2", seconds=10.0, rate=500.0, publish_rate=500.0)
-    return ("## ROS bridge\n\n`vfi-teleop bench crtk ros1|ros2 --seconds 10`: `vfi-teleop crtk`'s bridge (the "
+        r3 = bench_crtk("dds", seconds=10.0, rate=500.0, publish_rate=500.0)
+    return ("## ROS bridge\n\n`vfi-teleop bench crtk ros1|ros2|dds --seconds 10`: `vfi-teleop crtk`'s bridge (the "
             f"{r1['scene']} scene, the control loop in its process, the bridge publishing at "
             f"{r1['publish_rate_hz']:.0f} Hz); a client streams servo_cp to PSM1 at {r1['rate_hz']:.0f} Hz for "
             f"{r1['seconds']:.0f} s. ros1: a real roscore and a rospy client under Debian's python3 "
             "(`app/tools/crtk_stream_client.py`, the calls of crtk_python_client); ros2: a zenoh router "
             "(`app.bridge.zenohd`) and a zenoh-ros2-sdk client (`app/tools/crtk_ros2_client.py`, rmw_zenoh's wire "
-            "format; no ROS 2 installation here). Applied: commands the bridge handed to the session, "
+            "format; no ROS 2 installation here); dds: the bridge on DDS (`crtk ros2 --rmw dds`) and a Cyclone DDS "
+            "client (`app/tools/crtk_dds_client.py`, ROS 2's names and QoS on DDS). Applied: commands the bridge "
+            "handed to the session, "
             "of those sent; back: commands whose setpoint_cp came back (one overtaken by the next within a period "
             "never shows). Latency: a servo_cp sent to the setpoint_cp equal to it, and to the measured_cp of that "
             "same period (the tool tip the QP moved toward it), ms. Rates: messages a second the client received. "
             "Floors: applied >= 99 %, latency p99 < 10 ms, >= 500 Hz for measured_js, measured_cp, servo_cf.\n\n"
             "| transport | sent | applied % | back % | to setpoint median | p99 | to measured_cp median | p99 | "
             "measured_js Hz | measured_cp Hz | servo_cf Hz | control on time % |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|---|\n" + _crtk_row(r1) + "\n" + _crtk_row(r2) + "\n")
+            "|---|---|---|---|---|---|---|---|---|---|---|---|\n" + "\n".join(map(_crtk_row, (r1, r2, r3))) + "\n")
