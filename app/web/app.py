@@ -21,6 +21,7 @@ from .errors import FiniteJSONResponse, install_error_handlers
 from .limits import SESSIONS_PER_MINUTE, BodyLimit, RateLimit
 from .links import router as links_router
 from .recordings import router as recordings_router
+from .remote import router as remote_router
 from .robots import router as robots_router
 from .routes import router as api_router
 
@@ -39,6 +40,7 @@ def create_app(registry: Registry, sessions_per_minute: int = SESSIONS_PER_MINUT
     install_error_handlers(app)
     app.include_router(api_router)
     app.include_router(robots_router)
+    app.include_router(remote_router)
     app.include_router(recordings_router)
     app.include_router(links_router)
     app.include_router(consoles_router)

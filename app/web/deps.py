@@ -1,5 +1,5 @@
 """What the routes share: the registry of the app, the URL prefix, the operator token check,
-the new-session budget, a session's public links, description and state, a scene's
+the new-session budget, a session's public links, description, remote links and state, a scene's
 description, and running a websocket's tasks until the first ends."""
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from typing import Annotated
 from fastapi import Depends, Request
 from starlette.requests import HTTPConnection
 
+from ..bridge.remote.status import LinkStatus, RemoteLinks
 from ..service.registry import LiveSession, Registry
 from ..sim.catalog import SceneEntry
 from ..sim.robot_spec import describe as describe_robot
@@ -62,11 +63,29 @@ def describe(request: Request, live: LiveSession) -> dict:
         "id": live.id, "scene": live.scene_id, "title": live.scene.title, "realtime": live.is_realtime,
         "origin": live.origin, "pinned": live.pinned, "created": live.created,
         "has_console": live.console is not None, **session_links(request, live),
-        "control": live.loop.control().to_json(),
+        "control": live.loop.control().to_json(), "remote": remote_json(live),
     }
     if live.is_realtime:
         out["stats"] = live.loop.stats().to_json()
     return out
+
+
+def link_statuses(live: LiveSession) -> list[LinkStatus] | None:
+    """The session's remote links' statuses now (None: no remote robot); 502 if the links cannot tell."""
+    links: RemoteLinks | None = live.remote
+    if links is None:
+        return None
+    try:
+        return list(links.statuses())
+    except Exception as exc:  # noqa: BLE001 - a link's failure is an answer, not a 500
+        raise ApiError(502, f"session {live.id!r}: the remote links gave no status ({type(exc).__name__}: {exc})",
+                       "remote") from exc
+
+
+def remote_json(live: LiveSession) -> list[dict] | None:
+    """``remote`` of ``GET /api/sessions/{id}``: one ``LinkStatus.to_json()`` per link, or None."""
+    statuses = link_statuses(live)
+    return None if statuses is None else [s.to_json() for s in statuses]
 
 
 def state_json(live: LiveSession) -> dict:

@@ -137,7 +137,10 @@ def list_sessions(request: Request) -> list[dict]:
     return [describe(request, s) for s in registry_of(request).list()]
 
 
-@router.get("/sessions/{id}", summary="One session (no token)")
+@router.get("/sessions/{id}", summary="One session (no token)",
+            description="Its scene, links, control loop, and remote: per remote arm and master (a session whose "
+            "robots are real CRTK arms) its transport, namespace, operating_state, homed, rate_hz, age_s, holding "
+            "(why it holds), setpoint (the last servo_jp sent) and force_saturated; null without remote robots.")
 def get_session(live: Live, request: Request) -> dict:
     return describe(request, live)
 
