@@ -41,6 +41,7 @@ from .masters import MasterHandles
 from .panel import Panel, PanelActions
 from .plots import Plots
 from .recording import RecordControls, TimelineControls
+from .remote_panel import RemotePanel
 from .robot import RobotVisual, ToolVisual, set_pose
 from .stage import add_floor, set_stage
 from .world import ConstraintVisuals, WorldVisual
@@ -70,17 +71,20 @@ class Console:
     renders at ``WATCH_RENDER_HZ``. ``recordings`` (the registry's ``SessionRecordings``) adds
     Record / Stop to an operator console; ``timeline`` (a ``ReplayLoop``, also ``loop``) makes
     it a replay: read only, with the recording's timeline. ``device_link(master)``: the URL of a
-    master's gamepad page (relative to the console's page), linked from the panel.
+    master's gamepad page (relative to the console's page), linked from the panel. ``remote()``: the
+    session's remote links (``app.bridge.remote.status.RemoteLinks``) or None, shown by ``remote_panel``.
     """
 
     def __init__(self, loop: ControlLoop, host: str = "127.0.0.1", port: int = 0, read_only: bool = False,
                  scene_choices: list[str] | None = None,
                  on_switch_scene: Callable[[str], ControlLoop] | None = None, recordings: Any = None,
-                 timeline: Any = None, device_link: Callable[[str], str] | None = None):
+                 timeline: Any = None, device_link: Callable[[str], str] | None = None,
+                 remote: Callable[[], Any] | None = None):
         self.read_only = read_only or timeline is not None
         self.recordings = None if self.read_only else recordings  # the session's (registry.SessionRecordings)
         self.timeline = timeline  # a replay (recording.playback.ReplayLoop, also the loop shown)
         self.device_link = device_link
+        self.remote = remote or (lambda: None)
         self.render_hz, self.robot_hz = (WATCH_RENDER_HZ, WATCH_ROBOT_HZ) if self.read_only else (RENDER_HZ, ROBOT_HZ)
         self.gate = Gate(self.read_only)
         self.on_switch_scene = on_switch_scene
@@ -183,6 +187,9 @@ class Console:
                                        None if self.read_only else self.device_link)
                 self.panel = Panel(self.server.gui, loop, snap, self.read_only, self.scene_choices, actions)
                 self._recording_controls(loop)
+                by_name = {r.name: rv for r, rv in zip(loop.rig.robots, self.robots)}
+                self.remote_panel = RemotePanel(self.server, self.remote, by_name, root, self.read_only,
+                                                self.panel.plots_folder.order - 0.25, self.panel.error)
                 with self.panel.plots_folder:
                     self.plots = Plots(self.server.gui, snap, dict(self.cons.zone), self.render_hz)
                 self.handles = MasterHandles(scene, snap, root, self.read_only, self._dragged)
@@ -292,6 +299,7 @@ class Console:
             if c is not None:
                 c.remove()
         self.panel.remove()  # with the plots folder
+        self.remote_panel.remove()
         self.handles.remove()
         if self.endoscope is not None:
             self.endoscope.remove()
@@ -356,6 +364,7 @@ class Console:
             if new:
                 self._draw(snap, now)
             self.plots.send(now)
+            self.remote_panel.frame(now)
             for c in (self.record, self.timeline_controls):
                 if c is not None:
                     c.sync(now)

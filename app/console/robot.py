@@ -107,8 +107,9 @@ class RobotVisual:
     """The visual model of one Robot under ``root`` (e.g. ``/robots/psm_left``)."""
 
     def __init__(self, scene: viser.SceneApi, robot, root: str, q: np.ndarray | None = None,
-                 color: tuple[int, int, int] | None = None):
-        """Draw ``robot`` under ``root`` at QP joints q (default its model's q_home)."""
+                 color: tuple[int, int, int] | None = None, opacity: float | None = None):
+        """Draw ``robot`` under ``root`` at QP joints q (default its model's q_home), in its meshes'
+        colours or ``color``; ``opacity`` < 1 draws it translucent (a ghost), None opaque."""
         self.robot = robot
         self.root = root
         urdf: yourdfpy.URDF = robot.urdf
@@ -146,7 +147,7 @@ class RobotVisual:
         self._last_jaw: float | None = None
         self.world: dict[str, np.ndarray] = {}
         self._display_chain = self._display_joints()
-        self._add_nodes(scene, urdf, robot.q_home if q is None else q, color)
+        self._add_nodes(scene, urdf, robot.q_home if q is None else q, color, opacity)
         self._names = list(self.handles)
         self._handle_list = [self.handles[n] for n in self._names]
         self._sent_stack = np.stack([self._sent[n] for n in self._names]) if self._names else np.zeros((0, 4, 4))
@@ -184,7 +185,7 @@ class RobotVisual:
                 meshes.setdefault(link, []).append((m, part.rgba[:3]))
         return meshes
 
-    def _add_nodes(self, scene, urdf: yourdfpy.URDF, q: np.ndarray, color) -> None:
+    def _add_nodes(self, scene, urdf: yourdfpy.URDF, q: np.ndarray, color, opacity: float | None) -> None:
         meshes = self._link_meshes(urdf)
         world = self.forward(self.robot.display_vector(q))
         # a link hung on a fixed joint moves with its parent: its meshes join the parent's node
@@ -215,7 +216,8 @@ class RobotVisual:
                         rgb = (180, 180, 190)
                 self.meshes.append(scene.add_mesh_simple(f"{self.root}/{link}/g{k}", np.asarray(m.vertices, np.float32),
                                                          np.asarray(m.faces, np.uint32),
-                                                         color=tuple(int(c) for c in rgb)))
+                                                         color=tuple(int(c) for c in rgb), opacity=opacity,
+                                                         cast_shadow=opacity is None))
 
     def _pinocchio_frames(self):
         """(data, [(link, frame id)]) to pose the links with the robot's own pinocchio model

@@ -58,7 +58,8 @@ DEVICE_LINK = "../../device/{id}/{name}?token={token}"
 """A master's gamepad page, relative to its operator console's page (``/console/{id}/``)."""
 
 ConsoleFactory = Callable[..., Any]
-"""(loop, host=, port=, read_only=, scene_choices=, on_switch_scene=, recordings=, device_link=) -> a console with
+"""(loop, host=, port=, read_only=, scene_choices=, on_switch_scene=, recordings=, device_link=, remote=) -> a
+console (``remote()``: the session's remote links, or None) with
 ``host`` and ``port`` (where it listens), ``admit(raw) -> (pass on, reason to close or None)``
 for each message a browser sends, ``attach(loop)``, ``client_count()`` and ``stop()``."""
 
@@ -244,7 +245,8 @@ class Registry:
             if realtime and self.console_factory is not None:
                 live.console = OnDemandConsole(lambda: self._operator_console(live))
                 live.watch_console = OnDemandConsole(lambda: self.console_factory(
-                    live.loop, host=CONSOLE_HOST, port=0, read_only=True, scene_choices=None, on_switch_scene=None))
+                    live.loop, host=CONSOLE_HOST, port=0, read_only=True, scene_choices=None, on_switch_scene=None,
+                    remote=lambda: live.remote))
         except BaseException:
             if loop is not None:
                 loop.stop()
@@ -262,7 +264,7 @@ class Registry:
             live.loop, host=CONSOLE_HOST, port=0, read_only=False, scene_choices=scene_ids(),
             on_switch_scene=lambda new_scene: self.switch_scene(sid, new_scene),
             recordings=SessionRecordings(self.recordings, sid, lambda: self.get(sid)),
-            device_link=lambda name: DEVICE_LINK.format(id=sid, name=name, token=token))
+            device_link=lambda name: DEVICE_LINK.format(id=sid, name=name, token=token), remote=lambda: live.remote)
 
     def _reserve(self, realtime: bool, scene_id: str) -> list[LiveSession]:
         """Count a session being created (SessionLimitError or CapacityError if there is no

@@ -11,7 +11,7 @@ import threading
 import time
 
 from app.bridge.remote.force import ForceLimiter
-from app.bridge.remote.gate import ArmGate, MeasurementCheck, Sample
+from app.bridge.remote.gate import STALE_AFTER, ArmGate, MeasurementCheck, Sample
 from app.bridge.remote.operator import OperatorWatch
 from app.bridge.remote.status import OPERATOR_REQUESTS, LinkStatus
 
@@ -32,12 +32,15 @@ class _Link:
 
 
 class GateLinks:
-    """Arms ``{name: (namespace, joint names, qd_max)}`` and masters ``{name: namespace}`` on ``transport``."""
+    """Arms ``{name: (namespace, joint names, qd_max)}`` and masters ``{name: namespace}`` on ``transport``;
+    ``stale_after``: the arms' gates' bound (s)."""
 
-    def __init__(self, arms: dict, masters: dict | None = None, transport: str = "ros1", clock=time.monotonic):
+    def __init__(self, arms: dict, masters: dict | None = None, transport: str = "ros1", clock=time.monotonic,
+                 stale_after: float = STALE_AFTER):
         self.clock, self.transport = clock, transport
         self.arms = {n: _Link(n, ns, transport) for n, (ns, _, _) in arms.items()}
-        self.gates = {n: ArmGate(MeasurementCheck(names, qd, f"{ns}/measured_js"), state_timeout=None)
+        self.gates = {n: ArmGate(MeasurementCheck(names, qd, f"{ns}/measured_js"), state_timeout=None,
+                                  stale_after=stale_after)
                       for n, (ns, names, qd) in arms.items()}
         self.joint_names = {n: tuple(names) for n, (_, names, _) in arms.items()}
         self.setpoints: dict[str, tuple[float, ...] | None] = {n: None for n in arms}

@@ -37,7 +37,7 @@ class FakeConsole:
     made: list[FakeConsole] = []
 
     def __init__(self, loop, host="127.0.0.1", port=0, read_only=False, scene_choices=None,
-                 on_switch_scene=None, recordings=None, device_link=None):
+                 on_switch_scene=None, recordings=None, device_link=None, remote=None):
         self.loop, self.host, self.read_only, self.device_link = loop, host, read_only, device_link
         self.scene_choices, self.on_switch_scene = scene_choices, on_switch_scene
         self.http = ThreadingHTTPServer((host, port), _Page)
