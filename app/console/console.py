@@ -188,8 +188,9 @@ class Console:
                 self.panel = Panel(self.server.gui, loop, snap, self.read_only, self.scene_choices, actions)
                 self._recording_controls(loop)
                 by_name = {r.name: rv for r, rv in zip(loop.rig.robots, self.robots)}
-                self.remote_panel = RemotePanel(self.server, self.remote, by_name, root, self.read_only,
-                                                self.panel.plots_folder.order - 0.25, self.panel.error)
+                below_status = 0.5 * (self.panel.status.order + self.panel.scene.order)  # what holds, on top
+                self.remote_panel = RemotePanel(self.server, self.remote, by_name, root, self.read_only, below_status,
+                                                self.panel.error)
                 with self.panel.plots_folder:
                     self.plots = Plots(self.server.gui, snap, dict(self.cons.zone), self.render_hz)
                 self.handles = MasterHandles(scene, snap, root, self.read_only, self._dragged)

@@ -52,7 +52,8 @@ def status_html(s: LinkStatus) -> str:
     if s.kind == "arm":
         homed = "?" if s.homed is None else "yes" if s.homed else "no"
         rows.append(f"state <b>{e(s.operating_state or 'none yet')}</b> &middot; homed {homed}")
-    age = "no sample yet" if s.age_s is None else f"age {1e3 * s.age_s:.0f} ms"
+    age = ("no sample yet" if s.age_s is None else f"age {1e3 * s.age_s:.0f} ms" if s.age_s < 1.0
+           else f"age {s.age_s:.1f} s")
     rate = f"{s.rate_hz:.0f} Hz" if math.isfinite(s.rate_hz) else "? Hz"
     rows.append(f"{'measured_js' if s.kind == 'arm' else 'measured_cp'} {rate} &middot; {age}")
     colour = severity(s)
