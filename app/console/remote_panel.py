@@ -95,9 +95,7 @@ class RemotePanel:
         try:
             statuses = list(links.statuses())
         except Exception as exc:  # noqa: BLE001 - a broken link must not stop the console's frames
-            statuses, failure = None, f"the remote links gave no status: {type(exc).__name__}: {exc}"
-        if statuses is None:
-            self._show_failure(failure)
+            self._show_failure(f"the remote links gave no status: {type(exc).__name__}: {exc}")
             return
         layout = tuple((s.name, s.kind) for s in statuses)
         if layout != self._layout:

@@ -165,3 +165,19 @@ def test_the_setpoint_ghost_is_the_robot_at_the_setpoint_joints_and_hidden_witho
     assert ghost.meshes and all(m.opacity == GHOST_OPACITY for m in ghost.meshes)
     links.setpoints["psm_right"] = None
     assert wait_for(lambda: not frame.visible, timeout=10.0)
+
+
+def test_links_that_cannot_tell_are_shown_in_red_and_the_panel_comes_back_when_they_answer(served):
+    live, _, links, _ = served
+    op = panel_of(live)
+    links.statuses = lambda: 1 / 0  # an instance attribute hides the method
+    try:
+        assert wait_for(lambda: "failed" in op.texts and "ZeroDivisionError" in op.texts["failed"].content,
+                        timeout=10.0)
+        assert f"color:{RED}" in op.texts["failed"].content
+        frames = live.console.get().frames
+        assert wait_for(lambda: live.console.get().frames > frames + 5)  # the console keeps rendering
+    finally:
+        del links.statuses
+    assert wait_for(lambda: "failed" not in op.texts and set(op.buttons) == {
+        (a, c) for a in ("psm_left", "psm_right") for c in ("enable", "home")}, timeout=10.0)
