@@ -102,7 +102,7 @@ def test_a_bad_measurement_and_a_fault_are_named_in_holding(client, remote, regi
     assert links.measure("psm_right", bad, stamp=1000.0 + clock.t) is not None
     held = remote_of(client, sid)["psm_right"]["holding"]
     assert held.startswith("/PSM2/measured_js: a position is not finite"), held
-    # NaN in the status never reaches the JSON as NaN (strict JSON), and the other arm is untouched
+    # the other arm's gate is its own: still waiting for the operator
     assert remote_of(client, sid)["psm_left"]["holding"].startswith("not engaged yet")
 
     feed(links, clock, "psm_right", q)
