@@ -67,13 +67,13 @@ def corrupted(msg, how: str):
     return out
 
 
-class Relay:
-    """Serves ``/<served>/*`` from ``/<arm>/*`` (state topics) and back (commands), with faults."""
+class RelayCore:
+    """The faults, the counts and the sending thread of a relay; its middleware's part is
+    ``_open`` (subscribe ``src``'s topics, a publisher each on ``dst``), ``_send``, ``_corrupt``
+    and ``_unregister``."""
 
     def __init__(self, arm: str, served: str, topics: tuple[str, ...] = STATE + COMMANDS):
-        rospy = self.rospy = ros1_node()
         self.arm, self.served = "/" + arm.strip("/"), "/" + served.strip("/")
-        types = _types()
         self.faults: dict[str, Fault] = {}
         unknown = sorted(set(topics) - set(STATE + COMMANDS))
         if unknown:
@@ -85,15 +85,24 @@ class Relay:
         self._seq = itertools.count()
         self._cv = threading.Condition()
         self._stop = False
-        self._pubs, self._subs = {}, []
+        self._pubs: dict = {}
         for topic in topics:
             src, dst = (self.arm, self.served) if topic in STATE else (self.served, self.arm)
-            latch = topic == "operating_state"
-            self._pubs[topic] = rospy.Publisher(f"{dst}/{topic}", types[topic], queue_size=100, latch=latch)
-            self._subs.append(rospy.Subscriber(f"{src}/{topic}", types[topic], self._receive, callback_args=topic,
-                                               queue_size=100, tcp_nodelay=True))
+            self._open(topic, f"{src}/{topic}", f"{dst}/{topic}")
         self._sender = threading.Thread(target=self._send_loop, name="fault-relay", daemon=True)
         self._sender.start()
+
+    def _open(self, topic: str, src: str, dst: str) -> None:
+        raise NotImplementedError
+
+    def _send(self, topic: str, msg) -> None:
+        raise NotImplementedError
+
+    def _corrupt(self, msg, how: str):
+        raise NotImplementedError
+
+    def _unregister(self) -> None:
+        raise NotImplementedError
 
     def fault(self, topic: str, *, delay: float = 0.0, drop: bool = False, duplicate: int = 0,
               reorder: bool = False, corrupt: str | None = None, count: int | None = None) -> None:
@@ -139,7 +148,7 @@ class Relay:
             if f.drop:
                 return
             if f.corrupt is not None:
-                msg = corrupted(msg, f.corrupt)
+                msg = self._corrupt(msg, f.corrupt)
             if f.reorder and topic not in self._held:
                 self._held[topic] = msg  # it goes after the next one
                 return
@@ -164,7 +173,7 @@ class Relay:
                     self._cv.wait(wait)
                     continue
                 heapq.heappop(self._queue)
-                self._pubs[topic].publish(msg)
+                self._send(topic, msg)
                 self.forwarded[topic] += 1
 
     def close(self) -> None:
@@ -172,8 +181,75 @@ class Relay:
             self._stop = True
             self._cv.notify()
         self._sender.join(1.0)
+        self._unregister()
+
+
+class Relay(RelayCore):
+    """Serves ``/<served>/*`` from ``/<arm>/*`` (state topics) and back (commands), with faults, on ROS 1."""
+
+    def __init__(self, arm: str, served: str, topics: tuple[str, ...] = STATE + COMMANDS):
+        self.rospy, self._types, self._subs = ros1_node(), _types(), []
+        super().__init__(arm, served, topics)
+
+    def _open(self, topic: str, src: str, dst: str) -> None:
+        kind, rospy = self._types[topic], self.rospy
+        self._pubs[topic] = rospy.Publisher(dst, kind, queue_size=100, latch=topic == "operating_state")
+        self._subs.append(rospy.Subscriber(src, kind, self._receive, callback_args=topic, queue_size=100,
+                                           tcp_nodelay=True))
+
+    def _send(self, topic: str, msg) -> None:
+        self._pubs[topic].publish(msg)
+
+    def _corrupt(self, msg, how: str):
+        return corrupted(msg, how)
+
+    def _unregister(self) -> None:
         for x in self._subs + list(self._pubs.values()):
             x.unregister()
+
+
+class Ros2Relay(RelayCore):
+    """The same relay on ROS 2 (rmw_zenoh's wire format, a node of its own on the router at
+    ``endpoint``): it forwards each sample's CDR bytes as they came, and re-encodes only a corrupted one."""
+
+    def __init__(self, arm: str, served: str, topics: tuple[str, ...] = STATE + COMMANDS,
+                 endpoint: str = "tcp/127.0.0.1:7447", domain: int = 0):
+        from .ros2 import Node
+
+        self.node = Node("vfi_teleop_faults", endpoint, domain)
+        super().__init__(arm, served, topics)
+
+    def _open(self, topic: str, src: str, dst: str) -> None:
+        from .ros2 import ROS2_TYPES
+
+        kind = ROS2_TYPES[topic]
+        self._pubs[topic] = self.node.publisher_of(dst, kind)
+        self.node.subscribe_to(src, kind, bytes, lambda data, topic=topic: self._receive(data, topic))
+
+    def _send(self, topic: str, msg) -> None:
+        self._pubs[topic].put(msg)
+
+    def _corrupt(self, msg, how: str):
+        return corrupted_cdr(msg, how)
+
+    def _unregister(self) -> None:
+        self.node.close()
+
+
+def corrupted_cdr(data: bytes, how: str) -> bytes:
+    """A sensor_msgs/JointState's CDR bytes with its first position NaN (``nan``) or its names wrong (``names``)."""
+    from ..ros2_msgs import _Reader, joint_state
+
+    r = _Reader(data)
+    sec, nanosec = r.take("<iI", 8, 4)
+    r.string()  # frame_id
+    names = [r.string() for _ in range(r.count())]
+    position, velocity = r.array("d", 8), r.array("d", 8)
+    if how == "nan":
+        position = [math.nan, *position[1:]]
+    else:
+        names = [f"not_{n}" for n in names] or ["not_a_joint"]
+    return joint_state(sec * 1_000_000_000 + nanosec, names, position, velocity)
 
 
 def stop(pid: int, group: bool = False) -> None:

@@ -208,6 +208,11 @@ class ArmGate:
                 self.held, self.held_at = None, None
             return why
 
+    def hold(self, why: str, now: float) -> None:
+        """Latch a hold for a reason outside the three checks (the link's middleware gone)."""
+        with self._lock:
+            self._latch(why, now)
+
     def _latch(self, why: str | None, now: float) -> None:
         if why is not None and self.held is None:
             self.held, self.held_at = why, now
