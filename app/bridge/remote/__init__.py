@@ -6,7 +6,9 @@ package makes a dVRK, or any CRTK arm, a session's robot). Built so far, without
 ``gate``: an arm's handshake (operating state, homed), stale and bad measurements, the latch only
 the operator clears; ``command``: the bound on every ``servo_jp``; ``force``: a remote master's
 force (saturated, rate-limited, per device class); ``operator``: the operator going away (the
-master stops as a clutch does); ``claims``: one owner per arm; ``ros1``: the CRTK link on ROS 1
-(``RemoteArm``, ``RemoteMaster``); ``faults``: a fault injector between an arm and the link.
+master stops as a clutch does); ``claims``: one owner per arm; ``arm``: a link's part that no
+middleware changes (``ArmLink``, ``MasterLink``); ``ros1`` and ``ros2``: the CRTK link on ROS 1 and on
+ROS 2 in rmw_zenoh's format (``RemoteArm``, ``RemoteMaster``, one interface); ``faults``: a fault
+injector between an arm and the link (``Relay`` on ROS 1, ``Ros2Relay`` on ROS 2).
 See README "Real arms behind the QP (in progress)".
 """

@@ -299,12 +299,15 @@ def test_a_sigstopped_arm_goes_stale_within_10_ms_of_the_bound(arm, record_prope
         a.close()
 
 
-def test_a_killed_router_holds_the_link_and_says_so_and_its_return_resumes_nothing(arm):
+def test_a_killed_router_holds_the_link_and_says_so_and_its_return_resumes_nothing(arm, record_property):
     a, router = engaged(arm), arm["router"]
     try:
         before = arm["relay"].forwarded["servo_jp"]
         router.kill()
         until(lambda: any("went away" in w for _, w in a.events()), 10, "the link did not see the router go")
+        n = a.received
+        time.sleep(1.0)
+        record_property("samples_in_1s_without_router", a.received - n)  # zenoh's direct peer links, if any
         held = a.status()["holding"]
         assert f"the zenoh router at {router.endpoint} went away" in held, held
         assert "zenoh router" in a.servo_jp(a.latest().position, 0.01)
