@@ -16,11 +16,12 @@ import subprocess
 import sys
 import time
 import xmlrpc.client
+from contextlib import closing
 from pathlib import Path
 
 import pytest
 
-from tests.polling import until, wait_for
+from tests.polling import until
 
 if shutil.which("roscore") is None:
     if os.environ.get("CI"):
@@ -33,6 +34,7 @@ from app.bridge.remote.gate import STALE_AFTER, ConnectRefused  # noqa: E402
 from app.bridge.remote.ros1 import RemoteArm  # noqa: E402
 from app.sim.rig import Rig  # noqa: E402
 from app.sim.scene import load_scene  # noqa: E402
+from tests.app.bridge.remote import link_scenarios as scenarios  # noqa: E402
 from tests.app.bridge.test_ros1 import Roscore, free_port, master_pid, topics  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[4]
@@ -112,111 +114,34 @@ def test_the_link_reads_every_measured_js_of_psm1_at_the_bridges_rate(ros, arm, 
     stamps: list[float] = []
     plain = ros1_node().Subscriber("/PSM1_arm/measured_js", sm.JointState,
                                    lambda m: stamps.append(m.header.stamp.to_sec()), queue_size=1000)
-    a, relay = link(arm), arm["relay"]
+    a = link(arm)
     try:
-        until(lambda: len(a._stamps) == a._stamps.maxlen, 30, "no full rate window")
-        st = a.status()
-        window = sorted(x for x in stamps if a._stamps[0] <= x <= a._stamps[-1])
-        gaps = sorted(b - x for x, b in zip(window, window[1:]))
-        record_property("rate_hz", st["rate_hz"])
-        assert st["operating_state"] == "ENABLED" and st["homed"] is True
-        assert st["rate_hz"] == pytest.approx(1.0 / gaps[len(gaps) // 2], rel=0.1), (st, len(window))
-        assert 0.5 * RATE < st["rate_hz"] < 1.25 * RATE, st
-        assert a.latest().names == tuple(arm["robot"].joint_names)
-        sent, got = relay.forwarded["measured_js"], a.received
-        time.sleep(1.0)
-        assert wait_for(lambda: a.received - got >= relay.forwarded["measured_js"] - sent, 5)  # none lost
-        assert a.received - got > 0
+        st = scenarios.every_sample_at_the_arms_rate(a, arm["relay"], stamps, RATE, arm["robot"].joint_names,
+                                                     record_property)
+        assert st["transport"] == "ros1"
     finally:
         a.close()
         plain.unregister()
 
 
 def test_nothing_is_sent_while_the_arm_is_disabled_and_enabled_again_resumes_only_on_reengage(arm):
-    a, relay = engaged(arm), arm["relay"]
-    try:
-        q0 = a.latest().position
-        assert a.servo_jp(q0, 0.01) is None
-        until(lambda: relay.forwarded["servo_jp"] >= 1, 5, "the first servo_jp did not reach the arm")
-        a.request_state("disable")
-        until(lambda: a.gate.handshake.state == "DISABLED", 5, "the arm did not say DISABLED")
-        assert "the arm is DISABLED" in a.events()[-1][1]
-        before = relay.forwarded["servo_jp"]
-        refusals = [a.servo_jp(q0, 0.01) for _ in range(20)]
-        time.sleep(0.3)
-        assert all(w is not None and "DISABLED" in w for w in refusals), refusals[0]
-        assert relay.forwarded["servo_jp"] == before
-        a.request_state("enable")
-        until(lambda: a.gate.handshake.state == "ENABLED", 5, "the arm did not say ENABLED")
-        assert "DISABLED" in a.servo_jp(q0, 0.01)  # latched: ENABLED again resumes nothing by itself
-        assert a.reengage() is None
-        goal = (q0[0] + 0.01, *q0[1:])
-        for _ in range(60):
-            assert a.servo_jp(goal, 0.01) is None
-            time.sleep(0.01)
-        moved = wait_for(lambda: abs(a.latest().position[0] - goal[0]) < 2e-3, 5)
-        assert moved, (a.latest().position[0], goal[0])
-        assert relay.forwarded["servo_jp"] > before
-    finally:
-        a.close()
+    with closing(engaged(arm)) as a:
+        scenarios.nothing_while_disabled_and_enabled_resumes_only_on_reengage(a, arm["relay"])
 
 
 def test_the_jaw_follows_its_servo_jp_and_a_nan_angle_is_not_sent(arm):
-    a, relay = engaged(arm), arm["relay"]
-    lo, hi = arm["jaw"]
-    try:
-        until(lambda: a.jaw is not None, 10, "no jaw/measured_js")
-        goal = lo + 0.3 * (hi - lo)
-        assert "not finite" in a.jaw_servo_jp(float("nan"))
-        for _ in range(100):
-            assert a.jaw_servo_jp(goal) is None
-            time.sleep(0.01)
-        assert wait_for(lambda: abs(a.jaw.position[0] - goal) < 1e-3, 10), (a.jaw.position, goal)
-        assert relay.forwarded["jaw/servo_jp"] > 0
-    finally:
-        a.close()
+    with closing(engaged(arm)) as a:
+        scenarios.jaw_follows_and_a_nan_angle_is_not_sent(a, arm["relay"], arm["jaw"])
 
 
 def test_a_nan_injected_by_the_relay_holds_and_no_command_is_computed_from_it(arm):
-    a, relay = engaged(arm), arm["relay"]
-    try:
-        relay.fault("measured_js", corrupt="nan", count=1)
-        until(lambda: any("not finite" in w for _, w in a.events()), 5, "the NaN was not seen")
-        before = relay.forwarded["servo_jp"]
-        why = a.servo_jp(a.latest().position, 0.01)
-        assert "not finite" in why
-        assert all(x == x for x in a.latest().position)  # the NaN sample never became the latest
-        time.sleep(0.2)
-        assert relay.forwarded["servo_jp"] == before
-        relay.fault("measured_js", corrupt="names", count=1)
-        assert a.reengage() is None
-        until(lambda: a.gate.held is not None, 5, "wrong names were not seen")
-        assert "expected [" in a.gate.held
-    finally:
-        a.close()
+    with closing(engaged(arm)) as a:
+        scenarios.nan_or_wrong_names_hold_with_the_reason(a, arm["relay"])
 
 
 def test_a_sigstopped_arm_goes_stale_within_10_ms_of_the_bound(arm, record_property):
-    a = engaged(arm, STALE_AFTER)
-    pid = arm["proc"].pid
-    try:
-        until(lambda: a.reengage() is None, 10, "the link did not engage")  # after a gap under load, if any
-        seen = len(a.events())
-        faults.stop(pid)
-        try:
-            until(lambda: any("stale" in w for _, w in a.events()[seen:]), 5, "the link did not go stale")
-        finally:
-            faults.resume(pid)
-        t, why = next((t, w) for t, w in a.events()[seen:] if "stale" in w)
-        last = a.latest()
-        record_property("stale_held_after_s", t - last.received)  # in the junit report
-        assert last.received + STALE_AFTER <= t <= last.received + STALE_AFTER + 0.010, (t - last.received, why)
-        assert "stale" in a.servo_jp(last.position, 0.01)
-        until(lambda: a.latest().received > t, 10, "the arm did not come back")
-        assert "stale" in a.servo_jp(a.latest().position, 0.01)  # fresh again: still held
-        assert a.reengage() is None and a.servo_jp(a.latest().position, 0.01) is None
-    finally:
-        a.close()
+    with closing(engaged(arm, STALE_AFTER)) as a:
+        scenarios.sigstopped_arm_stale_within_10_ms(a, arm["proc"].pid, faults, record_property)
 
 
 def test_a_remote_master_sends_the_limited_force_and_stops_as_a_clutch_when_the_operator_goes(ros):
@@ -287,46 +212,13 @@ def test_the_relay_delays_drops_duplicates_and_reorders_and_the_link_is_not_fool
     seen: list[tuple[float, float]] = []  # (stamp, wall time received), both ROS time (wall clock)
     plain = ros1_node().Subscriber("/PSM1/measured_js", sm.JointState,
                                    lambda m: seen.append((m.header.stamp.to_sec(), time.time())), queue_size=1000)
-    a, relay = engaged(arm), arm["relay"]
-    try:
-        until(lambda: len(seen) > 10, 10, "the plain subscriber got nothing")
-        came, went, waiting = relay.counts("measured_js")
-        relay.fault("measured_js", drop=True, count=10)
-        until(lambda: "measured_js" not in relay.faults, 10, "the drops did not happen")
-        came2, went2, waiting2 = relay.counts("measured_js")
-        assert (came2 - came) - (went2 - went) - (waiting2 - waiting) == 10
-        n = len(seen)
-        relay.fault("measured_js", duplicate=1, count=5)
-        until(lambda: "measured_js" not in relay.faults, 10, "the duplicates did not happen")
-        time.sleep(0.2)
-        stamps = [s for s, _ in seen[n:]]
-        assert sum(b == x for x, b in zip(stamps, stamps[1:])) == 5
-        n = len(seen)
-        relay.fault("measured_js", reorder=True, count=1)
-        until(lambda: "measured_js" not in relay.faults, 10, "the reorder did not happen")
-        time.sleep(0.2)
-        stamps = [s for s, _ in seen[n:]]
-        assert sum(b < x for x, b in zip(stamps, stamps[1:])) == 1
-        assert a.gate.held is None  # duplicates and a late sample are ignored, not faults
-        n = len(seen)
-        relay.fault("measured_js", delay=0.1, count=10)
-        until(lambda: "measured_js" not in relay.faults, 10, "the delays did not happen")
-        time.sleep(0.3)
-        assert sum(r - s >= 0.1 for s, r in seen[n:]) >= 10
-    finally:
-        a.close()
+    with closing(engaged(arm)) as a:
+        scenarios.faults_seen_as_such_and_the_link_not_fooled(a, arm["relay"], seen)
         plain.unregister()
 
 
 def test_a_fault_the_relay_cannot_make_is_refused_naming_what_it_can(arm):
-    relay = arm["relay"]
-    with pytest.raises(ValueError, match="not relayed; allowed: measured_js"):
-        relay.fault("measured_cp", drop=True)
-    with pytest.raises(ValueError, match="allowed only on measured_js"):
-        relay.fault("operating_state", corrupt="nan")
-    with pytest.raises(ValueError, match="unknown; allowed: nan, names"):
-        relay.fault("measured_js", corrupt="zero")
-    assert relay.faults == {}
+    scenarios.a_fault_the_relay_cannot_make_is_refused(arm["relay"])
 
 
 def test_a_killed_arm_holds_the_link_and_a_killed_roscore_changes_nothing_more(ros, arm):

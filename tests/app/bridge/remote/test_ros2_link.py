@@ -17,11 +17,12 @@ import struct
 import subprocess
 import sys
 import time
+from contextlib import closing
 from pathlib import Path
 
 import pytest
 
-from tests.polling import until, wait_for
+from tests.polling import until
 
 try:
     import zenoh  # noqa: F401
@@ -39,7 +40,8 @@ from app.bridge.remote.ros2 import JOY, OPERATOR, POSE, Node, RemoteArm, RemoteM
 from app.recording.ros2 import CdrTemplate  # noqa: E402
 from app.sim.rig import Rig  # noqa: E402
 from app.sim.scene import load_scene  # noqa: E402
-from tests.app.bridge.test_ros2 import Router, free_port  # noqa: E402
+from tests.app.bridge import test_ros2  # noqa: E402
+from tests.app.bridge.remote import link_scenarios as scenarios  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[4]
 LISTEN = Path(__file__).with_name("ros2_listen.py")
@@ -47,14 +49,7 @@ RATE = 100.0  # Hz: the arm's --rate (the dVRK's default measured_js rate)
 CALM = 0.5  # s: the stale bound of the tests not about staleness (a shared machine has gaps over 50 ms)
 RELAYED = ("measured_js", "operating_state", "jaw/measured_js", "servo_jp", "jaw/servo_jp", "state_command")
 JS_KEY = "0/{ns}/measured_js/sensor_msgs::msg::dds_::JointState_/*"
-
-
-@pytest.fixture(scope="module")
-def router():
-    r = Router()
-    r.start()
-    yield r
-    r.kill()
+router = test_ros2.router  # the fixture: a zenoh router of the module's own, in a process of its own
 
 
 @pytest.fixture(scope="module")
@@ -64,9 +59,9 @@ def arm(router, tmp_path_factory):
     env = {**os.environ, "VFI_TELEOP_RT_PRIORITY": "0", "PYTHONPATH": str(ROOT)}
     with open(out, "w") as f:
         proc = subprocess.Popen([sys.executable, "-m", "app", "crtk", "ros2", "--zenoh", router.endpoint, "--port",
-                                 str(free_port()), "--rate", str(RATE), "--map", "psm_left=PSM1_arm,psm_right=PSM2_arm",
-                                 "--recordings-dir", str(out.parent / "rec")], cwd=ROOT, env=env, stdout=f,
-                                stderr=subprocess.STDOUT)
+                                 str(test_ros2.free_port()), "--rate", str(RATE), "--map",
+                                 "psm_left=PSM1_arm,psm_right=PSM2_arm", "--recordings-dir", str(out.parent / "rec")],
+                                cwd=ROOT, env=env, stdout=f, stderr=subprocess.STDOUT)
     relay = None
     try:
         relay = faults.Ros2Relay(arm="PSM1_arm", served="PSM1", topics=RELAYED, endpoint=router.endpoint)
@@ -144,22 +139,11 @@ def test_the_link_reads_every_measured_js_of_psm1_at_the_bridges_rate(arm, recor
         stamps.append(sec + nanosec * 1e-9)
 
     plain = arm["relay"].node.session.declare_subscriber(JS_KEY.format(ns="PSM1_arm"), plain_stamp)
-    a, relay = link(arm), arm["relay"]
+    a = link(arm)
     try:
-        until(lambda: len(a._stamps) == a._stamps.maxlen, 30, "no full rate window")
-        st = a.status()
-        window = sorted(x for x in stamps if a._stamps[0] <= x <= a._stamps[-1])
-        gaps = sorted(b - x for x, b in zip(window, window[1:]))
-        record_property("rate_hz", st["rate_hz"])
+        st = scenarios.every_sample_at_the_arms_rate(a, arm["relay"], stamps, RATE, arm["robot"].joint_names,
+                                                     record_property)
         assert st["transport"] == "ros2" and st["namespace"] == "/PSM1"
-        assert st["operating_state"] == "ENABLED" and st["homed"] is True
-        assert st["rate_hz"] == pytest.approx(1.0 / gaps[len(gaps) // 2], rel=0.1), (st, len(window))
-        assert 0.5 * RATE < st["rate_hz"] < 1.25 * RATE, st
-        assert a.latest().names == tuple(arm["robot"].joint_names)
-        sent, got = relay.forwarded["measured_js"], a.received
-        time.sleep(1.0)
-        assert wait_for(lambda: a.received - got >= relay.forwarded["measured_js"] - sent, 5)  # none lost
-        assert a.received - got > 0
     finally:
         a.close()
         plain.undeclare()
@@ -177,69 +161,18 @@ def test_on_sample_gets_every_good_sample_from_the_receive_thread(arm):
 
 
 def test_nothing_is_sent_while_the_arm_is_disabled_and_enabled_again_resumes_only_on_reengage(arm):
-    a, relay = engaged(arm), arm["relay"]
-    try:
-        q0 = a.latest().position
-        assert a.servo_jp(q0, 0.01) is None
-        until(lambda: relay.forwarded["servo_jp"] >= 1, 5, "the first servo_jp did not reach the arm")
-        a.request_state("disable")
-        until(lambda: a.gate.handshake.state == "DISABLED", 5, "the arm did not say DISABLED")
-        assert "the arm is DISABLED" in a.events()[-1][1]
-        time.sleep(0.2)
-        before = relay.forwarded["servo_jp"]
-        refusals = [a.servo_jp(q0, 0.01) for _ in range(20)]
-        time.sleep(0.3)
-        assert all(w is not None and "DISABLED" in w for w in refusals), refusals[0]
-        assert relay.forwarded["servo_jp"] == before
-        a.request_state("enable")
-        until(lambda: a.gate.handshake.state == "ENABLED", 5, "the arm did not say ENABLED")
-        assert "DISABLED" in a.servo_jp(q0, 0.01)  # latched: ENABLED again resumes nothing by itself
-        assert a.reengage() is None
-        goal = (q0[0] + 0.01, *q0[1:])
-        for _ in range(60):
-            assert a.servo_jp(goal, 0.01) is None
-            time.sleep(0.01)
-        assert wait_for(lambda: abs(a.latest().position[0] - goal[0]) < 2e-3, 5), (a.latest().position[0], goal[0])
-        assert relay.forwarded["servo_jp"] > before
-    finally:
-        a.close()
+    with closing(engaged(arm)) as a:
+        scenarios.nothing_while_disabled_and_enabled_resumes_only_on_reengage(a, arm["relay"])
 
 
 def test_the_jaw_follows_its_servo_jp_and_a_nan_angle_is_not_sent(arm):
-    a, relay = engaged(arm), arm["relay"]
-    lo, hi = arm["jaw"]
-    try:
-        until(lambda: a.jaw is not None, 10, "no jaw/measured_js")
-        goal = lo + 0.3 * (hi - lo)
-        assert "not finite" in a.jaw_servo_jp(float("nan"))
-        for _ in range(100):
-            assert a.jaw_servo_jp(goal) is None
-            time.sleep(0.01)
-        assert wait_for(lambda: abs(a.jaw.position[0] - goal) < 1e-3, 10), (a.jaw.position, goal)
-        assert relay.forwarded["jaw/servo_jp"] > 0
-    finally:
-        a.close()
+    with closing(engaged(arm)) as a:
+        scenarios.jaw_follows_and_a_nan_angle_is_not_sent(a, arm["relay"], arm["jaw"])
 
 
 def test_a_nan_or_wrong_names_injected_by_the_relay_hold_with_the_reason(arm):
-    a, relay = engaged(arm), arm["relay"]
-    try:
-        relay.fault("measured_js", corrupt="nan", count=1)
-        until(lambda: any("not finite" in w for _, w in a.events()), 5, "the NaN was not seen")
-        before = relay.forwarded["servo_jp"]
-        why = a.servo_jp(a.latest().position, 0.01)
-        assert "/PSM1/measured_js: a position is not finite" in why
-        assert all(x == x for x in a.latest().position)  # the NaN sample never became the latest
-        assert "not finite" in a.status()["holding"]
-        time.sleep(0.2)
-        assert relay.forwarded["servo_jp"] == before
-        assert a.reengage() is None
-        relay.fault("measured_js", corrupt="names", count=1)
-        until(lambda: a.gate.held is not None, 5, "wrong names were not seen")
-        assert "joints ['not_" in a.gate.held and "expected [" in a.gate.held
-        assert "expected [" in a.servo_jp(a.latest().position, 0.01)
-    finally:
-        a.close()
+    with closing(engaged(arm)) as a:
+        scenarios.nan_or_wrong_names_hold_with_the_reason(a, arm["relay"])
 
 
 def test_the_relay_delays_drops_duplicates_and_reorders_and_the_link_is_not_fooled(arm):
@@ -250,53 +183,14 @@ def test_the_relay_delays_drops_duplicates_and_reorders_and_the_link_is_not_fool
         seen.append((sec + nanosec * 1e-9, time.time()))
 
     sub = arm["relay"].node.session.declare_subscriber(JS_KEY.format(ns="PSM1"), plain)
-    a, relay = engaged(arm), arm["relay"]
-    try:
-        until(lambda: len(seen) > 10, 10, "the plain subscriber got nothing")
-        came, went, waiting = relay.counts("measured_js")
-        relay.fault("measured_js", drop=True, count=10)
-        until(lambda: "measured_js" not in relay.faults, 10, "the drops did not happen")
-        came2, went2, waiting2 = relay.counts("measured_js")
-        assert (came2 - came) - (went2 - went) - (waiting2 - waiting) == 10
-        for fault, check in ((dict(duplicate=1, count=5), lambda s: sum(b == x for x, b in zip(s, s[1:])) == 5),
-                             (dict(reorder=True, count=1), lambda s: sum(b < x for x, b in zip(s, s[1:])) == 1)):
-            n = len(seen)
-            relay.fault("measured_js", **fault)
-            until(lambda: "measured_js" not in relay.faults, 10, f"{fault} did not happen")
-            time.sleep(0.2)
-            assert check([s for s, _ in seen[n:]]), fault
-        assert a.gate.held is None  # duplicates and a late sample are ignored, not faults
-        n = len(seen)
-        relay.fault("measured_js", delay=0.1, count=10)
-        until(lambda: "measured_js" not in relay.faults, 10, "the delays did not happen")
-        time.sleep(0.3)
-        assert sum(r - s >= 0.1 for s, r in seen[n:]) >= 10
-    finally:
-        a.close()
+    with closing(engaged(arm)) as a:
+        scenarios.faults_seen_as_such_and_the_link_not_fooled(a, arm["relay"], seen)
         sub.undeclare()
 
 
 def test_a_sigstopped_arm_goes_stale_within_10_ms_of_the_bound(arm, record_property):
-    a = engaged(arm, STALE_AFTER)
-    pid = arm["proc"].pid
-    try:
-        until(lambda: a.reengage() is None, 10, "the link did not engage")  # after a gap under load, if any
-        seen = len(a.events())
-        faults.stop(pid)
-        try:
-            until(lambda: any("stale" in w for _, w in a.events()[seen:]), 5, "the link did not go stale")
-        finally:
-            faults.resume(pid)
-        t, why = next((t, w) for t, w in a.events()[seen:] if "stale" in w)
-        last = a.latest()
-        record_property("stale_held_after_s", t - last.received)
-        assert last.received + STALE_AFTER <= t <= last.received + STALE_AFTER + 0.010, (t - last.received, why)
-        assert "stale" in a.servo_jp(last.position, 0.01)
-        until(lambda: a.latest().received > t, 10, "the arm did not come back")
-        assert "stale" in a.servo_jp(a.latest().position, 0.01)  # fresh again: still held
-        assert a.reengage() is None and a.servo_jp(a.latest().position, 0.01) is None
-    finally:
-        a.close()
+    with closing(engaged(arm, STALE_AFTER)) as a:
+        scenarios.sigstopped_arm_stale_within_10_ms(a, arm["proc"].pid, faults, record_property)
 
 
 def test_a_killed_router_holds_the_link_and_says_so_and_its_return_resumes_nothing(arm, record_property):
@@ -375,12 +269,7 @@ def test_a_remote_master_sends_the_limited_force_on_body_servo_cf(arm):
 
 
 def test_a_fault_the_relay_cannot_make_is_refused_naming_what_it_can(arm):
-    relay = arm["relay"]
-    with pytest.raises(ValueError, match="not relayed; allowed: measured_js"):
-        relay.fault("measured_cp", drop=True)
-    with pytest.raises(ValueError, match="allowed only on measured_js"):
-        relay.fault("operating_state", corrupt="nan")
-    assert relay.faults == {}
+    scenarios.a_fault_the_relay_cannot_make_is_refused(arm["relay"])
 
 
 def test_a_killed_arm_holds_the_link(arm):
