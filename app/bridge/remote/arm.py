@@ -119,7 +119,7 @@ class ArmLink:
             if deaf:
                 raise ConnectRefused(f"{', '.join(deaf)}: no subscriber in {timeout:g} s; expected the arm to "
                                      "listen there")
-        except ConnectRefused:
+        except Exception:  # refused, or the middleware not there: nothing stays open, the claim is released
             self.close()
             raise
         self._watch = threading.Thread(target=self._watchdog, name=f"remote-arm{self.ns}", daemon=True)

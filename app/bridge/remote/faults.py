@@ -1,4 +1,4 @@
-"""A fault injector between a CRTK arm and the link that drives it, on ROS 1, and process faults.
+"""A fault injector between a CRTK arm and the link that drives it, on ROS 1 and ROS 2, and process faults.
 
 ``Relay(arm="PSM1_arm", served="PSM1")`` serves ``/PSM1/*`` from ``/PSM1_arm/*``: the arm's state
 topics (``STATE``) from the arm to the served namespace, the command topics (``COMMANDS``) back
@@ -8,6 +8,8 @@ None) late by ``delay`` s, dropped, sent ``1 + duplicate`` times, swapped with t
 them (``reorder``), or corrupted (``corrupt="nan"``: the first position NaN; ``"names"``: the
 joint names wrong). Messages go out in order of their due time from one sending thread, so rospy's
 callback threads never wait. ``received[topic]`` and ``forwarded[topic]`` count what came and went.
+``Ros2Relay`` is the same on ROS 2 (rmw_zenoh's format, a node of its own on the router): it
+forwards the CDR bytes as they came. Both are ``RelayCore`` with their middleware's I/O.
 
 ``stop``/``resume``/``kill`` send SIGSTOP/SIGCONT/SIGKILL to a process (the arm's; a process group
 with ``group=True``), ``kill_master`` kills the ROS master itself, ``terminate`` ends a process.
@@ -27,7 +29,9 @@ import time
 import xmlrpc.client
 from dataclasses import dataclass
 
+from ..ros2_msgs import _Reader, joint_state
 from .ros1 import ros1_node
+from .ros2 import ROS2_TYPES, Node
 
 STATE = ("measured_js", "jaw/measured_js", "measured_cp", "operating_state")
 COMMANDS = ("servo_jp", "jaw/servo_jp", "state_command")
@@ -214,14 +218,10 @@ class Ros2Relay(RelayCore):
 
     def __init__(self, arm: str, served: str, topics: tuple[str, ...] = STATE + COMMANDS,
                  endpoint: str = "tcp/127.0.0.1:7447", domain: int = 0):
-        from .ros2 import Node
-
         self.node = Node("vfi_teleop_faults", endpoint, domain)
         super().__init__(arm, served, topics)
 
     def _open(self, topic: str, src: str, dst: str) -> None:
-        from .ros2 import ROS2_TYPES
-
         kind = ROS2_TYPES[topic]
         self._pubs[topic] = self.node.publisher_of(dst, kind)
         self.node.subscribe_to(src, kind, bytes, lambda data, topic=topic: self._receive(data, topic))
@@ -238,8 +238,6 @@ class Ros2Relay(RelayCore):
 
 def corrupted_cdr(data: bytes, how: str) -> bytes:
     """A sensor_msgs/JointState's CDR bytes with its first position NaN (``nan``) or its names wrong (``names``)."""
-    from ..ros2_msgs import _Reader, joint_state
-
     r = _Reader(data)
     sec, nanosec = r.take("<iI", 8, 4)
     r.string()  # frame_id

@@ -112,6 +112,16 @@ def test_the_links_cdr_reads_what_the_bridge_writes_and_a_corruption_changes_onl
     assert nan[4:12] == data[4:12]  # the stamp's bytes: unchanged
 
 
+def test_an_endpoint_zenoh_cannot_use_is_refused_naming_it_and_releases_the_claim():
+    from app.bridge.remote.claims import CLAIMS
+    from app.bridge.ros2 import ZenohUnavailable
+
+    a = RemoteArm("PSM7", ["a"], [-1.0], [1.0], [1.0], endpoint="127.0.0.1:7447", holder="lab-a")
+    with pytest.raises(ZenohUnavailable, match=r"'127.0.0.1:7447' is not a zenoh endpoint; allowed: <protocol>/"):
+        a.connect(timeout=1.0)
+    assert a.pub == {} and a.node is None and CLAIMS.holder("ros2", "/PSM7") is None
+
+
 def test_a_wrong_joint_count_or_wrong_names_are_refused_at_connect_before_any_publisher(arm):
     r = arm["robot"]
     extra = RemoteArm("PSM1", [*r.joint_names, "extra"], [*r.q_min, 0.0], [*r.q_max, 1.0], [*r.qd_max, 1.0],
@@ -197,8 +207,10 @@ def test_a_killed_router_holds_the_link_and_says_so_and_its_return_resumes_nothi
     a, router = engaged(arm), arm["router"]
     try:
         before = arm["relay"].forwarded["servo_jp"]
+        killed = time.monotonic()
         router.kill()
         until(lambda: any("went away" in w for _, w in a.events()), 10, "the link did not see the router go")
+        record_property("router_hold_after_kill_s", next(t for t, w in a.events() if "went away" in w) - killed)
         n = a.received
         time.sleep(1.0)
         record_property("samples_in_1s_without_router", a.received - n)  # zenoh's direct peer links, if any
