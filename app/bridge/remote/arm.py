@@ -42,6 +42,7 @@ class ArmLink:
     """
 
     transport = ""  # "ros1", "ros2": the subclass's
+    graph = ""  # where the arm's console must run, as a refusal says it: the subclass's
 
     def __init__(self, ns: str, names: Sequence[str], q_min, q_max, qd_max, jaw: tuple[float, float] | None = None,
                  state_timeout: float | None = STATE_TIMEOUT, stale_after: float = STALE_AFTER,
@@ -111,7 +112,7 @@ class ArmLink:
             if self._first is None or self.gate.handshake.received is None:
                 missing = "measured_js" if self._first is None else "operating_state"
                 raise ConnectRefused(f"{self.ns}/{missing}: nothing received in {timeout:g} s; expected the arm's "
-                                     f"{missing} (is the arm's console running on this {self.transport} graph?)")
+                                     f"{missing} (is the arm's console running on {self.graph}?)")
             self.gate.check.at_connect(self._first)
             self._open_publishers()
             self._wait(lambda: not self._deaf(), end)

@@ -43,6 +43,7 @@ class RemoteArm(ArmLink):
     """One CRTK arm on ROS 1 (``arm.ArmLink``: the constructor, connect and commands)."""
 
     transport = "ros1"
+    graph = "this ROS master"
     _subs: list = []
 
     def _start(self) -> None:

@@ -121,7 +121,7 @@ class Node(Ros2Transport):
     def router_up(self) -> bool:
         return self._routers() > 0
 
-    def graph(self, timeout: float = 2.0) -> list[str]:
+    def tokens(self, timeout: float = 2.0) -> list[str]:
         """The liveliness tokens of the domain (what ``ros2 node list``/``topic list`` read)."""
         try:
             return [str(r.ok.key_expr) for r in self.session.liveliness().get(f"{ADMIN}/{self.domain}/**",
@@ -140,6 +140,10 @@ class RemoteArm(ArmLink):
     """One CRTK arm on ROS 2 (``arm.ArmLink``); ``endpoint``, ``domain``: the zenoh router and ROS_DOMAIN_ID."""
 
     transport = "ros2"
+
+    @property
+    def graph(self) -> str:
+        return f"the zenoh router at {self.endpoint}, ROS_DOMAIN_ID {self.domain}"
 
     def __init__(self, *args, endpoint: str = ENDPOINT, domain: int = 0, node: str | None = None, **kw):
         super().__init__(*args, **kw)

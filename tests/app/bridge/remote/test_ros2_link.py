@@ -65,7 +65,7 @@ def arm(router, tmp_path_factory):
     relay = None
     try:
         relay = faults.Ros2Relay(arm="PSM1_arm", served="PSM1", topics=RELAYED, endpoint=router.endpoint)
-        until(lambda: any("%PSM1_arm%jaw%servo_jp" in t for t in relay.node.graph()) and "token=" in out.read_text(),
+        until(lambda: any("%PSM1_arm%jaw%servo_jp" in t for t in relay.node.tokens()) and "token=" in out.read_text(),
               240, "the arm did not come up:\n" + (out.read_text() if out.exists() else ""))
         until(lambda: relay.received["measured_js"] > 0, 60, "the relay got no measured_js")
         rig = Rig(load_scene("dvrk_peg_transfer"))
@@ -92,7 +92,7 @@ def engaged(arm, stale_after: float = CALM) -> RemoteArm:
 def publishers_of(arm, topic: str) -> list[str]:
     """The MP liveliness tokens of ``topic``: the publishers a ROS 2 graph lists."""
     part = "/" + topic.replace("/", "%") + "/"
-    return [t for t in arm["relay"].node.graph() if "/MP/" in t and part in t]
+    return [t for t in arm["relay"].node.tokens() if "/MP/" in t and part in t]
 
 
 def test_the_links_cdr_reads_what_the_bridge_writes_and_a_corruption_changes_only_what_it_says():
@@ -120,6 +120,15 @@ def test_an_endpoint_zenoh_cannot_use_is_refused_naming_it_and_releases_the_clai
     with pytest.raises(ZenohUnavailable, match=r"'127.0.0.1:7447' is not a zenoh endpoint; allowed: <protocol>/"):
         a.connect(timeout=1.0)
     assert a.pub == {} and a.node is None and CLAIMS.holder("ros2", "/PSM7") is None
+
+
+def test_an_arm_that_says_nothing_is_refused_naming_the_topic_and_the_router(router):
+    a = RemoteArm("PSM9", ["a"], [-1.0], [1.0], [1.0], endpoint=router.endpoint)
+    said = (rf"/PSM9/measured_js: nothing received in 1 s; expected the arm's measured_js \(is the arm's console "
+            rf"running on the zenoh router at {router.endpoint}, ROS_DOMAIN_ID 0\?\)")
+    with pytest.raises(ConnectRefused, match=said):
+        a.connect(timeout=1.0)
+    assert a.pub == {} and a.node is None
 
 
 def test_a_wrong_joint_count_or_wrong_names_are_refused_at_connect_before_any_publisher(arm):
