@@ -44,7 +44,7 @@ class RemoteArm(ArmLink):
 
     transport = "ros1"
     graph = "this ROS master"
-    _subs: list = []
+    _subs: list = []  # none before connect (a class default, never mutated)
 
     def _start(self) -> None:
         self.rospy = ros1_node()
@@ -102,7 +102,7 @@ class RemoteArm(ArmLink):
 class RemoteMaster(MasterLink):
     """One CRTK master (an MTM, a Touch, a Force Dimension device) under ``ns``, on ROS 1."""
 
-    _subs: list = []
+    _subs: list = []  # none before connect (a class default, never mutated)
 
     def connect(self) -> None:
         rospy = self.rospy = ros1_node()

@@ -159,3 +159,13 @@ def test_a_link_for_an_arm_another_session_holds_is_refused_before_any_ros_call(
         assert CLAIMS.holder("ros1", "PSM9") == "lab-a" and arm.pub == {}
     finally:
         CLAIMS.release("ros1", "PSM9", "lab-a")
+
+
+def test_a_hold_from_outside_the_checks_latches_keeps_the_first_reason_and_clears_only_on_reengage():
+    gate = ready_gate()
+    gate.hold("the zenoh router went away", 0.01)
+    assert gate.permits(0.01) == "the zenoh router went away" and gate.held_at == 0.01
+    gate.hold("another reason", 0.02)
+    assert gate.measured(sample([0.0, 0.0, 0.1], 0.02)) is None  # fresh and good: still held
+    assert gate.permits(0.02) == "the zenoh router went away"
+    assert gate.reengage(0.02) is None and gate.permits(0.02) is None
