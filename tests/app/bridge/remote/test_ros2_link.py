@@ -33,10 +33,11 @@ except ImportError:
     pytest.skip("eclipse-zenoh and zenoh-ros2-sdk are missing (pip install -e '.[test]')", allow_module_level=True)
 
 from app.bridge import ros2_msgs  # noqa: E402
+from app.bridge.naming import OPERATOR_TOPIC  # noqa: E402
 from app.bridge.remote import faults  # noqa: E402
 from app.bridge.remote.force import DEVICE_CLASSES  # noqa: E402
 from app.bridge.remote.gate import STALE_AFTER, ConnectRefused  # noqa: E402
-from app.bridge.remote.ros2 import JOY, OPERATOR, POSE, Node, RemoteArm, RemoteMaster  # noqa: E402
+from app.bridge.remote.ros2 import JOY, POSE, Node, RemoteArm, RemoteMaster  # noqa: E402
 from app.recording.ros2 import CdrTemplate  # noqa: E402
 from app.sim.rig import Rig  # noqa: E402
 from app.sim.scene import load_scene  # noqa: E402
@@ -249,7 +250,7 @@ def test_a_remote_master_sends_the_limited_force_on_body_servo_cf(arm):
     set_cf_orientation_absolute true; with the operator gone it ramps down to 0 without a step."""
     endpoint, port = arm["router"].endpoint, arm["router"].port
     node = Node("vfi_teleop_test_mtm", endpoint)
-    cp, present = node.publisher_of("/MTML/measured_cp", POSE), node.publisher_of(OPERATOR, JOY)
+    cp, present = node.publisher_of("/MTML/measured_cp", POSE), node.publisher_of(OPERATOR_TOPIC, JOY)
     m = RemoteMaster("MTML", device="mtm", endpoint=endpoint)
     m.connect()
     listener = subprocess.Popen([sys.executable, str(LISTEN), "listen", str(port), "MTML", json.dumps({"seconds": 6})],
