@@ -33,7 +33,7 @@ except ImportError:
     pytest.skip("eclipse-zenoh and zenoh-ros2-sdk are missing (pip install -e '.[test]')", allow_module_level=True)
 
 from app.bridge import ros2_msgs  # noqa: E402
-from app.bridge.naming import OPERATOR_TOPIC  # noqa: E402
+from app.bridge.naming import CLUTCH_TOPIC, OPERATOR_TOPIC  # noqa: E402
 from app.bridge.remote import faults  # noqa: E402
 from app.bridge.remote.force import DEVICE_CLASSES  # noqa: E402
 from app.bridge.remote.gate import STALE_AFTER, ConnectRefused  # noqa: E402
@@ -247,10 +247,12 @@ def joy(buttons: list[int]) -> bytes:
 def test_a_remote_master_sends_the_limited_force_on_body_servo_cf(arm):
     """A CRTK master played by this process (measured_cp at 200 Hz, operator_present): the 46 N eq. (7)
     asked for in the issue leaves saturated at the MTM's 3 N, as zenoh-ros2-sdk reads it, after
-    set_cf_orientation_absolute true; with the operator gone it ramps down to 0 without a step."""
+    set_cf_orientation_absolute true; the clutch pedal stops it; with the operator gone the force ramps down to 0
+    without a step."""
     endpoint, port = arm["router"].endpoint, arm["router"].port
     node = Node("vfi_teleop_test_mtm", endpoint)
     cp, present = node.publisher_of("/MTML/measured_cp", POSE), node.publisher_of(OPERATOR_TOPIC, JOY)
+    clutch = node.publisher_of(CLUTCH_TOPIC, JOY)
     m = RemoteMaster("MTML", device="mtm", endpoint=endpoint)
     m.connect()
     listener = subprocess.Popen([sys.executable, str(LISTEN), "listen", str(port), "MTML", json.dumps({"seconds": 6})],
@@ -271,6 +273,9 @@ def test_a_remote_master_sends_the_limited_force_on_body_servo_cf(arm):
         sent = stream(1.0)
         assert sent[-1][0] is None and sent[-1][2] is True  # driving, saturated
         assert sent[-1][1] == pytest.approx((0.0, 0.0, DEVICE_CLASSES["mtm"]))
+        until(lambda: (clutch.put(joy([1])), m.clutch)[1], 10, "the clutch did not arrive")
+        assert m.driving() == "clutch pressed"
+        until(lambda: (clutch.put(joy([0])), not m.clutch)[1], 10, "the clutch release did not arrive")
         until(lambda: (present.put(joy([0])), not m.watch.present)[1], 10, "the release did not arrive")
         out = stream(0.5)
         sent += out
