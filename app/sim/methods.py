@@ -4,7 +4,7 @@
 ``reset``, the teleoperation ones ``set_jaw``, ``set_operator_present``, ``set_locks``,
 ``set_alignment``, ``set_registration``, and the CRTK commands of scripted robots
 (``servo_cp``, ``move_cp``, ``servo_jp``, ``move_jp``, ``jaw_servo_jp``, ``jaw_move_jp``,
-``state_command``, ``set_driver``). Each builds its command (checked) and applies it.
+``state_command``, ``set_driver``) and a remote robot's measurement (``set_measured_joints``). Each builds its command (checked) and applies it.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 from . import commands as cmd
-from . import scripted
+from . import measured, scripted
 
 
 class CommandMethods:
@@ -81,3 +81,6 @@ class CommandMethods:
 
     def set_driver(self, robot: str, driver: str) -> None:
         self.apply(scripted.driver(self.scene, robot, driver))
+
+    def set_measured_joints(self, robot: str, q: Any, jaw: Any = None, stamp: Any = None) -> None:
+        self.apply(measured.measured_joints(self.rig, robot, q, jaw, stamp))

@@ -42,6 +42,7 @@ from .checkpoint import Checkpoint, Gains
 from .control_period import period
 from .driving import Driving
 from .masters import Master, build_masters
+from .measured import SetMeasuredJoints, apply_measurement
 from .methods import CommandMethods
 from .output import HEAD, SessionOutput, solver_index
 from .period import ScriptedFields, names
@@ -53,6 +54,8 @@ from .state import CompiledStep, MasterTable, PeriodArrays
 
 SCRIPTED = ScriptedFields(*range(len(names(ScriptedFields))))
 """Each field's column in ``arrays.scripted`` (the row's order of ``period.ScriptedFields``)."""
+STREAMED = (cmd.Step, cmd.SetMasterPose, SetMeasuredJoints)
+"""Commands that change no global field of the row (applied at up to 1 kHz: no ``_command_changed``)."""
 
 
 class Session(Driving, CommandMethods, SessionOutput):
@@ -99,7 +102,7 @@ class Session(Driving, CommandMethods, SessionOutput):
             self._HANDLERS[type(command)](self, command)  # a refused command raises InputError: not recorded
             if self.watcher is not None and type(command) is not cmd.Step:
                 self.watcher.applied(command)
-            if type(command) not in (cmd.Step, cmd.SetMasterPose):
+            if type(command) not in STREAMED:
                 self._command_changed()
 
     def step(self, n: int = 1) -> None:
@@ -253,7 +256,8 @@ class Session(Driving, CommandMethods, SessionOutput):
     _HANDLERS = {cmd.Reset: _reset, cmd.SetMasterPose: _pose, cmd.SetClutch: _clutch, cmd.SetParams: _params,
                  cmd.SetConstraintEnabled: _constraint, cmd.SetConstraintGeometry: _geometry, cmd.Step: _steps,
                  cmd.SetJaw: _jaw, cmd.SetOperatorPresent: _operator, cmd.SetLocks: _locks,
-                 cmd.SetAlignment: _alignment, cmd.SetRegistration: _registration, **Driving._DRIVING_HANDLERS}
+                 cmd.SetAlignment: _alignment, cmd.SetRegistration: _registration, SetMeasuredJoints: apply_measurement,
+                 **Driving._DRIVING_HANDLERS}
 
     # ------------------------------------------------------------------ one control period
     def _step_once(self) -> None:
