@@ -4,7 +4,8 @@
 ``reset``, the teleoperation ones ``set_jaw``, ``set_operator_present``, ``set_locks``,
 ``set_alignment``, ``set_registration``, and the CRTK commands of scripted robots
 (``servo_cp``, ``move_cp``, ``servo_jp``, ``move_jp``, ``jaw_servo_jp``, ``jaw_move_jp``,
-``state_command``, ``set_driver``) and a remote robot's measurement (``set_measured_joints``). Each builds its command (checked) and applies it.
+``state_command``, ``set_driver``) and a remote robot's measurement (``set_measured_joints``).
+Each builds its command (checked) and applies it.
 """
 
 from __future__ import annotations
