@@ -55,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ros2: the zenoh router to connect to (default tcp/127.0.0.1:7447, rmw_zenoh's)")
     k.add_argument("--domain", type=int, default=0, metavar="ID", help="ros2: the ROS_DOMAIN_ID (default 0)")
     _serve_options(k)
+    _teleop_parser(sub)
     sc = sub.add_parser("scenes", help="list the scenes: id, title, description (and why one is unavailable)")
     sc.add_argument("--scenes-dir", action="append", default=[], metavar="DIR", help="also list the scenes of DIR")
     c = sub.add_parser("check", help="validate a scene file without serving it (exit 1 and file:key: problem lines "
@@ -89,6 +90,24 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--cpus", type=_positive_int, default=None, help="without --address: CPUs Ray may use here "
                    "(default all)")
     return p
+
+
+def _teleop_parser(sub) -> None:
+    """``teleop ros1|ros2``: serve a session whose robots and masters are real CRTK arms and devices."""
+    t = sub.add_parser("teleop", help="serve a session whose robots are real CRTK arms (a dVRK's PSMs) and whose "
+                       "masters are real devices (MTMs, a Touch): measured_js in, servo_jp out, through the QP")
+    t.add_argument("transport", choices=["ros1", "ros2"], help="ros1: a ROS 1 master (ROS_MASTER_URI); ros2: "
+                   "through app.bridge.remote.ros2")
+    t.add_argument("--arm", action="append", default=[], metavar="ROBOT=NS",
+                   help="a robot of the scene that is a remote arm, e.g. psm_left=PSM1 (repeatable)")
+    t.add_argument("--master", action="append", default=[], metavar="MASTER=NS[:DEVICE]",
+                   help="a master of the scene that is a remote device, e.g. left=MTML or left=Touch:touch "
+                   "(device classes: mtm, touch, touch_x, force_dimension; default mtm; repeatable)")
+    t.add_argument("--stale-after", type=_positive_float, default=None, metavar="S",
+                   help="an arm holds when its last measured_js is older than this (s; default 0.05)")
+    t.add_argument("--session", default="default", metavar="ID", help="the served session's id (default: default)")
+    t.add_argument("--node", default="vfi_teleop_remote", help="ros1: the ROS node name (default vfi_teleop_remote)")
+    _serve_options(t)
 
 
 def _bench_parser(sub) -> None:
@@ -284,6 +303,21 @@ def _crtk(args) -> int:
         transport.close()
 
 
+def _teleop(args) -> int:
+    """``vfi-teleop teleop ros1|ros2``: serve the session and put its remote arms and masters behind its QP."""
+    from .bridge.remote.teleop import run_teleop
+    from .sim.errors import SceneError
+    from .sim.scene import DEFAULT_SCENE, load_scene
+
+    try:
+        scene = load_scene(_catalog(args.scenes_dir, args.scene) or DEFAULT_SCENE)
+    except SceneError as exc:
+        print(f"vfi-teleop teleop: {exc}", file=sys.stderr)
+        return 2
+    args.scene, args.scenes_dir = scene.id, []  # in the catalog now: serve finds it by its id
+    return run_teleop(args, _serve, scene)
+
+
 def _scenes(args) -> int:
     from .sim.scene import scene_entries
 
@@ -342,8 +376,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     try:
-        return {"bench": _bench, "serve": _serve, "crtk": _crtk, "scenes": _scenes, "experiment": _experiment,
-                "check": _check, "replay": _replay_or_export,
+        return {"bench": _bench, "serve": _serve, "crtk": _crtk, "teleop": _teleop, "scenes": _scenes,
+                "experiment": _experiment, "check": _check, "replay": _replay_or_export,
                 "export": _replay_or_export, "sweep": _sweep}[args.command](args)
     except (ValueError, OSError) as exc:
         print(f"vfi-teleop {args.command}: {exc}", file=sys.stderr)

@@ -22,7 +22,7 @@ import math
 import threading
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from ..debian import import_rospy
 from .claims import CLAIMS
@@ -61,8 +61,10 @@ class RemoteArm:
 
     def __init__(self, ns: str, names: Sequence[str], q_min, q_max, qd_max, jaw: tuple[float, float] | None = None,
                  state_timeout: float | None = STATE_TIMEOUT, stale_after: float = STALE_AFTER,
-                 holder: str | None = None):
+                 holder: str | None = None, on_sample: Callable[[Sample], None] | None = None):
         self.ns = "/" + ns.strip("/")
+        self.on_sample = on_sample  # called from rospy's thread with each good measured_js (a session's link)
+        self.setpoint: tuple[float, ...] | None = None  # the last servo_jp sent
         self.holder = holder  # the session that claims the arm at connect (claims.CLAIMS), if any
         self.names = tuple(names)
         self.gate = ArmGate(MeasurementCheck(self.names, qd_max, self.ns + "/measured_js"), state_timeout, stale_after)
@@ -157,6 +159,8 @@ class RemoteArm:
             elif why != "old":
                 self._events.append((now, why))
             self._wake.notify()
+        if why is None and self.on_sample is not None:
+            self.on_sample(s)
 
     def _on_state(self, msg) -> None:
         now = time.monotonic()
@@ -230,6 +234,7 @@ class RemoteArm:
             return out.why
         msg = self._msgs.JointState(name=list(self.names), position=list(out.setpoint))
         self.pub["servo_jp"].publish(_stamp(self.rospy, msg))
+        self.setpoint = out.setpoint
         self.sent += 1
         return None
 
@@ -273,8 +278,10 @@ class RemoteArm:
 class RemoteMaster:
     """One CRTK master (an MTM, a Touch, a Force Dimension device) under ``ns``."""
 
-    def __init__(self, ns: str, device: str = "mtm", bound: float | None = None, rate: float | None = None):
+    def __init__(self, ns: str, device: str = "mtm", bound: float | None = None, rate: float | None = None,
+                 on_sample: Callable[[tuple], None] | None = None):
         self.ns = "/" + ns.strip("/")
+        self.on_sample = on_sample  # called from rospy's thread with each good measured_cp (``pose``)
         self.force = ForceLimiter(device, bound, rate)
         self.watch = OperatorWatch()
         self.pose: tuple | None = None  # (position m, wxyz, header stamp s, receive time s)
@@ -308,8 +315,10 @@ class RemoteMaster:
             return  # not a pose: not a device sample either (the stream counts as stopped)
         now = time.monotonic()
         with self._lock:
-            self.pose = ((p.x, p.y, p.z), (o.w, o.x, o.y, o.z), msg.header.stamp.to_sec(), now)
+            self.pose = pose = ((p.x, p.y, p.z), (o.w, o.x, o.y, o.z), msg.header.stamp.to_sec(), now)
         self.watch.device_sample(now)
+        if self.on_sample is not None:
+            self.on_sample(pose)
 
     def _on_gripper(self, msg) -> None:
         if len(msg.position) >= 1 and math.isfinite(msg.position[0]):
