@@ -106,7 +106,7 @@ def _teleop_parser(sub) -> None:
     t.add_argument("--stale-after", type=_positive_float, default=None, metavar="S",
                    help="an arm holds when its last measured_js is older than this (s; default 0.05)")
     t.add_argument("--session", default="default", metavar="ID", help="the served session's id (default: default)")
-    t.add_argument("--node", default="vfi_teleop_remote", help="ros1: the ROS node name (default vfi_teleop_remote)")
+    t.add_argument("--node", default=None, help="ros1: the ROS node name (default vfi_teleop_remote_PID)")
     _serve_options(t)
 
 

@@ -84,7 +84,7 @@ class RemoteLink:
     """The remote arms and masters of one session's ``loop`` (see the module docstring)."""
 
     def __init__(self, loop, transport: str, arms: list[ArmSpec], masters: list[MasterSpec],
-                 stale_after: float = STALE_AFTER, holder: str = "default"):
+                 stale_after: float = STALE_AFTER, holder: str = "default", claims: list[MachineClaim] | None = None):
         self.loop, self.transport, self.holder = loop, transport, holder
         self.dt = loop.scene.controller.dt
         self.arms = [_Arm(a, self, loop.scene.robot_index(a.robot)) for a in arms]
@@ -95,7 +95,7 @@ class RemoteLink:
         self.errors: deque[tuple[float, str]] = deque(maxlen=100)
         self._present: bool | None = None
         self._head = loop.period_layout.head
-        self._claims: list[MachineClaim] = []
+        self._claims: list[MachineClaim] = list(claims or [])  # taken already (``take_claims``), else at connect
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
 
@@ -105,8 +105,8 @@ class RemoteLink:
         and start the threads; ArmClaimed or ConnectRefused (everything closed) otherwise."""
         mod = importlib.import_module(f"{__package__}.{self.transport}")
         try:
-            for a in self.arms:
-                self._claims.append(MachineClaim(self.transport, a.spec.namespace, self.holder).take())
+            if not self._claims:
+                self._claims = take_claims(self.transport, [a.spec for a in self.arms], self.holder)
             for a in self.arms:
                 r = self.loop.rig.robots[a.i]
                 a.link = mod.RemoteArm.for_robot(a.spec.namespace, r, self.loop.rig.jaw_range(a.i) if a.jaw else None,
@@ -275,6 +275,19 @@ class RemoteLink:
             if values:
                 out[f"{key}_median"], out[f"{key}_p99"] = (float(x) for x in np.quantile(values, [0.5, 0.99]))
         return out
+
+
+def take_claims(transport: str, arms: list[ArmSpec], holder: str) -> list[MachineClaim]:
+    """Hold every arm for ``holder`` on this machine (ArmClaimed naming the holder; none kept then)."""
+    held: list[MachineClaim] = []
+    try:
+        for a in arms:
+            held.append(MachineClaim(transport, a.namespace, holder).take())
+    except Exception:
+        for c in held:
+            c.release()
+        raise
+    return held
 
 
 def _drain(fd: int) -> bool:

@@ -10,11 +10,12 @@ README "Real arms behind the QP").
 from __future__ import annotations
 
 import importlib.util
+import os
 import sys
 
 from .claims import ArmClaimed
 from .gate import STALE_AFTER
-from .link import RemoteLink
+from .link import RemoteLink, take_claims
 from .spec import parse_arms, parse_masters
 
 
@@ -46,11 +47,16 @@ def run_teleop(args, serve, scene) -> int:
     if not arms and not masters:
         raise ValueError(f"--arm: give at least one remote arm (or --master), e.g. --arm "
                          f"{scene.robots[0].name}=PSM1; allowed robots: {', '.join(r.name for r in scene.robots)}")
-    _transport(args.transport, args.node)
+    try:
+        claims = take_claims(args.transport, arms, args.session)  # before any ROS call: a node name is one per graph
+    except ArmClaimed as exc:
+        _say(str(exc))
+        return 2
+    _transport(args.transport, args.node or f"vfi_teleop_remote_{os.getpid()}")
     stale = STALE_AFTER if args.stale_after is None else args.stale_after
 
     def alongside(registry, live):
-        link = RemoteLink(live.loop, args.transport, arms, masters, stale, holder=live.id).connect()
+        link = RemoteLink(live.loop, args.transport, arms, masters, stale, live.id, claims).connect()
         live.remote = link
         for st in link.statuses():
             _say(f"{st.kind} {st.name} linked to {st.transport} {st.namespace}"
@@ -64,6 +70,6 @@ def run_teleop(args, serve, scene) -> int:
 
     try:
         return serve(args, args.session, alongside)
-    except ArmClaimed as exc:
-        _say(str(exc))
-        return 2
+    finally:
+        for c in claims:
+            c.release()
