@@ -84,8 +84,10 @@ class RemoteLink:
     """The remote arms and masters of one session's ``loop`` (see the module docstring)."""
 
     def __init__(self, loop, transport: str, arms: list[ArmSpec], masters: list[MasterSpec],
-                 stale_after: float = STALE_AFTER, holder: str = "default", claims: list[MachineClaim] | None = None):
+                 stale_after: float = STALE_AFTER, holder: str = "default", claims: list[MachineClaim] | None = None,
+                 module=None):
         self.loop, self.transport, self.holder = loop, transport, holder
+        self._module = module  # the transport's RemoteArm and RemoteMaster (None: app.bridge.remote.<transport>)
         self.dt = loop.scene.controller.dt
         self.arms = [_Arm(a, self, loop.scene.robot_index(a.robot)) for a in arms]
         self.masters = [_Master(m, self) for m in masters]
@@ -103,7 +105,7 @@ class RemoteLink:
     def connect(self, timeout: float = 10.0) -> RemoteLink:
         """Claim every arm (this machine's claims and the process's), connect the arms and masters,
         and start the threads; ArmClaimed or ConnectRefused (everything closed) otherwise."""
-        mod = importlib.import_module(f"{__package__}.{self.transport}")
+        mod = self._module or importlib.import_module(f"{__package__}.{self.transport}")
         try:
             if not self._claims:
                 self._claims = take_claims(self.transport, [a.spec for a in self.arms], self.holder)
