@@ -85,8 +85,8 @@ class RemoteLink:
 
     def __init__(self, loop, transport: str, arms: list[ArmSpec], masters: list[MasterSpec],
                  stale_after: float = STALE_AFTER, holder: str = "default", claims: list[MachineClaim] | None = None,
-                 module=None):
-        self.loop, self.transport, self.holder = loop, transport, holder
+                 module=None, say=lambda line: None):
+        self.loop, self.transport, self.holder, self.say = loop, transport, holder, say
         self._module = module  # the transport's RemoteArm and RemoteMaster (None: app.bridge.remote.<transport>)
         self.dt = loop.scene.controller.dt
         self.arms = [_Arm(a, self, loop.scene.robot_index(a.robot)) for a in arms]
@@ -197,10 +197,11 @@ class RemoteLink:
         last = a.link.latest()
         age = 0.0 if last is None else max(0.0, time.monotonic() - last.received)
         why = a.link.servo_jp(row[a.q], self.dt + age)
+        if why != a.held:
+            self.say(f"arm {a.name} ({a.spec.namespace}): " + ("commands resume" if why is None else f"holds: {why}"))
+        a.held = why
         if why is not None:
-            a.held = why
             return
-        a.held = None
         if a.jaw is not None and np.isfinite(row[a.jaw][0]):
             a.link.jaw_servo_jp(float(row[a.jaw][0]))
         p = a.pending

@@ -34,7 +34,7 @@ from app.sim.scene import load_scene  # noqa: E402
 from tests.app.bridge.test_ros1 import Roscore, free_port, topics  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[4]
-STALE = 0.25  # s: the teleop's --stale-after (this shared machine has 100 Hz gaps past 50 ms under load)
+STALE = 0.5  # s: the teleop's --stale-after (this shared machine, at a load of 15, has 100 Hz gaps past 250 ms)
 SCALE = 0.5  # the scene's motion scale
 START = np.array(load_scene("dvrk_peg_transfer").masters[0].start.position)
 
@@ -139,19 +139,21 @@ def session(ros, arm, peer, tmp_path_factory):
         faults.terminate(p.proc)
 
 
-def engage(peer) -> None:
+def engage(peer, session=None) -> None:
     """Clutch in until servo_jp flows (a pedal event sent before the session's subscriber connected is
     not seen: the latched pedal then says only "released")."""
-    until(lambda: peer.clutch_in() or peer.sent_after(0.3) > 10, 30, "servo_jp did not start after the clutch-in")
+    until(lambda: peer.clutch_in() or peer.sent_after(0.3) > 10, 30, "servo_jp did not start after the clutch-in:\n"
+          + ("" if session is None else session.text()[-3000:]))
 
 
 def test_nothing_is_sent_before_the_operator_clutches_in_then_the_tip_follows_the_master_scaled(session, peer):
     assert peer("get")["servo_jp"] == 0 and peer.sent_after(1.0) == 0
-    engage(peer)
+    engage(peer, session)
     time.sleep(1.0)
     tip0 = np.array(peer("get")["measured_cp"])
     peer("pose", position=(START + [0.0, 0.02, 0.0]).tolist())
-    until(lambda: np.linalg.norm(np.array(peer("get")["measured_cp"]) - tip0) > 0.0095, 30, "the tip did not move")
+    until(lambda: np.linalg.norm(np.array(peer("get")["measured_cp"]) - tip0) > 0.0095, 30,
+          f"the tip did not move: {peer('get')}\n{session.text()[-3000:]}")
     time.sleep(1.5)
     seen = peer("get")
     moved = np.linalg.norm(np.array(seen["measured_cp"]) - tip0)
@@ -167,7 +169,7 @@ def test_a_disabled_arm_gets_nothing_and_enable_resumes_only_on_clutch_in(sessio
     peer("state", command="enable")
     until(lambda: peer("get")["operating_state"] == "ENABLED", 10, "the arm did not enable")
     assert peer.sent_after(1.0) == 0  # fresh states resume nothing by themselves
-    engage(peer)
+    engage(peer, session)
 
 
 def test_a_stopped_arm_holds_from_the_stale_bound_and_clutch_in_resumes(session, arm, peer, record_property):
@@ -183,7 +185,7 @@ def test_a_stopped_arm_holds_from_the_stale_bound_and_clutch_in_resumes(session,
     assert late <= STALE + 0.01, late
     until(lambda: peer("get")["measured_js_stamp"] > seen["measured_js_stamp"], 10, "the arm did not resume")
     assert peer.sent_after(1.0) == 0  # fresh measurements resume nothing by themselves
-    engage(peer)
+    engage(peer, session)
 
 
 def test_a_recording_of_the_remote_session_replays_bit_for_bit(session, peer, tmp_path):
@@ -210,6 +212,7 @@ def test_a_stopped_session_says_its_measurement_to_command_latency(session, reco
     faults.terminate(session.proc)
     line = next(x for x in session.text().splitlines() if "measured_js -> servo_jp over" in x)
     record_property("latency", line)
+    print(line)  # the figure the report quotes (pytest -rA shows it)
     assert "received to sent median" in line and "p99" in line
 
 
@@ -218,7 +221,7 @@ def test_a_killed_session_leaves_the_arm_holding_its_last_setpoint(ros, arm, pee
     try:
         until(lambda: "arm psm_left linked" in p.text(), 240, "the teleop session did not link:\n" + p.text())
         assert peer.sent_after(0.5) == 0
-        engage(peer)
+        engage(peer, p)
         peer("pose", position=(START + [0.0, 0.01, 0.005]).tolist())
         time.sleep(0.5)
         faults.kill(p.proc.pid)
