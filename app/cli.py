@@ -105,9 +105,16 @@ def _teleop_parser(sub) -> None:
                    "(device classes: mtm, touch, touch_x, force_dimension; default mtm; repeatable)")
     t.add_argument("--stale-after", type=_positive_float, default=None, metavar="S",
                    help="an arm holds when its last measured_js is older than this (s; default 0.05)")
+    t.add_argument("--state-timeout", type=_timeout, default=2.5, metavar="S|none",
+                   help="an arm holds when its operating_state has not arrived for S s (default 2.5); none for an "
+                   "arm that publishes it only on change, as the dVRK does")
     t.add_argument("--session", default="default", metavar="ID", help="the served session's id (default: default)")
     t.add_argument("--node", default=None, help="ros1: the ROS node name (default vfi_teleop_remote_PID)")
     _serve_options(t)
+
+
+def _timeout(text: str) -> float | None:
+    return None if text.strip().lower() == "none" else _positive_float(text)
 
 
 def _bench_parser(sub) -> None:

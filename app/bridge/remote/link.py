@@ -41,7 +41,7 @@ from ...runtime.interface import LoopUnavailable
 from ...sim import commands
 from ...sim.errors import InputError
 from ...sim.measured import measured_joints
-from .gate import STALE_AFTER
+from .gate import STALE_AFTER, STATE_TIMEOUT
 from .operator import clutch_command
 from .spec import ArmSpec, MachineClaim, MasterSpec
 from .status import OPERATOR_REQUESTS, LinkStatus
@@ -85,13 +85,13 @@ class RemoteLink:
 
     def __init__(self, loop, transport: str, arms: list[ArmSpec], masters: list[MasterSpec],
                  stale_after: float = STALE_AFTER, holder: str = "default", claims: list[MachineClaim] | None = None,
-                 module=None, say=lambda line: None):
+                 module=None, say=lambda line: None, state_timeout: float | None = STATE_TIMEOUT):
         self.loop, self.transport, self.holder, self.say = loop, transport, holder, say
         self._module = module  # the transport's RemoteArm and RemoteMaster (None: app.bridge.remote.<transport>)
         self.dt = loop.scene.controller.dt
         self.arms = [_Arm(a, self, loop.scene.robot_index(a.robot)) for a in arms]
         self.masters = [_Master(m, self) for m in masters]
-        self.stale_after = stale_after
+        self.stale_after, self.state_timeout = stale_after, state_timeout
         self.latency: deque[float] = deque(maxlen=LATENCIES)  # s: measured_js received -> its servo_jp sent
         self.latency_stamp: deque[float] = deque(maxlen=LATENCIES)  # s: measured_js stamp -> servo_jp sent
         self.errors: deque[tuple[float, str]] = deque(maxlen=100)
@@ -112,7 +112,8 @@ class RemoteLink:
             for a in self.arms:
                 r = self.loop.rig.robots[a.i]
                 a.link = mod.RemoteArm.for_robot(a.spec.namespace, r, self.loop.rig.jaw_range(a.i) if a.jaw else None,
-                                                 stale_after=self.stale_after, holder=self.holder,
+                                                 state_timeout=self.state_timeout, stale_after=self.stale_after,
+                                                 holder=self.holder,
                                                  on_sample=lambda s, a=a: self._measured(a, s))
                 a.link.connect(timeout)
             for m in self.masters:

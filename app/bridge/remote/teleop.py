@@ -56,7 +56,8 @@ def run_teleop(args, serve, scene) -> int:
     stale = STALE_AFTER if args.stale_after is None else args.stale_after
 
     def alongside(registry, live):
-        link = RemoteLink(live.loop, args.transport, arms, masters, stale, live.id, claims, say=_say).connect()
+        link = RemoteLink(live.loop, args.transport, arms, masters, stale, live.id, claims, say=_say,
+                          state_timeout=args.state_timeout).connect()
         live.remote = link
         for st in link.statuses():
             _say(f"{st.kind} {st.name} linked to {st.transport} {st.namespace}"

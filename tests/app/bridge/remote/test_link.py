@@ -40,7 +40,7 @@ class FakeArm:
         FakeArm.made.append(self)
 
     @classmethod
-    def for_robot(cls, ns, robot, jaw=None, stale_after=0.05, holder=None, on_sample=None):
+    def for_robot(cls, ns, robot, jaw=None, state_timeout=2.5, stale_after=0.05, holder=None, on_sample=None):
         return cls(ns, robot, jaw, stale_after, holder, on_sample)
 
     def connect(self, timeout):
