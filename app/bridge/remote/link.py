@@ -214,9 +214,12 @@ class RemoteLink:
     # ------------------------------------------------------------------ the supervisor thread
     def _supervise_loop(self) -> None:
         while not self._stop.wait(SUPERVISE):
-            self._presence()
-            for m in self.masters:
-                self._supervise_master(m)
+            try:
+                self._presence()
+                for m in self.masters:
+                    self._supervise_master(m)
+            except Exception as exc:  # noqa: BLE001 - say it and go on: a dead supervisor would never re-engage
+                self.say(f"the link's supervisor: {type(exc).__name__}: {exc}")
 
     def _presence(self) -> None:
         if not self.masters:
@@ -231,8 +234,9 @@ class RemoteLink:
         arm = next((a for a in self.arms if a.name == m.robot), None)
         pedal = m.link.clutch
         if m.pedal and not pedal and arm is not None and arm.held is not None:
-            why = arm.link.reengage()
-            arm.held = why
+            arm.held = arm.link.reengage()
+            self.say(f"clutch-in on {m.spec.namespace}: arm {arm.name} " +
+                     ("re-engaged" if arm.held is None else f"still holds: {arm.held}"))
         m.pedal = pedal
         m.holding = m.link.driving() or (None if arm is None or arm.held is None else f"{arm.name}: {arm.held}")
         want = m.holding is not None

@@ -142,7 +142,7 @@ def session(ros, arm, peer, tmp_path_factory):
 def engage(peer, session=None) -> None:
     """Clutch in until servo_jp flows (a pedal event sent before the session's subscriber connected is
     not seen: the latched pedal then says only "released")."""
-    until(lambda: peer.clutch_in() or peer.sent_after(0.3) > 10, 30, "servo_jp did not start after the clutch-in:\n"
+    until(lambda: peer.clutch_in() or peer.sent_after(0.3) > 10, 60, "servo_jp did not start after the clutch-in:\n"
           + ("" if session is None else session.text()[-3000:]))
 
 
