@@ -108,6 +108,9 @@ def _teleop_parser(sub) -> None:
     t.add_argument("--state-timeout", type=_timeout, default=2.5, metavar="S|none",
                    help="an arm holds when its operating_state has not arrived for S s (default 2.5); none for an "
                    "arm that publishes it only on change, as the dVRK does")
+    t.add_argument("--rate", type=_positive_float, default=250.0, metavar="HZ",
+                   help="servo_jp and servo_cf between measurements (default 250; a setpoint computed from a new "
+                   "measurement is sent at once)")
     t.add_argument("--session", default="default", metavar="ID", help="the served session's id (default: default)")
     t.add_argument("--node", default=None, help="ros1: the ROS node name (default vfi_teleop_remote_PID)")
     _serve_options(t)

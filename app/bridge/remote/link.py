@@ -12,8 +12,10 @@ and for each remote master (``--master left=MTML[:device]``: a master of the sce
     measured_cp (+ gripper)  ->  the master's pose (``commands.device_sample``) streamed to the loop
     the row's eq. (7) force  ->  body/servo_cf (``ForceLimiter``: saturated, rate-limited)
 
-The sender thread waits on the period ring's commit signal and sends each new row's setpoints at
-once: the measurement-to-command path waits on nothing slower than the next period. The bound of a
+The sender thread waits on the period ring's commit signal and sends the first row computed from a
+new measurement at once: the measurement-to-command path waits on nothing slower than the next
+period. Between measurements it sends the newest row's setpoints and forces at ``send_rate`` (rospy
+publishes from Python: 1 kHz of three topics starved the server's process on a loaded machine). The bound of a
 servo_jp is the joint limits and ``qd_max (age + dt)`` around the last measurement, ``age`` the
 measurement's age: between two measurements (a 100 Hz arm, a 1 kHz loop) the loop integrates from
 its own setpoint, which moves at most ``qd_max`` a second.
@@ -48,6 +50,7 @@ from .status import OPERATOR_REQUESTS, LinkStatus
 
 SUPERVISE = 0.002  # s: the supervisor's period (clutch, presence, re-engage)
 WAKE = 0.001  # s: the sender's longest sleep when a commit signal was taken by another reader
+SEND_RATE = 250.0  # Hz: setpoints and forces between measurements (a row from a new measurement goes at once)
 LATENCIES = 20000  # measurement-to-command latencies kept (the newest)
 
 
@@ -85,13 +88,15 @@ class RemoteLink:
 
     def __init__(self, loop, transport: str, arms: list[ArmSpec], masters: list[MasterSpec],
                  stale_after: float = STALE_AFTER, holder: str = "default", claims: list[MachineClaim] | None = None,
-                 module=None, say=lambda line: None, state_timeout: float | None = STATE_TIMEOUT):
+                 module=None, say=lambda line: None, state_timeout: float | None = STATE_TIMEOUT,
+                 send_rate: float = SEND_RATE):
         self.loop, self.transport, self.holder, self.say = loop, transport, holder, say
         self._module = module  # the transport's RemoteArm and RemoteMaster (None: app.bridge.remote.<transport>)
         self.dt = loop.scene.controller.dt
         self.arms = [_Arm(a, self, loop.scene.robot_index(a.robot)) for a in arms]
         self.masters = [_Master(m, self) for m in masters]
         self.stale_after, self.state_timeout = stale_after, state_timeout
+        self._send_period, self._last_send = 1.0 / send_rate, 0.0
         self.latency: deque[float] = deque(maxlen=LATENCIES)  # s: measured_js received -> its servo_jp sent
         self.latency_stamp: deque[float] = deque(maxlen=LATENCIES)  # s: measured_js stamp -> servo_jp sent
         self.errors: deque[tuple[float, str]] = deque(maxlen=100)
@@ -185,11 +190,16 @@ class RemoteLink:
             os.close(fd)
 
     def _send(self, row: np.ndarray) -> None:
-        """Each arm's setpoint and jaw, each master's force, from the newest row."""
+        """Each arm's setpoint and jaw, each master's force, from the newest row: at once when the row
+        is the first computed from a new measurement, else at most ``send_rate`` times a second."""
         commands_before = row[self._head.commands][0]
+        now = time.monotonic()
+        fresh = any(a.pending is not None and a.pending[0] <= commands_before for a in self.arms)
+        if not fresh and now - self._last_send < self._send_period:
+            return
+        self._last_send = now
         for a in self.arms:
             self._send_arm(a, row, commands_before)
-        now = time.monotonic()
         for m in self.masters:
             _, m.saturated = m.link.send_force(row[m.force], min(max(now - m.last_send, self.dt), 0.05))
             m.last_send = now

@@ -57,7 +57,7 @@ def run_teleop(args, serve, scene) -> int:
 
     def alongside(registry, live):
         link = RemoteLink(live.loop, args.transport, arms, masters, stale, live.id, claims, say=_say,
-                          state_timeout=args.state_timeout).connect()
+                          state_timeout=args.state_timeout, send_rate=args.rate).connect()
         live.remote = link
         for st in link.statuses():
             _say(f"{st.kind} {st.name} linked to {st.transport} {st.namespace}"
