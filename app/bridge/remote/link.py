@@ -115,10 +115,9 @@ class RemoteLink:
             if not self._claims:
                 self._claims = take_claims(self.transport, [a.spec for a in self.arms], self.holder)
             for a in self.arms:
-                r = self.loop.rig.robots[a.i]
-                a.link = mod.RemoteArm.for_robot(a.spec.namespace, r, self.loop.rig.jaw_range(a.i) if a.jaw else None,
-                                                 state_timeout=self.state_timeout, stale_after=self.stale_after,
-                                                 holder=self.holder,
+                r, jaw = self.loop.rig.robots[a.i], None if a.jaw is None else self.loop.rig.jaw_range(a.i)
+                a.link = mod.RemoteArm.for_robot(a.spec.namespace, r, jaw, state_timeout=self.state_timeout,
+                                                 stale_after=self.stale_after, holder=self.holder,
                                                  on_sample=lambda s, a=a: self._measured(a, s))
                 a.link.connect(timeout)
             for m in self.masters:
@@ -152,7 +151,7 @@ class RemoteLink:
             self.loop.stream(measured_joints(self.loop.rig, a.name, sample.position,
                                              None if jaw is None or a.jaw is None else jaw.position[0], sample.stamp))
         except (InputError, LoopUnavailable) as exc:
-            self.errors.append((time.monotonic(), f"{a.spec.namespace}/measured_js: {exc}"))
+            self._error(f"{a.spec.namespace}/measured_js: {exc}")
             return
         journal = getattr(self.loop, "journal", None)
         if journal is not None:
@@ -168,7 +167,7 @@ class RemoteLink:
         try:
             self.loop.stream(commands.device_sample(self.loop.rig, m.name, position, wxyz, stamp, jaw))
         except (InputError, LoopUnavailable) as exc:
-            self.errors.append((received, f"{m.spec.namespace}/measured_cp: {exc}"))
+            self._error(f"{m.spec.namespace}/measured_cp: {exc}")
 
     # ------------------------------------------------------------------ out: the sender thread
     def _send_loop(self) -> None:
@@ -260,8 +259,14 @@ class RemoteLink:
             self.loop.apply(command)
             return True
         except (InputError, LoopUnavailable) as exc:
-            self.errors.append((time.monotonic(), f"{m.spec.namespace}: {command.op}: {exc}"))
+            self._error(f"{m.spec.namespace}: {command.op}: {exc}")
             return False
+
+    def _error(self, text: str) -> None:
+        """Keep an input the session refused; say it when it differs from the last one (no 200 lines a second)."""
+        if not self.errors or self.errors[-1][1] != text:
+            self.say(text)
+        self.errors.append((time.monotonic(), text))
 
     # ------------------------------------------------------------------ RemoteLinks
     def statuses(self) -> list[LinkStatus]:
