@@ -15,10 +15,10 @@ and for each remote master (``--master left=MTML[:device]``: a master of the sce
 The sender thread waits on the period ring's commit signal and sends the first row computed from a
 new measurement at once: the measurement-to-command path waits on nothing slower than the next
 period. Between measurements it sends the newest row's setpoints and forces at ``send_rate`` (rospy
-publishes from Python: 1 kHz of three topics starved the server's process on a loaded machine). The bound of a
-servo_jp is the joint limits and ``qd_max (age + dt)`` around the last measurement, ``age`` the
-measurement's age: between two measurements (a 100 Hz arm, a 1 kHz loop) the loop integrates from
-its own setpoint, which moves at most ``qd_max`` a second.
+publishes from Python, tens of microseconds a message: three topics at 1 kHz are CPU a lab's PC may
+not spare). The bound of a servo_jp is the joint limits and ``qd_max (age + dt)`` around the last
+measurement, ``age`` the measurement's age: between two measurements (a 100 Hz arm, a 1 kHz loop)
+the loop integrates from its own setpoint, which moves at most ``qd_max`` a second.
 
 The supervisor thread (every ``SUPERVISE`` s) keeps each remote master's clutch in the session: the
 master is clutched (``operator.clutch_command``: the tool holds, its force ramps to zero) while its
