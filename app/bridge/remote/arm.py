@@ -57,6 +57,7 @@ class ArmLink:
         self.on_sample = on_sample
         self.pub: dict = {}
         self.sent = 0
+        self.setpoint: tuple[float, ...] | None = None  # the last servo_jp sent
         self._latest: Sample | None = None
         self._first: Sample | None = None  # checked at connect
         self._stamps: deque[float] = deque(maxlen=RATE_WINDOW)  # header stamps of the last good samples
@@ -221,6 +222,7 @@ class ArmLink:
         if out.setpoint is None:
             return out.why
         self._send("servo_jp", out.setpoint)
+        self.setpoint = out.setpoint
         self.sent += 1
         return None
 
@@ -263,8 +265,10 @@ class MasterLink:
     """One CRTK master (an MTM, a Touch, a Force Dimension device) under ``ns``: its pose, gripper,
     pedals and operator, and its force limited (``force.ForceLimiter``)."""
 
-    def __init__(self, ns: str, device: str = "mtm", bound: float | None = None, rate: float | None = None):
+    def __init__(self, ns: str, device: str = "mtm", bound: float | None = None, rate: float | None = None,
+                 on_sample: Callable[[tuple], None] | None = None):
         self.ns = "/" + ns.strip("/")
+        self.on_sample = on_sample  # called from the receive thread with each good measured_cp (``pose``)
         self.force = ForceLimiter(device, bound, rate)
         self.watch = OperatorWatch()
         self.pose: tuple | None = None  # (position m, wxyz, header stamp s, receive time s)
@@ -283,8 +287,10 @@ class MasterLink:
             return  # not a pose: not a device sample either (the stream counts as stopped)
         now = time.monotonic()
         with self._lock:
-            self.pose = (tuple(position), tuple(wxyz), stamp, now)
+            self.pose = pose = (tuple(position), tuple(wxyz), stamp, now)
         self.watch.device_sample(now)
+        if self.on_sample is not None:
+            self.on_sample(pose)
 
     def _gripper(self, position: Sequence[float]) -> None:
         if len(position) >= 1 and math.isfinite(position[0]):

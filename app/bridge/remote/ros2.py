@@ -22,6 +22,7 @@ import os
 import re
 import threading
 import time
+from collections.abc import Callable
 from functools import lru_cache
 
 from ...recording.msgdef import type_hash
@@ -214,8 +215,9 @@ class RemoteMaster(MasterLink):
     """One CRTK master on ROS 2 (``arm.MasterLink``)."""
 
     def __init__(self, ns: str, device: str = "mtm", bound: float | None = None, rate: float | None = None,
-                 endpoint: str = ENDPOINT, domain: int = 0, node: str | None = None):
-        super().__init__(ns, device, bound, rate)
+                 endpoint: str = ENDPOINT, domain: int = 0, node: str | None = None,
+                 on_sample: Callable[[tuple], None] | None = None):
+        super().__init__(ns, device, bound, rate, on_sample)
         self.endpoint, self.domain, self.node_name = endpoint, domain, node or node_name("vfi_teleop_master", self.ns)
         self.node: Node | None = None
         self._absolute_due = 0.0
