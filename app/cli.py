@@ -102,7 +102,7 @@ def _teleop_parser(sub) -> None:
     t = sub.add_parser("teleop", help="serve a session whose robots are real CRTK arms (a dVRK's PSMs) and whose "
                        "masters are real devices (MTMs, a Touch): measured_js in, servo_jp out, through the QP")
     t.add_argument("transport", choices=["ros1", "ros2"], help="ros1: a ROS 1 master (ROS_MASTER_URI); ros2: "
-                   "through app.bridge.remote.ros2")
+                   "rmw_zenoh's wire format, through a zenoh router (--zenoh)")
     t.add_argument("--arm", action="append", default=[], metavar="ROBOT=NS",
                    help="a robot of the scene that is a remote arm, e.g. psm_left=PSM1 (repeatable)")
     t.add_argument("--master", action="append", default=[], metavar="MASTER=NS[:DEVICE]",
@@ -118,6 +118,9 @@ def _teleop_parser(sub) -> None:
                    "measurement is sent at once)")
     t.add_argument("--session", default="default", metavar="ID", help="the served session's id (default: default)")
     t.add_argument("--node", default=None, help="ros1: the ROS node name (default vfi_teleop_remote_PID)")
+    t.add_argument("--zenoh", default="tcp/127.0.0.1:7447", metavar="ENDPOINT",
+                   help="ros2: the zenoh router to connect to (default tcp/127.0.0.1:7447, rmw_zenoh's)")
+    t.add_argument("--domain", type=int, default=0, metavar="ID", help="ros2: the ROS_DOMAIN_ID (default 0)")
     _serve_options(t)
 
 

@@ -89,9 +89,10 @@ class RemoteLink:
     def __init__(self, loop, transport: str, arms: list[ArmSpec], masters: list[MasterSpec],
                  stale_after: float = STALE_AFTER, holder: str = "default", claims: list[MachineClaim] | None = None,
                  module=None, say=lambda line: None, state_timeout: float | None = STATE_TIMEOUT,
-                 send_rate: float = SEND_RATE):
+                 send_rate: float = SEND_RATE, options: dict | None = None):
         self.loop, self.transport, self.holder, self.say = loop, transport, holder, say
         self._module = module  # the transport's RemoteArm and RemoteMaster (None: app.bridge.remote.<transport>)
+        self._options = dict(options or {})  # the transport's own (ros2: endpoint, domain)
         self.dt = loop.scene.controller.dt
         self.arms = [_Arm(a, self, loop.scene.robot_index(a.robot)) for a in arms]
         self.masters = [_Master(m, self) for m in masters]
@@ -118,10 +119,11 @@ class RemoteLink:
                 r, jaw = self.loop.rig.robots[a.i], None if a.jaw is None else self.loop.rig.jaw_range(a.i)
                 a.link = mod.RemoteArm.for_robot(a.spec.namespace, r, jaw, state_timeout=self.state_timeout,
                                                  stale_after=self.stale_after, holder=self.holder,
-                                                 on_sample=lambda s, a=a: self._measured(a, s))
+                                                 on_sample=lambda s, a=a: self._measured(a, s), **self._options)
                 a.link.connect(timeout)
             for m in self.masters:
-                m.link = mod.RemoteMaster(m.spec.namespace, m.spec.device, on_sample=lambda p, m=m: self._pose(m, p))
+                m.link = mod.RemoteMaster(m.spec.namespace, m.spec.device, on_sample=lambda p, m=m: self._pose(m, p),
+                                          **self._options)
                 m.link.connect()
         except Exception:  # refused, claimed, or ROS missing: nothing stays open
             self.close()

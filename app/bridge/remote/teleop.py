@@ -26,7 +26,7 @@ def _say(line: str) -> None:
 def _transport(name: str, node: str) -> None:
     """Fail at once when the transport cannot work: ROS 1 missing, or no ROS 2 link built."""
     if importlib.util.find_spec(f"{__package__}.{name}") is None:
-        raise ValueError(f"teleop {name}: not yet: this install has no app.bridge.remote.{name}; allowed: ros1")
+        raise ValueError(f"teleop {name}: this install has no app.bridge.remote.{name}; allowed: ros1, ros2")
     if name == "ros1":
         from .ros1 import ros1_node
 
@@ -55,9 +55,11 @@ def run_teleop(args, serve, scene) -> int:
     _transport(args.transport, args.node or f"vfi_teleop_remote_{os.getpid()}")
     stale = STALE_AFTER if args.stale_after is None else args.stale_after
 
+    options = {"endpoint": args.zenoh, "domain": args.domain} if args.transport == "ros2" else {}
+
     def alongside(registry, live):
         link = RemoteLink(live.loop, args.transport, arms, masters, stale, live.id, claims, say=_say,
-                          state_timeout=args.state_timeout, send_rate=args.rate).connect()
+                          state_timeout=args.state_timeout, send_rate=args.rate, options=options).connect()
         live.remote = link
         for st in link.statuses():
             _say(f"{st.kind} {st.name} linked to {st.transport} {st.namespace}"
