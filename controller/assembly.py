@@ -50,12 +50,13 @@ def joint_bounds_into(lb, ub, off, q, q_min, q_max, qd_max, k):
 
 
 @jit
-def vfi_inequalities_into(W, w, norms, J, D, zeta, D_safe, D_safe_dot, sign, pred, bound, eta_d, dt):
+def vfi_inequalities_into(W, w, norms, J, D, zeta, D_safe, D_safe_dot, sign, pred, bound, err, eta_d, dt):
     """Rows sign J q_dot <= -sign [eta_d (D - D_safe) + zeta - D_safe_dot + e/dt], row-normalised.
 
     sign = -1: restricted zone, eq. (4); sign = +1: safe zone, eq. (5).
-    e = D - pred is each row's one-step prediction error, used when
-    |e| <= bound (pred = NaN: no prediction, e = 0; see ``qp``).
+    e = feedback(eps, err) of each row's one-step prediction error eps = D - pred, used when
+    |eps| <= bound (pred = NaN: no prediction, e = 0; see ``qp``); ``err`` holds each row's
+    last eps (NaN: none) and is updated to this step's (NaN when it was not used).
     Writes W, w and norms: every row of W scaled to unit norm (the same
     feasible set, better conditioned); norms are the rows' norms before scaling.
     """
@@ -69,10 +70,27 @@ def vfi_inequalities_into(W, w, norms, J, D, zeta, D_safe, D_safe_dot, sign, pre
         scale = 1.0 / nrm if nrm > 1e-12 else 1.0
         for j in range(N):
             W[i, j] = sign[i] * J[i, j] * scale
-        e = D[i] - pred[i]
-        if not abs(e) <= bound[i]:  # also false for NaN
-            e = 0.0
+        eps = D[i] - pred[i]
+        if not abs(eps) <= bound[i]:  # also false for NaN
+            eps = np.nan
+        e = feedback(eps, err[i], sign[i])
+        err[i] = eps
         w[i] = -sign[i] * (eta_d * (D[i] - D_safe[i]) + zeta[i] - D_safe_dot[i] + e / dt) * scale
+
+
+@jit
+def feedback(eps, last, sign):
+    """The discretization feedback e of one row: eps + sign |eps - last| (0 without eps).
+
+    eps is the error of the last step's prediction, last the one before (NaN: none, no margin).
+    The margin |eps - last| moves e to the safe side (down for a restricted zone, sign -1; up
+    for a safe zone, +1) by how much the error changed in one step (``qp``: the bound).
+    """
+    if eps != eps:  # NaN: no feedback
+        return 0.0
+    if last != last:
+        return eps
+    return eps + sign * abs(eps - last)
 
 
 @jit

@@ -145,7 +145,8 @@ def assemble(buf, q, targets, blocks, robots, gains, joints, kinds, rows, settin
         fill(pred, np.nan)
     H, f, W, w, lb, ub = _problem(buf, N, m)
     vfi_inequalities_into(W, w, norms, J, D, zeta, rows[:, ROW_D_SAFE], rows[:, ROW_D_SAFE_DOT],
-                          rows[:, ROW_SIGN], pred, segment(buf, step_buffers.BOUND), settings[ETA_D], settings[DT])
+                          rows[:, ROW_SIGN], pred, segment(buf, step_buffers.BOUND), segment(buf, step_buffers.ERR),
+                          settings[ETA_D], settings[DT])
     fill(segment(buf, step_buffers.BL)[N:], -settings[INF])
     return all_finite(H, f, W, w, q)
 

@@ -242,7 +242,8 @@ class VFI(Versioned):
         W, w, norms = np.empty((k, N)), np.empty(k), np.empty(k)
         D_safe, D_safe_dot = self.D_safe()
         vfi_inequalities_into(W, w, norms, m.J, m.D, m.zeta, np.full(k, D_safe), np.full(k, D_safe_dot),
-                              np.full(k, self.sign), np.full(k, np.nan), np.zeros(k), float(eta_d), 1.0)
+                              np.full(k, self.sign), np.full(k, np.nan), np.zeros(k), np.full(k, np.nan), float(eta_d),
+                              1.0)
         return Inequalities(W, w)
 
     def distance_of(self, D: float) -> float:

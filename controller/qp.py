@@ -8,16 +8,30 @@ two robots (any weights summing to 1 for p robots), W q_dot <= w the VFI rows
 velocities (eq. 1); a constraint coupling two robots fills both robots' columns.
 
 Discretization. The VFI rows bound the continuous derivative D_dot, but the
-robot moves in steps q+ = q + dt q_dot, so D+ = D + dt D_dot + e with e the
-second-order error of the step. With ``discretization="predictive"`` each row
-remembers its prediction D + dt (J q_dot + zeta) and adds the error e measured
-at the next step to its bound as e / dt (a one-step disturbance observer), so
-the discrete closed loop obeys D_tilde+ >= (1 - eta_d dt) D_tilde to second
-order. The feedback is used only when the robots executed the commanded step
-(q = q_prev + dt q_dot_prev to 10 % of the step) and e is smaller than the
-largest first-order change the step could make, dt (||J|| ||q_dot|| + |zeta|);
-otherwise (a held robot, a jump of q or of the workspace) the row is plain.
-``discretization="plain"`` is the paper's row as written.
+robot moves in steps q+ = q + dt q_dot, so D+ = D + dt D_dot + eps with eps the
+second-order error of the step, (dt^2 / 2) q_dot^T (d^2 D / dq^2) q_dot + O(dt^3). With
+``discretization="predictive"`` each row remembers its prediction D + dt (J q_dot + zeta),
+measures its error eps_k at the next step and adds e_k / dt to its bound, with
+
+    e_k = eps_k + sign |eps_k - eps_(k-1)|          (``assembly.feedback``)
+
+eps_k a one-step disturbance observer, |eps_k - eps_(k-1)| its margin: how much the error
+changed in the last step, taken on the safe side (sign -1, restricted: e smaller; +1, safe:
+larger). A row at its bound then obeys, for a restricted zone (D_tilde = D - D_safe),
+
+    D_tilde_(k+1) >= (1 - eta_d dt) D_tilde_k + r_k,   r_k = eps_(k+1) - e_k >= eps_(k+1) - 2 eps_k + eps_(k-1)
+
+so from D_tilde >= 0 it stays >= -max |second difference of eps| / (eta_d dt): the residual
+is the error's second difference (O(dt^4) along a smooth motion). Without the margin it is
+the first difference (the observer lags one step), which a tool sliding along a constraint
+makes a steady ramp, accumulated 1 / (eta_d dt) = 100 times at dt = 1 ms, eta_d = 10/s: the
+1.9 um excess of random actions in the peg transfer (README, "The VFI bound"). The margin is
+zero while eps is steady; it costs a tool |eps_k - eps_(k-1)| / (eta_d dt) of distance while
+eps ramps. The feedback is used only when the robots executed the commanded step
+(q = q_prev + dt q_dot_prev to 10 % of the step) and eps is smaller than the largest
+first-order change the step could make, dt (||J|| ||q_dot|| + |zeta|); otherwise (a held
+robot, a jump of q or of the workspace) the row is plain, and the next step has no margin
+(no eps_(k-1)). ``discretization="plain"`` is the paper's row as written.
 
 Assembly. The whole problem is built, solved and booked by one compiled call
 (``compiled.step_gi``, ``daqp_native.step_daqp``) from the robots' flat kinematics
@@ -230,15 +244,16 @@ class TeleopQP:
     def prediction_state(self) -> dict | None:
         """The discretization feedback carried to the next step, as plain data (or None).
 
-        The rows' predictions and the commanded q; None when there is none. See
-        ``set_prediction_state``.
+        The rows' predictions, their last errors (None: none) and the commanded q; None when
+        there is none. See ``set_prediction_state``.
         """
         buffers = self._buffers
         if self._layout is None or buffers is None:
             return None
         q_next = [buffers.q_next.tolist(), float(buffers.step[0])] if buffers.step[0] >= 0.0 else None
         return {"layout": [list(x) for x in self._layout], "pred": buffers.pred.tolist(),
-                "bound": buffers.bound.tolist(), "q_next": q_next}
+                "bound": buffers.bound.tolist(), "err": [None if e != e else e for e in buffers.err.tolist()],
+                "q_next": q_next}
 
     def set_prediction_state(self, st: dict | None) -> None:
         """Restore ``prediction_state`` (on a QP over the same robots and constraints)."""
@@ -248,6 +263,7 @@ class TeleopQP:
         self._layout = tuple((cid, k) for cid, k in st["layout"])
         buffers = self._buffers_for(len(st["pred"]))
         buffers.pred[:], buffers.bound[:] = st["pred"], st["bound"]
+        buffers.err[:] = [np.nan if e is None else e for e in st.get("err", [None] * len(st["pred"]))]
         if st["q_next"] is not None:
             buffers.q_next[:] = st["q_next"][0]
             buffers.step[0] = float(st["q_next"][1])

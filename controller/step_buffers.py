@@ -13,13 +13,14 @@ so a kernel takes one array and finds every buffer by name:
     D, ZETA, NORMS               each row's distance D, residual zeta (eq. 3) and ||J||
     FEATURE                      each segment row's closest feature (a ``distances.FEATURES`` code)
     PRED, BOUND                  each row's one-step prediction and its bound (``qp``)
+    ERR                          each row's discretization error as last measured (NaN: none)
     T_TILDE (3 p), R_TILDE (4 p) the robots' tracking errors
     Q_NEXT (N), STEP (1)         the q the last step commanded and its size dt ||q_dot||
                                  (-1: no step to compare with)
     X (N), LAM (N + m)           the solution and the solver's multipliers
 
 BL and BU are DAQP's stacked bounds (simple bounds first) as they are, no copy.
-PRED, BOUND, Q_NEXT and STEP carry the discretization feedback to the next step.
+PRED, BOUND, ERR, Q_NEXT and STEP carry the discretization feedback to the next step.
 """
 
 from __future__ import annotations
@@ -29,16 +30,16 @@ import numpy as np
 from ._jit import jit
 from .dq import Array
 
-(H, F, BL, BU, W, J, D, ZETA, NORMS, FEATURE, PRED, BOUND, T_TILDE, R_TILDE, Q_NEXT, STEP, X,
- LAM) = range(18)
-SEGMENTS = 18
-NAMES = ("H", "F", "BL", "BU", "W", "J", "D", "ZETA", "NORMS", "FEATURE", "PRED", "BOUND", "T_TILDE",
+(H, F, BL, BU, W, J, D, ZETA, NORMS, FEATURE, PRED, BOUND, ERR, T_TILDE, R_TILDE, Q_NEXT, STEP, X,
+ LAM) = range(19)
+SEGMENTS = 19
+NAMES = ("H", "F", "BL", "BU", "W", "J", "D", "ZETA", "NORMS", "FEATURE", "PRED", "BOUND", "ERR", "T_TILDE",
          "R_TILDE", "Q_NEXT", "STEP", "X", "LAM")
 
 
 def sizes(N: int, m: int, p: int) -> tuple[int, ...]:
     """Length of each segment, in the order of the names."""
-    return (N * N, N, N + m, N + m, m * N, m * N, m, m, m, m, m, m, 3 * p, 4 * p, N, 1, N, N + m)
+    return (N * N, N, N + m, N + m, m * N, m * N, m, m, m, m, m, m, m, 3 * p, 4 * p, N, 1, N, N + m)
 
 
 @jit
@@ -73,6 +74,8 @@ class StepBuffers:
         self.W, self.J = v["W"].reshape(m, N), v["J"].reshape(m, N)
         self.D, self.zeta, self.norms, self.feature = v["D"], v["ZETA"], v["NORMS"], v["FEATURE"]
         self.pred, self.bound, self.q_next, self.step = v["PRED"], v["BOUND"], v["Q_NEXT"], v["STEP"]
+        self.err = v["ERR"]
+        self.err[:] = np.nan
         self.t_tilde, self.r_tilde = v["T_TILDE"].reshape(p, 3), v["R_TILDE"].reshape(p, 4)
         self.x, self.lam = v["X"], v["LAM"]
         self.step[0] = -1.0

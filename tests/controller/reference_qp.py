@@ -55,6 +55,7 @@ class ReferenceQP:
 
     def reset(self):
         self.layout, self.pred, self.bound, self.q_next, self.q_step = None, None, None, None, -1.0
+        self.err = None  # each row's last prediction error (None: none)
 
     def objective(self, kins, targets):
         P, p = self.params, len(self.dofs)
@@ -121,10 +122,14 @@ class ReferenceQP:
         predictive = self.discretization == "predictive" and layout == self.layout and self.executed(q)
         m = len(rows)
         W, w, norms = np.zeros((m, self.N)), np.zeros(m), np.zeros(m)
+        last = self.err if predictive and self.err is not None else [None] * m
+        self.err = [None] * m
         for r, (_, D, J, zeta, D_safe, D_safe_dot, sign, _) in enumerate(rows):
-            e = D - self.pred[r] if predictive else 0.0
-            if not abs(e) <= (self.bound[r] if predictive else 0.0):
-                e = 0.0
+            eps = D - self.pred[r] if predictive else None
+            if eps is not None and not abs(eps) <= self.bound[r]:
+                eps = None
+            e = 0.0 if eps is None else eps if last[r] is None else eps + sign * abs(eps - last[r])
+            self.err[r] = eps
             norms[r] = np.linalg.norm(J)
             scale = 1.0 / norms[r] if norms[r] > 1e-12 else 1.0
             W[r] = sign * J * scale  # eq. (4) for sign -1, eq. (5) for sign +1
