@@ -18,8 +18,9 @@ pytest.importorskip("gymnasium")
 
 from app.learn.envs import PegTransferEnv, ReachEnv  # noqa: E402
 
-BOUND = 1e-6
-"""m: the promise. The measured worst case with the margin is far under it (README)."""
+BOUND = 0.5e-6
+"""m: what these tests hold, half the README's promise of 1 um (the measured worst case with the
+margin is under it: README, "The VFI bound")."""
 
 
 def worst_violations(env, episodes: int, steps: int, seed: int, drift) -> tuple[dict, set, int, int]:
@@ -65,6 +66,23 @@ def test_peg_transfer_random_actions_stay_within_the_bound_over_100_seeds():
     assert n == 100 * 20 and failed == 0
     for c, v in worst.items():
         assert v <= BOUND, (c, v)
+
+
+@pytest.mark.parametrize("seed", [26, 27, 94])
+def test_the_slides_that_crossed_without_the_margin_stay_within_the_bound(seed):
+    """The three of 200 PegTransfer-v0 episodes (400 uniform random actions, as a new user runs
+    them) whose tool, sliding along the other shaft, went 1.495, 1.277 and 1.013 um past it
+    with the one-step feedback alone (the observer's lag): with the margin, within BOUND."""
+    env = PegTransferEnv("dvrk_peg_transfer")
+    env.action_space.seed(seed)
+    env.reset(seed=seed)
+    worst = 0.0
+    for _ in range(400):
+        _, _, term, _, info = env.step(env.action_space.sample())
+        worst = max(worst, info["violation"]["shaft_shaft"])
+        if term:
+            break
+    assert worst <= BOUND, worst
 
 
 @pytest.mark.parametrize("scene, kinds", [
