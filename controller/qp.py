@@ -24,8 +24,8 @@ larger). A row at its bound then obeys, for a restricted zone (D_tilde = D - D_s
 so from D_tilde >= 0 it stays >= -max |second difference of eps| / (eta_d dt): the residual
 is the error's second difference (O(dt^4) along a smooth motion). Without the margin it is
 the first difference (the observer lags one step), which a tool sliding along a constraint
-makes a steady ramp, accumulated 1 / (eta_d dt) = 100 times at dt = 1 ms, eta_d = 10/s: the
-1.9 um excess of random actions in the peg transfer (README, "The VFI bound"). The margin is
+makes a steady ramp, accumulated 1 / (eta_d dt) = 100 times at dt = 1 ms, eta_d = 10/s: up to
+1.5 um past a shaft in random peg-transfer episodes (README, "The VFI bound"). The margin is
 zero while eps is steady; it costs a tool |eps_k - eps_(k-1)| / (eta_d dt) of distance while
 eps ramps. The feedback is used only when the robots executed the commanded step
 (q = q_prev + dt q_dot_prev to 10 % of the step) and eps is smaller than the largest
