@@ -36,8 +36,20 @@ period's own QP rows for the constraints in the QP, and the state after the step
 commanded pose would feel, in the master's frame), ``distance`` ((D,) m to the goals) and
 ``is_success``.
 
+``obs_type`` (gym-aloha's and gym-pusht's names): ``"state"`` is the Dict above;
+``"pixels"`` is ``{"endoscope": (h, w, 3) uint8}`` (a stereo camera: ``{"left": .., "right": ..}``),
+the scene camera's image (``images.Endoscope``, at ``image_size`` (w, h), default 224 wide at the
+camera's aspect; ``camera`` a CameraSpec for another camera); ``"pixels_agent_pos"`` is
+``{"pixels": that, "agent_pos": (S,) float64}`` with agent_pos the LeRobot export's
+``observation.state`` (``features.columns``). Pixels are a dict of cameras as gym-aloha gives them
+(not gym-pusht's bare array), so lerobot's ``preprocess_observation`` names them
+``observation.images.endoscope``, the exported datasets' key. ``render_mode``: ``"rgb_array"``
+the endoscope image (a stereo camera's left eye), ``"sketch"`` the matplotlib top and front views,
+``"human"`` the console.
+
 Seeded and deterministic: ``reset(seed=s)`` and the same actions give the same observations
-bit for bit (the session is deterministic; goals come from ``np_random``).
+bit for bit (the session is deterministic; goals come from ``np_random``), the images too on
+one machine (Mesa's llvmpipe draws the same pixels for the same state).
 """
 
 from __future__ import annotations
@@ -55,7 +67,10 @@ from ..sim.readout import constraint_states
 from ..sim.scene import Scene, load_scene, load_scene_file
 from ..sim.session import Session
 from .drive import Driver
+from .features import columns
+from .images import Endoscope
 
+OBS_TYPES = ("state", "pixels", "pixels_agent_pos")
 REWARD_SCALE = 100.0  # reward per step: -REWARD_SCALE * mean distance to the goals (m), i.e. in cm
 
 
@@ -72,12 +87,16 @@ def scene_of(scene) -> Scene:
 class TeleopEnv(gym.Env):
     """See the module docstring. Subclasses set the goals, the reward and the end."""
 
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
+    metadata = {"render_modes": ["rgb_array", "sketch", "human"], "render_fps": 20}
 
     def __init__(self, scene="dvrk_peg_transfer", *, robots=None, action_rate: float = 20.0,
                  rotation: bool = False, jaw: bool = False, safe: bool = True, max_step: float = 0.005,
                  max_rotation: float = 0.05, beta: float | None = None, workspace=None,
-                 monitor: str = "period", render_mode: str | None = None):
+                 monitor: str = "period", render_mode: str | None = None, obs_type: str = "state",
+                 image_size=None, camera=None):
+        if obs_type not in OBS_TYPES:
+            raise ValueError(f"obs_type: one of {', '.join(map(repr, OBS_TYPES))}, got {obs_type!r}")
+        self.obs_type = obs_type
         self.scene = scene_of(scene)
         self.session = s = Session(self.scene)
         names = [r.name for r in s.robots]
@@ -120,7 +139,11 @@ class TeleopEnv(gym.Env):
         }
         if self.jaw:
             obs["jaw"] = spaces.Box(-inf, inf, (D,), np.float64)
-        self.observation_space = spaces.Dict(obs)
+        self.camera = None
+        if obs_type != "state" or render_mode == "rgb_array":
+            self.camera = Endoscope(s.rig, camera, image_size, "obs_type" if obs_type != "state" else "render_mode")
+        self._state_index = np.array([k for _, k in columns(s.period_layout, s.rig, self.scene)[0]])
+        self.observation_space = self._space(obs)
         self.workspace = self._workspace() if workspace is None else _box(workspace, D)
         lay = s.period_layout
         ids = [c.id for c in self.scene.constraints]
@@ -130,6 +153,7 @@ class TeleopEnv(gym.Env):
         self._rows = np.empty((self.periods, lay.size))
         self._console = None
         self._desired = self._goal = None
+        self._row = np.empty(lay.size)
 
     # ------------------------------------------------------------------ the task (subclasses)
     def _workspace(self) -> np.ndarray:
@@ -209,13 +233,18 @@ class TeleopEnv(gym.Env):
         return obs, float(reward), bool(terminated), False, info
 
     def render(self):
+        """rgb_array: the endoscope image now ((h, w, 3) uint8; a stereo camera's left eye); sketch: the
+        matplotlib top and front views (320 x 640); human: opens the console on the env's session."""
         if self.render_mode is None:
-            gym.logger.warn("render() without a render_mode: give render_mode='rgb_array' or 'human' to make()")
+            gym.logger.warn("render() without a render_mode: give render_mode='rgb_array', 'sketch' or 'human' "
+                            "to make()")
             return None
         if self.render_mode == "human":  # the console, on the env's own session (its URL printed once)
             if self._console is None:
                 self._console = open_console(self.session)
             return None
+        if self.render_mode == "rgb_array":
+            return next(iter(self.camera.images(self.session.snapshot()).values()))
         from .render import draw
 
         return draw(self)
@@ -224,6 +253,8 @@ class TeleopEnv(gym.Env):
         if self._console is not None:
             self._console.stop()
             self._console = None
+        if self.camera is not None:
+            self.camera.close()
 
     # ------------------------------------------------------------------ helpers
     def _check(self, action) -> np.ndarray:
@@ -262,7 +293,27 @@ class TeleopEnv(gym.Env):
         }
         if self.jaw:
             obs["jaw"] = np.array([self.driver.jaw(i) for i in self.driven])
-        return obs, dist
+        return self._shaped(obs), dist
+
+    def _space(self, state: dict) -> spaces.Space:
+        """The observation space of ``obs_type`` (module docstring) around the state's ``state``."""
+        if self.obs_type == "state":
+            return spaces.Dict(state)
+        pixels = spaces.Dict({n: spaces.Box(0, 255, self.camera.shape, np.uint8) for n in self.camera.names})
+        if self.obs_type == "pixels":
+            return pixels
+        n = len(self._state_index)
+        return spaces.Dict({"pixels": pixels, "agent_pos": spaces.Box(-np.inf, np.inf, (n,), np.float64)})
+
+    def _shaped(self, state: dict) -> dict:
+        """The observation of ``obs_type`` from the state's dict."""
+        if self.obs_type == "state":
+            return state
+        pixels = self.camera.images(self.session.snapshot())
+        if self.obs_type == "pixels":
+            return pixels
+        self.session.period_row(self._row)
+        return {"pixels": pixels, "agent_pos": self._row[self._state_index]}
 
     def _info(self, ok: bool, status: str, active, violation: dict, dist: np.ndarray) -> dict:
         s = self.session

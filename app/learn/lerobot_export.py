@@ -38,6 +38,7 @@ import numpy as np
 from ..recording.reader import RecordingFile, RecordingFileError
 from ..recording.replay import RecordedRun
 from ..sim.errors import InputError
+from .features import columns
 
 CODEBASE_VERSION = "v3.0"
 QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)
@@ -61,22 +62,9 @@ def _check(path) -> RecordedRun:
     return run
 
 
-def _columns(run: RecordedRun) -> tuple[list[tuple[str, slice | int]], list[tuple[str, slice | int]]]:
-    """(name, row index) of the state and the action."""
-    L, state, action = run.layout, [], []
-    for i, r in enumerate(run.rig.robots):
-        f = L.robot(r.name)
-        for j, name in zip(range(f.q.start, f.q.stop), r.joint_names):
-            state.append((f"{r.name}.q.{name}", j))
-        for axes, s in ((("x", "y", "z"), f.tip_position), (("qw", "qx", "qy", "qz"), f.tip_wxyz)):
-            state += [(f"{r.name}.tip.{a}", s.start + k) for k, a in enumerate(axes)]
-        for axes, s in ((("x", "y", "z"), f.desired_position), (("qw", "qx", "qy", "qz"), f.desired_wxyz)):
-            action += [(f"{r.name}.desired.{a}", s.start + k) for k, a in enumerate(axes)]
-        master = next((m.name for m in run.scene.masters if m.robot == r.name), None)
-        if run.rig.jaw_range(i) is not None and master is not None:
-            state.append((f"{r.name}.jaw", L.master(master).jaw.start))
-            action.append((f"{r.name}.jaw_command", L.master(master).jaw_command.start))
-    return state, action
+def _columns(run: RecordedRun) -> tuple[list[tuple[str, int]], list[tuple[str, int]]]:
+    """(name, row index) of the state and the action (``features.columns``)."""
+    return columns(run.layout, run.rig, run.scene)
 
 
 def _fps(run: RecordedRun) -> int:

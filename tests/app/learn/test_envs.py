@@ -31,7 +31,7 @@ def _run(env, seed, actions):
 
 @pytest.mark.parametrize("env_id", sorted(ENV_IDS))
 def test_every_env_passes_gymnasiums_checker_and_renders(env_id):
-    env = gym.make(env_id, render_mode="rgb_array")
+    env = gym.make(env_id, render_mode="sketch")
     check_env(env.unwrapped, skip_render_check=False)
     env.reset(seed=0)
     env.step(env.action_space.sample())
