@@ -80,6 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "recordings")
     x.add_argument("--task", default=None, help="with --lerobot: the episodes' task text (default: from the "
                    "recording: the experiment, or the scene)")
+    x.add_argument("--fps", type=_positive_int, default=None, help="with --lerobot: frames a second, each the last "
+                   "recorded period at or before its time (default 30 with a scene camera's videos, else every "
+                   "recorded period)")
     w = sub.add_parser("sweep", help="a parameter study: every point of SPEC.toml's grid (and random samples) as a "
                        "Ray task; a results table (Parquet, CSV) and plots")
     w.add_argument("path", metavar="SPEC.toml", help="the sweep file (see README, Learning and studies)")

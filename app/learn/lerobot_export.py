@@ -37,11 +37,13 @@ import numpy as np
 
 from ..recording.reader import RecordingFile, RecordingFileError
 from ..recording.replay import RecordedRun
+from ..render.gl import RendererUnavailable
 from ..sim.errors import InputError
 from .features import columns
+from .lerobot_video import QUANTILES, VIDEO_PATH, feature, frame_rows, video_keys, write_videos
 
 CODEBASE_VERSION = "v3.0"
-QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)
+IMAGE_FPS = 30  # frames a second of a dataset with images, unless --fps says
 
 
 class ExportError(InputError):
@@ -76,6 +78,17 @@ def _fps(run: RecordedRun) -> int:
     return int(round(fps))
 
 
+def _frame_rate(run: RecordedRun, fps: int | None, images: bool) -> int:
+    """The dataset's fps: ``fps``, else IMAGE_FPS with images, else the recording's rate."""
+    rate = _fps(run)
+    if fps is None:
+        return min(IMAGE_FPS, rate) if images else rate
+    if not isinstance(fps, int) or isinstance(fps, bool) or not 1 <= fps <= rate:
+        raise ExportError(f"--fps: a whole number of frames a second, 1 to the recording's {rate} Hz "
+                          f"({run.file.path}), got {fps!r}")
+    return fps
+
+
 def _task(run: RecordedRun, task: str | None) -> str:
     if task:
         return task
@@ -107,9 +120,11 @@ def _merge(parts: list[dict]) -> dict:
     return out
 
 
-def export_lerobot(paths: list, out, task: str | None = None) -> Path:
+def export_lerobot(paths: list, out, task: str | None = None, fps: int | None = None, image_size=None) -> Path:
     """Write the dataset of recordings ``paths`` into folder ``out`` (which must not exist, or
-    be empty); returns it. ExportError / RecordingFileError before anything is written."""
+    be empty); returns it. ``fps``: frames a second (module docstring); ``image_size`` (w, h):
+    the videos' (default the scene camera's resolution). ExportError / RecordingFileError before
+    anything is written (a renderer that cannot start: before any video)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -120,11 +135,18 @@ def export_lerobot(paths: list, out, task: str | None = None) -> Path:
         raise ExportError("--lerobot: give at least one recording")
     runs = [_check(p) for p in paths]
     state_cols, action_cols = _columns(runs[0])
-    fps = _fps(runs[0])
+    rate = _fps(runs[0])
     for p, r in zip(paths[1:], runs[1:]):
-        if _columns(r) != (state_cols, action_cols) or _fps(r) != fps:
-            raise ExportError(f"{p}: its robots, joints or rate differ from {paths[0]}'s; one dataset holds "
+        if _columns(r) != (state_cols, action_cols) or _fps(r) != rate or r.scene.camera != runs[0].scene.camera:
+            raise ExportError(f"{p}: its robots, joints, camera or rate differ from {paths[0]}'s; one dataset holds "
                               "recordings of one scene's robots at one rate")
+    cam, keys = None, []
+    if runs[0].scene.camera is not None:
+        try:
+            cam, keys = video_keys(runs[0].rig, None, image_size)
+        except ValueError as exc:
+            raise ExportError(str(exc)) from None
+    fps = _frame_rate(runs[0], fps, cam is not None)
     tasks: list[str] = []
     episodes, frames, ep_stats = [], [], []
     index = 0
@@ -134,12 +156,13 @@ def export_lerobot(paths: list, out, task: str | None = None) -> Path:
         text = _task(run, task)
         if text not in tasks:
             tasks.append(text)
-        rows = run.rows
+        picked = frame_rows(run.times, fps)
+        rows = run.rows[picked]
         n = len(rows)
         st, ac = rows[:, si], rows[:, ai]
         if not (np.all(np.isfinite(st)) and np.all(np.isfinite(ac))):
             raise ExportError(f"{paths[e]}: a recorded state or action value is missing (NaN)")
-        ts = (run.times - run.times[0]).astype(np.float32)
+        ts = (np.arange(n) / fps).astype(np.float32)
         cols = {"observation.state": st, "action": ac, "timestamp": ts, "frame_index": np.arange(n),
                 "episode_index": np.full(n, e), "index": np.arange(index, index + n),
                 "task_index": np.full(n, tasks.index(text))}
@@ -148,6 +171,9 @@ def export_lerobot(paths: list, out, task: str | None = None) -> Path:
         episodes.append({"episode_index": e, "tasks": [text], "length": n, "data/chunk_index": 0,
                          "data/file_index": 0, "dataset_from_index": index, "dataset_to_index": index + n,
                          "meta/episodes/chunk_index": 0, "meta/episodes/file_index": 0})
+        for k in keys:  # one video file per episode: the episode starts at its time 0
+            episodes[-1].update({f"videos/{k}/chunk_index": 0, f"videos/{k}/file_index": e,
+                                 f"videos/{k}/from_timestamp": 0.0, f"videos/{k}/to_timestamp": n / fps})
         index += n
     features = {
         "observation.state": {"dtype": "float64", "shape": [len(state_cols)], "names": [n for n, _ in state_cols]},
@@ -157,15 +183,19 @@ def export_lerobot(paths: list, out, task: str | None = None) -> Path:
         "episode_index": {"dtype": "int64", "shape": [1], "names": None},
         "index": {"dtype": "int64", "shape": [1], "names": None},
         "task_index": {"dtype": "int64", "shape": [1], "names": None},
+        **{k: feature(cam, fps) for k in keys},
     }
     part = out.with_name(out.name + ".part")
     shutil.rmtree(part, ignore_errors=True)
     try:
         (part / "meta" / "episodes" / "chunk-000").mkdir(parents=True)
         (part / "data" / "chunk-000").mkdir(parents=True)
+        for e, run in enumerate(runs):
+            if keys:
+                ep_stats[e].update(write_videos(run, frame_rows(run.times, fps), fps, cam, keys, part, e))
         vec = {"observation.state": len(state_cols), "action": len(action_cols)}
         arrays = {}
-        for k in features:
+        for k in (k for k in features if k not in keys):
             v = np.concatenate([f[k] for f in frames])
             if k in vec:
                 arrays[k] = pa.FixedSizeListArray.from_arrays(pa.array(v.reshape(-1), pa.float64()), vec[k])
@@ -191,9 +221,9 @@ def export_lerobot(paths: list, out, task: str | None = None) -> Path:
             "total_episodes": len(runs), "total_frames": index, "total_tasks": len(tasks),
             "chunks_size": 1000, "data_files_size_in_mb": 100, "video_files_size_in_mb": 200, "fps": fps,
             "splits": {"train": f"0:{len(runs)}"},
-            "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet", "video_path": None,
-            "features": features,
-            "vfi_teleop": {"images": "none: the recordings hold no camera images, so the dataset is state only",
+            "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
+            "video_path": VIDEO_PATH if keys else None, "features": features,
+            "vfi_teleop": {"images": _images_note(cam, keys),
                            "units": "SI (m, rad); quaternions w, x, y, z",
                            "sources": [str(p) for p in paths], "scene": runs[0].scene.id},
         }
@@ -204,10 +234,20 @@ def export_lerobot(paths: list, out, task: str | None = None) -> Path:
     except OSError as exc:
         shutil.rmtree(part, ignore_errors=True)
         raise ExportError(f"--lerobot {out}: cannot write the dataset ({exc.strerror or exc})") from None
+    except RendererUnavailable as exc:
+        shutil.rmtree(part, ignore_errors=True)
+        raise ExportError(f"--lerobot {out}: the endoscope videos: {exc}") from None
     except BaseException:
         shutil.rmtree(part, ignore_errors=True)
         raise
     return out
+
+
+def _images_note(cam, keys) -> str:
+    if not keys:
+        return "none: the scene declares no [camera], so the dataset is state only"
+    return (f"{', '.join(keys)}: rendered from the recorded rows by app.render (moderngl on EGL) at "
+            f"{cam.width} x {cam.height} from the frames' rows, not read from the recording; H.264, yuv420p")
 
 
 __all__ = ["ExportError", "RecordingFileError", "export_lerobot"]

@@ -53,10 +53,10 @@ def export(path: str, out: str) -> int:
     return 0
 
 
-def export_lerobot(paths: list[str], out: str, task: str | None) -> int:
+def export_lerobot(paths: list[str], out: str, task: str | None, fps: int | None = None) -> int:
     from ..learn.lerobot_export import export_lerobot as write
 
-    folder = write(paths, out, task)
+    folder = write(paths, out, task, fps)
     print(f"wrote a LeRobot dataset of {len(paths)} episode(s) in {folder}")
     return 0
 
@@ -66,7 +66,7 @@ def run(args) -> int:
     try:
         if args.command == "export":
             if args.lerobot is not None:
-                return export_lerobot(args.path, args.lerobot, args.task)
+                return export_lerobot(args.path, args.lerobot, args.task, args.fps)
             if len(args.path) != 1:
                 print("vfi-teleop export: --csv exports one file at a time", file=sys.stderr)
                 return 2

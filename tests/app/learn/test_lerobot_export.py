@@ -69,12 +69,13 @@ def _mcap_values(path):
 
 def test_recordings_become_a_dataset_lerobot_loads_with_the_mcaps_values(recordings, tmp_path, capsys):
     out = tmp_path / "ds"
-    assert main(["export", *map(str, recordings), "--lerobot", str(out)]) == 0
+    assert main(["export", *map(str, recordings), "--lerobot", str(out), "--fps", "100"]) == 0  # every row
     LeRobotDataset = _lerobot()
     ds = LeRobotDataset("local/vfi_teleop", root=out)
     assert ds.meta.total_episodes == 2 and ds.num_frames == 30 + 20 and ds.fps == 100
     info = json.loads((out / "meta" / "info.json").read_text())
-    assert "state only" in info["vfi_teleop"]["images"]
+    assert info["vfi_teleop"]["images"].startswith("observation.images.endoscope: rendered")
+    assert ds.meta.video_keys == ["observation.images.endoscope"]
     names = ds.meta.features["observation.state"]["names"]
     anames = ds.meta.features["action"]["names"]
     assert names[:6] == [f"psm_left.q.{j}" for j in ("outer_yaw", "outer_pitch", "outer_insertion", "outer_roll",
