@@ -209,7 +209,8 @@ def learning_envs() -> str:
     """The Learning environments section: violations with and without the VFIs, env steps a second.
 
     Random actions in vfi_teleop/PegTransfer-v0 with the QP's VFIs and without (the unsafe
-    baseline), in two processes; env steps a second for one env and a vector of 2 (async).
+    baseline), in two processes; env steps a second for one env and a vector of 2 (async), per
+    observation type (``ENV_RATES``: the state and the endoscope images).
     """
     import time
     from concurrent.futures import ProcessPoolExecutor
@@ -223,25 +224,8 @@ def learning_envs() -> str:
     with ProcessPoolExecutor(2) as pool:
         futures = {safe: pool.submit(random_violations, LEARN_EPISODES, LEARN_STEPS, safe, 0) for safe in (True, False)}
         res = {safe: f.result() for safe, f in futures.items()}
-    env = gym.make("vfi_teleop/PegTransfer-v0")
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    for _ in range(20):
-        env.step(env.action_space.sample())
-    n = 400
-    t0 = time.perf_counter()
-    for _ in range(n):
-        env.step(env.action_space.sample())
-    one = n / (time.perf_counter() - t0)
-    vec = gym.make_vec("vfi_teleop/PegTransfer-v0", num_envs=2, vectorization_mode="async")
-    vec.reset(seed=0)
-    for _ in range(10):
-        vec.step(vec.action_space.sample())
-    t0 = time.perf_counter()
-    for _ in range(n // 2):
-        vec.step(vec.action_space.sample())
-    two = n / (time.perf_counter() - t0)
-    vec.close()
+    rates = [(obs, size, *_env_rates(gym, time, {"obs_type": obs, "image_size": size} if size else {}, n))
+             for obs, size, n in ENV_RATES]
     from ..sim.scene import load_scene
 
     kinds = {c.id: c.kind for c in load_scene("dvrk_peg_transfer").constraints}
@@ -261,8 +245,42 @@ def learning_envs() -> str:
             f"{res[True]['failed_solves']} with the QP, {res[False]['failed_solves']} without.\n\n"
             "| constraint | kind | worst with the QP (um) | steps > 1 um | worst without (mm) | steps > 1 um |\n"
             "|---|---|---|---|---|---|\n" + "\n".join(rows) +
-            f"\n\nEnv steps a second (each step is 50 control periods of Problem (6) and the period rows): "
-            f"**{one:.0f}** for one env, **{two:.0f}** for a vector of 2 (`gymnasium.make_vec`, async, 2 processes).")
+            "\n\nEnv steps a second of `vfi_teleop/PegTransfer-v0` (each step is 50 control periods of Problem (6) "
+            "and the period rows; the image observations add one endoscope image, `app.render` on Mesa's llvmpipe), "
+            "for one env and a vector of 2 (`gymnasium.make_vec`, async, 2 processes started by spawn):\n\n"
+            "| obs_type | image (w x h) | one env (steps/s) | vector of 2 (steps/s) |\n|---|---|---|---|\n" +
+            "\n".join(f"| {obs} | {f'{sz[0]} x {sz[1]}' if sz else '-'} | {one:.0f} | {two:.0f} |"
+                      for obs, sz, one, two in rates))
+
+
+ENV_RATES = (("state", None, 400), ("pixels", (224, 168), 200), ("pixels_agent_pos", (224, 168), 200),
+             ("pixels", (640, 480), 100))
+"""(obs_type, image_size, steps measured) of the env rates' rows."""
+
+
+def _env_rates(gym, time, kwargs: dict, n: int) -> tuple[float, float]:
+    """Steps a second of PegTransfer-v0 with ``kwargs``: one env, and a vector of 2 (async, spawned)."""
+    env = gym.make("vfi_teleop/PegTransfer-v0", **kwargs)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    for _ in range(10):
+        env.step(env.action_space.sample())
+    t0 = time.perf_counter()
+    for _ in range(n):
+        env.step(env.action_space.sample())
+    one = n / (time.perf_counter() - t0)
+    env.close()
+    vec = gym.make_vec("vfi_teleop/PegTransfer-v0", num_envs=2, vectorization_mode="async",
+                       vector_kwargs={"context": "spawn"}, **kwargs)
+    vec.reset(seed=0)
+    for _ in range(5):
+        vec.step(vec.action_space.sample())
+    t0 = time.perf_counter()
+    for _ in range(n // 2):
+        vec.step(vec.action_space.sample())
+    two = n / (time.perf_counter() - t0)
+    vec.close()
+    return one, two
 
 
 def own_code() -> str:
