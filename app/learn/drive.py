@@ -51,3 +51,29 @@ class Driver:
             return np.array([1.0, 0.0, 0.0, 0.0]), 1.0
         mp = self.session.masters[name].mapping
         return np.asarray(mp.r_reg, float), float(mp.motion_scale)
+
+
+def turn(wxyz: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
+    """exp(rotvec) * wxyz: a world-frame rotation step (rad), normalised."""
+    angle = math.sqrt(float(rotvec @ rotvec))
+    if angle == 0.0:
+        return wxyz
+    h = 0.5 * angle
+    axis = rotvec / angle
+    dq = np.array([math.cos(h), *(math.sin(h) * axis)])
+    w1, x1, y1, z1 = dq
+    w2, x2, y2, z2 = wxyz
+    r = np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                  w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+    return r / math.sqrt(float(r @ r))
+
+
+def workspace_box(workspace, n: int) -> np.ndarray:
+    """(n, 2, 3): one box (low, high corners, m) for each of n robots, or ValueError."""
+    w = np.asarray(workspace, dtype=float)
+    if w.shape == (2, 3):
+        w = np.repeat(w[None], n, axis=0)
+    if w.shape != (n, 2, 3) or not np.all(np.isfinite(w)) or np.any(w[:, 0] > w[:, 1]):
+        raise ValueError(f"workspace: a box [[x, y, z low], [x, y, z high]] (m) or one per driven robot, got "
+                         f"{np.asarray(workspace).tolist()}")
+    return w

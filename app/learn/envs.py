@@ -66,9 +66,9 @@ from controller.master_side import _impedance
 from ..sim.readout import constraint_states
 from ..sim.scene import Scene, load_scene, load_scene_file
 from ..sim.session import Session
-from .drive import Driver
+from .drive import Driver, turn, workspace_box
 from .features import columns
-from .images import Endoscope
+from .images import Endoscope, observation_space
 
 OBS_TYPES = ("state", "pixels", "pixels_agent_pos")
 REWARD_SCALE = 100.0  # reward per step: -REWARD_SCALE * mean distance to the goals (m), i.e. in cm
@@ -143,8 +143,8 @@ class TeleopEnv(gym.Env):
         if obs_type != "state" or render_mode == "rgb_array":
             self.camera = Endoscope(s.rig, camera, image_size, "obs_type" if obs_type != "state" else "render_mode")
         self._state_index = np.array([k for _, k in columns(s.period_layout, s.rig, self.scene)[0]])
-        self.observation_space = self._space(obs)
-        self.workspace = self._workspace() if workspace is None else _box(workspace, D)
+        self.observation_space = observation_space(obs_type, obs, self.camera, len(self._state_index))
+        self.workspace = self._workspace() if workspace is None else workspace_box(workspace, D)
         lay = s.period_layout
         ids = [c.id for c in self.scene.constraints]
         self._viol = np.array([lay.constraint(c).violation.start for c in ids])
@@ -204,7 +204,7 @@ class TeleopEnv(gym.Env):
             lo, hi = self.workspace[k]
             self._desired[k] = np.clip(self._desired[k] + self.max_step * b[:3], lo, hi)
             if self.rotation:
-                self._wxyz[k] = _turn(self._wxyz[k], self.max_rotation * b[3:6])
+                self._wxyz[k] = turn(self._wxyz[k], self.max_rotation * b[3:6])
             if self.jaw:
                 jlo, jhi = s.rig.jaw_range(i)
                 self._jaw[k] = jlo + 0.5 * (b[-1] + 1.0) * (jhi - jlo)
@@ -294,16 +294,6 @@ class TeleopEnv(gym.Env):
         if self.jaw:
             obs["jaw"] = np.array([self.driver.jaw(i) for i in self.driven])
         return self._shaped(obs), dist
-
-    def _space(self, state: dict) -> spaces.Space:
-        """The observation space of ``obs_type`` (module docstring) around the state's ``state``."""
-        if self.obs_type == "state":
-            return spaces.Dict(state)
-        pixels = spaces.Dict({n: spaces.Box(0, 255, self.camera.shape, np.uint8) for n in self.camera.names})
-        if self.obs_type == "pixels":
-            return pixels
-        n = len(self._state_index)
-        return spaces.Dict({"pixels": pixels, "agent_pos": spaces.Box(-np.inf, np.inf, (n,), np.float64)})
 
     def _shaped(self, state: dict) -> dict:
         """The observation of ``obs_type`` from the state's dict."""
@@ -411,31 +401,6 @@ class PegTransferEnv(TeleopEnv):
         out = super()._info(ok, status, active, violation, dist)
         out["is_success"] = self.reached == len(self.pegs)
         return out
-
-
-def _turn(wxyz: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
-    """exp(rotvec) * wxyz: a world-frame rotation step (rad), normalised."""
-    angle = math.sqrt(float(rotvec @ rotvec))
-    if angle == 0.0:
-        return wxyz
-    h = 0.5 * angle
-    axis = rotvec / angle
-    dq = np.array([math.cos(h), *(math.sin(h) * axis)])
-    w1, x1, y1, z1 = dq
-    w2, x2, y2, z2 = wxyz
-    r = np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                  w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
-    return r / math.sqrt(float(r @ r))
-
-
-def _box(workspace, n: int) -> np.ndarray:
-    w = np.asarray(workspace, dtype=float)
-    if w.shape == (2, 3):
-        w = np.repeat(w[None], n, axis=0)
-    if w.shape != (n, 2, 3) or not np.all(np.isfinite(w)) or np.any(w[:, 0] > w[:, 1]):
-        raise ValueError(f"workspace: a box [[x, y, z low], [x, y, z high]] (m) or one per driven robot, got "
-                         f"{np.asarray(workspace).tolist()}")
-    return w
 
 
 def _unknown(name, names):

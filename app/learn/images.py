@@ -56,6 +56,20 @@ def camera_of(scene, camera: CameraSpec | None = None, image_size=None, what: st
     return CameraSpec.model_validate({**spec.model_dump(), "resolution": [w, h], "aspect": w / h})
 
 
+def observation_space(obs_type: str, state: dict, camera, n_agent_pos: int):
+    """An env's observation space of ``obs_type`` (``envs``' docstring): the state's Dict ``state``,
+    the camera's images, or both as pixels and agent_pos."""
+    import numpy as np
+    from gymnasium import spaces
+
+    if obs_type == "state":
+        return spaces.Dict(state)
+    pixels = spaces.Dict({n: spaces.Box(0, 255, camera.shape, np.uint8) for n in camera.names})
+    if obs_type == "pixels":
+        return pixels
+    return spaces.Dict({"pixels": pixels, "agent_pos": spaces.Box(-np.inf, np.inf, (n_agent_pos,), np.float64)})
+
+
 class Endoscope:
     """Images of a scene's camera at a size (module docstring)."""
 

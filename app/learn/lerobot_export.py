@@ -1,29 +1,32 @@
-"""``vfi-teleop export FILE.mcap... --lerobot DIR``: recordings as a LeRobot dataset (format v3.0,
-what lerobot 0.4's ``LeRobotDataset`` reads), one episode per recording.
+"""``vfi-teleop export FILE.mcap... --lerobot DIR [--fps N]``: recordings as a LeRobot dataset (format
+v3.0, what lerobot 0.4's ``LeRobotDataset`` reads), one episode per recording.
 
     DIR/meta/info.json                       fps, features, totals (codebase_version v3.0)
     DIR/meta/stats.json                      min, max, mean, std, count, q01..q99 per feature
     DIR/meta/tasks.parquet                   the task texts
-    DIR/meta/episodes/chunk-000/file-000.parquet   per episode: length, tasks, its rows, stats
-    DIR/data/chunk-000/file-000.parquet      one row per recorded control period
+    DIR/meta/episodes/chunk-000/file-000.parquet   per episode: length, tasks, its rows, videos, stats
+    DIR/data/chunk-000/file-000.parquet      one row per frame
+    DIR/videos/observation.images.<camera>/chunk-000/file-<episode>.mp4   with a scene camera
 
-Each frame (a recorded period) has
+Each frame (``lerobot_video.frame_rows``: frame k at k / fps s, the last recorded row at or
+before it; fps ``--fps``, default 30 with a camera, else the recording's rate) has
 
     observation.state  (float64) per robot: q (``<robot>.q.<joint>``), the tip position (m,
                        ``<robot>.tip.x``..) and orientation (``<robot>.tip.qw``..), and the jaw
-                       (rad, ``<robot>.jaw``) for robots with one
+                       (rad, ``<robot>.jaw``) for robots with one (``features.columns``)
     action             (float64) per robot: the desired tool pose of Problem (6), the pose the
                        operator's master or a script commanded (``<robot>.desired.x``..
                        ``.qz``), and the jaw command (``<robot>.jaw_command``) for robots with a jaw
+    observation.images.endoscope  (video; ``.left``, ``.right`` for a stereo camera) the row
+                       rendered by ``app.render`` (``lerobot_video``)
 
 (lerobot hands the values out as float32 tensors; the files hold the recording's float64)
 
 and ``timestamp`` (s from the episode's start), ``frame_index``, ``episode_index``, ``index``,
-``task_index``. The names of every value are in info.json's features. fps is the recording's
-rate (every period: 1/dt). Our recordings hold no camera images, so the dataset is state only;
-info.json's ``vfi_teleop`` entry says so and lists the source files. A file that is not one of
-our recordings, or is truncated, stops the export before anything is written; the dataset is
-written into DIR.part and renamed to DIR at the end, so DIR is complete or absent.
+``task_index``. The names of every value are in info.json's features; its ``vfi_teleop`` entry
+says how the images were made and lists the source files. A file that is not one of our
+recordings, or is truncated, or a bad fps stops the export before anything is written; the
+dataset is written into DIR.part and renamed to DIR at the end, so DIR is complete or absent.
 """
 
 from __future__ import annotations
