@@ -20,8 +20,9 @@ from app.recording.stepped import McapRecording  # noqa: E402
 from app.sim.session import Session  # noqa: E402
 
 
-def _record(path, n=120, jaw=0.3, rate_hz=100.0):
-    s = Session.from_id("dvrk_peg_transfer")
+def _record(path, n=120, jaw=0.3, rate_hz=100.0, scene=None):
+    """n periods of the left tool on a 1 cm circle (rate_hz None: every period recorded)."""
+    s = Session.from_id("dvrk_peg_transfer") if scene is None else Session(scene)
     rec = McapRecording(s, path, {"experiment": "a circle"}, rate_hz=rate_hz)
     m = s.masters["left"]
     p0 = np.array(m.position)

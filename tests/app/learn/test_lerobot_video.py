@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 
 import numpy as np
 import pytest
@@ -21,37 +20,19 @@ from app.learn.features import columns  # noqa: E402
 from app.learn.images import Endoscope  # noqa: E402
 from app.learn.lerobot_export import export_lerobot  # noqa: E402
 from app.recording.replay import RecordedRun  # noqa: E402
-from app.recording.stepped import McapRecording  # noqa: E402
 from app.sim.session import Session  # noqa: E402
+
+from .test_lerobot_export import _lerobot, _record  # noqa: E402
 
 FPS, SIZE, CHUNK = 30, (160, 120), 10
 KEY = "observation.images.endoscope"
 
 
-def _record(path, n, seed, scene=None):
-    """n periods (1 kHz, every one recorded) of the left tool moving on a random walk."""
-    s = Session.from_id("dvrk_peg_transfer") if scene is None else Session(scene)
-    rec = McapRecording(s, path, {"experiment": "a walk"})
-    m = s.masters["left"]
-    p, rng = np.array(m.position), np.random.default_rng(seed)
-    for _ in range(n):
-        p = p + rng.normal(0.0, 2e-4, 3)
-        s.set_master_pose("left", p, m.wxyz)
-        s.step(1)
-    rec.close()
-    return path
-
-
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
     d = tmp_path_factory.mktemp("video")
-    recs = [_record(d / "a.mcap", 700, 1), _record(d / "b.mcap", 400, 2)]
+    recs = [_record(d / "a.mcap", 700, rate_hz=None), _record(d / "b.mcap", 400, 0.6, rate_hz=None)]
     return recs, export_lerobot(recs, d / "ds", image_size=SIZE)
-
-
-def _lerobot():
-    os.environ.setdefault("HF_HUB_OFFLINE", "1")
-    return pytest.importorskip("lerobot.datasets.lerobot_dataset", reason="lerobot (make test installs it)")
 
 
 def _psnr(a, b) -> float:
@@ -71,7 +52,7 @@ def _rows_by_brute_force(run, fps):
 
 def test_lerobot_loads_action_chunks_and_decodes_the_rendered_frames(dataset):
     recs, out = dataset
-    ds = _lerobot().LeRobotDataset("local/vfi_teleop", root=out,
+    ds = _lerobot()("local/vfi_teleop", root=out,
                                    delta_timestamps={"action": [k / FPS for k in range(CHUNK)]})
     info = json.loads((out / "meta" / "info.json").read_text())
     assert info["fps"] == FPS and info["features"][KEY]["info"]["video.codec"] == "h264"
@@ -114,9 +95,9 @@ def test_fps_picks_the_last_recorded_row_at_or_before_each_frames_time(dataset, 
 def test_a_stereo_camera_gives_left_and_right_videos(tmp_path):
     s0 = Session.from_id("dvrk_peg_transfer")
     scene = s0.scene.model_copy(update={"camera": s0.scene.camera.model_copy(update={"baseline": 0.005})})
-    rec = _record(tmp_path / "s.mcap", 200, 3, scene)
+    rec = _record(tmp_path / "s.mcap", 200, rate_hz=None, scene=scene)
     out = export_lerobot([rec], tmp_path / "ds", image_size=SIZE)
-    ds = _lerobot().LeRobotDataset("local/vfi_teleop", root=out)
+    ds = _lerobot()("local/vfi_teleop", root=out)
     assert ds.meta.video_keys == ["observation.images.left", "observation.images.right"]
     item = ds[3]
     left, right = (255.0 * item[f"observation.images.{e}"].numpy() for e in ("left", "right"))
