@@ -212,10 +212,7 @@ def learning_envs() -> str:
     baseline), in two processes; env steps a second for one env and a vector of 2 (async), per
     observation type (``ENV_RATES``: the state and the endoscope images).
     """
-    import time
     from concurrent.futures import ProcessPoolExecutor
-
-    import gymnasium as gym
 
     import app.learn  # noqa: F401
 
@@ -224,7 +221,7 @@ def learning_envs() -> str:
     with ProcessPoolExecutor(2) as pool:
         futures = {safe: pool.submit(random_violations, LEARN_EPISODES, LEARN_STEPS, safe, 0) for safe in (True, False)}
         res = {safe: f.result() for safe, f in futures.items()}
-    rates = [(obs, size, *_env_rates(gym, time, {"obs_type": obs, "image_size": size} if size else {}, n))
+    rates = [(obs, size, *_env_rates({"obs_type": obs, "image_size": size} if size else {}, n))
              for obs, size, n in ENV_RATES]
     from ..sim.scene import load_scene
 
@@ -258,8 +255,12 @@ ENV_RATES = (("state", None, 400), ("pixels", (224, 168), 200), ("pixels_agent_p
 """(obs_type, image_size, steps measured) of the env rates' rows."""
 
 
-def _env_rates(gym, time, kwargs: dict, n: int) -> tuple[float, float]:
+def _env_rates(kwargs: dict, n: int) -> tuple[float, float]:
     """Steps a second of PegTransfer-v0 with ``kwargs``: one env, and a vector of 2 (async, spawned)."""
+    import time
+
+    import gymnasium as gym
+
     env = gym.make("vfi_teleop/PegTransfer-v0", **kwargs)
     env.reset(seed=0)
     env.action_space.seed(0)
