@@ -21,12 +21,21 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import sys
 
 from ..sim.camera import MAX_RESOLUTION, CameraSpec
 
 DEFAULT_WIDTH = 224  # px: the default image width (the height keeps the camera's aspect, rounded to even)
 MONO, STEREO = ("endoscope",), ("left", "right")
-_GL_PID: list[int] = []  # the process that made a GL context in this interpreter (forked children inherit it)
+_FORKED_AFTER_GL: list[int] = []  # in a process forked after its parent made an EGL context: the parent's pid
+
+
+def _after_fork_in_child() -> None:
+    if "glcontext.egl" in sys.modules:  # loaded by the first EGL context made (here, app.render or anyone)
+        _FORKED_AFTER_GL[:] = [os.getppid()]
+
+
+os.register_at_fork(after_in_child=_after_fork_in_child)
 
 
 def default_size(spec: CameraSpec) -> tuple[int, int]:
@@ -89,14 +98,14 @@ class Endoscope:
         if self._renderer is None:
             from ..render.renderer import Renderer
 
-            if _GL_PID and _GL_PID[0] != os.getpid():
-                raise RuntimeError("endoscope images: this process was forked from one that had drawn (pid "
-                                   f"{_GL_PID[0]}), and Mesa's GL hangs after fork; start the workers by spawn: "
-                                   "gym.make_vec(..., vectorization_mode='async', vector_kwargs={'context': 'spawn'})")
+            if _FORKED_AFTER_GL:
+                raise RuntimeError("endoscope images: this process was forked from one that had made a GL context "
+                                   f"(pid {_FORKED_AFTER_GL[0]}), and Mesa's GL hangs after fork; start the workers "
+                                   "by spawn: gym.make_vec(..., vectorization_mode='async', "
+                                   "vector_kwargs={'context': 'spawn'})")
             if importlib.util.find_spec("triton") is not None:  # its LLVM before Mesa's (module docstring)
                 import triton  # noqa: F401
             self._renderer = Renderer(self.rig, camera=self.spec)
-            _GL_PID[:] = [os.getpid()]
         return {n: img.copy() for n, img in zip(self.names, self._renderer.render(snap))}
 
     def close(self) -> None:

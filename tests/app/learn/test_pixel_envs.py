@@ -119,14 +119,16 @@ def test_vector_envs_sync_and_spawned_async_give_the_single_envs_images():
 
 
 def test_a_worker_forked_after_drawing_says_to_spawn_instead_of_hanging():
-    env = gym.make(REACH, obs_type="pixels", image_size=(64, 48))
-    env.reset(seed=0)  # this process has made a GL context now
+    from app.render.renderer import Renderer
+    from app.sim.session import Session
+
+    r = Renderer(Session.from_id("dvrk_peg_transfer").rig)  # this process has made a GL context (not by an env)
     v = gym.make_vec(REACH, num_envs=1, vectorization_mode="async", vector_kwargs={"context": "fork"},
                      obs_type="pixels", image_size=(64, 48))
     with pytest.raises(RuntimeError, match="spawn"):
         v.reset(seed=0)
     v.close(terminate=True)
-    env.close()
+    r.close()
 
 
 @pytest.mark.parametrize("kwargs, why", [
