@@ -36,8 +36,20 @@ period's own QP rows for the constraints in the QP, and the state after the step
 commanded pose would feel, in the master's frame), ``distance`` ((D,) m to the goals) and
 ``is_success``.
 
+``obs_type`` (gym-aloha's and gym-pusht's names): ``"state"`` is the Dict above;
+``"pixels"`` is ``{"endoscope": (h, w, 3) uint8}`` (a stereo camera: ``{"left": .., "right": ..}``),
+the scene camera's image (``images.Endoscope``, at ``image_size`` (w, h), default 224 wide at the
+camera's aspect; ``camera`` a CameraSpec for another camera); ``"pixels_agent_pos"`` is
+``{"pixels": that, "agent_pos": (S,) float64}`` with agent_pos the LeRobot export's
+``observation.state`` (``features.columns``). Pixels are a dict of cameras as gym-aloha gives them
+(not gym-pusht's bare array), so lerobot's ``preprocess_observation`` names them
+``observation.images.endoscope``, the exported datasets' key. ``render_mode``: ``"rgb_array"``
+the endoscope image (a stereo camera's left eye), ``"sketch"`` the matplotlib top and front views,
+``"human"`` the console.
+
 Seeded and deterministic: ``reset(seed=s)`` and the same actions give the same observations
-bit for bit (the session is deterministic; goals come from ``np_random``).
+bit for bit (the session is deterministic; goals come from ``np_random``), the images too on
+one machine (Mesa's llvmpipe draws the same pixels for the same state).
 """
 
 from __future__ import annotations
@@ -54,8 +66,11 @@ from controller.master_side import _impedance
 from ..sim.readout import constraint_states
 from ..sim.scene import Scene, load_scene, load_scene_file
 from ..sim.session import Session
-from .drive import Driver
+from .drive import Driver, turn, workspace_box
+from .features import columns
+from .images import Endoscope, observation_space
 
+OBS_TYPES = ("state", "pixels", "pixels_agent_pos")
 REWARD_SCALE = 100.0  # reward per step: -REWARD_SCALE * mean distance to the goals (m), i.e. in cm
 
 
@@ -72,12 +87,16 @@ def scene_of(scene) -> Scene:
 class TeleopEnv(gym.Env):
     """See the module docstring. Subclasses set the goals, the reward and the end."""
 
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
+    metadata = {"render_modes": ["rgb_array", "sketch", "human"], "render_fps": 20}
 
     def __init__(self, scene="dvrk_peg_transfer", *, robots=None, action_rate: float = 20.0,
                  rotation: bool = False, jaw: bool = False, safe: bool = True, max_step: float = 0.005,
                  max_rotation: float = 0.05, beta: float | None = None, workspace=None,
-                 monitor: str = "period", render_mode: str | None = None):
+                 monitor: str = "period", render_mode: str | None = None, obs_type: str = "state",
+                 image_size=None, camera=None):
+        if obs_type not in OBS_TYPES:
+            raise ValueError(f"obs_type: one of {', '.join(map(repr, OBS_TYPES))}, got {obs_type!r}")
+        self.obs_type = obs_type
         self.scene = scene_of(scene)
         self.session = s = Session(self.scene)
         names = [r.name for r in s.robots]
@@ -120,8 +139,12 @@ class TeleopEnv(gym.Env):
         }
         if self.jaw:
             obs["jaw"] = spaces.Box(-inf, inf, (D,), np.float64)
-        self.observation_space = spaces.Dict(obs)
-        self.workspace = self._workspace() if workspace is None else _box(workspace, D)
+        self.camera = None
+        if obs_type != "state" or render_mode == "rgb_array":
+            self.camera = Endoscope(s.rig, camera, image_size, "obs_type" if obs_type != "state" else "render_mode")
+        self._state_index = np.array([k for _, k in columns(s.period_layout, s.rig, self.scene)[0]])
+        self.observation_space = observation_space(obs_type, obs, self.camera, len(self._state_index))
+        self.workspace = self._workspace() if workspace is None else workspace_box(workspace, D)
         lay = s.period_layout
         ids = [c.id for c in self.scene.constraints]
         self._viol = np.array([lay.constraint(c).violation.start for c in ids])
@@ -130,6 +153,7 @@ class TeleopEnv(gym.Env):
         self._rows = np.empty((self.periods, lay.size))
         self._console = None
         self._desired = self._goal = None
+        self._row = np.empty(lay.size)
 
     # ------------------------------------------------------------------ the task (subclasses)
     def _workspace(self) -> np.ndarray:
@@ -180,7 +204,7 @@ class TeleopEnv(gym.Env):
             lo, hi = self.workspace[k]
             self._desired[k] = np.clip(self._desired[k] + self.max_step * b[:3], lo, hi)
             if self.rotation:
-                self._wxyz[k] = _turn(self._wxyz[k], self.max_rotation * b[3:6])
+                self._wxyz[k] = turn(self._wxyz[k], self.max_rotation * b[3:6])
             if self.jaw:
                 jlo, jhi = s.rig.jaw_range(i)
                 self._jaw[k] = jlo + 0.5 * (b[-1] + 1.0) * (jhi - jlo)
@@ -209,13 +233,18 @@ class TeleopEnv(gym.Env):
         return obs, float(reward), bool(terminated), False, info
 
     def render(self):
+        """rgb_array: the endoscope image now ((h, w, 3) uint8; a stereo camera's left eye); sketch: the
+        matplotlib top and front views (320 x 640); human: opens the console on the env's session."""
         if self.render_mode is None:
-            gym.logger.warn("render() without a render_mode: give render_mode='rgb_array' or 'human' to make()")
+            gym.logger.warn("render() without a render_mode: give render_mode='rgb_array', 'sketch' or 'human' "
+                            "to make()")
             return None
         if self.render_mode == "human":  # the console, on the env's own session (its URL printed once)
             if self._console is None:
                 self._console = open_console(self.session)
             return None
+        if self.render_mode == "rgb_array":
+            return next(iter(self.camera.images(self.session.snapshot()).values()))
         from .render import draw
 
         return draw(self)
@@ -224,6 +253,8 @@ class TeleopEnv(gym.Env):
         if self._console is not None:
             self._console.stop()
             self._console = None
+        if self.camera is not None:
+            self.camera.close()
 
     # ------------------------------------------------------------------ helpers
     def _check(self, action) -> np.ndarray:
@@ -262,7 +293,17 @@ class TeleopEnv(gym.Env):
         }
         if self.jaw:
             obs["jaw"] = np.array([self.driver.jaw(i) for i in self.driven])
-        return obs, dist
+        return self._shaped(obs), dist
+
+    def _shaped(self, state: dict) -> dict:
+        """The observation of ``obs_type`` from the state's dict."""
+        if self.obs_type == "state":
+            return state
+        pixels = self.camera.images(self.session.snapshot())
+        if self.obs_type == "pixels":
+            return pixels
+        self.session.period_row(self._row)
+        return {"pixels": pixels, "agent_pos": self._row[self._state_index]}
 
     def _info(self, ok: bool, status: str, active, violation: dict, dist: np.ndarray) -> dict:
         s = self.session
@@ -360,31 +401,6 @@ class PegTransferEnv(TeleopEnv):
         out = super()._info(ok, status, active, violation, dist)
         out["is_success"] = self.reached == len(self.pegs)
         return out
-
-
-def _turn(wxyz: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
-    """exp(rotvec) * wxyz: a world-frame rotation step (rad), normalised."""
-    angle = math.sqrt(float(rotvec @ rotvec))
-    if angle == 0.0:
-        return wxyz
-    h = 0.5 * angle
-    axis = rotvec / angle
-    dq = np.array([math.cos(h), *(math.sin(h) * axis)])
-    w1, x1, y1, z1 = dq
-    w2, x2, y2, z2 = wxyz
-    r = np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                  w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
-    return r / math.sqrt(float(r @ r))
-
-
-def _box(workspace, n: int) -> np.ndarray:
-    w = np.asarray(workspace, dtype=float)
-    if w.shape == (2, 3):
-        w = np.repeat(w[None], n, axis=0)
-    if w.shape != (n, 2, 3) or not np.all(np.isfinite(w)) or np.any(w[:, 0] > w[:, 1]):
-        raise ValueError(f"workspace: a box [[x, y, z low], [x, y, z high]] (m) or one per driven robot, got "
-                         f"{np.asarray(workspace).tolist()}")
-    return w
 
 
 def _unknown(name, names):
