@@ -31,15 +31,28 @@ def _read_pose(msg) -> dict:
 
 
 def _read_joint_state(msg) -> dict:
-    return {"position": list(msg.position)}
+    return {"position": list(msg.position), "effort": list(msg.effort)}
 
 
 def _read_string_stamped(msg) -> dict:
     return {"string": msg.string}
 
 
-def _read_bool(msg) -> dict:
-    return {"data": bool(msg.data)}
+def _read_data(msg) -> dict:
+    return {"data": msg.data}
+
+
+def _read_empty(msg) -> dict:
+    return {}
+
+
+def _read_wrench(msg) -> dict:
+    f, t = msg.wrench.force, msg.wrench.torque
+    return {"frame": msg.header.frame_id, "force": [f.x, f.y, f.z], "torque": [t.x, t.y, t.z]}
+
+
+def _read_array(msg) -> dict:
+    return {"data": list(msg.data)}
 
 
 def _read_joy(msg) -> dict:
@@ -47,8 +60,27 @@ def _read_joy(msg) -> dict:
 
 
 READ = {"joint_state": _read_joint_state, "pose": _read_pose, "string_stamped": _read_string_stamped,
-        "joy": _read_joy, "bool": _read_bool}
+        "joy": _read_joy, "bool": _read_data, "float64": _read_data, "string": _read_data, "empty": _read_empty,
+        "wrench": _read_wrench, "float64_array": _read_array}
 """Kind -> the function that reads its message into the callback's dict."""
+
+
+def _pose_dict(p) -> dict:
+    return {"position": [p.position.x, p.position.y, p.position.z],
+            "wxyz": [p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z]}
+
+
+def _fk_response(r: dict) -> dict:
+    from geometry_msgs.msg import Point, Pose, Quaternion
+
+    w, x, y, z = r["wxyz"]
+    return {"cp": Pose(Point(*r["position"]), Quaternion(x, y, z, w)), "result": r["result"], "message": r["message"]}
+
+
+SERVICES = {"forward_kinematics": (lambda req: {"jp": list(req.jp)}, _fk_response),
+            "inverse_kinematics": (lambda req: {"jp": list(req.jp), **_pose_dict(req.cp)},
+                                   lambda r: {"jp": list(r["jp"]), "result": r["result"], "message": r["message"]})}
+"""Service kind -> (its request read into a dict, the handler's dict made into the response's fields)."""
 
 
 class Ros1Transport:
@@ -62,14 +94,19 @@ class Ros1Transport:
         import sensor_msgs.msg as sm
         import std_msgs.msg as stdm
         from crtk_msgs.msg import OperatingState, StringStamped
+        from crtk_msgs.srv import QueryForwardKinematics, QueryInverseKinematics
         from vfi_teleop_msgs.msg import Constraints, ConstraintState
 
         self._types = {"joint_state": sm.JointState, "pose": gm.PoseStamped, "wrench": gm.WrenchStamped,
                        "string": stdm.String, "string_stamped": StringStamped, "operating_state": OperatingState,
-                       "constraints": Constraints, "joy": sm.Joy, "bool": stdm.Bool}
+                       "constraints": Constraints, "joy": sm.Joy, "bool": stdm.Bool, "twist": gm.TwistStamped,
+                       "float64": stdm.Float64, "float64_array": stdm.Float64MultiArray, "empty": stdm.Empty,
+                       "quaternion": gm.QuaternionStamped, "forward_kinematics": QueryForwardKinematics,
+                       "inverse_kinematics": QueryInverseKinematics}
         self._m = (gm, sm, stdm, OperatingState, Constraints, ConstraintState)
         self._pubs: list = []
         self._subs: list = []
+        self._srvs: list = []
         self._events: queue.SimpleQueue[str] = queue.SimpleQueue()
         rospy.init_node(node, anonymous=False, disable_signals=True, disable_rosout=True)
         self.master_uri = os.environ.get("ROS_MASTER_URI", "http://localhost:11311")
@@ -91,15 +128,23 @@ class Ros1Transport:
         make = self.MAKE[kind]
         return lambda *values: pub.publish(make(self, *values))
 
-    def subscribe(self, topic: str, kind: str, callback) -> None:
+    def subscribe(self, topic: str, kind: str, callback, queue_size: int = QUEUE) -> None:
         read = READ[kind]
         self._subs.append(self.rospy.Subscriber(topic, self._types[kind], lambda msg: callback(read(msg)),
-                                                queue_size=QUEUE, tcp_nodelay=True))
+                                                queue_size=queue_size, tcp_nodelay=True))
+
+    def service(self, name: str, kind: str, handler) -> None:
+        """Serve ``name``: ``handler`` gets the request as a dict, returns the response's (``SERVICES``)."""
+        srv = self._types[kind]
+        read, make = SERVICES[kind]
+        self._srvs.append(self.rospy.Service(name, srv, lambda req: srv._response_class(**make(handler(read(req))))))
 
     def reset(self) -> None:
         for x in self._pubs + self._subs:
             x.unregister()
-        self._pubs, self._subs = [], []
+        for x in self._srvs:
+            x.shutdown("the bridge re-attaches")
+        self._pubs, self._subs, self._srvs = [], [], []
 
     def close(self) -> None:
         self._stop.set()
@@ -138,8 +183,33 @@ class Ros1Transport:
                                     for i, k, e, d, s, v in entries])
         return self._stamped(m, stamp)
 
+    def _twist(self, stamp, frame, v, w):
+        gm = self._m[0]
+        return self._stamped(gm.TwistStamped(twist=gm.Twist(gm.Vector3(*v), gm.Vector3(*w))), stamp, frame)
+
+    def _float64(self, value):
+        return self._m[2].Float64(data=value)
+
+    def _bool(self, value):
+        return self._m[2].Bool(data=value)
+
+    def _joy(self, stamp, buttons):
+        return self._stamped(self._m[1].Joy(buttons=list(buttons)), stamp)
+
+    def _quaternion(self, stamp, frame, wxyz):
+        gm = self._m[0]
+        return self._stamped(gm.QuaternionStamped(quaternion=gm.Quaternion(wxyz[1], wxyz[2], wxyz[3], wxyz[0])),
+                             stamp, frame)
+
+    def _float64_array(self, rows, cols, values):
+        stdm = self._m[2]
+        dims = [stdm.MultiArrayDimension(label="rows", size=rows, stride=rows * cols),
+                stdm.MultiArrayDimension(label="columns", size=cols, stride=cols)]
+        return stdm.Float64MultiArray(layout=stdm.MultiArrayLayout(dim=dims, data_offset=0), data=list(values))
+
     MAKE = {"joint_state": _joint_state, "pose": _pose, "wrench": _wrench, "string": _string,
-            "operating_state": _operating_state, "constraints": _constraints}
+            "operating_state": _operating_state, "constraints": _constraints, "twist": _twist, "float64": _float64,
+            "bool": _bool, "joy": _joy, "quaternion": _quaternion, "float64_array": _float64_array}
     """Kind -> the function (of the transport and the kind's values) that makes its message."""
 
     # ------------------------------------------------------------------ the master

@@ -36,3 +36,55 @@ def classes(package: str) -> dict:
         short = defs.short_name(name)
         out[short.split("/")[1]] = generate_dynamic(short, defs.ros1_text(name))[short]
     return out
+
+
+def _half_text(defs, text: str, type_name: str) -> str:
+    """One half of a ``.srv`` as a ROS 1 concatenated definition (its text, then each type it uses)."""
+    deps: list[str] = []
+    for f in defs.parse(text, type_name).fields:
+        if f.type not in defs.PRIMITIVES:
+            deps += [d for d in (f.type, *defs.dependencies(f.type, ros1=True)) if d not in deps]
+    text = text if text.endswith("\n") else text + "\n"
+    return text + "".join(f"{defs.SEPARATOR}\nMSG: {defs.short_name(d)}\n{defs.message(d, ros1=True).text}"
+                          for d in deps)
+
+
+def _md5_text(defs, text: str, type_name: str, classes_of: dict) -> str:
+    """genmsg's MD5 text of one half: constants ``type name=value``, then fields ``type name``, a
+    message field written with its type's MD5 sum instead of its name."""
+    m = defs.parse(text, type_name)
+    lines = [f"{t} {n}={v}" for t, n, v in m.constants]
+    for f in m.fields:
+        if f.type in defs.PRIMITIVES:
+            lines.append(f"{f.type}{f.array or ''} {f.name}")
+        else:
+            lines.append(f"{classes_of[f.type]._md5sum} {f.name}")
+    return "\n".join(lines)
+
+
+def services(package: str) -> dict:
+    """The service classes of ``package`` (every ``.srv`` of it): short name -> a class with what rospy
+    reads (``_type``, ``_md5sum``: MD5 of both halves' MD5 texts, ``_request_class``, ``_response_class``)."""
+    import hashlib
+
+    from genpy.dynamic import generate_dynamic
+
+    defs = msgdef()
+    out = {}
+    for file in sorted((defs.FOLDER / package / "srv").glob("*.srv")):
+        request, _, response = file.read_text().partition("\n---\n")
+        halves, md5 = [], hashlib.md5()
+        for text, suffix in ((request, "Request"), (response, "Response")):
+            name = f"{package}/{file.stem}{suffix}"
+            cls = generate_dynamic(name, _half_text(defs, text, name))[name]
+            subs = {f.type: generate_dynamic(defs.short_name(f.type), defs.ros1_text(f.type))[defs.short_name(f.type)]
+                    for f in defs.parse(text, name).fields if f.type not in defs.PRIMITIVES}
+            md5.update(_md5_text(defs, text, name, subs).encode())
+            halves.append(cls)
+        srv = type(file.stem, (), {"_type": f"{package}/{file.stem}", "_md5sum": md5.hexdigest(),
+                                   "_request_class": halves[0], "_response_class": halves[1]})
+        for cls in halves:
+            cls._service_class = srv  # a client's ServiceProxy reads the request's _service_class
+        out[file.stem] = srv
+        out[f"{file.stem}Request"], out[f"{file.stem}Response"] = halves
+    return out
