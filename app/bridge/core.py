@@ -28,9 +28,11 @@ import numpy as np
 
 from ..recording.channels import WORLD
 from ..runtime import LoopUnavailable
-from ..sim import commands, scripted
+from ..sim import scripted
 from ..sim.errors import InputError
 from . import naming
+from .arm import ArmTopics
+from .teleop import TeleopTopics
 from .transport import Transport
 
 DEFAULT_RATE = 200.0  # Hz
@@ -70,11 +72,13 @@ class _Fields:
                    for sc in (layout.scripted(r.robot) for r in rs)]
         self.master = {m.master: (f.force, f.jaw.start, f.jaw_command.start)
                        for m, f in ((m, layout.master(m.master)) for m in ms)}
+        self.master_state = {m.master: layout.master(m.master).state.start for m in ms}
+        self.master_wxyz = {m.master: layout.master(m.master).wxyz for m in ms}
         self.constraints = [(c.id, c.kind, f.enabled.start, f.distance.start, f.safe_distance.start,
                              f.violation.start) for c, f in ((c, layout.constraint(c.id)) for c in scene.constraints)]
 
 
-class Bridge:
+class Bridge(ArmTopics, TeleopTopics):
     """One session on one transport (module docstring). ``lookup()``: the session's control
     loop now (None once the session is gone); ``say(line)``: where the bridge's own lines go."""
 
@@ -92,6 +96,7 @@ class Bridge:
         self._errors: dict[tuple[str, str], float] = {}
         self._control: tuple[str, int] | None = None  # the loop's (state, restarts) last said
         self._next_pub = -math.inf  # the session time (s) the next periodic publication is due at
+        self._missing: set[str] = set()  # contract topics the transport cannot carry
 
     # ------------------------------------------------------------------ attach
     def attach(self, loop) -> None:
@@ -104,29 +109,48 @@ class Bridge:
         self.by_robot = {r.robot: r for r in rs}
         self.fields = _Fields(loop.period_layout, rs, ms, scene)
         t = self.transport
-        self.pub = {topic: t.publisher(topic, kind, latch=topic.endswith(("operating_state", "status")))
-                    for topic, kind, way in naming.topic_table(rs, ms) if way == "out"}
+        table = [(topic, row) for topic, row in naming.topic_table(rs, ms) if self._carried(row)]
+        self.pub = {topic: t.publisher(topic, row.kind, latch=row.latch) for topic, row in table if row.way == "out"}
         self._last_op: list[tuple | None] = [None] * len(rs)
         self._op_sent = [0.0] * len(rs)
         self._force_busy = [False] * len(rs)
         self._gripper: dict[str, float] = {}
+        self._q: dict[str, list[float]] = {}
+        self._warned: set[tuple[str, str]] = set()
         self._mtm_frame = {m.master: f"{m.ns}_base" for m in ms}
         self._jaw_range = {r.robot: rig.jaw_range(r.index) for r in rs if r.jaw}
         self._next_pub = -math.inf  # the session time (s) the next periodic publication is due at
         with self._lock:
             self.loop = loop
             self.reader = loop.period_ring.reader()
-        for r in rs:
-            self._subscribe_robot(r)
-        for m in ms:
-            self._subscribe_master(m)
-        if ms:
-            t.subscribe(naming.CLUTCH_TOPIC, "joy", self._on_clutch)
-            t.subscribe(naming.COAG_TOPIC, "joy", self._on_presence)
-            t.subscribe(naming.OPERATOR_TOPIC, "joy", self._on_presence)
-            t.subscribe(naming.TELEOP_TOPIC, "bool", self._on_teleop)
+        stamp = t.now_ns()
+        self._arm_attach(rs, rig, stamp)
+        self._teleop_attach(scene, ms, stamp)
+        self._open_inputs(table)
         for r in rs:
             self.status(r, f"bridged to session {self.session_id!r}: robot {r.robot!r} of scene {scene.id!r}")
+        if self._missing:
+            self.status_all(f"not opened on {t.name} (no message kind there yet): {', '.join(sorted(self._missing))}")
+
+    def _carried(self, row) -> bool:
+        """Whether the transport carries the row's kind (a transport without every kind has ``carries``)."""
+        carries = getattr(self.transport, "carries", None)
+        if carries is None or carries(row.way, row.kind):
+            return True
+        self._missing.add(row.name)
+        return False
+
+    def _open_inputs(self, table) -> None:
+        """Every subscription and service of the table, each to its callback."""
+        own = {f"/{r.ns}/{name}": fn for r in self.robots for name, fn in {**self._robot_handlers(r),
+                                                                            **self._arm_handlers(r)}.items()}
+        own.update(self._teleop_handlers())
+        services = {f"/{r.ns}/{name}": fn for r in self.robots for name, fn in self._arm_services(r).items()}
+        for topic, row in table:
+            if row.way == "in":
+                self.transport.subscribe(topic, row.kind, own[topic])
+            elif row.way == "service":
+                self.transport.service(topic, row.kind, services[topic])
 
     def detach(self) -> None:
         with self._lock:
@@ -138,22 +162,15 @@ class Bridge:
             self.loop = self.reader = None
         self.transport.reset()
 
-    def _subscribe_robot(self, r) -> None:
-        sub = self.transport.subscribe
-        ns = f"/{r.ns}/"
-        sub(ns + "servo_cp", "pose", lambda d: self._cartesian(r, "servo_cp", d))
-        sub(ns + "move_cp", "pose", lambda d: self._cartesian(r, "move_cp", d))
-        sub(ns + "servo_jp", "joint_state", lambda d: self._joints(r, "servo_jp", d))
-        sub(ns + "move_jp", "joint_state", lambda d: self._joints(r, "move_jp", d))
-        sub(ns + "state_command", "string_stamped", lambda d: self._state_command(r, d))
-        if r.jaw:
-            sub(ns + "jaw/servo_jp", "joint_state", lambda d: self._jaw(r, "jaw/servo_jp", d))
-            sub(ns + "jaw/move_jp", "joint_state", lambda d: self._jaw(r, "jaw/move_jp", d))
-
-    def _subscribe_master(self, m) -> None:
-        sub = self.transport.subscribe
-        sub(f"/{m.ns}/measured_cp", "pose", lambda d: self._mtm_pose(m, d))
-        sub(f"/{m.ns}/gripper/measured_js", "joint_state", lambda d: self._gripper_angle(m, d))
+    def _robot_handlers(self, r) -> dict:
+        """crtk's robot topics under the arm's namespace -> their callbacks."""
+        return {"servo_cp": lambda d: self._cartesian(r, "servo_cp", d),
+                "move_cp": lambda d: self._cartesian(r, "move_cp", d),
+                "servo_jp": lambda d: self._joints(r, "servo_jp", d),
+                "move_jp": lambda d: self._joints(r, "move_jp", d),
+                "state_command": lambda d: self._state_command(r, d),
+                "jaw/servo_jp": lambda d: self._jaw(r, "jaw/servo_jp", d),
+                "jaw/move_jp": lambda d: self._jaw(r, "jaw/move_jp", d)}
 
     # ------------------------------------------------------------------ run
     def run(self, stop: threading.Event) -> str:
@@ -248,15 +265,20 @@ class Bridge:
 
     # ------------------------------------------------------------------ out
     def _send(self, topic: str, *values) -> None:
-        self.pub[topic](*values)
-        self.counters.count(self.counters.published, topic)
+        pub = self.pub.get(topic)
+        if pub is not None:  # None: a kind the transport does not carry (said at attach)
+            pub(*values)
+            self.counters.count(self.counters.published, topic)
 
     def publish_state(self, row: np.ndarray, stamp: int) -> None:
         """Every periodic topic from one period row."""
         f = self.fields
+        robots = self.loop.rig.robots
         for r, sl in zip(self.robots, f.robot):
             ns = f"/{r.ns}/"
             q, qd = row[sl.q].tolist(), row[sl.q_dot].tolist()
+            self._q[r.robot] = q
+            self.publish_arm(r, sl, row, stamp, robots[r.index])
             self._send(ns + "measured_js", stamp, r.joints, q, qd)
             self._send(ns + "measured_cp", stamp, WORLD, row[sl.tip_position].tolist(), row[sl.tip_wxyz].tolist())
             self._send(ns + "setpoint_js", stamp, r.joints, q, qd)
@@ -271,6 +293,7 @@ class Bridge:
             frame = self._mtm_frame[m.master]
             self._send(f"/{m.ns}/servo_cf", stamp, frame, force)
             self._send(f"/{m.ns}/spatial/servo_cf", stamp, frame, force)
+        self.publish_teleop(row, stamp)
         self._send(naming.CONSTRAINTS_TOPIC, stamp, [(cid, kind, bool(row[e] != 0.0), float(row[d]), float(row[s]),
                                                       float(row[v])) for cid, kind, e, d, s, v in f.constraints])
 
@@ -300,6 +323,14 @@ class Bridge:
     def status_all(self, text: str) -> None:
         for r in self.robots:
             self.status(r, text)
+
+    def warn(self, r, text: str) -> None:
+        """Say on the robot's warning topic what the simulation does not do (once per robot and text)."""
+        key = (r.ns, text)
+        if key in self._warned:
+            return
+        self._warned.add(key)
+        self._send(f"/{r.ns}/warning", f"{r.ns}: {text}")
 
     def error(self, r, text: str) -> None:
         """Say a refusal on the robot's error topic (the same one at most every ERROR_REPEAT s)."""
@@ -371,76 +402,3 @@ class Bridge:
         if self._command(r, "state_command", lambda loop: scripted.state_command(loop.scene, r.robot, d["string"]),
                          streamed=False) and d["string"] == "home":
             self._force_busy[r.index] = True
-
-    # ------------------------------------------------------------------ masters
-    def _robot_of(self, m):
-        return self.by_robot[m.robot]
-
-    def _mtm_pose(self, m, d: dict) -> None:
-        """An MTM's measured_cp: the master's pose (its frame is the MTM's base: the master's
-        coordinates), with the gripper's latest angle as the jaw."""
-        self.counters.count(self.counters.received, f"/{m.ns}/measured_cp")
-        loop = self.loop
-        if loop is None:
-            return
-        if d["frame"]:
-            self._mtm_frame[m.master] = d["frame"]
-        try:
-            loop.apply(commands.device_sample(loop.rig, m.master, d["position"], d["wxyz"], d["stamp"],
-                                              self._gripper.get(m.master)))
-        except (InputError, LoopUnavailable, ValueError, TypeError) as exc:
-            self.error(self._robot_of(m), f"{m.ns}/measured_cp: {exc}")
-
-    def _gripper_angle(self, m, d: dict) -> None:
-        """An MTM's gripper opening (rad), clamped to the jaw's range, sent with the next pose."""
-        self.counters.count(self.counters.received, f"/{m.ns}/gripper/measured_js")
-        rng = self._jaw_range.get(m.robot)
-        pos = d["position"]
-        if rng is None or len(pos) < 1 or not math.isfinite(pos[0]):
-            return
-        self._gripper[m.master] = min(max(float(pos[0]), rng[0]), rng[1])
-
-    def _on_clutch(self, d: dict) -> None:
-        """The clutch pedal: buttons[0] 1 pressed (every master clutched), 0 released."""
-        pressed = _pedal(d)
-        loop = self.loop
-        if pressed is None or loop is None:
-            return
-        for m in self.masters:
-            try:
-                loop.apply(commands.clutch(loop.scene, m.master, pressed))
-            except (InputError, LoopUnavailable) as exc:
-                self.error(self._robot_of(m), f"clutch: {exc}")
-
-    def _on_presence(self, d: dict) -> None:
-        """The COAG pedal or the console's operator_present (a head sensor): buttons[0] 1 present."""
-        present = _pedal(d)
-        loop = self.loop
-        if present is None or loop is None:
-            return
-        try:
-            loop.apply(commands.operator_present(present))
-        except (InputError, LoopUnavailable) as exc:
-            for m in self.masters:
-                self.error(self._robot_of(m), f"operator_present: {exc}")
-
-    def _on_teleop(self, d: dict) -> None:
-        """The console's teleop enable (std_msgs/Bool): true gives every robot with a master
-        back to it (re-anchored: nothing moves), false hands them to commands (they hold)."""
-        loop = self.loop
-        if loop is None:
-            return
-        for m in self.masters:
-            try:
-                loop.apply(scripted.driver(loop.scene, m.robot, "master" if d["data"] else "commands"))
-            except (InputError, LoopUnavailable) as exc:
-                self.error(self._robot_of(m), f"teleop/enable: {exc}")
-
-
-def _pedal(d: dict) -> bool | None:
-    """A dVRK pedal's Joy: buttons[0] 1 pressed, 0 released (2, a quick tap, and others: None)."""
-    b = d["buttons"]
-    if len(b) < 1 or b[0] not in (0, 1):
-        return None
-    return b[0] == 1
-

@@ -10,24 +10,11 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-CONSTRAINTS_TOPIC = "/vfi_teleop/constraints"
-CLUTCH_TOPIC = "/footpedals/clutch"
-COAG_TOPIC = "/footpedals/coag"
-OPERATOR_TOPIC = "/console/operator_present"
-TELEOP_TOPIC = "/console/teleop/enable"
-NAMESPACE = re.compile(r"^[A-Za-z][A-Za-z0-9_/]*$")
+from . import contract
 
-# per robot: (topic under its namespace, kind, direction); kind names the message (see ``transport``)
-ROBOT_OUT = (("measured_js", "joint_state"), ("measured_cp", "pose"), ("setpoint_js", "joint_state"),
-             ("setpoint_cp", "pose"), ("operating_state", "operating_state"), ("error", "string"),
-             ("warning", "string"), ("status", "string"))
-JAW_OUT = (("jaw/measured_js", "joint_state"), ("jaw/setpoint_js", "joint_state"))
-ROBOT_IN = (("servo_cp", "pose"), ("move_cp", "pose"), ("servo_jp", "joint_state"), ("move_jp", "joint_state"),
-            ("state_command", "string_stamped"))
-JAW_IN = (("jaw/servo_jp", "joint_state"), ("jaw/move_jp", "joint_state"))
-MASTER_OUT = (("servo_cf", "wrench"), ("spatial/servo_cf", "wrench"))
-MASTER_IN = (("measured_cp", "pose"), ("gripper/measured_js", "joint_state"))
-PEDALS_IN = ((CLUTCH_TOPIC, "joy"), (COAG_TOPIC, "joy"), (OPERATOR_TOPIC, "joy"), (TELEOP_TOPIC, "bool"))
+CONSTRAINTS_TOPIC = "/vfi_teleop/constraints"
+CONSTRAINTS = contract.Topic(CONSTRAINTS_TOPIC, "vfi_teleop_msgs/Constraints", "constraints", "out")
+NAMESPACE = re.compile(r"^[A-Za-z][A-Za-z0-9_/]*$")
 
 
 class MapError(ValueError):
@@ -49,6 +36,7 @@ class MasterNames:
     master: str
     ns: str  # e.g. MTML
     robot: str
+    teleop: str  # its teleoperation pair's namespace, e.g. MTML_PSM1
 
 
 def parse_map(text: str | None) -> dict[str, str]:
@@ -80,8 +68,9 @@ def names(scene, robots, mapping: dict[str, str]) -> tuple[list[RobotNames], lis
     rs = [RobotNames(r.name, mapping.get(r.name, f"PSM{i + 1}"), i, tuple(robots[i].joint_names),
                      robots[i].display_joints[0] if robots[i].display_joints and r.name in master_of else None,
                      master_of.get(r.name)) for i, r in enumerate(scene.robots)]
-    ms = [MasterNames(m.name, mapping.get(m.name, _master_default(m.name, k + 1)), m.robot)
-          for k, m in enumerate(scene.masters)]
+    ns_of = {r.robot: r.ns for r in rs}
+    ms = [MasterNames(m.name, ns, m.robot, f"{ns}_{ns_of[m.robot]}")
+          for k, m in enumerate(scene.masters) for ns in (mapping.get(m.name, _master_default(m.name, k + 1)),)]
     spaces = [x.ns for x in rs + ms]
     clash = sorted({s for s in spaces if spaces.count(s) > 1})
     if clash:
@@ -89,16 +78,18 @@ def names(scene, robots, mapping: dict[str, str]) -> tuple[list[RobotNames], lis
     return rs, ms
 
 
-def topic_table(rs: list[RobotNames], ms: list[MasterNames]) -> list[tuple[str, str, str]]:
-    """(topic, kind, "out" | "in") of every topic the bridge opens."""
+def topic_table(rs: list[RobotNames], ms: list[MasterNames]) -> list[tuple[str, contract.Topic]]:
+    """(full topic name, its ``contract.Topic``) of every topic and service the bridge opens, the
+    constraints publisher last."""
     out = []
     for r in rs:
-        out += [(f"/{r.ns}/{t}", k, "out") for t, k in ROBOT_OUT + (JAW_OUT if r.jaw else ())]
-        out += [(f"/{r.ns}/{t}", k, "in") for t, k in ROBOT_IN + (JAW_IN if r.jaw else ())]
+        out += [(contract.full(r.ns, t), t) for t in contract.ARM + contract.PSM
+                if r.jaw or not t.name.startswith("jaw/")]
     for m in ms:
-        out += [(f"/{m.ns}/{t}", k, "out") for t, k in MASTER_OUT]
-        out += [(f"/{m.ns}/{t}", k, "in") for t, k in MASTER_IN]
-    out.append((CONSTRAINTS_TOPIC, "constraints", "out"))
+        out += [(contract.full(m.ns, t), t) for t in contract.MASTER]
+        out += [(contract.full(m.teleop, t), t) for t in contract.TELEOP]
     if ms:
-        out += [(t, k, "in") for t, k in PEDALS_IN]
+        out += [(t.name, t) for t in contract.CONSOLE]
+    out += [(t.name, t) for t in contract.SYSTEM]
+    out.append((CONSTRAINTS_TOPIC, CONSTRAINTS))
     return out

@@ -94,6 +94,11 @@ class Ros2Transport:
 
     name = "ros2"
 
+    @staticmethod
+    def carries(way: str, kind: str) -> bool:
+        """Whether this transport has ``kind`` for ``way`` ("out", "in"; no "service" yet)."""
+        return kind in {"out": ros2_msgs.ENCODE, "in": ros2_msgs.READ}.get(way, ())
+
     def __init__(self, node: str = "vfi_teleop", endpoint: str = "tcp/127.0.0.1:7447", domain: int = 0):
         zenoh = import_zenoh()
         if not (isinstance(domain, int) and 0 <= domain <= 232):

@@ -14,8 +14,18 @@ at run time):
     string_stamped   -                                                  {"string"}
     operating_state  stamp_ns, state, homed, busy                       -
     constraints      stamp_ns, [(id, kind, enabled, d, d_safe, viol.)]  -
-    joy              -                                                  {"buttons": [...]}
-    bool             -                                                  {"data": bool}
+    joy              stamp_ns, buttons                                  {"buttons": [...]}
+    bool             value                                              {"data": bool}
+    twist            stamp_ns, frame, v (m/s), w (rad/s)                -
+    float64          value                                              {"data": float}
+    float64_array    rows, columns, values (row major)                  {"data": [...]}
+    quaternion       stamp_ns, frame, wxyz                              -
+    empty            -                                                  {}
+
+(joint_state's dict has "effort" too; string's, received, {"data": text}; wrench's {"frame", "force",
+"torque"}.) Services (``service``): forward_kinematics gets {"jp"} and returns {"position", "wxyz",
+"result", "message"}; inverse_kinematics gets {"jp", "position", "wxyz"} and returns {"jp", "result",
+"message"}. A transport without every kind has ``carries(way, kind)`` (the bridge opens only those it carries).
 """
 
 from __future__ import annotations
@@ -24,12 +34,17 @@ import queue
 from collections.abc import Callable
 from typing import Literal, Protocol
 
-PublishedKind = Literal["joint_state", "pose", "wrench", "string", "operating_state", "constraints"]
-ReceivedKind = Literal["joint_state", "pose", "string_stamped", "joy", "bool"]
+PublishedKind = Literal["joint_state", "pose", "wrench", "string", "operating_state", "constraints", "joy", "bool",
+                        "twist", "float64", "float64_array", "quaternion"]
+ReceivedKind = Literal["joint_state", "pose", "string_stamped", "joy", "bool", "float64", "float64_array", "string",
+                       "empty", "wrench"]
+ServiceKind = Literal["forward_kinematics", "inverse_kinematics"]
 PUBLISHED: tuple[str, ...] = PublishedKind.__args__
 """The kinds a transport publishes (the module docstring: what each takes)."""
 RECEIVED: tuple[str, ...] = ReceivedKind.__args__
 """The kinds a transport subscribes to (the module docstring: what each callback gets)."""
+SERVICES: tuple[str, ...] = ServiceKind.__args__
+"""The services a transport serves."""
 
 
 class Transport(Protocol):
@@ -47,6 +62,10 @@ class Transport(Protocol):
         """Call ``callback`` with each message of ``kind`` received on ``topic``, as the kind's
         dict (module docstring), one at a time, in a thread of the transport's; a message it
         cannot read is dropped."""
+        ...
+
+    def service(self, name: str, kind: ServiceKind, handler: Callable[[dict], dict]) -> None:
+        """Serve ``name``: ``handler`` gets each request as the kind's dict and returns the response's."""
         ...
 
     def now_ns(self) -> int:

@@ -32,6 +32,10 @@ class FakeTransport:
         assert kind in transport.RECEIVED, kind
         self.callbacks[topic] = callback
 
+    def service(self, name, kind, handler):
+        assert kind in transport.SERVICES, kind
+        self.callbacks[name] = handler
+
     def now_ns(self):
         return time.time_ns()
 
