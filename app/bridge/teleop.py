@@ -67,8 +67,8 @@ class TeleopTopics:
             ns = f"/{m.teleop}/"
             out[ns + "state_command"] = lambda d, m=m: self._pair_state(m, d["string"])
             out[ns + "set_scale"] = lambda d, m=m: self._set_scale(self._robot_of(m), d["data"])
-            out[ns + "lock_rotation"] = lambda d, m=m: self._lock(m, 1, d["data"])
-            out[ns + "lock_translation"] = lambda d, m=m: self._lock(m, 0, d["data"])
+            out[ns + "lock_rotation"] = lambda d, m=m: self._set_lock(m, 1, d["data"])
+            out[ns + "lock_translation"] = lambda d, m=m: self._set_lock(m, 0, d["data"])
             out[ns + "set_align_MTM"] = lambda d, m=m: self._align(m, d["data"])
         c = "/console/"
         out.update({"/footpedals/clutch": self._on_clutch, "/footpedals/coag": self._on_presence,
@@ -150,7 +150,7 @@ class TeleopTopics:
             for m in self.masters:
                 self._publish_pair_settings(m, stamp)
 
-    def _lock(self, m, which: int, locked: bool) -> None:
+    def _set_lock(self, m, which: int, locked: bool) -> None:
         field = ("translation", "rotation")[which]
         if self._apply(self._robot_of(m), f"{m.teleop}/lock_{field}",
                        lambda loop: commands.locks(loop.scene, m.master, **{field: locked})):
