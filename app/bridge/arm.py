@@ -1,7 +1,8 @@
-"""The arm topics dvrk_python's ``dvrk.arm`` and ``dvrk.psm`` add to crtk's, on the simulated side.
+"""A robot's command topics: crtk's (servo_cp/jp, move_cp/jp, jaw, state_command) and those dvrk_python's
+``dvrk.arm`` and ``dvrk.psm`` add, on the simulated side.
 
 A mixin of ``core.Bridge`` (it uses its ``_command``, ``error``, ``warn``, ``_send`` and the last
-row's joints ``_q``). What the simulation gives:
+row's joints ``_q``). What the simulation gives beyond crtk's:
 
 - ``measured_cv``: the row's tip twist [v; w] = J6_tip(q) q_dot (world axes);
 - ``local/measured_cp``, ``local/setpoint_cp``: the tip and the desired pose in the arm's base frame;
@@ -28,6 +29,12 @@ from ..sim import scripted
 from ..sim.errors import InputError
 from . import kinematics
 
+FRAMES = ("", WORLD)
+"""Frames a robot command may name: poses are in the session's world frame."""
+CARTESIAN = {"servo_cp": scripted.servo_cp, "move_cp": scripted.move_cp}
+JOINTS = {"servo_jp": scripted.servo_jp, "move_jp": scripted.move_jp, "jaw/servo_jp": scripted.jaw_servo_jp,
+          "jaw/move_jp": scripted.jaw_move_jp}
+"""A robot's command topic -> the ``sim.scripted`` builder of its command."""
 NO_TORQUE = ("the simulation's QP solves joint velocities and gives no joint torques (measured_js carries "
              "positions and velocities, its effort is empty); allowed: servo_jp, servo_jr, move_jp, move_jr")
 NO_FORCE = "the simulated arm has no force control (no wrench reaches the tool); allowed: servo_cp, move_cp"
@@ -41,14 +48,22 @@ REFUSED = {
     "use_gravity_compensation": "ignored: the simulation has no gravity to compensate",
 }
 """Arm topics the simulation cannot act on -> what ``warning`` says (nothing changes)."""
-RELATIVE = {"servo_jp": scripted.servo_jp, "move_jp": scripted.move_jp}
-"""servo_jr, move_jr: the absolute command they become."""
 ZERO_CF = ("spatial/measured_cf and body/measured_cf are zeros: the VFIs constrain the QP's velocities and "
            "impose no wrench the simulation measures")
 
 
 class ArmTopics:
     """The dVRK arm topics of ``core.Bridge`` (module docstring)."""
+
+    def _robot_handlers(self, r) -> dict:
+        """crtk's robot topics under the arm's namespace -> their callbacks."""
+        return {"servo_cp": lambda d: self._cartesian(r, "servo_cp", d),
+                "move_cp": lambda d: self._cartesian(r, "move_cp", d),
+                "servo_jp": lambda d: self._joints(r, "servo_jp", d),
+                "move_jp": lambda d: self._joints(r, "move_jp", d),
+                "state_command": lambda d: self._state_command(r, d),
+                "jaw/servo_jp": lambda d: self._jaw(r, "jaw/servo_jp", d),
+                "jaw/move_jp": lambda d: self._jaw(r, "jaw/move_jp", d)}
 
     def _arm_handlers(self, r) -> dict:
         """Topic under the arm's namespace -> its callback (``contract.ARM``/``PSM`` "in" rows)."""
@@ -104,7 +119,7 @@ class ArmTopics:
             if len(dq) != len(q):
                 raise InputError(f"position: {len(dq)} values, expected {len(q)} (one per joint of "
                                  f"{', '.join(r.joints)}, relative to setpoint_js)")
-            return RELATIVE[absolute](loop.rig, r.robot, [a + b for a, b in zip(q, dq)])
+            return JOINTS[absolute](loop.rig, r.robot, [a + b for a, b in zip(q, dq)])
         if self._command(r, topic, build, streamed=absolute == "servo_jp") and absolute == "move_jp":
             self._force_busy[r.index] = True
 
@@ -144,3 +159,36 @@ class ArmTopics:
             return {"jp": [], "result": False, "message": f"inverse_kinematics: {why}"}
         q, ok, message = kinematics.ik(robot, jp, d["position"], [x / n for x in d["wxyz"]])
         return {"jp": q, "result": ok, "message": message}
+
+    # ------------------------------------------------------------------ crtk's commands
+    @staticmethod
+    def _frame(d: dict) -> None:
+        if d["frame"] not in FRAMES:
+            raise InputError(f"frame_id {d['frame']!r} is not a frame of the session; allowed: "
+                             f"{' or '.join(repr(f) for f in FRAMES)} (poses are in the world frame)")
+
+    def _cartesian(self, r, topic: str, d: dict) -> None:
+        def build(loop):
+            self._frame(d)
+            return CARTESIAN[topic](loop.scene, r.robot, d["position"], d["wxyz"])
+        if self._command(r, topic, build, streamed=topic == "servo_cp") and topic == "move_cp":
+            self._force_busy[r.index] = True
+
+    def _joints(self, r, topic: str, d: dict) -> None:
+        build = lambda loop: JOINTS[topic](loop.rig, r.robot, d["position"])  # noqa: E731
+        if self._command(r, topic, build, streamed=topic == "servo_jp") and topic == "move_jp":
+            self._force_busy[r.index] = True
+
+    def _jaw(self, r, topic: str, d: dict) -> None:
+        def build(loop):
+            if len(d["position"]) != 1:
+                raise InputError(f"position: a jaw command has 1 value, got {len(d['position'])}; allowed: "
+                                 "[angle] (rad)")
+            return JOINTS[topic](loop.rig, r.robot, d["position"][0])
+        if self._command(r, topic, build, streamed=topic == "jaw/servo_jp") and topic == "jaw/move_jp":
+            self._force_busy[r.index] = True
+
+    def _state_command(self, r, d: dict) -> None:
+        if self._command(r, "state_command", lambda loop: scripted.state_command(loop.scene, r.robot, d["string"]),
+                         streamed=False) and d["string"] == "home":
+            self._force_busy[r.index] = True

@@ -61,9 +61,9 @@ ARM = (
     _t("setpoint_cp", CP, "pose", "out"),
     _t("hold", EMPTY, "empty", "in"),
     _t("free", EMPTY, "empty", "in"),
-    _t("servo_jp", JS, "joint_state", "in"),
-    _t("servo_jr", JS, "joint_state", "in"),
-    _t("servo_cp", CP, "pose", "in"),
+    _t("servo_jp", JS, "joint_state", "in", queue=1),
+    _t("servo_jr", JS, "joint_state", "in", queue=1),
+    _t("servo_cp", CP, "pose", "in", queue=1),
     _t("servo_jf", JS, "joint_state", "in"),
     _t("move_jp", JS, "joint_state", "in"),
     _t("move_jr", JS, "joint_state", "in"),
@@ -95,7 +95,7 @@ ARM = (
 PSM = (
     _t("jaw/measured_js", JS, "joint_state", "out"),
     _t("jaw/setpoint_js", JS, "joint_state", "out"),
-    _t("jaw/servo_jp", JS, "joint_state", "in"),
+    _t("jaw/servo_jp", JS, "joint_state", "in", queue=1),
     _t("jaw/move_jp", JS, "joint_state", "in"),
     _t("jaw/servo_jf", JS, "joint_state", "in"),
     _t("emulate_tool_present", BOOL, "bool", "in", queue=1),
@@ -167,6 +167,9 @@ SYSTEM = (
     _t("/system/string_to_speech", STRING, "string", "in", queue=1),
 )
 """The system's topics (always)."""
+
+QUEUED = ("state_command", "move_jp", "move_jr", "move_cp", "jaw/move_jp", "hold")
+"""An arm's commands that wait in the bridge's bounded queue (``queueing``); servo ones have depth 1."""
 
 PRESSED, RELEASED, CLICKED = 1, 0, 2
 """A dVRK button's Joy buttons[0] (cisst's prmEventButton PRESSED, RELEASED, CLICKED: a quick tap)."""

@@ -7,9 +7,12 @@ receives into the session's commands (``sim.scripted`` for the robots, ``sim.com
 masters), checked by the same builders as the API: a refused one is said on the robot's
 ``error`` topic and changes nothing.
 
-Streamed commands (servo_cp, servo_jp, jaw/servo_jp, master poses) go to the loop without
-waiting (``ControlLoop.stream``); the others (move_cp, move_jp, state_command, pedals) wait until
-applied, so a refusal is reported. Header stamps are the transport's clock (wall time: what
+The topics are the dVRK's contract (``contract``; ``arm``: a robot's commands and dvrk_python's arm
+topics; ``teleop``: the masters, teleop pairs, console, pedals and system). Streamed commands
+(servo_cp, servo_jp, servo_jr, jaw/servo_jp, master poses) go to the loop without waiting
+(``ControlLoop.stream``), one waiting per topic at most (depth one); move and state commands wait in
+a bounded queue (``queueing``) for one worker that applies each (a refusal is reported; a full queue
+is said on ``warning``). Header stamps are the transport's clock (wall time: what
 crtk_python_client compares its own clock with), not the session's simulated time.
 
 The transport (``ros1``, ``ros2``) is a ``transport.Transport``: publishers and subscriptions
@@ -32,6 +35,8 @@ from ..sim import scripted
 from ..sim.errors import InputError
 from . import naming
 from .arm import ArmTopics
+from .contract import QUEUED
+from .queueing import CommandQueue
 from .teleop import TeleopTopics
 from .transport import Transport
 
@@ -39,13 +44,7 @@ DEFAULT_RATE = 200.0  # Hz
 POLL = 0.0002  # s between looks at the ring when no row came
 CHECK_EVERY = 0.1  # s: the session's control state and existence
 HEARTBEAT = 1.0  # s: operating_state at least this often
-FRAMES = ("", WORLD)
-"""Frames a robot command may name: poses are in the session's world frame."""
 ERROR_REPEAT = 1.0  # s: the same error is said again at most this often
-CARTESIAN = {"servo_cp": scripted.servo_cp, "move_cp": scripted.move_cp}
-JOINTS = {"servo_jp": scripted.servo_jp, "move_jp": scripted.move_jp, "jaw/servo_jp": scripted.jaw_servo_jp,
-          "jaw/move_jp": scripted.jaw_move_jp}
-"""A robot's command topic -> the ``sim.scripted`` builder of its command."""
 
 
 @dataclass
@@ -92,6 +91,7 @@ class Bridge(ArmTopics, TeleopTopics):
         self.counters = Counters()
         self.loop = None
         self.reader = None
+        self.commands: CommandQueue | None = None
         self._lock = threading.Lock()  # attach/detach against the callbacks
         self._errors: dict[tuple[str, str], float] = {}
         self._control: tuple[str, int] | None = None  # the loop's (state, restarts) last said
@@ -123,6 +123,7 @@ class Bridge(ArmTopics, TeleopTopics):
         with self._lock:
             self.loop = loop
             self.reader = loop.period_ring.reader()
+        self.commands = CommandQueue(lambda text: self._queue_full(self._robot_named(text), text))
         stamp = t.now_ns()
         self._arm_attach(rs, rig, stamp)
         self._teleop_attach(scene, ms, stamp)
@@ -131,6 +132,14 @@ class Bridge(ArmTopics, TeleopTopics):
             self.status(r, f"bridged to session {self.session_id!r}: robot {r.robot!r} of scene {scene.id!r}")
         if self._missing:
             self.status_all(f"not opened on {t.name} (no message kind there yet): {', '.join(sorted(self._missing))}")
+
+    def _queued(self, r, topic: str, fn, d: dict) -> None:
+        """A move or state command into the bounded queue (``queueing``); full: said on warning."""
+        self.commands.put(topic, lambda: fn(d))
+
+    def _queue_full(self, r, text: str) -> None:
+        self.counters.refused += 1
+        self._send(f"/{r.ns}/warning", f"{r.ns}: {text}")
 
     def _carried(self, row) -> bool:
         """Whether the transport carries the row's kind (a transport without every kind has ``carries``)."""
@@ -144,15 +153,27 @@ class Bridge(ArmTopics, TeleopTopics):
         """Every subscription and service of the table, each to its callback."""
         own = {f"/{r.ns}/{name}": fn for r in self.robots for name, fn in {**self._robot_handlers(r),
                                                                             **self._arm_handlers(r)}.items()}
+        for r in self.robots:
+            for name in QUEUED:
+                topic, fn = f"/{r.ns}/{name}", own.get(f"/{r.ns}/{name}")
+                if fn is not None:
+                    own[topic] = lambda d, r=r, topic=topic, fn=fn: self._queued(r, topic, fn, d)
         own.update(self._teleop_handlers())
         services = {f"/{r.ns}/{name}": fn for r in self.robots for name, fn in self._arm_services(r).items()}
         for topic, row in table:
             if row.way == "in":
-                self.transport.subscribe(topic, row.kind, own[topic])
+                self.transport.subscribe(topic, row.kind, own[topic], row.queue)
             elif row.way == "service":
                 self.transport.service(topic, row.kind, services[topic])
 
+    def _robot_named(self, text: str):
+        """The robot whose namespace a queue message's topic starts with (the first robot otherwise)."""
+        return next((r for r in self.robots if text.startswith(f"/{r.ns}/")), self.robots[0])
+
     def detach(self) -> None:
+        if self.commands is not None:
+            self.commands.close()
+            self.commands = None
         with self._lock:
             if self.reader is not None:
                 try:
@@ -161,16 +182,6 @@ class Bridge(ArmTopics, TeleopTopics):
                     pass
             self.loop = self.reader = None
         self.transport.reset()
-
-    def _robot_handlers(self, r) -> dict:
-        """crtk's robot topics under the arm's namespace -> their callbacks."""
-        return {"servo_cp": lambda d: self._cartesian(r, "servo_cp", d),
-                "move_cp": lambda d: self._cartesian(r, "move_cp", d),
-                "servo_jp": lambda d: self._joints(r, "servo_jp", d),
-                "move_jp": lambda d: self._joints(r, "move_jp", d),
-                "state_command": lambda d: self._state_command(r, d),
-                "jaw/servo_jp": lambda d: self._jaw(r, "jaw/servo_jp", d),
-                "jaw/move_jp": lambda d: self._jaw(r, "jaw/move_jp", d)}
 
     # ------------------------------------------------------------------ run
     def run(self, stop: threading.Event) -> str:
@@ -370,35 +381,3 @@ class Bridge(ArmTopics, TeleopTopics):
         if last is not None and last[0] != "ENABLED":
             raise InputError(f"robot {r.robot!r} is {last[0]}; allowed: motion commands while ENABLED "
                              "(state_command enable or resume)")
-
-    @staticmethod
-    def _frame(d: dict) -> None:
-        if d["frame"] not in FRAMES:
-            raise InputError(f"frame_id {d['frame']!r} is not a frame of the session; allowed: "
-                             f"{' or '.join(repr(f) for f in FRAMES)} (poses are in the world frame)")
-
-    def _cartesian(self, r, topic: str, d: dict) -> None:
-        def build(loop):
-            self._frame(d)
-            return CARTESIAN[topic](loop.scene, r.robot, d["position"], d["wxyz"])
-        if self._command(r, topic, build, streamed=topic == "servo_cp") and topic == "move_cp":
-            self._force_busy[r.index] = True
-
-    def _joints(self, r, topic: str, d: dict) -> None:
-        build = lambda loop: JOINTS[topic](loop.rig, r.robot, d["position"])  # noqa: E731
-        if self._command(r, topic, build, streamed=topic == "servo_jp") and topic == "move_jp":
-            self._force_busy[r.index] = True
-
-    def _jaw(self, r, topic: str, d: dict) -> None:
-        def build(loop):
-            if len(d["position"]) != 1:
-                raise InputError(f"position: a jaw command has 1 value, got {len(d['position'])}; allowed: "
-                                 "[angle] (rad)")
-            return JOINTS[topic](loop.rig, r.robot, d["position"][0])
-        if self._command(r, topic, build, streamed=topic == "jaw/servo_jp") and topic == "jaw/move_jp":
-            self._force_busy[r.index] = True
-
-    def _state_command(self, r, d: dict) -> None:
-        if self._command(r, "state_command", lambda loop: scripted.state_command(loop.scene, r.robot, d["string"]),
-                         streamed=False) and d["string"] == "home":
-            self._force_busy[r.index] = True

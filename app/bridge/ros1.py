@@ -128,10 +128,10 @@ class Ros1Transport:
         make = self.MAKE[kind]
         return lambda *values: pub.publish(make(self, *values))
 
-    def subscribe(self, topic: str, kind: str, callback, queue_size: int = QUEUE) -> None:
+    def subscribe(self, topic: str, kind: str, callback, depth: int = QUEUE) -> None:
         read = READ[kind]
         self._subs.append(self.rospy.Subscriber(topic, self._types[kind], lambda msg: callback(read(msg)),
-                                                queue_size=queue_size, tcp_nodelay=True))
+                                                queue_size=depth, tcp_nodelay=True))
 
     def service(self, name: str, kind: str, handler) -> None:
         """Serve ``name``: ``handler`` gets the request as a dict, returns the response's (``SERVICES``)."""

@@ -151,12 +151,23 @@ class Ros2Transport:
             pub.put(encode(*values), attachment=attachment(sequence[0], time.time_ns(), gid))
         return publish
 
-    def subscribe(self, topic: str, kind: str, callback) -> None:
+    def subscribe(self, topic: str, kind: str, callback, depth: int = 10) -> None:
+        """``depth`` 1: a slot the newest sample replaces while one waits (the dispatcher takes it)."""
         type_name = ros2_msgs.KINDS[kind]
         read = ros2_msgs.READ[kind]
         key = f"{self.domain}/{topic.strip('/')}/{ros2_msgs.dds_name(type_name)}/*"
-        sub = self.session.declare_subscriber(key, lambda sample: self._inbox.put((read, callback,
-                                                                                   sample.payload.to_bytes())))
+        if depth == 1:
+            slot: dict = {}
+
+            def on_sample(sample) -> None:
+                fresh = "data" not in slot
+                slot["data"] = sample.payload.to_bytes()
+                if fresh:
+                    self._inbox.put((read, callback, slot))
+        else:
+            def on_sample(sample) -> None:
+                self._inbox.put((read, callback, sample.payload.to_bytes()))
+        sub = self.session.declare_subscriber(key, on_sample)
         token = self.session.liveliness().declare_token(self._token("MS", topic, type_name))
         self._declared += [sub, token]
 
@@ -166,6 +177,10 @@ class Ros2Transport:
             if item is None:
                 return
             read, callback, data = item
+            if isinstance(data, dict):  # a depth-one slot: its newest sample
+                data = data.pop("data", None)
+                if data is None:
+                    continue
             try:
                 message = read(data)
             except ValueError:  # not this type's CDR (UnicodeDecodeError is one too)

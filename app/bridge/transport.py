@@ -58,10 +58,11 @@ class Transport(Protocol):
         transport can)."""
         ...
 
-    def subscribe(self, topic: str, kind: ReceivedKind, callback: Callable[[dict], None]) -> None:
+    def subscribe(self, topic: str, kind: ReceivedKind, callback: Callable[[dict], None], depth: int = 10) -> None:
         """Call ``callback`` with each message of ``kind`` received on ``topic``, as the kind's
         dict (module docstring), one at a time, in a thread of the transport's; a message it
-        cannot read is dropped."""
+        cannot read is dropped; ``depth``: messages kept while the callback runs (1: the newest
+        replaces the one waiting)."""
         ...
 
     def service(self, name: str, kind: ServiceKind, handler: Callable[[dict], dict]) -> None:

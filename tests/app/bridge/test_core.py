@@ -28,7 +28,7 @@ class FakeTransport:
         assert kind in transport.PUBLISHED, kind
         return lambda *values: self.sent.setdefault(topic, []).append(values)
 
-    def subscribe(self, topic, kind, callback):
+    def subscribe(self, topic, kind, callback, depth=10):
         assert kind in transport.RECEIVED, kind
         self.callbacks[topic] = callback
 
