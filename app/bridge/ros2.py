@@ -40,6 +40,7 @@ from .transport import drain
 
 ADMIN = "@ros2_lv"
 QOS = "::,10:,:,:,,"  # rmw_zenoh's QoS part: reliable, volatile, keep last 10, the rest default
+QOS_LATCHED = ":1:,1:,:,:,,"  # transient local (RMW_QOS_POLICY_DURABILITY_TRANSIENT_LOCAL = 1), keep last 1
 WATCH = 0.5  # s between looks at the router
 LISTEN = "tcp/127.0.0.1:0"
 INSTALL = "pip install 'eclipse-zenoh>=1.10,<1.11' (or the project's test extra)"
@@ -55,6 +56,12 @@ def import_zenoh():
     except ImportError:
         raise ZenohUnavailable(f"the ROS 2 transport needs eclipse-zenoh: {INSTALL}") from None
     return zenoh
+
+
+def import_zenoh_ext():
+    import zenoh.ext
+
+    return zenoh.ext
 
 
 def mangle(name: str) -> str:
@@ -83,6 +90,7 @@ def session_config(zenoh, endpoint: str, listen: str = LISTEN):
         conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
         conf.insert_json5("listen/endpoints", json.dumps([listen]))
         conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("timestamping/enabled", "true")  # an advanced publisher's cache needs it (rmw_zenoh's too)
     except Exception:  # noqa: BLE001 - zenoh's ZError (its text names its own source files)
         raise ZenohUnavailable(f"--zenoh {endpoint!r}: zenoh cannot read it; allowed: <protocol>/<address>, "
                                "e.g. tcp/127.0.0.1:7447") from None
@@ -126,10 +134,10 @@ class Ros2Transport:
     def _prefix(self, entity: int, kind: str) -> str:
         return f"{ADMIN}/{self.domain}/{self.zid}/0/{entity}/{kind}/%/%/{mangle(self.node)}"
 
-    def _token(self, kind: str, topic: str, type_name: str) -> str:
+    def _token(self, kind: str, topic: str, type_name: str, qos: str = QOS) -> str:
         self._entity += 1
         return (f"{self._prefix(self._entity, kind)}/{mangle(topic)}/{ros2_msgs.dds_name(type_name)}/"
-                f"{type_hash(type_name)}/{QOS}")
+                f"{type_hash(type_name)}/{qos}")
 
     # ------------------------------------------------------------------ the bridge's side
     def now_ns(self) -> int:
@@ -139,10 +147,19 @@ class Ros2Transport:
         return drain(self._events)
 
     def publisher(self, topic: str, kind: str, latch: bool = False):
-        """``latch`` is not kept by rmw_zenoh's volatile QoS: the bridge re-sends operating_state."""
+        """``latch``: transient local as rmw_zenoh makes it: an advanced publisher whose cache keeps the
+        last sample for a subscriber that joins late (an advanced subscriber detecting late publishers
+        queries it), its token's QoS transient local, keep last 1."""
         type_name = ros2_msgs.KINDS[kind]
-        pub = self.session.declare_publisher(data_key(self.domain, topic, type_name, type_hash(type_name)))
-        token = self.session.liveliness().declare_token(self._token("MP", topic, type_name))
+        key = data_key(self.domain, topic, type_name, type_hash(type_name))
+        if latch:
+            ext = import_zenoh_ext()
+            pub = ext.declare_advanced_publisher(self.session, key, cache=ext.CacheConfig(max_samples=1),
+                                                 publisher_detection=True)
+        else:
+            pub = self.session.declare_publisher(key)
+        token = self.session.liveliness().declare_token(self._token("MP", topic, type_name,
+                                                                    QOS_LATCHED if latch else QOS))
         self._declared += [pub, token]
         encode, gid, sequence = ros2_msgs.ENCODE[kind], os.urandom(16), [0]
 

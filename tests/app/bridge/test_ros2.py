@@ -108,7 +108,7 @@ def bridge(router, graph, tmp_path_factory):
                                 env=env, stdout=f, stderr=subprocess.STDOUT)
     try:
         # the last topic the bridge opens: every token is declared once it is there
-        last = "%console%teleop%enable"
+        last = "%footpedals%coag"
         until(lambda: any(last in t for t in tokens(graph)) and "token=" in out.read_text(), 240,
                    "the bridge did not come up:\n" + (out.read_text() if out.exists() else ""))
         yield {"proc": proc, "out": out}
