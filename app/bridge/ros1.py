@@ -126,7 +126,11 @@ class Ros1Transport:
         pub = self.rospy.Publisher(topic, self._types[kind], queue_size=QUEUE, latch=latch)
         self._pubs.append(pub)
         make = self.MAKE[kind]
-        return lambda *values: pub.publish(make(self, *values))
+
+        def send(*values) -> None:
+            if latch or pub.get_num_connections():  # nobody listening: no message made (a latched one is kept)
+                pub.publish(make(self, *values))
+        return send
 
     def subscribe(self, topic: str, kind: str, callback, depth: int = QUEUE) -> None:
         read = READ[kind]
