@@ -19,7 +19,9 @@ from ..recording.ros2 import ENCAPSULATION, CdrTemplate, string_message
 KINDS = {"joint_state": "sensor_msgs/msg/JointState", "pose": "geometry_msgs/msg/PoseStamped",
          "wrench": "geometry_msgs/msg/WrenchStamped", "string": "std_msgs/msg/String",
          "string_stamped": "crtk_msgs/msg/StringStamped", "operating_state": "crtk_msgs/msg/OperatingState",
-         "constraints": "vfi_teleop_msgs/msg/Constraints", "joy": "sensor_msgs/msg/Joy", "bool": "std_msgs/msg/Bool"}
+         "constraints": "vfi_teleop_msgs/msg/Constraints", "joy": "sensor_msgs/msg/Joy", "bool": "std_msgs/msg/Bool",
+         "twist": "geometry_msgs/msg/TwistStamped", "float64": "std_msgs/msg/Float64",
+         "quaternion": "geometry_msgs/msg/QuaternionStamped"}
 """The bridge's message kinds (``transport``) -> their ROS 2 types."""
 SHAPES = 256
 """Templates kept per kind (laying one out again costs ~30 us for a 7-joint JointState)."""
@@ -87,8 +89,42 @@ def constraints(stamp_ns: int, entries) -> bytes:
     return _constraints(tuple((cid, kind) for cid, kind, *_ in entries)).message(values)
 
 
+@lru_cache(SHAPES)
+def _stamped(kind: str, frame: str, slots: tuple[tuple[str, str], ...]) -> CdrTemplate:
+    return CdrTemplate(KINDS[kind], {"header": {"frame_id": frame}}, dict(slots))
+
+
+@lru_cache(8)
+def _plain(kind: str) -> CdrTemplate:
+    return CdrTemplate(KINDS[kind], {}, {"data": "data"})
+
+
+def twist(stamp_ns: int, frame: str, v, w) -> bytes:
+    return _stamped("twist", frame, (("v", "twist.linear"), ("w", "twist.angular"))).message(
+        {**_stamp(stamp_ns), "v": v, "w": w})
+
+
+def quaternion(stamp_ns: int, frame: str, wxyz) -> bytes:
+    return _stamped("quaternion", frame, (("xyzw", "quaternion"),)).message(
+        {**_stamp(stamp_ns), "xyzw": (wxyz[1], wxyz[2], wxyz[3], wxyz[0])})
+
+
+def joy(stamp_ns: int, buttons) -> bytes:
+    return CdrTemplate(KINDS["joy"], {"buttons": len(buttons)}, {"buttons": "buttons"}).message(
+        {**_stamp(stamp_ns), "buttons": list(buttons)})
+
+
+def float64(value: float) -> bytes:
+    return _plain("float64").message({"data": value})
+
+
+def boolean(value: bool) -> bytes:
+    return _plain("bool").message({"data": value})
+
+
 ENCODE = {"joint_state": joint_state, "pose": pose, "wrench": wrench, "string": string_message,
-          "operating_state": operating_state, "constraints": constraints}
+          "operating_state": operating_state, "constraints": constraints, "twist": twist, "quaternion": quaternion,
+          "joy": joy, "float64": float64, "bool": boolean}
 """Kind -> its encoder, of the values ``transport.Transport.publisher``'s function takes."""
 
 
@@ -142,7 +178,9 @@ def read_joint_state(data: bytes) -> dict:
     r.header()
     for _ in range(r.count()):
         r.string()
-    return {"position": r.array("d", 8)}
+    position = r.array("d", 8)
+    r.array("d", 8)  # velocity
+    return {"position": position, "effort": r.array("d", 8)}
 
 
 def read_string_stamped(data: bytes) -> dict:
@@ -162,6 +200,21 @@ def read_bool(data: bytes) -> dict:
     return {"data": bool(_Reader(data).take("<?", 1, 1)[0])}
 
 
+def read_float64(data: bytes) -> dict:
+    return {"data": _Reader(data).take("<d", 8, 8)[0]}
+
+
+def read_string(data: bytes) -> dict:
+    return {"data": _Reader(data).string()}
+
+
+def read_wrench(data: bytes) -> dict:
+    r = _Reader(data)
+    _, frame = r.header()
+    x = r.take("<6d", 48, 8)
+    return {"frame": frame, "force": list(x[:3]), "torque": list(x[3:])}
+
+
 READ = {"joint_state": read_joint_state, "pose": read_pose, "string_stamped": read_string_stamped, "joy": read_joy,
-        "bool": read_bool}
+        "bool": read_bool, "float64": read_float64, "string": read_string, "wrench": read_wrench}
 """Kind -> its reader: CDR bytes -> the dict ``transport.Transport.subscribe``'s callback gets."""

@@ -209,8 +209,9 @@ def teleop(args):
     out["rotation_locked"] = list(extra["rotation_locked"].buttons) if "rotation_locked" in extra else None
     pair.pubs["state_command"].publish(StringStamped(string="disable"))
     end = time.time() + 5
-    while time.time() < end and getattr(extra.get("current_state"), "data", None) != "DISABLED":
-        time.sleep(0.01)
+    while time.time() < end and (getattr(extra.get("current_state"), "data", None) != "DISABLED"
+                                 or getattr(extra.get("following"), "data", None) is not False):
+        time.sleep(0.01)  # two topics: their messages of one change arrive in either order
     out["current_state"] = extra["current_state"].data if "current_state" in extra else None
     out["following"] = extra["following"].data if "following" in extra else None
     console.pubs["teleop/unselect"].publish(String(args["pair"]))

@@ -10,6 +10,9 @@ from __future__ import annotations
 import struct
 import threading
 
+import pytest
+
+from app.bridge import ros2_msgs
 from tests.app.bridge.test_ros2 import bridge, graph, router, tokens, zenoh  # noqa: F401 - fixtures
 
 TOOL_TYPE = "0/PSM1/tool_type/std_msgs::msg::dds_::String_/*"
@@ -52,3 +55,38 @@ def test_the_latched_topics_tokens_say_transient_local(bridge, graph):
     assert len(latched) == 2 and all(t.endswith("/:1:,1:,:,:,,") for t in latched), latched
     measured = [t for t in ts if "%PSM1%measured_cp/" in t]
     assert measured and measured[0].endswith("/::,10:,:,:,,")
+
+
+@pytest.fixture(scope="module")
+def store():
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def test_the_contracts_ros2_kinds_are_what_rosbags_reads(store):
+    """The kinds added for the contract: CDR out read back by rosbags (an implementation independent of ours)."""
+    m = store.deserialize_cdr(ros2_msgs.twist(5_000_000_123, "world", [1.0, 2.0, 3.0], [4.0, 5.0, 6.0]),
+                              "geometry_msgs/msg/TwistStamped")
+    assert (m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id) == (5, 123, "world")
+    assert [m.twist.linear.x, m.twist.linear.y, m.twist.angular.z] == [1.0, 2.0, 6.0]
+    q = store.deserialize_cdr(ros2_msgs.quaternion(7, "MTML_base", [0.5, -0.5, 0.5, 0.5]),
+                              "geometry_msgs/msg/QuaternionStamped").quaternion
+    assert [q.w, q.x, q.y, q.z] == [0.5, -0.5, 0.5, 0.5]
+    assert list(store.deserialize_cdr(ros2_msgs.joy(9, [2]), "sensor_msgs/msg/Joy").buttons) == [2]
+    assert store.deserialize_cdr(ros2_msgs.float64(0.25), "std_msgs/msg/Float64").data == 0.25
+    assert store.deserialize_cdr(ros2_msgs.boolean(True), "std_msgs/msg/Bool").data is True
+
+
+def test_the_contracts_ros2_readers_read_what_rosbags_writes(store):
+    t = store.types
+    f = store.serialize_cdr(t["std_msgs/msg/Float64"](data=0.5), "std_msgs/msg/Float64")
+    assert ros2_msgs.read_float64(f) == {"data": 0.5}
+    s = store.serialize_cdr(t["std_msgs/msg/String"](data="MTML_PSM1"), "std_msgs/msg/String")
+    assert ros2_msgs.read_string(s) == {"data": "MTML_PSM1"}
+    head = t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=1, nanosec=2), frame_id="world")
+    v = t["geometry_msgs/msg/Vector3"]
+    w = t["geometry_msgs/msg/WrenchStamped"](header=head, wrench=t["geometry_msgs/msg/Wrench"](
+        force=v(x=1.0, y=2.0, z=3.0), torque=v(x=4.0, y=5.0, z=6.0)))
+    assert ros2_msgs.read_wrench(store.serialize_cdr(w, "geometry_msgs/msg/WrenchStamped")) == {
+        "frame": "world", "force": [1.0, 2.0, 3.0], "torque": [4.0, 5.0, 6.0]}
