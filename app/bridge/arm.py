@@ -11,7 +11,8 @@ row's joints ``_q``). What the simulation gives beyond crtk's:
 - ``hold``: a servo_jp to the joints now (the last row's q); ``servo_jr``/``move_jr``: servo_jp/move_jp to
   the joints now plus the message's position;
 - ``forward_kinematics``, ``local/forward_kinematics``, ``inverse_kinematics``: ``bridge.kinematics``;
-- ``trajectory_j/set_ratio``: a ratio in (0, 1], reported on ``trajectory_j/ratio``.
+- ``trajectory_j/set_ratio``: a ratio in (0, 1] that scales the scene's ``[motion]`` joint velocity and
+  acceleration limits of the robot's joint moves (move_jp, move_jr, home), reported on ``trajectory_j/ratio``.
 
 What it does not give is said on ``warning`` and changes nothing: ``free`` (no gravity to float in),
 ``servo_jf`` and ``jaw/servo_jf`` (the QP solves joint velocities: no joint torques; ``measured_js``'s
@@ -124,14 +125,12 @@ class ArmTopics:
             self._force_busy[r.index] = True
 
     def _set_ratio(self, r, d: dict) -> None:
+        """The session's joint-move ratio (``scripted.trajectory_ratio``), then reported on ``ratio``."""
         x = d["data"]
-        if not (isinstance(x, float) and math.isfinite(x) and 0.0 < x <= 1.0):
-            self.error(r, f"trajectory_j/set_ratio: {x!r} is not a ratio; allowed: a number in (0, 1]")
-            return
-        self._ratio[r.robot] = x
-        self._send(f"/{r.ns}/trajectory_j/ratio", x)
-        self.warn(r, "trajectory_j/set_ratio: the ratio is kept and reported on trajectory_j/ratio; the session's "
-                     "[motion] limits are not scaled by it yet")
+        if self._command(r, "trajectory_j/set_ratio", lambda loop: scripted.trajectory_ratio(loop.scene, r.robot, x),
+                         streamed=False):
+            self._ratio[r.robot] = x
+            self._send(f"/{r.ns}/trajectory_j/ratio", x)
 
     # ------------------------------------------------------------------ services
     def _joints_of(self, r, robot, jp) -> str | None:

@@ -149,9 +149,13 @@ class Driving:
         return m.linear_velocity, m.linear_acceleration, m.angular_velocity, m.angular_acceleration
 
     def _joint_move(self, i: int, goal) -> JointMove:
-        r, m = self.robots[i], self.scene.motion
-        return JointMove.plan(self.arrays.joints(i), goal, m.joint_velocity * r.qd_max, m.joint_acceleration * r.qd_max)
+        r, m, k = self.robots[i], self.scene.motion, self.drivers[i].ratio
+        return JointMove.plan(self.arrays.joints(i), goal, k * m.joint_velocity * r.qd_max,
+                              k * m.joint_acceleration * r.qd_max)
+
+    def _trajectory_ratio(self, c: sc.SetTrajectoryRatio) -> None:
+        self.drivers[self.scene.robot_index(c.robot)].ratio = c.ratio
 
     _DRIVING_HANDLERS = {sc.ServoCp: _motion, sc.MoveCp: _motion, sc.ServoJp: _motion, sc.MoveJp: _motion,
                          sc.JawServoJp: _jaw_motion, sc.JawMoveJp: _jaw_motion, sc.StateCommand: _state_command,
-                         sc.SetDriver: _driver}
+                         sc.SetDriver: _driver, sc.SetTrajectoryRatio: _trajectory_ratio}

@@ -118,6 +118,17 @@ class SetDriver(Command):
     op: ClassVar[str] = "driver"
 
 
+@register
+@dataclass(frozen=True)
+class SetTrajectoryRatio(Command):
+    """The ratio (0, 1] the robot's joint moves (move_jp, home) scale the scene's [motion] joint
+    velocity and acceleration limits by (the dVRK's trajectory_j/set_ratio)."""
+
+    robot: str
+    ratio: float
+    op: ClassVar[str] = "trajectory_ratio"
+
+
 # ---------------------------------------------------------------------- building, checked
 def _robot(scene, name: Any) -> int:
     _known([r.name for r in scene.robots], name, "robot")
@@ -193,6 +204,13 @@ def driver(scene, robot: str, who: Any) -> SetDriver:
     return SetDriver(robot, who)
 
 
+def trajectory_ratio(scene, robot: str, ratio: Any) -> SetTrajectoryRatio:
+    _robot(scene, robot)
+    if isinstance(ratio, bool) or not isinstance(ratio, (int, float)) or not 0.0 < ratio <= 1.0:
+        raise InputError(f"ratio: {ratio!r} is not a ratio; allowed: a number in (0, 1]")
+    return SetTrajectoryRatio(robot, float(ratio))
+
+
 # ---------------------------------------------------------------------- a robot's state
 @dataclass
 class RobotDriver:
@@ -208,6 +226,7 @@ class RobotDriver:
     homing: bool = False
     jaw_goal: float | None = None
     reason: str = ""
+    ratio: float = 1.0  # trajectory_ratio: joint moves' share of the [motion] limits
 
     @property
     def busy(self) -> bool:
@@ -232,7 +251,8 @@ class RobotDriver:
         elif isinstance(m, JointMove):
             motion = {"jp": [m.q0.tolist(), m.q1.tolist(), m.profile.T, m.profile.ramp]}
         return {"driver": self.driver, "state": self.state, "homed": self.homed, "motion": motion,
-                "started": self.started, "homing": self.homing, "jaw_goal": self.jaw_goal, "reason": self.reason}
+                "started": self.started, "homing": self.homing, "jaw_goal": self.jaw_goal, "reason": self.reason,
+                "ratio": self.ratio}
 
     @classmethod
     def load(cls, st: dict) -> RobotDriver:
@@ -246,4 +266,4 @@ class RobotDriver:
             q0, q1, T, ramp = m["jp"]
             motion = JointMove(np.array(q0), np.array(q1), Profile(T, ramp))
         return cls(st["driver"], st["state"], st["homed"], motion, st["started"], st["homing"], st["jaw_goal"],
-                   st["reason"])
+                   st["reason"], st.get("ratio", 1.0))

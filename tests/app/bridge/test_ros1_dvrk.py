@@ -131,7 +131,7 @@ def test_the_arm_services_jacobian_relative_commands_and_refusals(ros, bridge):
     assert abs(out["after_servo_jr"][0] - out["q"][0] - 0.01) < 1e-4
     assert any("servo_jr" in e and "expected 6" in e for e in out["errors"])
     assert max(abs(a - b) for a, b in zip(out["after_hold"], out["after_servo_jr"])) < 1e-4
-    assert out["ratio"] == 0.5 and any("set_ratio: 2.0 is not a ratio" in e for e in out["errors"])
+    assert out["ratio"] == 0.5 and any("set_ratio: ratio: 2.0 is not a ratio" in e for e in out["errors"])
     assert out["measured_cv"][1] == "world"
 
 
