@@ -84,11 +84,10 @@ class ArmTopics:
 
     def _arm_attach(self, rs, rig, stamp: int) -> None:
         """The latched topics' first values, and the one warning about measured_cf."""
-        self._ratio = {r.robot: 1.0 for r in rs}
         for r in rs:
-            self._send(f"/{r.ns}/tool_type", getattr(rig.robots[r.index], "name", r.robot))
+            self._send(f"/{r.ns}/tool_type", rig.robots[r.index].name)
             self._send(f"/{r.ns}/trajectory_j/ratio", 1.0)
-            self.warn(r, ZERO_CF)
+            self.warn(r, ZERO_CF, once=True)
 
     # ------------------------------------------------------------------ out, each published row
     def publish_arm(self, r, sl, row, stamp: int, robot) -> None:
@@ -129,7 +128,6 @@ class ArmTopics:
         x = d["data"]
         if self._command(r, "trajectory_j/set_ratio", lambda loop: scripted.trajectory_ratio(loop.scene, r.robot, x),
                          streamed=False):
-            self._ratio[r.robot] = x
             self._send(f"/{r.ns}/trajectory_j/ratio", x)
 
     # ------------------------------------------------------------------ services

@@ -93,7 +93,7 @@ class Bridge(ArmTopics, TeleopTopics):
         self.reader = None
         self.commands: CommandQueue | None = None
         self._lock = threading.Lock()  # attach/detach against the callbacks
-        self._errors: dict[tuple[str, str], float] = {}
+        self._errors: dict[tuple[str, str, str], float] = {}  # (ns, topic, text) -> when last said
         self._control: tuple[str, int] | None = None  # the loop's (state, restarts) last said
         self._next_pub = -math.inf  # the session time (s) the next periodic publication is due at
         self._missing: set[str] = set()  # contract topics the transport cannot carry
@@ -133,13 +133,9 @@ class Bridge(ArmTopics, TeleopTopics):
         if self._missing:
             self.status_all(f"not opened on {t.name} (no message kind there yet): {', '.join(sorted(self._missing))}")
 
-    def _queued(self, r, topic: str, fn, d: dict) -> None:
-        """A move or state command into the bounded queue (``queueing``); full: said on warning."""
-        self.commands.put(topic, lambda: fn(d))
-
     def _queue_full(self, r, text: str) -> None:
         self.counters.refused += 1
-        self._send(f"/{r.ns}/warning", f"{r.ns}: {text}")
+        self.warn(r, text, once=False)
 
     def _carried(self, row) -> bool:
         """Whether the transport carries the row's kind (a transport without every kind has ``carries``)."""
@@ -153,11 +149,10 @@ class Bridge(ArmTopics, TeleopTopics):
         """Every subscription and service of the table, each to its callback."""
         own = {f"/{r.ns}/{name}": fn for r in self.robots for name, fn in {**self._robot_handlers(r),
                                                                             **self._arm_handlers(r)}.items()}
-        for r in self.robots:
-            for name in QUEUED:
-                topic, fn = f"/{r.ns}/{name}", own.get(f"/{r.ns}/{name}")
-                if fn is not None:
-                    own[topic] = lambda d, r=r, topic=topic, fn=fn: self._queued(r, topic, fn, d)
+        for topic in [f"/{r.ns}/{name}" for r in self.robots for name in QUEUED]:
+            fn = own.get(topic)
+            if fn is not None:  # into the bounded queue (``queueing``); full: said on warning
+                own[topic] = lambda d, topic=topic, fn=fn: self.commands.put(topic, lambda: fn(d))
         own.update(self._teleop_handlers())
         services = {f"/{r.ns}/{name}": fn for r in self.robots for name, fn in self._arm_services(r).items()}
         for topic, row in table:
@@ -335,25 +330,31 @@ class Bridge(ArmTopics, TeleopTopics):
         for r in self.robots:
             self.status(r, text)
 
-    def warn(self, r, text: str) -> None:
-        """Say on the robot's warning topic what the simulation does not do (once per robot and text)."""
-        key = (r.ns, text)
-        if key in self._warned:
-            return
-        self._warned.add(key)
-        self._send(f"/{r.ns}/warning", f"{r.ns}: {text}")
+    def warn(self, r, text: str, once: bool = False) -> None:
+        """Say on the robot's warning topic what the simulation does not do or what was dropped (``once``:
+        only the first time; else the same text at most every ERROR_REPEAT s)."""
+        if once:
+            if (r.ns, text) in self._warned:
+                return
+            self._warned.add((r.ns, text))
+            self._send(f"/{r.ns}/warning", f"{r.ns}: {text}")
+        else:
+            self._limited(r, "warning", text)
 
     def error(self, r, text: str) -> None:
         """Say a refusal on the robot's error topic (the same one at most every ERROR_REPEAT s)."""
         self.counters.refused += 1
+        self._limited(r, "error", text)
+
+    def _limited(self, r, topic: str, text: str) -> None:
         now = time.monotonic()
-        key = (r.ns, text)
+        key = (r.ns, topic, text)
         if now - self._errors.get(key, -math.inf) < ERROR_REPEAT:
             return
         self._errors[key] = now
         if len(self._errors) > 1000:
             self._errors.clear()
-        self._send(f"/{r.ns}/error", f"{r.ns}: {text}")
+        self._send(f"/{r.ns}/{topic}", f"{r.ns}: {text}")
 
     # ------------------------------------------------------------------ in
     def _command(self, r, topic: str, build: Callable[[object], object], streamed: bool) -> bool:

@@ -76,6 +76,7 @@ def test_the_bridge_says_a_full_queue_on_the_robots_warning():
     b = Bridge.__new__(Bridge)
     b.robots = [SimpleNamespace(ns="PSM1"), SimpleNamespace(ns="PSM2")]
     b.counters = SimpleNamespace(refused=0, count=lambda *a: None, published={})
+    b._errors = {}
     b.pub = {f"/{r.ns}/warning": (lambda text, ns=r.ns: sent.setdefault(ns, []).append(text)) for r in b.robots}
     text = "/PSM2/move_cp: refused: 16 move and state commands are already waiting"
     b._queue_full(b._robot_named(text), text)

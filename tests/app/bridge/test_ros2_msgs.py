@@ -82,9 +82,9 @@ def test_cdr_in_reads_what_rosbags_writes(store):
     got = ros2_msgs.read_pose(store.serialize_cdr(pose, "geometry_msgs/msg/PoseStamped").tobytes())
     assert got == {"frame": "world", "position": [0.1, 0.2, 0.3], "wxyz": [0.0, 0.0, 0.0, 1.0], "stamp": 12.5}
     js = t["sensor_msgs/msg/JointState"](header=header, name=["j1", "j2"], position=np.array([0.5, -0.5]),
-                                         velocity=np.zeros(0), effort=np.zeros(0))
+                                         velocity=np.array([1.0, 2.0]), effort=np.array([0.25, -0.75]))
     assert ros2_msgs.read_joint_state(store.serialize_cdr(js, "sensor_msgs/msg/JointState").tobytes()) == \
-        {"position": [0.5, -0.5]}
+        {"position": [0.5, -0.5], "effort": [0.25, -0.75]}
     joy = t["sensor_msgs/msg/Joy"](header=header, axes=np.array([0.25], np.float32),
                                    buttons=np.array([1, 0], np.int32))
     assert ros2_msgs.read_joy(store.serialize_cdr(joy, "sensor_msgs/msg/Joy").tobytes()) == {"buttons": [1, 0]}
