@@ -21,7 +21,7 @@ KINDS = {"joint_state": "sensor_msgs/msg/JointState", "pose": "geometry_msgs/msg
          "string_stamped": "crtk_msgs/msg/StringStamped", "operating_state": "crtk_msgs/msg/OperatingState",
          "constraints": "vfi_teleop_msgs/msg/Constraints", "joy": "sensor_msgs/msg/Joy", "bool": "std_msgs/msg/Bool",
          "twist": "geometry_msgs/msg/TwistStamped", "float64": "std_msgs/msg/Float64",
-         "quaternion": "geometry_msgs/msg/QuaternionStamped"}
+         "quaternion": "geometry_msgs/msg/QuaternionStamped", "float64_array": "std_msgs/msg/Float64MultiArray"}
 """The bridge's message kinds (``transport``) -> their ROS 2 types."""
 SHAPES = 256
 """Templates kept per kind (laying one out again costs ~30 us for a 7-joint JointState)."""
@@ -114,6 +114,20 @@ def joy(stamp_ns: int, buttons) -> bytes:
         {**_stamp(stamp_ns), "buttons": list(buttons)})
 
 
+@lru_cache(SHAPES)
+def _array(rows: int, cols: int) -> CdrTemplate:
+    dims = [{"label": "rows"}, {"label": "columns"}]
+    slots = {f"{i}_{k}": f"layout.dim.{i}.{k}" for i in range(2) for k in ("size", "stride")}
+    return CdrTemplate(KINDS["float64_array"], {"layout": {"dim": dims}, "data": rows * cols},
+                       {**slots, "data": "data"})
+
+
+def float64_array(rows: int, cols: int, values) -> bytes:
+    """A matrix, row major, its layout's dims rows and columns (as ``ros1``'s)."""
+    return _array(rows, cols).message({"0_size": rows, "0_stride": rows * cols, "1_size": cols, "1_stride": cols,
+                                       "data": list(values)})
+
+
 def float64(value: float) -> bytes:
     return _plain("float64").message({"data": value})
 
@@ -124,7 +138,7 @@ def boolean(value: bool) -> bytes:
 
 ENCODE = {"joint_state": joint_state, "pose": pose, "wrench": wrench, "string": string_message,
           "operating_state": operating_state, "constraints": constraints, "twist": twist, "quaternion": quaternion,
-          "joy": joy, "float64": float64, "bool": boolean}
+          "joy": joy, "float64": float64, "bool": boolean, "float64_array": float64_array}
 """Kind -> its encoder, of the values ``transport.Transport.publisher``'s function takes."""
 
 
@@ -215,6 +229,16 @@ def read_wrench(data: bytes) -> dict:
     return {"frame": frame, "force": list(x[:3]), "torque": list(x[3:])}
 
 
+def read_float64_array(data: bytes) -> dict:
+    r = _Reader(data)
+    for _ in range(r.count()):  # layout.dim: label, size, stride
+        r.string()
+        r.take("<2I", 8, 4)
+    r.take("<I", 4, 4)  # data_offset
+    return {"data": r.array("d", 8)}
+
+
 READ = {"joint_state": read_joint_state, "pose": read_pose, "string_stamped": read_string_stamped, "joy": read_joy,
-        "bool": read_bool, "float64": read_float64, "string": read_string, "wrench": read_wrench}
+        "bool": read_bool, "float64": read_float64, "string": read_string, "wrench": read_wrench,
+        "float64_array": read_float64_array}
 """Kind -> its reader: CDR bytes -> the dict ``transport.Transport.subscribe``'s callback gets."""

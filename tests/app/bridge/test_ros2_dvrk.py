@@ -10,6 +10,7 @@ from __future__ import annotations
 import struct
 import threading
 
+import numpy as np
 import pytest
 
 from app.bridge import ros2_msgs
@@ -76,6 +77,10 @@ def test_the_contracts_ros2_kinds_are_what_rosbags_reads(store):
     assert list(store.deserialize_cdr(ros2_msgs.joy(9, [2]), "sensor_msgs/msg/Joy").buttons) == [2]
     assert store.deserialize_cdr(ros2_msgs.float64(0.25), "std_msgs/msg/Float64").data == 0.25
     assert store.deserialize_cdr(ros2_msgs.boolean(True), "std_msgs/msg/Bool").data is True
+    a = store.deserialize_cdr(ros2_msgs.float64_array(2, 3, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]),
+                              "std_msgs/msg/Float64MultiArray")
+    assert [(d.label, d.size, d.stride) for d in a.layout.dim] == [("rows", 2, 6), ("columns", 3, 3)]
+    assert list(a.data) == [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
 
 
 def test_the_contracts_ros2_readers_read_what_rosbags_writes(store):
@@ -84,6 +89,11 @@ def test_the_contracts_ros2_readers_read_what_rosbags_writes(store):
     assert ros2_msgs.read_float64(f) == {"data": 0.5}
     s = store.serialize_cdr(t["std_msgs/msg/String"](data="MTML_PSM1"), "std_msgs/msg/String")
     assert ros2_msgs.read_string(s) == {"data": "MTML_PSM1"}
+    dim, lay = t["std_msgs/msg/MultiArrayDimension"], t["std_msgs/msg/MultiArrayLayout"]
+    beep = t["std_msgs/msg/Float64MultiArray"](layout=lay(dim=[dim(label="values", size=3, stride=1)], data_offset=0),
+                                               data=np.array([0.1, 440.0, 1.0]))
+    assert ros2_msgs.read_float64_array(store.serialize_cdr(beep, "std_msgs/msg/Float64MultiArray")) == {
+        "data": [0.1, 440.0, 1.0]}
     head = t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=1, nanosec=2), frame_id="world")
     v = t["geometry_msgs/msg/Vector3"]
     w = t["geometry_msgs/msg/WrenchStamped"](header=head, wrench=t["geometry_msgs/msg/Wrench"](
