@@ -100,3 +100,13 @@ def test_the_contracts_ros2_readers_read_what_rosbags_writes(store):
         force=v(x=1.0, y=2.0, z=3.0), torque=v(x=4.0, y=5.0, z=6.0)))
     assert ros2_msgs.read_wrench(store.serialize_cdr(w, "geometry_msgs/msg/WrenchStamped")) == {
         "frame": "world", "force": [1.0, 2.0, 3.0], "torque": [4.0, 5.0, 6.0]}
+
+
+def test_the_contracts_topics_reach_a_ros2_subscriber(bridge, graph, store):
+    cv = late(graph, "0/PSM1/measured_cv/geometry_msgs::msg::dds_::TwistStamped_/*", advanced=False)
+    assert cv and store.deserialize_cdr(cv[-1], "geometry_msgs/msg/TwistStamped").header.frame_id == "world"
+    jac = late(graph, "0/PSM1/spatial/jacobian/std_msgs::msg::dds_::Float64MultiArray_/*", advanced=False)
+    a = store.deserialize_cdr(jac[-1], "std_msgs/msg/Float64MultiArray")
+    assert [d.size for d in a.layout.dim] == [6, 6] and len(a.data) == 36
+    scale = late(graph, "0/MTML_PSM1/scale/std_msgs::msg::dds_::Float64_/*", advanced=True)  # latched
+    assert scale and store.deserialize_cdr(scale[-1], "std_msgs/msg/Float64").data > 0.0
