@@ -97,10 +97,13 @@ class ArmTopics:
         self._send(ns + "measured_cv", stamp, WORLD, cv[:3], cv[3:])
         for topic, p, w in (("local/measured_cp", sl.tip_position, sl.tip_wxyz),
                             ("local/setpoint_cp", sl.desired_position, sl.desired_wxyz)):
-            self._send(ns + topic, stamp, f"{r.ns}_base", *kinematics.to_base(robot, row[p], row[w]))
-        spatial, body = kinematics.jacobians(robot, q)
-        for frame, J, f in (("spatial", spatial, WORLD), ("body", body, f"{r.ns}_tip")):
-            self._send(f"{ns}{frame}/jacobian", *J.shape, J.ravel().tolist())
+            if self.heard(ns + topic):
+                self._send(ns + topic, stamp, f"{r.ns}_base", *kinematics.to_base(robot, row[p], row[w]))
+        if self.heard(ns + "spatial/jacobian") or self.heard(ns + "body/jacobian"):  # one FK pass: only if read
+            spatial, body = kinematics.jacobians(robot, q)
+            self._send(f"{ns}spatial/jacobian", *spatial.shape, spatial.ravel().tolist())
+            self._send(f"{ns}body/jacobian", *body.shape, body.ravel().tolist())
+        for frame, f in (("spatial", WORLD), ("body", f"{r.ns}_tip")):
             self._send(f"{ns}{frame}/measured_cf", stamp, f, [0.0, 0.0, 0.0])
 
     # ------------------------------------------------------------------ in

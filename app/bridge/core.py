@@ -276,6 +276,11 @@ class Bridge(ArmTopics, TeleopTopics):
             pub(*values)
             self.counters.count(self.counters.published, topic)
 
+    def heard(self, topic: str) -> bool:
+        """Whether a message on ``topic`` reaches anyone (a transport's publisher may tell: ``heard``)."""
+        pub = self.pub.get(topic)
+        return pub is not None and getattr(pub, "heard", lambda: True)()
+
     def publish_state(self, row: np.ndarray, stamp: int) -> None:
         """Every periodic topic from one period row."""
         f = self.fields

@@ -127,9 +127,13 @@ class Ros1Transport:
         self._pubs.append(pub)
         make = self.MAKE[kind]
 
+        def heard() -> bool:
+            return latch or pub.get_num_connections() > 0
+
         def send(*values) -> None:
-            if latch or pub.get_num_connections():  # nobody listening: no message made (a latched one is kept)
+            if heard():  # nobody listening: no message made (a latched one is kept)
                 pub.publish(make(self, *values))
+        send.heard = heard
         return send
 
     def subscribe(self, topic: str, kind: str, callback, depth: int = QUEUE) -> None:
