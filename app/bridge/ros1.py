@@ -60,8 +60,8 @@ def _read_joy(msg) -> dict:
 
 
 READ = {"joint_state": _read_joint_state, "pose": _read_pose, "string_stamped": _read_string_stamped,
-        "joy": _read_joy, "bool": _read_data, "float64": _read_data, "string": _read_data, "empty": _read_empty,
-        "wrench": _read_wrench, "float64_array": _read_array}
+        "joy": _read_joy, "bool": _read_data, "float64": _read_data, "float64_array": _read_array, "string": _read_data,
+        "empty": _read_empty, "wrench": _read_wrench}
 """Kind -> the function that reads its message into the callback's dict."""
 
 
@@ -216,8 +216,8 @@ class Ros1Transport:
         return stdm.Float64MultiArray(layout=stdm.MultiArrayLayout(dim=dims, data_offset=0), data=list(values))
 
     MAKE = {"joint_state": _joint_state, "pose": _pose, "wrench": _wrench, "string": _string,
-            "operating_state": _operating_state, "constraints": _constraints, "twist": _twist, "float64": _float64,
-            "bool": _bool, "joy": _joy, "quaternion": _quaternion, "float64_array": _float64_array}
+            "operating_state": _operating_state, "constraints": _constraints, "joy": _joy, "bool": _bool,
+            "twist": _twist, "float64": _float64, "float64_array": _float64_array, "quaternion": _quaternion}
     """Kind -> the function (of the transport and the kind's values) that makes its message."""
 
     # ------------------------------------------------------------------ the master

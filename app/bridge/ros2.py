@@ -104,8 +104,12 @@ class Ros2Transport:
 
     @staticmethod
     def carries(way: str, kind: str) -> bool:
-        """Whether this transport has ``kind`` for ``way`` ("out", "in"; no "service" yet)."""
+        """Whether this transport has ``kind`` for ``way``: every topic kind, no service yet."""
         return kind in {"out": ros2_msgs.ENCODE, "in": ros2_msgs.READ}.get(way, ())
+
+    def service(self, name: str, kind: str, handler) -> None:
+        """No service on ROS 2 yet (``carries`` says so: the bridge does not call this)."""
+        raise ValueError(f"{name}: the ROS 2 transport serves no {kind} yet; allowed: topics")
 
     def __init__(self, node: str = "vfi_teleop", endpoint: str = "tcp/127.0.0.1:7447", domain: int = 0):
         zenoh = import_zenoh()

@@ -21,7 +21,8 @@ KINDS = {"joint_state": "sensor_msgs/msg/JointState", "pose": "geometry_msgs/msg
          "string_stamped": "crtk_msgs/msg/StringStamped", "operating_state": "crtk_msgs/msg/OperatingState",
          "constraints": "vfi_teleop_msgs/msg/Constraints", "joy": "sensor_msgs/msg/Joy", "bool": "std_msgs/msg/Bool",
          "twist": "geometry_msgs/msg/TwistStamped", "float64": "std_msgs/msg/Float64",
-         "quaternion": "geometry_msgs/msg/QuaternionStamped", "float64_array": "std_msgs/msg/Float64MultiArray"}
+         "quaternion": "geometry_msgs/msg/QuaternionStamped", "float64_array": "std_msgs/msg/Float64MultiArray",
+         "empty": "std_msgs/msg/Empty"}
 """The bridge's message kinds (``transport``) -> their ROS 2 types."""
 SHAPES = 256
 """Templates kept per kind (laying one out again costs ~30 us for a 7-joint JointState)."""
@@ -137,8 +138,8 @@ def boolean(value: bool) -> bytes:
 
 
 ENCODE = {"joint_state": joint_state, "pose": pose, "wrench": wrench, "string": string_message,
-          "operating_state": operating_state, "constraints": constraints, "twist": twist, "quaternion": quaternion,
-          "joy": joy, "float64": float64, "bool": boolean, "float64_array": float64_array}
+          "operating_state": operating_state, "constraints": constraints, "joy": joy, "bool": boolean, "twist": twist,
+          "float64": float64, "float64_array": float64_array, "quaternion": quaternion}
 """Kind -> its encoder, of the values ``transport.Transport.publisher``'s function takes."""
 
 
@@ -214,6 +215,11 @@ def read_bool(data: bytes) -> dict:
     return {"data": bool(_Reader(data).take("<?", 1, 1)[0])}
 
 
+def read_empty(data: bytes) -> dict:
+    _Reader(data)  # its encapsulation header: CDR or a ValueError
+    return {}
+
+
 def read_float64(data: bytes) -> dict:
     return {"data": _Reader(data).take("<d", 8, 8)[0]}
 
@@ -239,6 +245,6 @@ def read_float64_array(data: bytes) -> dict:
 
 
 READ = {"joint_state": read_joint_state, "pose": read_pose, "string_stamped": read_string_stamped, "joy": read_joy,
-        "bool": read_bool, "float64": read_float64, "string": read_string, "wrench": read_wrench,
-        "float64_array": read_float64_array}
+        "bool": read_bool, "float64": read_float64, "float64_array": read_float64_array, "string": read_string,
+        "empty": read_empty, "wrench": read_wrench}
 """Kind -> its reader: CDR bytes -> the dict ``transport.Transport.subscribe``'s callback gets."""

@@ -14,7 +14,7 @@ METHODS = [n for n, v in vars(transport.Transport).items() if inspect.isfunction
 
 @pytest.mark.parametrize("cls", [ros1.Ros1Transport, ros2.Ros2Transport])
 def test_a_transport_has_the_protocols_methods_with_its_parameters(cls):
-    assert METHODS == ["publisher", "subscribe", "now_ns", "events", "reset", "close"]
+    assert METHODS == ["publisher", "subscribe", "service", "now_ns", "events", "reset", "close"]
     for name in METHODS:
         ours = inspect.signature(getattr(cls, name)).parameters
         theirs = inspect.signature(getattr(transport.Transport, name)).parameters
@@ -26,4 +26,6 @@ def test_each_transport_has_a_handler_for_every_kind_and_no_other():
     assert list(ros2_msgs.ENCODE) == list(ros1.Ros1Transport.MAKE) == list(transport.PUBLISHED)
     assert list(ros2_msgs.READ) == list(ros1.READ) == list(transport.RECEIVED)
     assert set(ros2_msgs.KINDS) == set(transport.PUBLISHED) | set(transport.RECEIVED)
+    assert list(ros1.SERVICES) == list(transport.SERVICES)  # ROS 2: none yet, and it says so
+    assert not any(ros2.Ros2Transport.carries("service", k) for k in transport.SERVICES)
 

@@ -1,0 +1,1 @@
+# std_msgs/Empty: no fields in ROS 1
