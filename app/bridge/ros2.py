@@ -40,6 +40,7 @@ from .transport import drain
 
 ADMIN = "@ros2_lv"
 QOS = "::,10:,:,:,,"  # rmw_zenoh's QoS part: reliable, volatile, keep last 10, the rest default
+QOS_LATCHED = ":1:,1:,:,:,,"  # transient local (RMW_QOS_POLICY_DURABILITY_TRANSIENT_LOCAL = 1), keep last 1
 WATCH = 0.5  # s between looks at the router
 LISTEN = "tcp/127.0.0.1:0"
 INSTALL = "pip install 'eclipse-zenoh>=1.10,<1.11' (or the project's test extra)"
@@ -55,6 +56,12 @@ def import_zenoh():
     except ImportError:
         raise ZenohUnavailable(f"the ROS 2 transport needs eclipse-zenoh: {INSTALL}") from None
     return zenoh
+
+
+def import_zenoh_ext():
+    import zenoh.ext
+
+    return zenoh.ext
 
 
 def mangle(name: str) -> str:
@@ -83,6 +90,7 @@ def session_config(zenoh, endpoint: str, listen: str = LISTEN):
         conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
         conf.insert_json5("listen/endpoints", json.dumps([listen]))
         conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("timestamping/enabled", "true")  # an advanced publisher's cache needs it (rmw_zenoh's too)
     except Exception:  # noqa: BLE001 - zenoh's ZError (its text names its own source files)
         raise ZenohUnavailable(f"--zenoh {endpoint!r}: zenoh cannot read it; allowed: <protocol>/<address>, "
                                "e.g. tcp/127.0.0.1:7447") from None
@@ -93,6 +101,15 @@ class Ros2Transport:
     """Zenoh publishers and subscribers of the bridge's topic kinds: a ``transport.Transport``."""
 
     name = "ros2"
+
+    @staticmethod
+    def carries(way: str, kind: str) -> bool:
+        """Whether this transport has ``kind`` for ``way``: every topic kind, no service yet."""
+        return kind in {"out": ros2_msgs.ENCODE, "in": ros2_msgs.READ}.get(way, ())
+
+    def service(self, name: str, kind: str, handler) -> None:
+        """No service on ROS 2 yet (``carries`` says so: the bridge does not call this)."""
+        raise ValueError(f"{name}: the ROS 2 transport serves no {kind} yet; allowed: topics")
 
     def __init__(self, node: str = "vfi_teleop", endpoint: str = "tcp/127.0.0.1:7447", domain: int = 0):
         zenoh = import_zenoh()
@@ -121,10 +138,10 @@ class Ros2Transport:
     def _prefix(self, entity: int, kind: str) -> str:
         return f"{ADMIN}/{self.domain}/{self.zid}/0/{entity}/{kind}/%/%/{mangle(self.node)}"
 
-    def _token(self, kind: str, topic: str, type_name: str) -> str:
+    def _token(self, kind: str, topic: str, type_name: str, qos: str = QOS) -> str:
         self._entity += 1
         return (f"{self._prefix(self._entity, kind)}/{mangle(topic)}/{ros2_msgs.dds_name(type_name)}/"
-                f"{type_hash(type_name)}/{QOS}")
+                f"{type_hash(type_name)}/{qos}")
 
     # ------------------------------------------------------------------ the bridge's side
     def now_ns(self) -> int:
@@ -134,10 +151,19 @@ class Ros2Transport:
         return drain(self._events)
 
     def publisher(self, topic: str, kind: str, latch: bool = False):
-        """``latch`` is not kept by rmw_zenoh's volatile QoS: the bridge re-sends operating_state."""
+        """``latch``: transient local as rmw_zenoh makes it: an advanced publisher whose cache keeps the
+        last sample for a subscriber that joins late (an advanced subscriber detecting late publishers
+        queries it), its token's QoS transient local, keep last 1."""
         type_name = ros2_msgs.KINDS[kind]
-        pub = self.session.declare_publisher(data_key(self.domain, topic, type_name, type_hash(type_name)))
-        token = self.session.liveliness().declare_token(self._token("MP", topic, type_name))
+        key = data_key(self.domain, topic, type_name, type_hash(type_name))
+        if latch:
+            ext = import_zenoh_ext()
+            pub = ext.declare_advanced_publisher(self.session, key, cache=ext.CacheConfig(max_samples=1),
+                                                 publisher_detection=True)
+        else:
+            pub = self.session.declare_publisher(key)
+        token = self.session.liveliness().declare_token(self._token("MP", topic, type_name,
+                                                                    QOS_LATCHED if latch else QOS))
         self._declared += [pub, token]
         encode, gid, sequence = ros2_msgs.ENCODE[kind], os.urandom(16), [0]
 
@@ -146,12 +172,23 @@ class Ros2Transport:
             pub.put(encode(*values), attachment=attachment(sequence[0], time.time_ns(), gid))
         return publish
 
-    def subscribe(self, topic: str, kind: str, callback) -> None:
+    def subscribe(self, topic: str, kind: str, callback, depth: int = 10) -> None:
+        """``depth`` 1: a slot the newest sample replaces while one waits (the dispatcher takes it)."""
         type_name = ros2_msgs.KINDS[kind]
         read = ros2_msgs.READ[kind]
         key = f"{self.domain}/{topic.strip('/')}/{ros2_msgs.dds_name(type_name)}/*"
-        sub = self.session.declare_subscriber(key, lambda sample: self._inbox.put((read, callback,
-                                                                                   sample.payload.to_bytes())))
+        if depth == 1:
+            slot: dict = {}
+
+            def on_sample(sample) -> None:
+                fresh = "data" not in slot
+                slot["data"] = sample.payload.to_bytes()
+                if fresh:
+                    self._inbox.put((read, callback, slot))
+        else:
+            def on_sample(sample) -> None:
+                self._inbox.put((read, callback, sample.payload.to_bytes()))
+        sub = self.session.declare_subscriber(key, on_sample)
         token = self.session.liveliness().declare_token(self._token("MS", topic, type_name))
         self._declared += [sub, token]
 
@@ -161,6 +198,10 @@ class Ros2Transport:
             if item is None:
                 return
             read, callback, data = item
+            if isinstance(data, dict):  # a depth-one slot: its newest sample
+                data = data.pop("data", None)
+                if data is None:
+                    continue
             try:
                 message = read(data)
             except ValueError:  # not this type's CDR (UnicodeDecodeError is one too)

@@ -28,9 +28,13 @@ class FakeTransport:
         assert kind in transport.PUBLISHED, kind
         return lambda *values: self.sent.setdefault(topic, []).append(values)
 
-    def subscribe(self, topic, kind, callback):
+    def subscribe(self, topic, kind, callback, depth=10):
         assert kind in transport.RECEIVED, kind
         self.callbacks[topic] = callback
+
+    def service(self, name, kind, handler):
+        assert kind in transport.SERVICES, kind
+        self.callbacks[name] = handler
 
     def now_ns(self):
         return time.time_ns()
