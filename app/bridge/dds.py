@@ -35,6 +35,7 @@ from functools import cache
 
 from ..recording import msgdef
 from . import ros2_msgs
+from .ros2 import carries, dispatch, receiver
 from .transport import drain
 
 INSTALL = "pip install 'cyclonedds==11.0.1' (or the project's ros2 extra)"
@@ -157,35 +158,32 @@ class DdsTransport:
             ddspy_write(ref, data + b"\0" * (-len(data) % 4))  # Cyclone wants whole 4-byte words
         return publish
 
-    def subscribe(self, topic: str, kind: str, callback) -> None:
+    carries = staticmethod(carries)
+
+    def service(self, name: str, kind: str, handler) -> None:
+        """No service on ROS 2 yet (``carries`` says so: the bridge does not call this)."""
+        raise ValueError(f"{name}: the DDS transport serves no {kind} yet; allowed: topics")
+
+    def subscribe(self, topic: str, kind: str, callback, depth: int = HISTORY) -> None:
+        """``depth`` 1: the newest message replaces one still waiting (a servo command's depth one)."""
         from cyclonedds._clayer import ddspy_take
         from cyclonedds.core import InstanceState, Listener, SampleState, ViewState
         from cyclonedds.sub import DataReader
 
         ANY = SampleState.Any | ViewState.Any | InstanceState.Any
-
         type_name = ros2_msgs.KINDS[kind]
-        read = ros2_msgs.READ[kind]
+        hand = receiver(self._inbox, ros2_msgs.READ[kind], callback, depth)
 
         def available(reader) -> None:
             for data, info in ddspy_take(reader._ref, ANY, HISTORY):
                 if info.valid_data:  # not a disposed instance's notice
-                    self._inbox.put((read, callback, data))
+                    hand(data)
         reader = DataReader(self.participant, self._topic(topic, type_name),
                             qos=self._endpoint_qos(type_name, False), listener=Listener(on_data_available=available))
         self._declared.append(reader)
 
     def _dispatch(self) -> None:
-        while True:
-            item = self._inbox.get()
-            if item is None:
-                return
-            read, callback, data = item
-            try:
-                message = read(data)
-            except ValueError:
-                continue
-            callback(message)
+        dispatch(self._inbox)
 
     def reset(self) -> None:
         for entity in reversed(self._declared + list(self._topics.values())):

@@ -97,15 +97,51 @@ def session_config(zenoh, endpoint: str, listen: str = LISTEN):
     return conf
 
 
+def receiver(inbox: queue.SimpleQueue, read, callback, depth: int = 10):
+    """What a subscription hands each received CDR message to: ``inbox``, for ``dispatch``'s thread;
+    ``depth`` 1: a slot the newest message replaces while one waits (a servo command's depth one)."""
+    if depth != 1:
+        return lambda data: inbox.put((read, callback, data))
+    slot: dict = {}
+
+    def hand(data: bytes) -> None:
+        fresh = "data" not in slot
+        slot["data"] = data
+        if fresh:
+            inbox.put((read, callback, slot))
+    return hand
+
+
+def dispatch(inbox: queue.SimpleQueue) -> None:
+    """Run the callbacks of ``inbox``'s messages, one at a time, until a None; a message its reader
+    cannot read is dropped."""
+    while True:
+        item = inbox.get()
+        if item is None:
+            return
+        read, callback, data = item
+        if isinstance(data, dict):  # a depth-one slot: its newest sample
+            data = data.pop("data", None)
+            if data is None:
+                continue
+        try:
+            message = read(data)
+        except ValueError:  # not this type's CDR (UnicodeDecodeError is one too)
+            continue
+        callback(message)
+
+
+def carries(way: str, kind: str) -> bool:
+    """Whether ROS 2 has ``kind`` for ``way``: every topic kind, no service yet."""
+    return kind in {"out": ros2_msgs.ENCODE, "in": ros2_msgs.READ}.get(way, ())
+
+
 class Ros2Transport:
     """Zenoh publishers and subscribers of the bridge's topic kinds: a ``transport.Transport``."""
 
     name = "ros2"
 
-    @staticmethod
-    def carries(way: str, kind: str) -> bool:
-        """Whether this transport has ``kind`` for ``way``: every topic kind, no service yet."""
-        return kind in {"out": ros2_msgs.ENCODE, "in": ros2_msgs.READ}.get(way, ())
+    carries = staticmethod(carries)
 
     def service(self, name: str, kind: str, handler) -> None:
         """No service on ROS 2 yet (``carries`` says so: the bridge does not call this)."""
@@ -177,36 +213,13 @@ class Ros2Transport:
         type_name = ros2_msgs.KINDS[kind]
         read = ros2_msgs.READ[kind]
         key = f"{self.domain}/{topic.strip('/')}/{ros2_msgs.dds_name(type_name)}/*"
-        if depth == 1:
-            slot: dict = {}
-
-            def on_sample(sample) -> None:
-                fresh = "data" not in slot
-                slot["data"] = sample.payload.to_bytes()
-                if fresh:
-                    self._inbox.put((read, callback, slot))
-        else:
-            def on_sample(sample) -> None:
-                self._inbox.put((read, callback, sample.payload.to_bytes()))
-        sub = self.session.declare_subscriber(key, on_sample)
+        hand = receiver(self._inbox, read, callback, depth)
+        sub = self.session.declare_subscriber(key, lambda sample: hand(sample.payload.to_bytes()))
         token = self.session.liveliness().declare_token(self._token("MS", topic, type_name))
         self._declared += [sub, token]
 
     def _dispatch(self) -> None:
-        while True:
-            item = self._inbox.get()
-            if item is None:
-                return
-            read, callback, data = item
-            if isinstance(data, dict):  # a depth-one slot: its newest sample
-                data = data.pop("data", None)
-                if data is None:
-                    continue
-            try:
-                message = read(data)
-            except ValueError:  # not this type's CDR (UnicodeDecodeError is one too)
-                continue
-            callback(message)
+        dispatch(self._inbox)
 
     def reset(self) -> None:
         for x in reversed(self._declared):

@@ -32,6 +32,10 @@ RATE_WINDOW = 200  # samples over which the measurement rate is given
 EVENTS = 1000  # holds and bad samples kept (the newest)
 
 
+CLUTCH, COAG, OPERATOR = "/footpedals/clutch", "/footpedals/coag", "/console/operator_present"
+"""What a dVRK console publishes of its operator: the clutch and COAG pedals, and operator presence (the head
+sensor, or its emulation). A remote master reads them."""
+
 class ArmLink:
     """One CRTK arm under ``ns`` whose joints are the scene robot's (names, limits, velocities).
 

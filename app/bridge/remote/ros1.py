@@ -20,10 +20,9 @@ the stale deadline of the last measurement and latches the hold then, with the t
 from __future__ import annotations
 
 from ..debian import import_rospy
-from .arm import ArmLink, MasterLink
+from .arm import CLUTCH, COAG, OPERATOR, ArmLink, MasterLink
 
 QUEUE = 10
-CLUTCH, COAG, OPERATOR = "/footpedals/clutch", "/footpedals/coag", "/console/operator_present"
 
 
 def ros1_node(name: str = "vfi_teleop_remote"):

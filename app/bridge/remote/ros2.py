@@ -27,10 +27,9 @@ from functools import lru_cache
 
 from ...recording.msgdef import type_hash
 from ...recording.ros2 import CdrTemplate
-from ..naming import CLUTCH_TOPIC, COAG_TOPIC, OPERATOR_TOPIC
 from ..ros2 import ADMIN, Ros2Transport, attachment, data_key
 from ..ros2_msgs import _Reader, dds_name, joint_state, read_joy, read_pose, wrench
-from .arm import ArmLink, MasterLink
+from .arm import CLUTCH, COAG, OPERATOR, ArmLink, MasterLink
 
 ENDPOINT = "tcp/127.0.0.1:7447"  # rmw_zenohd's
 JS, STATE, STRING = "sensor_msgs/msg/JointState", "crtk_msgs/msg/OperatingState", "crtk_msgs/msg/StringStamped"
@@ -227,8 +226,8 @@ class RemoteMaster(MasterLink):
         node.subscribe_to(self.ns + "/measured_cp", POSE, read_pose,
                           lambda m: self._pose(m["position"], m["wxyz"], m["stamp"]))
         node.subscribe_to(self.ns + "/gripper/measured_js", JS, read_joint_state, lambda m: self._gripper(m[2]))
-        node.subscribe_to(CLUTCH_TOPIC, JOY, read_joy, lambda m: self._clutch(m["buttons"]))
-        for topic in (COAG_TOPIC, OPERATOR_TOPIC):
+        node.subscribe_to(CLUTCH, JOY, read_joy, lambda m: self._clutch(m["buttons"]))
+        for topic in (COAG, OPERATOR):
             node.subscribe_to(topic, JOY, read_joy, lambda m: self._present(m["buttons"]))
         self.pub = {"servo_cf": node.publisher_of(self.ns + "/body/servo_cf", WRENCH),
                     "absolute": node.publisher_of(self.ns + "/body/set_cf_orientation_absolute", BOOL)}

@@ -33,8 +33,8 @@ except ImportError:
     pytest.skip("eclipse-zenoh and zenoh-ros2-sdk are missing (pip install -e '.[test]')", allow_module_level=True)
 
 from app.bridge import ros2_msgs  # noqa: E402
-from app.bridge.naming import CLUTCH_TOPIC, OPERATOR_TOPIC  # noqa: E402
 from app.bridge.remote import faults  # noqa: E402
+from app.bridge.remote.arm import CLUTCH, OPERATOR  # noqa: E402
 from app.bridge.remote.force import DEVICE_CLASSES  # noqa: E402
 from app.bridge.remote.gate import STALE_AFTER, ConnectRefused  # noqa: E402
 from app.bridge.remote.ros2 import JOY, POSE, Node, RemoteArm, RemoteMaster  # noqa: E402
@@ -251,8 +251,8 @@ def test_a_remote_master_sends_the_limited_force_on_body_servo_cf(arm):
     without a step."""
     endpoint, port = arm["router"].endpoint, arm["router"].port
     node = Node("vfi_teleop_test_mtm", endpoint)
-    cp, present = node.publisher_of("/MTML/measured_cp", POSE), node.publisher_of(OPERATOR_TOPIC, JOY)
-    clutch = node.publisher_of(CLUTCH_TOPIC, JOY)
+    cp, present = node.publisher_of("/MTML/measured_cp", POSE), node.publisher_of(OPERATOR, JOY)
+    clutch = node.publisher_of(CLUTCH, JOY)
     m = RemoteMaster("MTML", device="mtm", endpoint=endpoint)
     m.connect()
     listener = subprocess.Popen([sys.executable, str(LISTEN), "listen", str(port), "MTML", json.dumps({"seconds": 6})],
