@@ -13,7 +13,7 @@ Shown per frame (see ``world`` for geometry and colours): the robots with their 
 master handles in their registration frames with the force Gamma of eq. (7) as an arrow
 (``masters``), the tracking error as a line tool tip -> desired position with a label in mm, a
 faint ghost of the desired tool pose, and the scene's camera (``endoscope``: its frustum, or
-the browsers' view through it).
+the browsers' view through it; its rendered image in the panel, ``camera_panel``).
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ import viser
 from ..runtime import ControlLoop, LoopUnavailable
 from ..sim.errors import InputError
 from ..sim.snapshot import Snapshot
+from .camera_panel import CameraPanel
 from .editing import ShapeGizmos
 from .endoscope import Endoscope
 from .gate import Gate
@@ -122,6 +123,8 @@ class Console:
         self._stop.set()
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(2.0)
+        if self._built and self.camera_panel is not None:
+            self.camera_panel.remove()
         self.server.stop()
 
     def drive_master(self, name: str, position, wxyz) -> None:
@@ -183,6 +186,8 @@ class Console:
                                        None if self.read_only else self.device_link)
                 self.panel = Panel(self.server.gui, loop, snap, self.read_only, self.scene_choices, actions)
                 self._recording_controls(loop)
+                self.camera_panel = None if snap.camera is None else CameraPanel(
+                    self.server.gui, loop, self.client_count, self._in_viser_loop, self.panel.plots_folder.order - 0.6)
                 with self.panel.plots_folder:
                     self.plots = Plots(self.server.gui, snap, dict(self.cons.zone), self.render_hz)
                 self.handles = MasterHandles(scene, snap, root, self.read_only, self._dragged)
@@ -291,6 +296,8 @@ class Console:
         for c in (self.record, self.timeline_controls):
             if c is not None:
                 c.remove()
+        if self.camera_panel is not None:
+            self.camera_panel.remove()
         self.panel.remove()  # with the plots folder
         self.handles.remove()
         if self.endoscope is not None:
