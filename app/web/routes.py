@@ -22,6 +22,7 @@ from ..service.registry import LiveSession
 from ..sim import commands
 from ..sim.scene import CATALOG, scene_entries, scene_ids
 from ..sim.snapshot import Snapshot
+from .camera import BOUNDARY, MAX_FPS, MAX_STREAMS
 from .deps import (
     Live,
     NewSession,
@@ -170,6 +171,21 @@ def camera_jpg(live: Live, request: Request, eye: str = "left") -> Response:
     image, info = request.app.state.cameras.jpeg(live, eye)
     return Response(image, media_type="image/jpeg", headers={"Cache-Control": "no-store",
                                                              "X-Camera-Info": json.dumps(info.to_json())})
+
+
+@router.get("/sessions/{id}/camera.mjpeg", summary="The endoscope images as a stream (MJPEG)",
+            response_class=StreamingResponse,
+            description="multipart/x-mixed-replace of JPEGs (an <img> shows it): the session's image at fps frames a "
+            f"second, in (0, {MAX_FPS:g}] (default {MAX_FPS:g}; more gets 422), eye as camera.jpg's; at most "
+            f"{MAX_STREAMS} streams at once (503 beyond). count: that many frames, then the end (default: no "
+            "end). Errors as camera.jpg's, as JSON before the first frame; the stream ends when the session closes.")
+def camera_mjpeg(live: Live, request: Request, eye: str = "left",
+                 fps: Annotated[float, Query(gt=0.0, le=MAX_FPS, allow_inf_nan=False)] = MAX_FPS,
+                 count: Annotated[int | None, Query(ge=1)] = None) -> StreamingResponse:
+    reg = registry_of(request)
+    parts = request.app.state.cameras.stream(live, eye, fps, lambda: reg.peek(live.id) is live, count)
+    return StreamingResponse(parts, media_type=f"multipart/x-mixed-replace; boundary={BOUNDARY}",
+                             headers={"Cache-Control": "no-store", "X-Accel-Buffering": "no"})
 
 
 @router.put("/sessions/{id}/masters/{name}/pose", summary="Set a master's pose (operator)")
