@@ -17,6 +17,19 @@ def _positive_int(text: str) -> int:
     return v
 
 
+def _image_rate(text: str) -> float:
+    from .bridge.images import check_rate
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of Hz, got {text!r}") from None
+    try:
+        return check_rate(v)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--image-rate: ")) from None
+
+
 def _positive_float(text: str) -> float:
     try:
         v = float(text)
@@ -50,6 +63,12 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--rate", type=float, default=200.0, metavar="HZ",
                    help="publish rate of measured_js, measured_cp, setpoint_*, jaw, servo_cf and constraints "
                    "(default 200; at most the control rate)")
+    k.add_argument("--image-rate", type=_image_rate, default=30.0, metavar="HZ",
+                   help="rate of the endoscope's image_raw/compressed and camera_info (default 30, at most 60; "
+                   "0: no images)")
+    k.add_argument("--image-ns", default="endoscope", metavar="RIG",
+                   help="the images' namespace, as the dVRK's video pipeline's rig: /RIG/left/image_raw/compressed, "
+                   "/RIG/left/camera_info (default endoscope)")
     k.add_argument("--node", default="vfi_teleop", help="the ROS node name (default vfi_teleop)")
     k.add_argument("--zenoh", default="tcp/127.0.0.1:7447", metavar="ENDPOINT",
                    help="ros2: the zenoh router to connect to (default tcp/127.0.0.1:7447, rmw_zenoh's)")
@@ -276,7 +295,8 @@ def _crtk(args) -> int:
         def lookup(sid=live.id):
             found = registry.peek(sid)
             return None if found is None else found.loop
-        return BridgeThread(transport, lookup, live.id, mapping, args.rate).start().stop
+        return BridgeThread(transport, lookup, live.id, mapping, args.rate, image_rate=args.image_rate,
+                            image_ns=args.image_ns).start().stop
 
     try:
         return _serve(args, args.session, alongside)

@@ -66,7 +66,8 @@ class Ros1Transport:
 
         self._types = {"joint_state": sm.JointState, "pose": gm.PoseStamped, "wrench": gm.WrenchStamped,
                        "string": stdm.String, "string_stamped": StringStamped, "operating_state": OperatingState,
-                       "constraints": Constraints, "joy": sm.Joy, "bool": stdm.Bool}
+                       "constraints": Constraints, "joy": sm.Joy, "bool": stdm.Bool,
+                       "compressed_image": sm.CompressedImage, "camera_info": sm.CameraInfo}
         self._m = (gm, sm, stdm, OperatingState, Constraints, ConstraintState)
         self._pubs: list = []
         self._subs: list = []
@@ -138,8 +139,17 @@ class Ros1Transport:
                                     for i, k, e, d, s, v in entries])
         return self._stamped(m, stamp)
 
+    def _compressed_image(self, stamp, frame, fmt, data):
+        return self._stamped(self._m[1].CompressedImage(format=fmt, data=bytes(data)), stamp, frame)
+
+    def _camera_info(self, stamp, frame, info):
+        m = self._m[1].CameraInfo(height=info.height, width=info.width, distortion_model=info.distortion_model,
+                                  D=list(info.D), K=list(info.K), R=list(info.R), P=list(info.P))
+        return self._stamped(m, stamp, frame)
+
     MAKE = {"joint_state": _joint_state, "pose": _pose, "wrench": _wrench, "string": _string,
-            "operating_state": _operating_state, "constraints": _constraints}
+            "operating_state": _operating_state, "constraints": _constraints,
+            "compressed_image": _compressed_image, "camera_info": _camera_info}
     """Kind -> the function (of the transport and the kind's values) that makes its message."""
 
     # ------------------------------------------------------------------ the master

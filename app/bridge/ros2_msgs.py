@@ -19,7 +19,8 @@ from ..recording.ros2 import ENCAPSULATION, CdrTemplate, string_message
 KINDS = {"joint_state": "sensor_msgs/msg/JointState", "pose": "geometry_msgs/msg/PoseStamped",
          "wrench": "geometry_msgs/msg/WrenchStamped", "string": "std_msgs/msg/String",
          "string_stamped": "crtk_msgs/msg/StringStamped", "operating_state": "crtk_msgs/msg/OperatingState",
-         "constraints": "vfi_teleop_msgs/msg/Constraints", "joy": "sensor_msgs/msg/Joy", "bool": "std_msgs/msg/Bool"}
+         "constraints": "vfi_teleop_msgs/msg/Constraints", "joy": "sensor_msgs/msg/Joy", "bool": "std_msgs/msg/Bool",
+         "compressed_image": "sensor_msgs/msg/CompressedImage", "camera_info": "sensor_msgs/msg/CameraInfo"}
 """The bridge's message kinds (``transport``) -> their ROS 2 types."""
 SHAPES = 256
 """Templates kept per kind (laying one out again costs ~30 us for a 7-joint JointState)."""
@@ -87,8 +88,34 @@ def constraints(stamp_ns: int, entries) -> bytes:
     return _constraints(tuple((cid, kind) for cid, kind, *_ in entries)).message(values)
 
 
+@lru_cache(SHAPES)
+def _camera_info(frame: str, model: str, n_d: int) -> CdrTemplate:
+    return CdrTemplate(KINDS["camera_info"], {"header": {"frame_id": frame}, "distortion_model": model, "d": n_d},
+                       {k: k for k in ("height", "width", "d", "k", "r", "p")})
+
+
+def compressed_image(stamp_ns: int, frame: str, fmt: str, data: bytes) -> bytes:
+    """A CompressedImage: a template of this length (laid out per image: JPEGs differ in length), the
+    bytes copied in at the data's offset (not packed number by number)."""
+    t = CdrTemplate(KINDS["compressed_image"], {"header": {"frame_id": frame}, "format": fmt, "data": len(data)},
+                    {"data": "data"} if len(data) else {})
+    buf = bytearray(t.message(_stamp(stamp_ns)))
+    if len(data):
+        at = len(ENCAPSULATION) + t.slots["data"][0]
+        buf[at:at + len(data)] = data
+    return bytes(buf)
+
+
+def camera_info(stamp_ns: int, frame: str, info) -> bytes:
+    """A CameraInfo of ``info`` (``render.intrinsics.CameraInfo``: width, height, D, K, R, P)."""
+    return _camera_info(frame, info.distortion_model, len(info.D)).message(
+        {**_stamp(stamp_ns), "height": info.height, "width": info.width, "d": info.D, "k": info.K, "r": info.R,
+         "p": info.P})
+
+
 ENCODE = {"joint_state": joint_state, "pose": pose, "wrench": wrench, "string": string_message,
-          "operating_state": operating_state, "constraints": constraints}
+          "operating_state": operating_state, "constraints": constraints, "compressed_image": compressed_image,
+          "camera_info": camera_info}
 """Kind -> its encoder, of the values ``transport.Transport.publisher``'s function takes."""
 
 

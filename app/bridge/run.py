@@ -7,6 +7,7 @@ import threading
 from collections.abc import Callable
 
 from .core import DEFAULT_RATE, Bridge
+from .images import DEFAULT_NS, ImagePublisher
 
 TRANSPORTS = ("ros1", "ros2")
 
@@ -29,19 +30,25 @@ def _say(line: str) -> None:
 
 
 class BridgeThread:
-    """A bridge in a thread of the server: ``stop()`` ends it and closes its transport."""
+    """A bridge in a thread of the server: ``stop()`` ends it and closes its transport. ``image_rate``
+    > 0: the endoscope's images too, under ``image_ns`` (``images``: in a thread of their own)."""
 
     def __init__(self, transport, lookup: Callable[[], object | None], session_id: str,
                  mapping: dict[str, str] | None = None, rate: float = DEFAULT_RATE,
-                 say: Callable[[str], None] = _say):
+                 say: Callable[[str], None] = _say, image_rate: float = 0.0, image_ns: str = DEFAULT_NS):
         self.transport, self.say = transport, say
         self.bridge = Bridge(transport, lookup, session_id, mapping, rate, say)
+        self.images = ImagePublisher(transport, lambda: self.bridge.loop, image_rate, image_ns, say)
         self.ended: str | None = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"bridge-{transport.name}", daemon=True)
+        self._image_thread = threading.Thread(target=self.images.run, args=(self._stop,), daemon=True,
+                                              name=f"bridge-{transport.name}-images")
 
     def start(self) -> BridgeThread:
         self._thread.start()
+        if self.images.rate > 0:
+            self._image_thread.start()
         return self
 
     def _run(self) -> None:
@@ -55,6 +62,8 @@ class BridgeThread:
     def stop(self) -> None:
         self._stop.set()
         self._thread.join(5.0)
+        if self._image_thread.is_alive():
+            self._image_thread.join(5.0)
         try:
             self.transport.close()
         except Exception:  # noqa: BLE001 - closing a transport whose peer is gone

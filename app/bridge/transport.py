@@ -14,6 +14,8 @@ at run time):
     string_stamped   -                                                  {"string"}
     operating_state  stamp_ns, state, homed, busy                       -
     constraints      stamp_ns, [(id, kind, enabled, d, d_safe, viol.)]  -
+    compressed_image stamp_ns, frame, format, data (bytes)               -
+    camera_info      stamp_ns, frame, info (render.intrinsics.CameraInfo) -
     joy              -                                                  {"buttons": [...]}
     bool             -                                                  {"data": bool}
 """
@@ -24,7 +26,8 @@ import queue
 from collections.abc import Callable
 from typing import Literal, Protocol
 
-PublishedKind = Literal["joint_state", "pose", "wrench", "string", "operating_state", "constraints"]
+PublishedKind = Literal["joint_state", "pose", "wrench", "string", "operating_state", "constraints",
+                        "compressed_image", "camera_info"]
 ReceivedKind = Literal["joint_state", "pose", "string_stamped", "joy", "bool"]
 PUBLISHED: tuple[str, ...] = PublishedKind.__args__
 """The kinds a transport publishes (the module docstring: what each takes)."""
