@@ -1,7 +1,8 @@
 """The console's image panel: the rendered endoscope view (``app.render``) beside viser's 3D view.
 
-A folder "Endoscope image" in the GUI panel holds a checkbox "Show image" (on by default) and the
-image, the left eye of the scene's camera as the API's ``camera.jpg`` gives it, updated at
+A folder "Endoscope image" at the top of the GUI panel (under the scene menu) holds a checkbox
+"Show image" (on by default) and the image, the left eye of the scene's camera as the API's
+``camera.jpg`` gives it (every 2nd pixel: the panel is narrow), updated at
 ``IMAGE_HZ`` from the loop's latest snapshot while a browser is connected. The rendering runs in
 a thread of its own (its renderer: one GL context per console, built at the first image), never
 in the console's render loop, and the image goes to the browsers from viser's event loop (the

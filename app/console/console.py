@@ -187,7 +187,7 @@ class Console:
                 self.panel = Panel(self.server.gui, loop, snap, self.read_only, self.scene_choices, actions)
                 self._recording_controls(loop)
                 self.camera_panel = None if snap.camera is None else CameraPanel(
-                    self.server.gui, loop, self.client_count, self._in_viser_loop, self.panel.plots_folder.order - 0.6)
+                    self.server.gui, loop, self.client_count, self._in_viser_loop, self.panel.scene.order + 0.5)
                 with self.panel.plots_folder:
                     self.plots = Plots(self.server.gui, snap, dict(self.cons.zone), self.render_hz)
                 self.handles = MasterHandles(scene, snap, root, self.read_only, self._dragged)

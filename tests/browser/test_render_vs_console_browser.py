@@ -172,3 +172,41 @@ def test_projected_tips_land_on_the_tips_in_both_images(scoped, artifacts):
         print(f"tip {i}: projected {uv.round(2)}, rendered {in_render.round(2)}, browser {in_browser.round(2)}")
         assert np.linalg.norm(in_render - uv) <= 2.0
         assert np.linalg.norm(in_browser - uv) <= 2.0
+
+
+def test_the_consoles_image_panel_shows_the_rendered_view(browser, one_port, artifacts):
+    """The panel's <img> (the console's ``camera_panel``) is the renderer's image of the state, as
+    the browser scales it to the panel: within 20 dB PSNR of the rendered image resized likewise."""
+    from app.console.camera_panel import DOWNSAMPLE
+    from app.render.renderer import Renderer
+    from tests.browser.test_console_browser import VIEWPORT
+
+    c, loop, console_url, _ = one_port
+    page = browser.new_page(viewport=VIEWPORT)
+    try:
+        page.goto(console_url)
+        page.wait_for_selector("canvas", timeout=60_000)
+        width = loop.rig.scene.camera.resolution[0] // DOWNSAMPLE
+        find = ("(() => { const i = [...document.images].find(i => i.naturalWidth === %d); if (!i) return null;"
+                " i.scrollIntoView(); const r = i.getBoundingClientRect(); return [r.x, r.y, r.width, r.height]; })()"
+                % width)
+        assert wait_for(lambda: page.evaluate(find), timeout=120.0, period=0.5), "no image of the panel's width"
+        assert "Endoscope image\n\nShow image" in page.inner_text("body")
+        n = c.camera_panel.images
+        assert wait_for(lambda: c.camera_panel.images > n + 2, timeout=60.0)
+        _settle(page, min_s=2.0, max_s=60.0)
+        x, y, bw, bh = page.evaluate(find)
+        shown = _rgb(page.screenshot(clip={"x": x, "y": y, "width": bw, "height": bh}, timeout=90_000))
+        page.screenshot(path=str(artifacts / "console_image_panel.png"), timeout=90_000)
+    finally:
+        page.close()
+    r = Renderer(loop.rig)
+    try:
+        image = r.render(loop.snapshot())[0]
+    finally:
+        r.close()
+    h, w = shown.shape[:2]
+    want = np.asarray(Image.fromarray(image).resize((w, h), Image.BILINEAR), float)
+    psnr = 10 * np.log10(255.0 ** 2 / np.mean((shown - want) ** 2))
+    print(f"panel image {w} x {h} px, PSNR {psnr:.1f} dB against the rendered image")
+    assert w > 200 and psnr >= 20.0
