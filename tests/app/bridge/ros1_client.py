@@ -119,6 +119,7 @@ def servo_cp(d, args):
     servo = d.pub("servo_cp", PoseStamped)
     d.check_connections()
     start, r = pose(d.wait_for("setpoint_cp"))
+    d.wait_for("measured_cp")  # its connection may come a little after setpoint_cp's
     amp, n, rate = args.get("amplitude", 0.01), args.get("samples", 400), rospy.Rate(args.get("rate", 200))
     path = []
     for i in range(n):

@@ -8,6 +8,7 @@ not timings: poses reached (m), forces against eq. (7) (N), refusals said on ``e
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -92,20 +93,21 @@ def topics(uri: str) -> set[str]:
     return {t for t, nodes in pubs if nodes}
 
 
-@pytest.fixture(scope="module")
-def bridge(ros, tmp_path_factory):
+@contextlib.contextmanager
+def crtk_ros1(ros, folder: Path, args: list[str], ready: str):
+    """`vfi-teleop crtk ros1 ARGS` on ``ros``, up once the topic ``ready`` is registered: yields
+    {"proc", "base", "token", "out"}; stopped (SIGTERM) at the end."""
     port = free_port()
     env = {**os.environ, "ROS_MASTER_URI": ros.uri, "ROS_HOME": str(ros.home), "VFI_TELEOP_RT_PRIORITY": "0",
            "PYTHONPATH": str(ROOT)}
-    out = tmp_path_factory.mktemp("bridge") / "out.txt"
+    out = folder / "out.txt"
     with open(out, "w") as f:
-        proc = subprocess.Popen([sys.executable, "-m", "app", "crtk", "ros1", "--port", str(port), "--rate", "200",
-                                 "--recordings-dir", str(out.parent / "rec")], cwd=ROOT, env=env, stdout=f,
+        proc = subprocess.Popen([sys.executable, "-m", "app", "crtk", "ros1", "--port", str(port), *args,
+                                 "--recordings-dir", str(folder / "rec")], cwd=ROOT, env=env, stdout=f,
                                 stderr=subprocess.STDOUT)
     try:
-        # the constraints publisher is the bridge's last (naming.topic_table): every other one is registered too
-        until(lambda: "/vfi_teleop/constraints" in topics(ros.uri) and "token=" in out.read_text(), 240,
-                   "the bridge did not come up:\n" + (out.read_text() if out.exists() else ""))
+        until(lambda: ready in topics(ros.uri) and "token=" in out.read_text(), 240,
+              "the bridge did not come up:\n" + (out.read_text() if out.exists() else ""))
         token = re.search(r"token=([\w-]+)", out.read_text()).group(1)
         yield {"proc": proc, "base": f"http://127.0.0.1:{port}", "token": token, "out": out}
     finally:
@@ -116,6 +118,15 @@ def bridge(ros, tmp_path_factory):
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+
+
+@pytest.fixture(scope="module")
+def bridge(ros, tmp_path_factory):
+    # the constraints publisher is the bridge's last (naming.topic_table): every other one is registered too;
+    # no images (test_ros1_images.py): their rendering would share these 2 cores with the control process
+    with crtk_ros1(ros, tmp_path_factory.mktemp("bridge"), ["--rate", "200", "--image-rate", "0"],
+                   "/vfi_teleop/constraints") as b:
+        yield b
 
 
 def client(ros, scenario: str, ns: str, args: dict | None = None, timeout: float = 90) -> dict:

@@ -8,16 +8,13 @@ from __future__ import annotations
 import json
 import os
 import re
-import signal
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from tests.app.bridge.image_check import check_received
-from tests.app.bridge.test_ros1 import ROOT, SYSTEM_PYTHON, Roscore, free_port, topics
-from tests.polling import until
+from tests.app.bridge.test_ros1 import SYSTEM_PYTHON, crtk_ros1, ros, topics  # noqa: F401 - the ros fixture
 
 pytest.importorskip("moderngl", reason="the [render] extra (make test installs it)")
 
@@ -25,38 +22,13 @@ CLIENT = Path(__file__).with_name("image_ros1_client.py")
 
 
 @pytest.fixture(scope="module")
-def ros(tmp_path_factory):
-    core = Roscore(tmp_path_factory.mktemp("roshome"))
-    core.start()
-    yield core
-    core.kill()
+def bridge(ros, tmp_path_factory):  # noqa: F811 - the imported fixture
+    with crtk_ros1(ros, tmp_path_factory.mktemp("bridge"), ["--rate", "50", "--image-rate", "5"],
+                   "/endoscope/left/camera_info") as b:
+        yield b
 
 
-@pytest.fixture(scope="module")
-def bridge(ros, tmp_path_factory):
-    port = free_port()
-    env = {**os.environ, "ROS_MASTER_URI": ros.uri, "ROS_HOME": str(ros.home), "VFI_TELEOP_RT_PRIORITY": "0",
-           "PYTHONPATH": str(ROOT)}
-    out = tmp_path_factory.mktemp("bridge") / "out.txt"
-    with open(out, "w") as f:
-        proc = subprocess.Popen([sys.executable, "-m", "app", "crtk", "ros1", "--port", str(port), "--rate", "50",
-                                 "--image-rate", "5", "--recordings-dir", str(out.parent / "rec")], cwd=ROOT, env=env,
-                                stdout=f, stderr=subprocess.STDOUT)
-    try:
-        until(lambda: "/endoscope/left/camera_info" in topics(ros.uri) and "token=" in out.read_text(), 240,
-              "the bridge's image topics did not come up:\n" + (out.read_text() if out.exists() else ""))
-        yield {"proc": proc, "base": f"http://127.0.0.1:{port}", "out": out}
-    finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.wait(20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-
-
-def test_a_rospy_subscriber_gets_the_images_and_camera_info(ros, bridge):
+def test_a_rospy_subscriber_gets_the_images_and_camera_info(ros, bridge):  # noqa: F811
     assert re.search("/endoscope/right/", " ".join(topics(ros.uri))) is None  # a mono camera: the left eye only
     env = {**os.environ, "ROS_MASTER_URI": ros.uri, "ROS_HOME": str(ros.home)}
     env.pop("VIRTUAL_ENV", None)

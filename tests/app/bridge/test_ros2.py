@@ -104,7 +104,8 @@ def bridge(router, graph, tmp_path_factory):
     out = tmp_path_factory.mktemp("bridge") / "out.txt"
     with open(out, "w") as f:
         proc = subprocess.Popen([sys.executable, "-m", "app", "crtk", "ros2", "--zenoh", router.endpoint, "--port",
-                                 str(port), "--rate", "200", "--recordings-dir", str(out.parent / "rec")], cwd=ROOT,
+                                 str(port), "--rate", "200", "--image-rate", "0", "--recordings-dir",
+                                 str(out.parent / "rec")], cwd=ROOT,
                                 env=env, stdout=f, stderr=subprocess.STDOUT)
     try:
         # the last topic the bridge opens: every token is declared once it is there
