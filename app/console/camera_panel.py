@@ -40,10 +40,11 @@ class CameraPanel:
             blank = np.zeros((max(1, h // DOWNSAMPLE), max(1, w // DOWNSAMPLE), 3), np.uint8)
             self.image = gui.add_image(blank, format="jpeg", jpeg_quality=JPEG_QUALITY)
             self.status = gui.add_markdown("", visible=False)
-        self.show.on_update(lambda _: self._wake.set())
         self.images = 0  # images sent to the panel
         self._renderer = None
+        self._failing = False  # the last image failed (said in the panel)
         self._stop, self._wake = threading.Event(), threading.Event()
+        self.show.on_update(lambda _: self._wake.set())
         self._thread = threading.Thread(target=self._run, name="console-camera", daemon=True)
         self._thread.start()
 
@@ -59,7 +60,8 @@ class CameraPanel:
                 self._wake.clear()
 
     def _frame(self) -> bool:
-        """Render and send one image; False when this machine cannot render (said in the panel)."""
+        """Render and send one image; False when this machine cannot render (said in the panel). Another
+        failure (the loop restarting, say) is said once and the next period tries again."""
         try:
             if self._renderer is None:
                 from ..render.renderer import Renderer  # GL is loaded only when an image is wanted
@@ -67,17 +69,22 @@ class CameraPanel:
             img = self._renderer.render(self.loop.snapshot())[0][::DOWNSAMPLE, ::DOWNSAMPLE]
         except RendererUnavailable as exc:
             why = f"no images: {exc}"
+            self._in_loop(lambda: self._say(why))
+            return False
         except Exception as exc:  # noqa: BLE001 - the console runs on without images
-            log.exception("endoscope image failed")
-            why = f"no images: {type(exc).__name__}: {exc}"
-        else:
-            self._in_loop(lambda: self._send(img))
+            if not self._failing:
+                log.exception("endoscope image failed")
+                why = f"no image now: {type(exc).__name__}: {exc}"
+                self._in_loop(lambda: self._say(why))
+            self._failing = True
             return True
-        self._in_loop(lambda: self._say(why))
-        return False
+        self._in_loop(lambda: self._send(img))
+        return True
 
     def _send(self, img: np.ndarray) -> None:
         if not self._stop.is_set():
+            if self._failing:
+                self._failing, self.status.visible, self.image.visible = False, False, True
             self.image.image = img
             self.images += 1
 

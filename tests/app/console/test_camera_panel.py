@@ -103,3 +103,24 @@ def test_the_console_has_the_panel_where_the_scene_has_a_camera(paused):
     finally:
         c.stop()
     assert not c.camera_panel._thread.is_alive()
+
+
+def test_a_failed_image_is_said_once_and_the_panel_comes_back(paused, monkeypatch):
+    rt, server = paused
+    p = _panel(rt, server)
+    try:
+        assert wait_for(lambda: p.images >= 1, timeout=60.0)
+        real = rt.snapshot
+
+        def down():
+            raise RuntimeError("the control loop is restarting")
+        monkeypatch.setattr(rt, "snapshot", down)
+        assert wait_for(lambda: p.status.visible, timeout=10.0)
+        assert p.status.content == "no image now: RuntimeError: the control loop is restarting"
+        assert not p.image.visible and p._thread.is_alive()
+        n = p.images
+        monkeypatch.setattr(rt, "snapshot", real)
+        assert wait_for(lambda: p.images > n, timeout=30.0)
+        assert p.image.visible and not p.status.visible
+    finally:
+        p.remove()
