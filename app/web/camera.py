@@ -93,22 +93,22 @@ class SessionCameras:
                ) -> AsyncIterator[bytes]:
         """The multipart parts of the session's images at ``fps`` (in (0, MAX_FPS]; module docstring) while
         ``alive()``, ``count`` of them or without end; ApiError (422 for a bad eye, 404, 503) before any part."""
-        with self._lock:
-            if self._streams >= MAX_STREAMS:
-                raise ApiError(503, f"camera.mjpeg: {MAX_STREAMS} image streams run already (at most "
-                               f"{MAX_STREAMS}); close one, or ask camera.jpg", "camera")
-            self._streams += 1
-        try:
-            first, _ = self.jpeg(live, eye)
-        except BaseException:
-            self._release_stream()
-            raise
+        if self._streams >= MAX_STREAMS:
+            raise ApiError(503, f"camera.mjpeg: {MAX_STREAMS} image streams run already (at most {MAX_STREAMS}); "
+                           "close one, or ask camera.jpg", "camera")
+        first, _ = self.jpeg(live, eye)
         return self._parts(live, eye, 1.0 / fps, alive, count, first)
 
     async def _parts(self, live, eye: str, period: float, alive, count: int | None, image: bytes
                      ) -> AsyncIterator[bytes]:
-        loop = asyncio.get_running_loop()
+        """The stream's slot is taken here, where ``finally`` gives it back (a response never started
+        runs no generator: nothing to give back); one more than the bound, started meanwhile, ends at once."""
+        with self._lock:
+            if self._streams >= MAX_STREAMS:
+                return
+            self._streams += 1
         try:
+            loop = asyncio.get_running_loop()
             due, n = loop.time(), 0
             while True:
                 yield (f"--{BOUNDARY}\r\nContent-Type: image/jpeg\r\nContent-Length: {len(image)}\r\n\r\n"
@@ -125,11 +125,8 @@ class SessionCameras:
                 except (ApiError, LoopUnavailable):
                     return
         finally:
-            self._release_stream()
-
-    def _release_stream(self) -> None:
-        with self._lock:
-            self._streams -= 1
+            with self._lock:
+                self._streams -= 1
 
     def close(self) -> None:
         with self._lock:

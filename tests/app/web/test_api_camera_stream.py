@@ -133,3 +133,23 @@ def test_a_served_stream_arrives_frame_by_frame_and_a_client_leaving_frees_its_s
             assert wait_for(lambda: cams._streams == 0, timeout=30.0)
     finally:
         reg.close()
+
+
+def test_a_stream_never_started_holds_no_slot_and_one_over_the_bound_ends_at_once(client, registry, session):
+    import asyncio
+
+    sid, _ = session
+    cams, live = client.app.state.cameras, registry.get(sid)
+    parts = cams.stream(live, "left", 30.0, lambda: True, count=2)
+    del parts  # a response that never started (the client left before it)
+    assert cams._streams == 0
+
+    async def take(parts):
+        return [p async for p in parts]
+    assert len(asyncio.run(take(cams.stream(live, "left", 30.0, lambda: True, count=2)))) == 2
+    parts = cams.stream(live, "left", 30.0, lambda: True, count=2)
+    cams._streams = camera.MAX_STREAMS  # the others started between the check and this one's first part
+    try:
+        assert asyncio.run(take(parts)) == []
+    finally:
+        cams._streams = 0
