@@ -102,7 +102,8 @@ class Ros1Transport:
                        "constraints": Constraints, "joy": sm.Joy, "bool": stdm.Bool, "twist": gm.TwistStamped,
                        "float64": stdm.Float64, "float64_array": stdm.Float64MultiArray, "empty": stdm.Empty,
                        "quaternion": gm.QuaternionStamped, "forward_kinematics": QueryForwardKinematics,
-                       "inverse_kinematics": QueryInverseKinematics}
+                       "inverse_kinematics": QueryInverseKinematics,
+                       "compressed_image": sm.CompressedImage, "camera_info": sm.CameraInfo}
         self._m = (gm, sm, stdm, OperatingState, Constraints, ConstraintState)
         self._pubs: list = []
         self._subs: list = []
@@ -215,9 +216,18 @@ class Ros1Transport:
                 stdm.MultiArrayDimension(label="columns", size=cols, stride=cols)]
         return stdm.Float64MultiArray(layout=stdm.MultiArrayLayout(dim=dims, data_offset=0), data=list(values))
 
+    def _compressed_image(self, stamp, frame, fmt, data):
+        return self._stamped(self._m[1].CompressedImage(format=fmt, data=bytes(data)), stamp, frame)
+
+    def _camera_info(self, stamp, frame, info):
+        m = self._m[1].CameraInfo(height=info.height, width=info.width, distortion_model=info.distortion_model,
+                                  D=list(info.D), K=list(info.K), R=list(info.R), P=list(info.P))
+        return self._stamped(m, stamp, frame)
+
     MAKE = {"joint_state": _joint_state, "pose": _pose, "wrench": _wrench, "string": _string,
             "operating_state": _operating_state, "constraints": _constraints, "joy": _joy, "bool": _bool,
-            "twist": _twist, "float64": _float64, "float64_array": _float64_array, "quaternion": _quaternion}
+            "twist": _twist, "float64": _float64, "float64_array": _float64_array, "quaternion": _quaternion,
+            "compressed_image": _compressed_image, "camera_info": _camera_info}
     """Kind -> the function (of the transport and the kind's values) that makes its message."""
 
     # ------------------------------------------------------------------ the master

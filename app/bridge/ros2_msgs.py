@@ -22,7 +22,8 @@ KINDS = {"joint_state": "sensor_msgs/msg/JointState", "pose": "geometry_msgs/msg
          "constraints": "vfi_teleop_msgs/msg/Constraints", "joy": "sensor_msgs/msg/Joy", "bool": "std_msgs/msg/Bool",
          "twist": "geometry_msgs/msg/TwistStamped", "float64": "std_msgs/msg/Float64",
          "quaternion": "geometry_msgs/msg/QuaternionStamped", "float64_array": "std_msgs/msg/Float64MultiArray",
-         "empty": "std_msgs/msg/Empty"}
+         "empty": "std_msgs/msg/Empty",
+         "compressed_image": "sensor_msgs/msg/CompressedImage", "camera_info": "sensor_msgs/msg/CameraInfo"}
 """The bridge's message kinds (``transport``) -> their ROS 2 types."""
 SHAPES = 256
 """Templates kept per kind (laying one out again costs ~30 us for a 7-joint JointState)."""
@@ -137,9 +138,35 @@ def boolean(value: bool) -> bytes:
     return _plain("bool").message({"data": value})
 
 
+@lru_cache(SHAPES)
+def _camera_info(frame: str, model: str, n_d: int) -> CdrTemplate:
+    return CdrTemplate(KINDS["camera_info"], {"header": {"frame_id": frame}, "distortion_model": model, "d": n_d},
+                       {k: k for k in ("height", "width", "d", "k", "r", "p")})
+
+
+def compressed_image(stamp_ns: int, frame: str, fmt: str, data: bytes) -> bytes:
+    """A CompressedImage: a template of this length (laid out per image: JPEGs differ in length), the
+    bytes copied in at the data's offset (not packed number by number)."""
+    t = CdrTemplate(KINDS["compressed_image"], {"header": {"frame_id": frame}, "format": fmt, "data": len(data)},
+                    {"data": "data"} if len(data) else {})
+    buf = bytearray(t.message(_stamp(stamp_ns)))
+    if len(data):
+        at = len(ENCAPSULATION) + t.slots["data"][0]
+        buf[at:at + len(data)] = data
+    return bytes(buf)
+
+
+def camera_info(stamp_ns: int, frame: str, info) -> bytes:
+    """A CameraInfo of ``info`` (``render.intrinsics.CameraInfo``: width, height, D, K, R, P)."""
+    return _camera_info(frame, info.distortion_model, len(info.D)).message(
+        {**_stamp(stamp_ns), "height": info.height, "width": info.width, "d": info.D, "k": info.K, "r": info.R,
+         "p": info.P})
+
+
 ENCODE = {"joint_state": joint_state, "pose": pose, "wrench": wrench, "string": string_message,
           "operating_state": operating_state, "constraints": constraints, "joy": joy, "bool": boolean, "twist": twist,
-          "float64": float64, "float64_array": float64_array, "quaternion": quaternion}
+          "float64": float64, "float64_array": float64_array, "quaternion": quaternion,
+          "compressed_image": compressed_image, "camera_info": camera_info}
 """Kind -> its encoder, of the values ``transport.Transport.publisher``'s function takes."""
 
 

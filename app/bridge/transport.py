@@ -14,6 +14,8 @@ at run time):
     string_stamped   -                                                  {"string"}
     operating_state  stamp_ns, state, homed, busy                       -
     constraints      stamp_ns, [(id, kind, enabled, d, d_safe, viol.)]  -
+    compressed_image stamp_ns, frame, format, data (bytes)               -
+    camera_info      stamp_ns, frame, info (render.intrinsics.CameraInfo) -
     joy              stamp_ns, buttons                                  {"buttons": [...]}
     bool             value                                              {"data": bool}
     twist            stamp_ns, frame, v (m/s), w (rad/s)                -
@@ -35,7 +37,7 @@ from collections.abc import Callable
 from typing import Literal, Protocol
 
 PublishedKind = Literal["joint_state", "pose", "wrench", "string", "operating_state", "constraints", "joy", "bool",
-                        "twist", "float64", "float64_array", "quaternion"]
+                        "twist", "float64", "float64_array", "quaternion", "compressed_image", "camera_info"]
 ReceivedKind = Literal["joint_state", "pose", "string_stamped", "joy", "bool", "float64", "float64_array", "string",
                        "empty", "wrench"]
 ServiceKind = Literal["forward_kinematics", "inverse_kinematics"]
