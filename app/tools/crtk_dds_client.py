@@ -21,6 +21,9 @@ from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # run as a script: the project's app
+from app.tools.crtk_ros2_client import Client as ZenohClient  # noqa: E402
+
 LOCALHOST = ("<CycloneDDS><Domain id='any'><General><Interfaces><NetworkInterface address='127.0.0.1'/></Interfaces>"
              "<AllowMulticast>false</AllowMulticast></General><Discovery><ParticipantIndex>auto</ParticipantIndex>"
              "<MaxAutoParticipantIndex>60</MaxAutoParticipantIndex><Peers><Peer address='127.0.0.1'/></Peers>"
@@ -181,14 +184,7 @@ class Client:
         self.pubs[topic] = _Publisher(writer, TYPES[msg_type])
         return self.pubs[topic]
 
-    def wait(self, check, timeout: float, what: str):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            value = check()
-            if value:
-                return value
-            time.sleep(0.01)
-        raise TimeoutError(what)
+    wait = ZenohClient.wait  # the same polling as the zenoh client's
 
     def pose(self, p, xyzw, frame="world"):
         now = time.time_ns()
@@ -200,7 +196,6 @@ class Client:
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
     from app.tools.crtk_ros2_client import main, scenario_stream
 
     main({"stream": scenario_stream}, Client)

@@ -17,7 +17,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -34,6 +33,7 @@ except ImportError:
     pytest.skip("eclipse-zenoh and zenoh-ros2-sdk are missing (pip install -e '.[test]')", allow_module_level=True)
 
 from app.recording import msgdef  # noqa: E402
+from tests.app.bridge import ros2_checks as checks  # noqa: E402
 from tests.polling import until  # noqa: E402
 
 
@@ -143,36 +143,20 @@ def test_the_graph_is_rmw_zenohs(bridge, graph):
 
 
 def test_its_subscriber_reads_measured_cp(router, bridge):
-    out = client(router, "read", "PSM1")
-    assert out["frame"] == "world" and out["state"] == "ENABLED"
-    assert abs(math.hypot(*out["xyzw"]) - 1.0) < 1e-9
-    assert all(math.isfinite(v) for v in out["position"]) and abs(out["stamp"] - time.time()) < 60
+    checks.read(client(router, "read", "PSM1"))
 
 
 def test_its_servo_cp_moves_the_tool(router, bridge):
-    out = client(router, "servo_cp", "PSM1", {"offset": [0.004, 0.003, 0.0], "seconds": 3.0})
-    assert math.dist(out["start"], out["goal"]) > 4e-3
-    assert math.dist(out["end"], out["goal"]) < 1e-4, out
-    assert out["errors"] == []
+    checks.servo(client(router, "servo_cp", "PSM1", checks.SERVO))
 
 
 def test_a_servo_cp_through_the_board_leaves_the_tool_at_it(router, bridge):
-    """Problem (6) holds: 10 cm down, the tool stops at the board's safe distance (1 mm above)."""
-    out = client(router, "servo_cp", "PSM1", {"offset": [0.0, 0.0, -0.1], "seconds": 3.0})
-    assert out["start"][2] - out["end"][2] > 0.02  # it went down, to the board
-    assert out["end"][2] - out["goal"][2] > 0.05  # and not through it
-    assert out["violation"] < 1e-6 and out["constraints"] > 0
+    """Problem (6) holds: 10 cm down, the tool stops at the board's safe distance."""
+    checks.through_the_board(client(router, "servo_cp", "PSM1", checks.THROUGH_THE_BOARD))
 
 
 def test_bad_input_is_refused_on_error_and_nothing_moves(router, bridge):
-    out = client(router, "bad", "PSM2")
-    said = out["said"]
-    assert "servo_cp" in said["nan"] and "finite" in said["nan"]
-    assert "unit quaternion" in said["quaternion"]
-    assert "frame_id 'camera'" in said["frame"]
-    assert "servo_jp" in said["joints"] and "got 2" in said["joints"]
-    assert "unknown 'dance'" in said["state"] and "allowed" in said["state"]
-    assert math.dist(out["start"], out["end"]) < 1e-9
+    checks.bad(client(router, "bad", "PSM2"))
     assert bridge["proc"].poll() is None
 
 

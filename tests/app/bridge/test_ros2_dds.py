@@ -10,7 +10,6 @@ One bridged server for the module, on a ROS_DOMAIN_ID of its own; the tests run 
 from __future__ import annotations
 
 import json
-import math
 import os
 import random
 import signal
@@ -34,6 +33,7 @@ from cyclonedds.domain import DomainParticipant  # noqa: E402
 
 from app.recording import msgdef  # noqa: E402
 from app.tools import crtk_dds_client as dds_client  # noqa: E402
+from tests.app.bridge import ros2_checks as checks  # noqa: E402
 from tests.app.bridge.test_ros2 import free_port, stop  # noqa: E402
 from tests.polling import until  # noqa: E402
 
@@ -70,7 +70,7 @@ def bridge(env, graph, tmp_path_factory):
     bridge_env = {k: v for k, v in env.items() if k not in ("CYCLONEDDS_URI", "VFI_TEST_RMW")}  # its own default
     with open(out, "w") as f:
         proc = subprocess.Popen([sys.executable, "-m", "app", "crtk", "ros2", "--rmw", "dds", "--domain", str(DOMAIN),
-                                 "--port", str(free_port()), "--rate", "200", "--recordings-dir",
+                                 "--port", str(free_port()), "--rate", "200", "--image-rate", "0", "--recordings-dir",
                                  str(out.parent / "rec")], cwd=ROOT, env={**bridge_env, "VFI_TELEOP_RT_PRIORITY": "0"},
                                 stdout=f, stderr=subprocess.STDOUT)
     try:
@@ -125,36 +125,20 @@ def test_a_late_subscriber_gets_the_latched_operating_state(bridge, env):
 
 
 def test_its_subscriber_reads_measured_cp(bridge, env):
-    out = client(env, "read", "PSM1")
-    assert out["frame"] == "world" and out["state"] == "ENABLED"
-    assert abs(math.hypot(*out["xyzw"]) - 1.0) < 1e-9
-    assert all(math.isfinite(v) for v in out["position"]) and abs(out["stamp"] - time.time()) < 60
+    checks.read(client(env, "read", "PSM1"))
 
 
 def test_its_servo_cp_moves_the_tool(bridge, env):
-    out = client(env, "servo_cp", "PSM1", {"offset": [0.004, 0.003, 0.0], "seconds": 3.0})
-    assert math.dist(out["start"], out["goal"]) > 4e-3
-    assert math.dist(out["end"], out["goal"]) < 1e-4, out
-    assert out["errors"] == []
+    checks.servo(client(env, "servo_cp", "PSM1", checks.SERVO))
 
 
 def test_a_servo_cp_through_the_board_leaves_the_tool_at_it(bridge, env):
     """Problem (6) holds over DDS too: 10 cm down, the tool stops at the board's safe distance."""
-    out = client(env, "servo_cp", "PSM1", {"offset": [0.0, 0.0, -0.1], "seconds": 3.0})
-    assert out["start"][2] - out["end"][2] > 0.02
-    assert out["end"][2] - out["goal"][2] > 0.05
-    assert out["violation"] < 1e-6 and out["constraints"] > 0
+    checks.through_the_board(client(env, "servo_cp", "PSM1", checks.THROUGH_THE_BOARD))
 
 
 def test_bad_input_is_refused_on_error_and_nothing_moves(bridge, env):
-    out = client(env, "bad", "PSM2")
-    said = out["said"]
-    assert "servo_cp" in said["nan"] and "finite" in said["nan"]
-    assert "unit quaternion" in said["quaternion"]
-    assert "frame_id 'camera'" in said["frame"]
-    assert "servo_jp" in said["joints"] and "got 2" in said["joints"]
-    assert "unknown 'dance'" in said["state"] and "allowed" in said["state"]
-    assert math.dist(out["start"], out["end"]) < 1e-9
+    checks.bad(client(env, "bad", "PSM2"))
     assert bridge["proc"].poll() is None
 
 
