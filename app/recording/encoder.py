@@ -10,7 +10,9 @@ writes and flushes the file, and says how far it got.
 The messages, one module for both ends (as ``runtime.protocol``):
 
 - to this process: ``Commands`` (numbered, before the rows that follow them), ``Rows`` (the
-  next rows, in order, none missing), ``Finish`` (write what came within ``STOP_BUDGET`` s,
+  next rows, in order, none missing), ``Images`` (a period's endoscope images, from the render
+  process: each is written once the rows up to its period are, so the file stays in step order),
+  ``Finish`` (write what came within ``STOP_BUDGET`` s,
   then close the file with its input log);
 - from it: ``Opened`` or ``Failed`` at the start, ``Progress`` after every flush,
   ``AtCap`` once the file reaches its cap, then ``Closed`` or ``Failed``.
@@ -33,6 +35,7 @@ from ..sim.commands import Command
 from ..sim.period import PeriodLayout
 from .channels import ChannelSet
 from .events import EventLog, input_log, record_block
+from .images import ImageChannels
 from .writer import DiskFull, RecordingWriter, end_metadata
 
 FLUSH_PERIOD = 0.5  # s: the file is complete on disk at least this often
@@ -55,6 +58,7 @@ class Job:
     rate_hz: float | None
     dt: float
     max_bytes: int | None
+    images: ImageChannels | None = None  # the camera's channels (None: no images)
 
 
 @dataclass(frozen=True)
@@ -68,9 +72,17 @@ class Rows:
 
 
 @dataclass(frozen=True)
+class Images:
+    step: int
+    time: float  # s, the period's
+    jpegs: tuple[bytes, ...]  # per eye, left first
+
+
+@dataclass(frozen=True)
 class Finish:
     reason: str
     rows_lost: int  # rows the server could not copy out of the ring in time (the recording ends before them)
+    images_lost: int = 0  # image periods the render process did not draw
 
 
 @dataclass(frozen=True)
@@ -113,7 +125,7 @@ def recorder_main(conn, job: Job) -> None:
     """The process (module docstring); ends when the file is closed or cannot be written."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the server stops it
     try:
-        writer = RecordingWriter(job.path, job.channels, job.metadata)
+        writer = RecordingWriter(job.path, job.channels, job.metadata, job.images)
     except Exception as exc:  # noqa: BLE001 - said to the server, which raises it to the caller
         conn.send(Failed(f"{type(exc).__name__}: {exc}"))
         return
@@ -129,6 +141,7 @@ class Encoder:
         self.events = EventLog(job.layout, job.start)
         self.written_step = job.start.steps
         self.backlog: list[np.ndarray] = []
+        self.images: list[Images] = []  # waiting for the rows of their periods
         self.inbox: queue.Queue = queue.Queue()
         self.at_cap = False
         threading.Thread(target=self._receive, name="recorder-inbox", daemon=True).start()
@@ -181,6 +194,8 @@ class Encoder:
             self.events.known(msg.commands)
         elif isinstance(msg, Rows):
             self.backlog.append(msg.rows)
+        elif isinstance(msg, Images):
+            self.images.append(msg)
         return msg
 
     def _write_block(self) -> None:
@@ -191,6 +206,14 @@ class Encoder:
         else:
             self.backlog.pop(0)
         self.written_step = record_block(block, self.events, self.writer, self.job.dt, self.job.rate_hz)
+        self._write_images()
+
+    def _write_images(self) -> None:
+        """The images of the periods written so far."""
+        ready = [im for im in self.images if im.step <= self.written_step]
+        self.images = [im for im in self.images if im.step > self.written_step]
+        for im in ready:
+            self.writer.write_images(im.step, im.time, im.jpegs)
 
     def _check_cap(self) -> None:
         """Once the file could have reached ``max_bytes``, flush to learn its size (the chunk in
@@ -216,7 +239,8 @@ class Encoder:
         log = input_log(self.job.scene, self.job.start.checkpoint, self.events.events, self.job.rate_hz,
                         self.written_step)
         lost = finish.rows_lost + dropped
-        self.writer.close(log, end_metadata(self.writer, reason, self.written_step, self._duration(), lost))
+        self.writer.close(log, end_metadata(self.writer, reason, self.written_step, self._duration(), lost,
+                                            finish.images_lost))
         t = os.times()
         self._say(Closed(reason, self.progress(), lost, t.user + t.system))
 

@@ -37,7 +37,21 @@ from ..runtime import forkserver
 from ..runtime.inputlog import LogTake
 from ..runtime.interface import ControlLoop
 from .channels import ChannelSet
-from .encoder import STOP_BUDGET, AtCap, Closed, Commands, Failed, Finish, Job, Opened, Progress, Rows, recorder_main
+from .encoder import (
+    STOP_BUDGET,
+    AtCap,
+    Closed,
+    Commands,
+    Failed,
+    Finish,
+    Images,
+    Job,
+    Opened,
+    Progress,
+    Rows,
+    recorder_main,
+)
+from .images import ImageChannels
 from .writer import PROVISIONAL_END, iso, start_metadata
 
 log = logging.getLogger("vfi_teleop.recorder")
@@ -50,12 +64,16 @@ CLOSE_TIMEOUT = STOP_BUDGET + 10.0  # s for it to close the file once told to
 class Recorder:
     """Records ``loop`` to ``path``; ``start`` it, ``stop`` it, read ``state``, ``reason`` and
     ``info``. ``metadata``: what the caller knows (scene file, overrides, ids); ``on_end``
-    is called once the file is closed."""
+    is called once the file is closed. ``images``: a drawing render process of the loop
+    (``app.render.process.RenderProcess``) whose images to record too, or None."""
 
     def __init__(self, loop: ControlLoop, path: str | Path, metadata: dict, rate_hz: float | None = None,
                  max_bytes: int | None = None, room: Callable[[], str | None] | None = None,
-                 on_end: Callable[[Recorder], None] | None = None):
-        self.loop, self.path, self.rate_hz = loop, Path(path), rate_hz
+                 on_end: Callable[[Recorder], None] | None = None, images=None):
+        self.loop, self.path, self.rate_hz, self.images = loop, Path(path), rate_hz, images
+        self._images: list[Images] = []  # images received, not yet sent
+        self.images_sent = 0
+        self._images_lost_before = images.lost if images is not None else 0
         self.max_bytes, self.room, self.on_end = max_bytes, room, on_end
         self.metadata = dict(metadata)
         self.layout = loop.period_layout
@@ -93,6 +111,8 @@ class Recorder:
             self.loop.stop_log()
             self.reader.close()
             raise
+        if self.images is not None:
+            self.images.subscribe(self._image)
         self._thread = threading.Thread(target=self._run, name=f"recorder-{self.path.stem}", daemon=True)
         self._drainer = threading.Thread(target=self._drain_run, name=f"recorder-ring-{self.path.stem}", daemon=True)
         self._thread.start()
@@ -102,7 +122,8 @@ class Recorder:
     def _spawn(self, start) -> None:
         scene = self.loop.scene
         job = Job(self.path, ChannelSet.for_robots(self.layout, self.loop.rig.robots, scene), self._start_metadata(),
-                  self.layout, start, scene.model_dump(), self.rate_hz, scene.controller.dt, self.max_bytes)
+                  self.layout, start, scene.model_dump(), self.rate_hz, scene.controller.dt, self.max_bytes,
+                  ImageChannels(self.images.infos) if self.images is not None else None)
         ctx = forkserver.control_context()
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(target=recorder_main, args=(child, job), name=f"recorder-{self.path.stem}",
@@ -149,7 +170,18 @@ class Recorder:
         p = self._progress
         return {"state": self.state, "reason": self.reason, "start": iso(self.started),
                 "start_unix": self.started, "duration": self.duration, "size": p.size, "rows": p.rows,
-                "messages": p.messages, "rate_hz": self.rate_hz, "rows_lost": self.rows_lost}
+                "messages": p.messages, "rate_hz": self.rate_hz, "rows_lost": self.rows_lost,
+                "images": None if self.images is None else self.images_sent, "images_lost": self.images_lost}
+
+    @property
+    def images_lost(self) -> int | None:
+        """Image periods the render process did not draw during the recording (None: no images)."""
+        return None if self.images is None else self.images.lost - self._images_lost_before
+
+    def _image(self, image) -> None:
+        """A drawn period (in the render process's thread): sent with the next rows."""
+        with self._drain_lock:
+            self._images.append(Images(image.step, image.time, image.jpegs))
 
     # ------------------------------------------------------------------ the thread
     def _run(self) -> None:
@@ -169,6 +201,8 @@ class Recorder:
             log.exception("recording %s failed", self.path)
             self._abandon(f"the recording failed: {type(exc).__name__}: {exc}")
         finally:
+            if self.images is not None:
+                self.images.unsubscribe(self._image)
             self._done.set()
             self._drainer.join()
             self.reader.close()
@@ -255,6 +289,11 @@ class Recorder:
             self._tell(Commands(take.commands))
         if rows.shape[0]:
             self._tell(Rows(rows))
+        with self._drain_lock:
+            images, self._images = self._images, []
+        for im in images:
+            self._tell(im)
+        self.images_sent += len(images)
         return take
 
     def _tell(self, msg) -> None:
@@ -269,8 +308,10 @@ class Recorder:
         last = self.loop.stop_log()  # the commands since the last take: before the rows still to take
         if last.commands:
             self._tell(Commands(last.commands))
+        if self.images is not None:
+            self.images.unsubscribe(self._image)  # the images drawn up to now go with the last rows
         self._take()
-        self._tell(Finish(reason, self.rows_lost))
+        self._tell(Finish(reason, self.rows_lost, self.images_lost or 0))
         deadline = time.monotonic() + CLOSE_TIMEOUT
         while True:
             msg = self._hear(wait=max(0.0, deadline - time.monotonic()))

@@ -8,6 +8,9 @@ It is the server's recording format (``writer``: CRTK channels, metadata, the in
 the same way (``events``): the session tells its ``watcher`` of every command it applies and
 every period it makes; each period's row is kept (at ``rate_hz`` of simulated time, None:
 every period) and every row, kept or not, places the commands before it in the input log.
+With ``renderer`` (an ``app.render.Renderer`` of the session's rig), the camera's images too, drawn
+here at each image period (``image_rate_hz`` of simulated time, as the render process picks them:
+``keep_step``) and written after the rows up to it (``images``: JPEG and CameraInfo channels).
 ``check`` re-simulates the file bit for bit (with a stateless QP backend: daqp, the default,
 gi or quadprog; PIQP keeps solver state between steps).
 """
@@ -19,12 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
+from ..render.process import DEFAULT_RATE_HZ, encode_jpeg
 from ..runtime.protocol import State
 from ..sim.commands import Command
 from ..sim.errors import InputError
 from ..sim.session import Session
-from .channels import ChannelSet
+from .channels import ChannelSet, keep_step
 from .events import EventLog, input_log, record_block
+from .images import ImageChannels
 from .writer import RecordingWriter, end_metadata, start_metadata
 
 BLOCK = 200  # rows encoded together
@@ -34,17 +39,21 @@ class McapRecording:
     """Records ``session`` to ``path`` from now on (module docstring); ``close`` ends it."""
 
     def __init__(self, session: Session, path: str | Path, metadata: dict | None = None,
-                 rate_hz: float | None = None):
+                 rate_hz: float | None = None, renderer=None, image_rate_hz: float = DEFAULT_RATE_HZ):
         if session.watcher is not None:
             raise InputError("the session is already being recorded: close that recording first")
         self.session, self.rate_hz = session, rate_hz
+        self.renderer, self.image_rate_hz = renderer, image_rate_hz
+        self._images: list[tuple[int, float, tuple[bytes, ...]]] = []  # drawn, waiting for their rows
         self.start = session.checkpoint()
         self.events = EventLog(session.period_layout, State(self.start, b"", 0, 0))
         self._count = 0  # commands applied since the start: each row's ``commands`` here
         self._at = session.period_layout.head.commands.start
+        self._time = session.period_layout.head.time.start
         channels = ChannelSet.for_robots(session.period_layout, session.robots, session.scene)
         self.writer = RecordingWriter(path, channels, start_metadata(session.scene, session.qp.solver, rate_hz,
-                                                                     self.start, time.time(), metadata or {}))
+                                                                     self.start, time.time(), metadata or {}),
+                                      ImageChannels(renderer.infos) if renderer is not None else None)
         self._rows = np.empty((BLOCK, session.period_layout.size))
         self._n = 0
         self._periods = 0
@@ -62,6 +71,10 @@ class McapRecording:
         row[self._at] = self._count  # this recording's count (a loop may count the session's commands its own way)
         self._n += 1
         self._periods += 1
+        s = self.session
+        if self.renderer is not None and keep_step(s.steps, s.params.dt, self.image_rate_hz):
+            eyes = self.renderer.render(s.snapshot())
+            self._images.append((s.steps, float(row[self._time]), tuple(encode_jpeg(e) for e in eyes)))
         if self._n == BLOCK:
             self._write()
 
@@ -69,6 +82,9 @@ class McapRecording:
         if self._n:
             record_block(self._rows[:self._n], self.events, self.writer, self.session.params.dt, self.rate_hz)
         self._n = 0
+        for step, t, jpegs in self._images:
+            self.writer.write_images(step, t, jpegs)
+        self._images.clear()
 
     def close(self, reason: str = "the run ended") -> None:
         """Write the last rows, attach the input log and close the file."""

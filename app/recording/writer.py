@@ -34,6 +34,7 @@ from mcap.writer import LIBRARY_IDENTIFIER, MCAP0_MAGIC, CompressionType, Writer
 from ..sim.checkpoint import Checkpoint
 from . import msgdef
 from .channels import ChannelSet
+from .images import ImageChannels
 
 CHUNK_BYTES = 8 * 1024 * 1024  # a chunk is closed by ``flush`` (at least once a second), not by its size
 METADATA = "vfi_teleop"  # the metadata record of the start (scene, overrides, versions, layout)
@@ -127,22 +128,25 @@ class SealedFile:
 
 
 class RecordingWriter:
-    """An MCAP recording of one scene's channels: ``write_rows`` period rows, ``flush`` at least
-    once a second, ``close`` with the input log. ``metadata``: the start's metadata record (str
-    values; dicts and lists are written as JSON)."""
+    """An MCAP recording of one scene's channels: ``write_rows`` period rows (and ``write_images``
+    of its camera, ``images``: ``ImageChannels`` or None), ``flush`` at least once a second,
+    ``close`` with the input log. ``metadata``: the start's metadata record (str values; dicts and
+    lists are written as JSON)."""
 
-    def __init__(self, path: str | Path, channels: ChannelSet, metadata: dict):
+    def __init__(self, path: str | Path, channels: ChannelSet, metadata: dict, images: ImageChannels | None = None):
         self.path = Path(path)
-        self.channels = channels
+        self.channels, self.images = channels, images
         self.file = SealedFile(self.path)
         self.mcap = Writer(self.file, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
         self.mcap.start(profile="ros2", library=f"vfi-teleop/{project_version()} {LIBRARY_IDENTIFIER}")
+        every = channels.channels + (images.channels if images is not None else [])
         schemas = {t: self.mcap.register_schema(t, SchemaEncoding.ROS2, msgdef.ros2msg(t).encode())
-                   for t in dict.fromkeys(c.type for c in channels.channels)}
-        self.ids = [self.mcap.register_channel(c.topic, MessageEncoding.CDR, schemas[c.type])
-                    for c in channels.channels]
+                   for t in dict.fromkeys(c.type for c in every)}
+        ids = [self.mcap.register_channel(c.topic, MessageEncoding.CDR, schemas[c.type]) for c in every]
+        self.ids, self.image_ids = ids[:len(channels.channels)], ids[len(channels.channels):]
         self.mcap.add_metadata(METADATA, _strings(metadata))
         self.messages = 0
+        self.image_count = 0  # periods whose images were written
         self.rows = 0
         self.unflushed = 0  # message bytes added since the last flush, before compression
         self.last_time = None  # s: simulated time of the last row written
@@ -167,6 +171,15 @@ class RecordingWriter:
         if rows.shape[0]:
             self.rows += rows.shape[0]
             self.last_time = self.channels.layout.view(rows[-1]).head.time
+
+    def write_images(self, step: int, time: float, jpegs) -> None:
+        """A period's images (a JPEG per eye, left first) and camera_info, stamped with its ``time`` (s)."""
+        ns = int(round(time * 1e9))
+        for i, log_ns, seq, data in self.images.encode(step, ns, jpegs):
+            self.mcap.add_message(self.image_ids[i], log_ns, data, log_ns, seq)
+            self.unflushed += len(data)
+            self.messages += 1
+        self.image_count += 1
 
     def flush(self) -> None:
         """Close the chunk in progress and make the file on disk end here (DiskFull if it cannot)."""
@@ -212,10 +225,15 @@ def start_metadata(scene, solver: str, rate_hz: float | None, start: Checkpoint,
             **extra}
 
 
-def end_metadata(writer: RecordingWriter, reason: str, end_step: int, duration: float, rows_lost: int = 0) -> dict:
-    return {"reason": reason, "wall_clock_end": iso(time.time()), "rows": str(writer.rows),
-            "messages": str(writer.messages), "rows_lost": str(rows_lost), "end_step": str(end_step),
-            "duration": repr(duration)}
+def end_metadata(writer: RecordingWriter, reason: str, end_step: int, duration: float, rows_lost: int = 0,
+                 images_lost: int = 0) -> dict:
+    """The end's metadata record (``images`` and ``images_lost`` when the recording has images)."""
+    out = {"reason": reason, "wall_clock_end": iso(time.time()), "rows": str(writer.rows),
+           "messages": str(writer.messages), "rows_lost": str(rows_lost), "end_step": str(end_step),
+           "duration": repr(duration)}
+    if writer.images is not None:
+        out |= {"images": str(writer.image_count), "images_lost": str(images_lost)}
+    return out
 
 
 def iso(t: float) -> str:

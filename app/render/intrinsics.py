@@ -59,7 +59,7 @@ def camera_info(fov: float, resolution, baseline: float = 0.0) -> CameraInfo:
     cx, cy = 0.5 * (w - 1), 0.5 * (h - 1)
     return CameraInfo(w, h, (f, 0.0, cx, 0.0, f, cy, 0.0, 0.0, 1.0), (0.0,) * 5,
                       (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
-                      (f, 0.0, cx, -f * float(baseline), 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0))
+                      (f, 0.0, cx, -f * float(baseline) if baseline else 0.0, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0))
 
 
 def projection(info: CameraInfo, near: float, far: float) -> np.ndarray:

@@ -11,6 +11,11 @@ holds ``max_total_bytes``; and none goes on when the disk has less than ``reserv
 free (so it closes with its summary and input log before the disk is full). A recording
 that stops says why (``reason``); one whose server stopped during it is listed as
 ``interrupted`` (its file is complete up to its last flush).
+
+A session whose scene has a ``[camera]`` records its endoscope images too (``images``, default
+on): its render process (``renders``, ``app.service.renders``) draws them at its rate and the
+recording takes every one (``app.recording.images``). When the renderer cannot start, the
+recording goes on without images and its info's ``images_unavailable`` says why.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from pathlib import Path
 
 from ..recording.recorder import Recorder
 from ..sim.scene import CATALOG
+from .renders import SessionRenders
 
 MiB = 2**20
 MAX_RECORDING_BYTES = 1024 * MiB  # ~50 min of the dVRK scene at 1 kHz
@@ -53,21 +59,26 @@ class RecordingStore:
     """See the module docstring."""
 
     def __init__(self, root: str | Path | None = None, max_recording_bytes: int = MAX_RECORDING_BYTES,
-                 max_total_bytes: int = MAX_TOTAL_BYTES, reserve_bytes: int = RESERVE_BYTES):
+                 max_total_bytes: int = MAX_TOTAL_BYTES, reserve_bytes: int = RESERVE_BYTES,
+                 renders: SessionRenders | None = None, images: bool = True):
         self.root = Path(root) if root is not None else default_dir()
+        self.renders = renders if renders is not None else SessionRenders()
+        self.images = images  # record a camera's images (a recording's own ``images`` overrides it)
         self.max_recording_bytes, self.max_total_bytes = max_recording_bytes, max_total_bytes
         self.reserve_bytes = reserve_bytes
         self._lock = threading.Lock()
         self._recorders: dict[tuple[str, str], Recorder] = {}  # this server's, running or ended
 
     # ------------------------------------------------------------------ operations
-    def start(self, live, rate_hz: float | None = None) -> dict:
-        """Start recording session ``live`` (rate_hz: rows per second of simulated time, None: every period)."""
+    def start(self, live, rate_hz: float | None = None, images: bool | None = None) -> dict:
+        """Start recording session ``live`` (rate_hz: rows per second of simulated time, None: every period;
+        ``images``: its camera's too, None: the store's default)."""
         dt = live.scene.controller.dt
         if rate_hz is not None and not (math.isfinite(rate_hz) and 0.0 < rate_hz <= 1.0 / dt + 1e-9):
             raise RecordingProblem(422, f"rate_hz: must be in (0, {1.0 / dt:g}] (the control rate of scene "
                                    f"{live.scene_id!r}) or null for every control period, got {rate_hz!r}",
                                    "rate_hz", f"a number in (0, {1.0 / dt:g}] or null")
+        render, no_images = self._render(live, self.images if images is None else images)  # waits for GL once
         with self._lock:
             busy = self._active(live.id)
             if busy is not None:
@@ -81,8 +92,8 @@ class RecordingStore:
             try:
                 folder.mkdir(parents=True, exist_ok=True)
                 rec = Recorder(live.loop, folder / f"{rid}.mcap", self._metadata(live, rid), rate_hz,
-                               self.max_recording_bytes, self._no_room, self._ended)
-                rec.rid, rec.sid, rec.scene_id = rid, live.id, live.scene_id
+                               self.max_recording_bytes, self._no_room, self._ended, render)
+                rec.rid, rec.sid, rec.scene_id, rec.no_images = rid, live.id, live.scene_id, no_images
                 rec.start()
             except OSError as exc:
                 raise RecordingProblem(507, f"cannot start a recording in the server's recordings folder: "
@@ -100,10 +111,18 @@ class RecordingStore:
         return self._info(rec)
 
     def stop_session(self, sid: str, reason: str) -> None:
-        """Stop the session's recording, if any (before its loop stops or changes)."""
+        """Stop the session's recording, if any, and its render process (before its loop stops or changes)."""
         for (s, _), rec in list(self._recorders.items()):
             if s == sid and rec.state == "recording":
                 rec.stop(reason)
+        self.renders.stop_session(sid)
+
+    def _render(self, live, images: bool):
+        """(the session's drawing render process or None, why there are no images or None)."""
+        if not images or live.scene.camera is None:
+            return None, None if not images else f"scene {live.scene_id!r} declares no [camera]"
+        proc = self.renders.wait_ready(live)
+        return proc, None if proc is not None else self.renders.why_no_image(live)
 
     def list(self, sid: str) -> list[dict]:
         """The session's recordings, oldest first (those on disk from an earlier run too)."""
@@ -189,7 +208,8 @@ class RecordingStore:
                 "overrides": live.overrides}
 
     def _info(self, rec: Recorder) -> dict:
-        return {"id": rec.rid, "session": rec.sid, "scene": rec.scene_id, **rec.info()}
+        return {"id": rec.rid, "session": rec.sid, "scene": rec.scene_id, **rec.info(),
+                "images_unavailable": rec.no_images}
 
     def _write_sidecar(self, rec: Recorder) -> None:
         try:
