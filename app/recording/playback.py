@@ -3,7 +3,8 @@
 ``ReplayLoop`` holds a ``RecordedRun`` and a clock: while playing, the time advances at
 ``speed`` times the wall clock (0.25x to 4x) and stops at the end; ``seek`` jumps anywhere.
 ``snapshot()`` is the recorded instant at the current time, so the console draws the robots,
-forces and constraint colours as they were. Nothing can be commanded: ``apply`` raises.
+forces and constraint colours as they were; ``latest_image()`` is the endoscope's recorded
+JPEG at that time (None without images). Nothing can be commanded: ``apply`` raises.
 """
 
 from __future__ import annotations
@@ -98,6 +99,10 @@ class ReplayLoop(CommandMethods):
         if cached is None or cached[0] != i:
             cached = self._cache = (i, self.run.snapshot(i))
         return cached[1]
+
+    def latest_image(self, eye: int = 0) -> bytes | None:
+        """The recorded endoscope JPEG of ``eye`` (0: left) at the current time (None: the recording has none)."""
+        return self.run.image_at(self.time, eye)
 
     def apply(self, command: Command) -> None:
         raise InputError("a replay shows a recording and cannot be commanded")

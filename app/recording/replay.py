@@ -9,12 +9,15 @@ checkpoint; the scene's start without a log). ``snapshot(i)`` reads row i with t
 readout (``app.sim.readout``): the joints, poses, forces and flags as recorded; the shaft
 ends, the camera and the constraints' reports from the robots' kinematics at the recorded q;
 the masters' slow state of the start, the constraints' live geometry from the input log's
-edits (the scene's when the log is missing).
+edits (the scene's when the log is missing). The endoscope's images (``images``), when the
+recording has them, are kept as recorded (JPEG, per eye) by their periods' steps: ``image_at(t)``
+is the last one at or before t, what the camera showed then.
 """
 
 from __future__ import annotations
 
 import bisect
+import math
 
 import numpy as np
 
@@ -27,6 +30,7 @@ from ..sim.session import Session
 from ..sim.snapshot import Snapshot
 from . import ros2
 from .channels import FOLLOW_STATES, ChannelSet
+from .images import EYES, image_topic, read_image
 from .reader import RecordingFile, RecordingFileError, log_start
 
 
@@ -48,6 +52,8 @@ class RecordedRun:
         self._checkpoint = log_start(self._log, str(self.file.path)) if self._log else None
         self._start = slow_state(self._checkpoint) if self._checkpoint else SlowState()
         self.readout = Readout(self.scene, self.rig, self.layout)
+        self.image_steps: list[int] = []  # steps of the recorded images, in order
+        self.images: list[list[bytes]] = []  # per image step, its JPEG per eye (left first)
         self._read()
         self._unrecorded()
         self._edits = self._geometry_edits()
@@ -58,6 +64,7 @@ class RecordedRun:
         for ch, msg in self.file.messages():
             i = index.get(ch.topic)
             if i is None:
+                self._image(ch.topic, msg)
                 continue
             if i not in self.channels.state_channels and msg.sequence % self.stride:
                 continue
@@ -76,6 +83,22 @@ class RecordedRun:
         head.time[:] = self.times
         for i, (seqs, data) in per.items():
             self._fill(i, np.array(seqs, np.int64), data)
+
+    def _image(self, topic: str, msg) -> None:
+        eye = next((e for e in range(len(EYES)) if topic == image_topic(e)), None)
+        if eye is None:
+            return
+        if not self.image_steps or self.image_steps[-1] != msg.sequence:
+            self.image_steps.append(msg.sequence)
+            self.images.append([])
+        self.images[-1].append(read_image(msg.data).data)
+
+    def image_at(self, t: float, eye: int = 0) -> bytes | None:
+        """The JPEG of ``eye`` (0: left) recorded last at or before time ``t`` (s); None before the first."""
+        k = bisect.bisect_right(self.image_steps, int(math.floor(t / self.dt + 1e-6))) - 1
+        if k < 0 or eye >= len(self.images[k]):
+            return None
+        return self.images[k][eye]
 
     def _fill(self, i: int, seqs: np.ndarray, data: list) -> None:
         at = np.searchsorted(self.steps, seqs)
