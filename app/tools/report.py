@@ -61,7 +61,7 @@ def _installed(p: str) -> bool:
 SECTIONS: tuple[Callable[[], str], ...] = (
     local.control_step, local.control_period, local.scene_steps, local.kinematics, local.robot_visuals,
     local.mesh_open, served.served_console, served.many_watchers, served.recording, served.device_stream,
-    served.capacity, served.restarts, served.crtk_bridge, local.learning_envs, local.own_code)
+    served.capacity, served.restarts, served.crtk_bridge, served.render, local.learning_envs, local.own_code)
 """The report's sections in order: each a function returning its markdown, named as ``--section``."""
 
 

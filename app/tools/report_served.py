@@ -235,3 +235,47 @@ def crtk_bridge() -> str:
             "| transport | sent | applied % | back % | to setpoint median | p99 | to measured_cp median | p99 | "
             "measured_js Hz | measured_cp Hz | servo_cf Hz | control on time % |\n"
             "|---|---|---|---|---|---|---|---|---|---|---|---|\n" + _crtk_row(r1) + "\n" + _crtk_row(r2) + "\n")
+
+
+RENDER_SECONDS = 60
+RENDER_FLOORS = {"dvrk_peg_transfer": 30.0, "panda_laparoscopy": 15.0}  # images a second at 640 x 480
+
+
+def render() -> str:
+    from ..render.bench import images_per_second
+    from ..sim.scene import DEFAULT_SCENE
+    from .bench_render import bench_render
+
+    rows = []
+    for scene, floor in RENDER_FLOORS.items():
+        r = images_per_second(scene, images=200)
+        d, j = r["draw_ms"], r["jpeg_ms"]
+        rows.append(f"| {scene} | {r['triangles']} | {r['images_per_s']:.0f} | {floor:.0f} | {d['median']:.1f} | "
+                    f"{d['p99']:.1f} | {j['median']:.1f} | {j['p99']:.1f} |")
+    with contextlib.redirect_stdout(sys.stderr):
+        b = bench_render(DEFAULT_SCENE, seconds=RENDER_SECONDS)
+    c, im = b["recording"], b["image_ms"] or {"median": float("nan"), "p99": float("nan")}
+    expected = int(b["duration"] * 30.0)
+    return ("## Rendering\n\n"
+            "`app/render`: the endoscope camera drawn by moderngl on EGL (Debian's Mesa, llvmpipe: no GPU here), "
+            "640 x 480, the scene's start state drawn 200 times, each image timed (`app/render/bench.py`). "
+            "panda_laparoscopy has no `[camera]`: a fixed bench camera above its first tool. Images a second: "
+            "1 / the median draw; JPEG: Pillow at quality 90 (`app/render/process.py`).\n\n"
+            "| scene | triangles | images / s | floor | draw ms median | draw ms p99 | JPEG ms median | JPEG ms p99 |\n"
+            "|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n\n"
+            f"Served, with a recording: the {DEFAULT_SCENE} session as `serve` runs it (the control loop in its "
+            "process), an operator's master poses at 20 Hz, recorded for "
+            f"{RENDER_SECONDS} s with every control period and the endoscope's images at 30 Hz of the control clock "
+            "(drawn by the session's render process, `app/render/process.py`, from the period ring; written as "
+            "`/endoscope/left/image_raw/compressed` and `camera_info`). Image ms: the render process's time per image "
+            "(readout, draw, JPEG). Floors: >= 99.5 % on time, 0 images lost.\n\n"
+            "| on time % | periods | MB / min | images | expected (30 Hz x duration) | images lost | image ms median | "
+            "image ms p99 | replay --check |\n|---|---|---|---|---|---|---|---|---|\n"
+            f"| {c['on_time_pct']:.2f} | {c['periods']} | {b['mb_per_minute']:.1f} | {b['images']} | {expected} | "
+            f"{b['images_lost']} | {im['median']:.1f} | {im['p99']:.1f} | {'passes' if b['ok'] else 'FAILS'} |\n\n"
+            f"`replay --check`: {b['check']}\n\n"
+            "Why moderngl: images a second at 640 x 480 measured when the renderer was chosen (other helpers "
+            "loading this machine): moderngl 297-344 (dVRK scene) and 101-142 (panda_laparoscopy, 78k triangles), "
+            "MuJoCo's renderer 88-111 and 44-50, pyrender 10-11 and 6.1-6.5. moderngl draws our own triangles with "
+            "one shader on Mesa's EGL (no display, no GPU), 3x MuJoCo's rate and 30x pyrender's; under a load of 15 "
+            "or more it fell to 22 and 12-15.")
