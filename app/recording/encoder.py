@@ -10,10 +10,15 @@ writes and flushes the file, and says how far it got.
 The messages, one module for both ends (as ``runtime.protocol``):
 
 - to this process: ``Commands`` (numbered, before the rows that follow them), ``Rows`` (the
-  next rows, in order, none missing), ``Images`` (a period's endoscope images, from the render
-  process: each is written once the rows up to its period are, so the file stays in step order),
-  ``Finish`` (write what came within ``STOP_BUDGET`` s,
-  then close the file with its input log);
+  next rows, in order, none missing), ``Images`` (an image period's endoscope images from the
+  render process, in order of their steps; none: a period it did not draw), ``Finish`` (write
+  what came within ``STOP_BUDGET`` s, then close the file with its input log);
+
+The images go into the file in step order: the rows are written up to an image period (every
+``keep_step`` period at ``image_rate_hz``), then its images, then the rows after it. An image
+period's row whose images have not come yet waits for them (or for the render process saying it
+did not draw it) for at most ``IMAGE_WAIT`` s; an image that comes after its place is gone is
+dropped. ``images_lost`` counts the image periods of the rows written without their images.
 - from it: ``Opened`` or ``Failed`` at the start, ``Progress`` after every flush,
   ``AtCap`` once the file reaches its cap, then ``Closed`` or ``Failed``.
 """
@@ -33,7 +38,7 @@ import numpy as np
 from ..runtime.protocol import State
 from ..sim.commands import Command
 from ..sim.period import PeriodLayout
-from .channels import ChannelSet
+from .channels import ChannelSet, keep_step
 from .events import EventLog, input_log, record_block
 from .images import ImageChannels
 from .writer import DiskFull, RecordingWriter, end_metadata
@@ -42,6 +47,7 @@ FLUSH_PERIOD = 0.5  # s: the file is complete on disk at least this often
 STOP_BUDGET = 0.5  # s: how long a stop may spend writing the rows that came before it
 BLOCK = 200  # rows encoded at once
 GONE = object()  # the inbox's end: the server closed the pipe
+IMAGE_WAIT = 1.0  # s the rows after an image period wait for its images
 
 
 @dataclass(frozen=True)
@@ -59,6 +65,7 @@ class Job:
     dt: float
     max_bytes: int | None
     images: ImageChannels | None = None  # the camera's channels (None: no images)
+    image_rate_hz: float = 30.0  # the image periods: ``keep_step`` at this rate
 
 
 @dataclass(frozen=True)
@@ -75,14 +82,13 @@ class Rows:
 class Images:
     step: int
     time: float  # s, the period's
-    jpegs: tuple[bytes, ...]  # per eye, left first
+    jpegs: tuple[bytes, ...]  # per eye, left first; none: the render process did not draw this period
 
 
 @dataclass(frozen=True)
 class Finish:
     reason: str
     rows_lost: int  # rows the server could not copy out of the ring in time (the recording ends before them)
-    images_lost: int = 0  # image periods the render process did not draw
 
 
 @dataclass(frozen=True)
@@ -101,6 +107,8 @@ class Progress:
     messages: int
     last_time: float | None
     written_step: int
+    images: int = 0  # image periods written with their images
+    images_lost: int = 0  # image periods written without
 
 
 @dataclass(frozen=True)
@@ -141,7 +149,10 @@ class Encoder:
         self.events = EventLog(job.layout, job.start)
         self.written_step = job.start.steps
         self.backlog: list[np.ndarray] = []
-        self.images: list[Images] = []  # waiting for the rows of their periods
+        self.images: dict[int, Images] = {}  # step -> its images, waiting for the rows up to it
+        self.resolved = -1  # the last image period the render process answered for (images or none)
+        self.images_lost = 0
+        self._waiting: tuple[int, float] | None = None  # (image period waited for, since: monotonic)
         self.inbox: queue.Queue = queue.Queue()
         self.at_cap = False
         threading.Thread(target=self._receive, name="recorder-inbox", daemon=True).start()
@@ -172,7 +183,7 @@ class Encoder:
         """Until Finish or the server is gone (None)."""
         last_flush = time.monotonic()
         while True:
-            msg = self._next(wait=not self.backlog)
+            msg = self._next(wait=not self.backlog or self._waiting is not None)
             if msg is None and self.backlog:
                 self._write_block()
             elif isinstance(msg, Finish) or msg is GONE:
@@ -195,25 +206,52 @@ class Encoder:
         elif isinstance(msg, Rows):
             self.backlog.append(msg.rows)
         elif isinstance(msg, Images):
-            self.images.append(msg)
+            self.resolved = max(self.resolved, msg.step)
+            if self._waiting is not None and self._waiting[0] <= self.resolved:
+                self._waiting = None  # the rows go on
+            if msg.jpegs and msg.step > self.written_step:
+                self.images[msg.step] = msg
         return msg
 
-    def _write_block(self) -> None:
-        rows = self.backlog[0]
-        block, rest = rows[:BLOCK], rows[BLOCK:]
-        if rest.shape[0]:
-            self.backlog[0] = rest
-        else:
+    def _write_block(self, wait: bool = True) -> None:
+        """Up to BLOCK rows of the backlog, each image period's images after its row; rows after an
+        image period whose images may still come are left for later (``wait``: IMAGE_WAIT s at most)."""
+        rows = self.backlog[0][:BLOCK]
+        n = self._writable(rows, wait)
+        if n == 0:
+            return
+        self.backlog[0] = self.backlog[0][n:]
+        if not self.backlog[0].shape[0]:
             self.backlog.pop(0)
-        self.written_step = record_block(block, self.events, self.writer, self.job.dt, self.job.rate_hz)
-        self._write_images()
+        self.written_step = record_block(rows[:n], self.events, self.writer, self.job.dt, self.job.rate_hz)
+        if self.job.images is not None and keep_step(self.written_step, self.job.dt, self.job.image_rate_hz):
+            im = self.images.pop(self.written_step, None)
+            if im is None:
+                self.images_lost += 1
+            else:
+                self.writer.write_images(im.step, im.time, im.jpegs)
 
-    def _write_images(self) -> None:
-        """The images of the periods written so far."""
-        ready = [im for im in self.images if im.step <= self.written_step]
-        self.images = [im for im in self.images if im.step > self.written_step]
-        for im in ready:
-            self.writer.write_images(im.step, im.time, im.jpegs)
+    def _writable(self, rows: np.ndarray, wait: bool) -> int:
+        """How many of ``rows`` to write now: those before the first image period; that period's row
+        (its images go right after it) once its images came, the render process said it did not draw
+        it, or it waited IMAGE_WAIT s (``wait`` False: at once); 0 while it waits."""
+        if self.job.images is None:
+            return rows.shape[0]
+        steps = self.job.layout.view(rows).head.steps.astype(np.int64).tolist()
+        dt, rate = self.job.dt, self.job.image_rate_hz
+        first = next((i for i, k in enumerate(steps) if keep_step(k, dt, rate)), None)
+        if first is None:
+            return rows.shape[0]
+        if first > 0:
+            return first
+        now = time.monotonic()
+        if wait and self.resolved < steps[0]:
+            if self._waiting is None or self._waiting[0] != steps[0]:
+                self._waiting = (steps[0], now)
+            if now - self._waiting[1] < IMAGE_WAIT:
+                return 0
+        self._waiting = None
+        return 1
 
     def _check_cap(self) -> None:
         """Once the file could have reached ``max_bytes``, flush to learn its size (the chunk in
@@ -231,7 +269,7 @@ class Encoder:
         file with its input log."""
         deadline, reason = time.monotonic() + STOP_BUDGET, finish.reason
         while self.backlog and time.monotonic() < deadline:
-            self._write_block()
+            self._write_block(wait=False)
         dropped = sum(r.shape[0] for r in self.backlog)
         if dropped:
             reason += (f" (the last {dropped} rows, {dropped * self.job.dt:.3f} s, were not recorded: the recorder was "
@@ -240,13 +278,14 @@ class Encoder:
                         self.written_step)
         lost = finish.rows_lost + dropped
         self.writer.close(log, end_metadata(self.writer, reason, self.written_step, self._duration(), lost,
-                                            finish.images_lost))
+                                            self.images_lost))
         t = os.times()
         self._say(Closed(reason, self.progress(), lost, t.user + t.system))
 
     def progress(self) -> Progress:
         w = self.writer
-        return Progress(w.file.sealed(), w.size, w.rows, w.messages, w.last_time, self.written_step)
+        return Progress(w.file.sealed(), w.size, w.rows, w.messages, w.last_time, self.written_step, w.image_count,
+                        self.images_lost)
 
     def _time(self) -> float:
         t = self.writer.last_time

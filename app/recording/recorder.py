@@ -72,8 +72,6 @@ class Recorder:
                  on_end: Callable[[Recorder], None] | None = None, images=None):
         self.loop, self.path, self.rate_hz, self.images = loop, Path(path), rate_hz, images
         self._images: list[Images] = []  # images received, not yet sent
-        self.images_sent = 0
-        self._images_lost_before = images.lost if images is not None else 0
         self.max_bytes, self.room, self.on_end = max_bytes, room, on_end
         self.metadata = dict(metadata)
         self.layout = loop.period_layout
@@ -99,7 +97,13 @@ class Recorder:
     def start(self) -> Recorder:
         """Start the recording process, logging and taking rows (raises, with nothing left
         running, if the file cannot be opened)."""
-        start = self.loop.start_log()
+        if self.images is not None:  # first: the images of the first periods are known to come
+            self.images.subscribe(self._image)
+        try:
+            start = self.loop.start_log()
+        except BaseException:
+            self._unsubscribe()
+            raise
         self.start_checkpoint = start.checkpoint
         self.start_time = start.checkpoint.t
         self.reader = self.loop.period_ring.reader(at=start.ring_count)
@@ -108,11 +112,10 @@ class Recorder:
         try:
             self._spawn(start)
         except BaseException:
+            self._unsubscribe()
             self.loop.stop_log()
             self.reader.close()
             raise
-        if self.images is not None:
-            self.images.subscribe(self._image)
         self._thread = threading.Thread(target=self._run, name=f"recorder-{self.path.stem}", daemon=True)
         self._drainer = threading.Thread(target=self._drain_run, name=f"recorder-ring-{self.path.stem}", daemon=True)
         self._thread.start()
@@ -123,7 +126,8 @@ class Recorder:
         scene = self.loop.scene
         job = Job(self.path, ChannelSet.for_robots(self.layout, self.loop.rig.robots, scene), self._start_metadata(),
                   self.layout, start, scene.model_dump(), self.rate_hz, scene.controller.dt, self.max_bytes,
-                  ImageChannels(self.images.infos) if self.images is not None else None)
+                  ImageChannels(self.images.infos) if self.images is not None else None,
+                  self.images.rate_hz if self.images is not None else 30.0)
         ctx = forkserver.control_context()
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(target=recorder_main, args=(child, job), name=f"recorder-{self.path.stem}",
@@ -171,17 +175,17 @@ class Recorder:
         return {"state": self.state, "reason": self.reason, "start": iso(self.started),
                 "start_unix": self.started, "duration": self.duration, "size": p.size, "rows": p.rows,
                 "messages": p.messages, "rate_hz": self.rate_hz, "rows_lost": self.rows_lost,
-                "images": None if self.images is None else self.images_sent, "images_lost": self.images_lost}
-
-    @property
-    def images_lost(self) -> int | None:
-        """Image periods the render process did not draw during the recording (None: no images)."""
-        return None if self.images is None else self.images.lost - self._images_lost_before
+                "images": None if self.images is None else p.images,
+                "images_lost": None if self.images is None else p.images_lost}
 
     def _image(self, image) -> None:
-        """A drawn period (in the render process's thread): sent with the next rows."""
+        """An image period (in the render process's thread; no JPEG: not drawn): sent with the next rows."""
         with self._drain_lock:
             self._images.append(Images(image.step, image.time, image.jpegs))
+
+    def _unsubscribe(self) -> None:
+        if self.images is not None:
+            self.images.unsubscribe(self._image)
 
     # ------------------------------------------------------------------ the thread
     def _run(self) -> None:
@@ -201,8 +205,7 @@ class Recorder:
             log.exception("recording %s failed", self.path)
             self._abandon(f"the recording failed: {type(exc).__name__}: {exc}")
         finally:
-            if self.images is not None:
-                self.images.unsubscribe(self._image)
+            self._unsubscribe()
             self._done.set()
             self._drainer.join()
             self.reader.close()
@@ -293,7 +296,6 @@ class Recorder:
             images, self._images = self._images, []
         for im in images:
             self._tell(im)
-        self.images_sent += len(images)
         return take
 
     def _tell(self, msg) -> None:
@@ -308,10 +310,9 @@ class Recorder:
         last = self.loop.stop_log()  # the commands since the last take: before the rows still to take
         if last.commands:
             self._tell(Commands(last.commands))
-        if self.images is not None:
-            self.images.unsubscribe(self._image)  # the images drawn up to now go with the last rows
+        self._unsubscribe()  # the images drawn up to now go with the last rows
         self._take()
-        self._tell(Finish(reason, self.rows_lost, self.images_lost or 0))
+        self._tell(Finish(reason, self.rows_lost))
         deadline = time.monotonic() + CLOSE_TIMEOUT
         while True:
             msg = self._hear(wait=max(0.0, deadline - time.monotonic()))

@@ -10,7 +10,7 @@ every period it makes; each period's row is kept (at ``rate_hz`` of simulated ti
 every period) and every row, kept or not, places the commands before it in the input log.
 With ``renderer`` (an ``app.render.Renderer`` of the session's rig), the camera's images too, drawn
 here at each image period (``image_rate_hz`` of simulated time, as the render process picks them:
-``keep_step``) and written after the rows up to it (``images``: JPEG and CameraInfo channels).
+``keep_step``) and written right after its row (``images``: JPEG and CameraInfo channels).
 ``check`` re-simulates the file bit for bit (with a stateless QP backend: daqp, the default,
 gi or quadprog; PIQP keeps solver state between steps).
 """
@@ -44,7 +44,6 @@ class McapRecording:
             raise InputError("the session is already being recorded: close that recording first")
         self.session, self.rate_hz = session, rate_hz
         self.renderer, self.image_rate_hz = renderer, image_rate_hz
-        self._images: list[tuple[int, float, tuple[bytes, ...]]] = []  # drawn, waiting for their rows
         self.start = session.checkpoint()
         self.events = EventLog(session.period_layout, State(self.start, b"", 0, 0))
         self._count = 0  # commands applied since the start: each row's ``commands`` here
@@ -74,17 +73,15 @@ class McapRecording:
         s = self.session
         if self.renderer is not None and keep_step(s.steps, s.params.dt, self.image_rate_hz):
             eyes = self.renderer.render(s.snapshot())
-            self._images.append((s.steps, float(row[self._time]), tuple(encode_jpeg(e) for e in eyes)))
-        if self._n == BLOCK:
+            self._write()  # the rows up to this one, then its images: the file stays in step order
+            self.writer.write_images(s.steps, float(row[self._time]), tuple(encode_jpeg(e) for e in eyes))
+        elif self._n == BLOCK:
             self._write()
 
     def _write(self) -> None:
         if self._n:
             record_block(self._rows[:self._n], self.events, self.writer, self.session.params.dt, self.rate_hz)
         self._n = 0
-        for step, t, jpegs in self._images:
-            self.writer.write_images(step, t, jpegs)
-        self._images.clear()
 
     def close(self, reason: str = "the run ended") -> None:
         """Write the last rows, attach the input log and close the file."""

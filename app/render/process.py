@@ -11,9 +11,13 @@ the latest (``latest``: for the API) and hands every image to its subscribers (a
 
 One row is drawn at a time: while the process draws, the newest picked row waits, and a picked
 row replaced by a newer one before it was sent is counted in ``lost`` (the renderer is slower
-than the rate). A renderer that cannot start (no moderngl, no EGL or GL library) ends the
-process with the one line of ``RendererUnavailable``: ``state`` is then "unavailable" and
-``reason`` says why; the session runs on without images.
+than the rate) and given to the subscribers as an Image without JPEGs, after the images drawn
+before it: subscribers hear of every picked period, in step order (a recording places each
+image after its period's row and need not wait for one that will not come). The process runs
+at a lower priority (``NICE``): where the machine has no core to spare, images are lost before
+the control loop or the recording of its rows wait. A renderer that cannot start (no moderngl,
+no EGL or GL library) ends the process with the one line of ``RendererUnavailable``: ``state``
+is then "unavailable" and ``reason`` says why; the session runs on without images.
 
 JPEG by Pillow (libjpeg-turbo in its wheels, and already the project's dependency for the API's
 ``camera.jpg``): a 640 x 480 image is encoded in ~2 ms (``images_per_second`` reports it), so
@@ -24,6 +28,7 @@ from __future__ import annotations
 
 import io
 import logging
+import os
 import signal
 import threading
 import time
@@ -44,6 +49,7 @@ MAX_RATE_HZ = 120.0
 JPEG_QUALITY = 90
 POLL = 0.005  # s between two takes of the ring
 START_TIMEOUT = 60.0  # s for the process to build its scene and GL context
+NICE = 10  # the process's niceness: on a busy machine the control loop and the recording's rows go first
 
 
 @dataclass(frozen=True)
@@ -67,8 +73,8 @@ class Unavailable:
 
 @dataclass(frozen=True)
 class Image:
-    """A drawn period: its step and time (s, the control clock), a JPEG per eye (left first), and the
-    process's seconds to draw and encode it."""
+    """A picked period: its step and time (s, the control clock), a JPEG per eye (left first; none: it
+    was not drawn), and the process's seconds to draw and encode it."""
 
     step: int
     time: float
@@ -95,6 +101,7 @@ def decode_jpeg(data: bytes) -> np.ndarray:
 def render_main(conn, scene_dump: dict, quality: int) -> None:
     """The process: build the scene's renderer, then draw each Frame it is sent until the pipe closes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the server stops it
+    os.nice(NICE)
     from ..sim.period import PeriodLayout
     from ..sim.readout import Readout, SlowState
     from ..sim.rig import Rig
@@ -229,6 +236,7 @@ class RenderProcess:
 
     def _serve(self) -> None:
         pending: Frame | None = None
+        skipped: list[Image] = []  # picked, not drawn: told after the image being drawn
         busy = False
         head = self.loop.period_layout.head
         while not self._stop.is_set():
@@ -241,8 +249,14 @@ class RenderProcess:
             for row in rows:
                 step = int(row[head.steps.start])
                 if keep_step(step, self.dt, self.rate_hz):
-                    self.lost += pending is not None
+                    if pending is not None:
+                        self.lost += 1
+                        skipped.append(Image(pending.step, pending.time, (), 0.0))
                     pending = Frame(step, float(row[head.time.start]), row.copy())
+            if not busy:
+                for im in skipped:
+                    self._deliver(im)
+                skipped.clear()
             if pending is not None and not busy:
                 self._conn.send(pending)
                 pending, busy = None, True
@@ -253,8 +267,9 @@ class RenderProcess:
         return int(round(n * self.dt * self.rate_hz)) if n else 0
 
     def _deliver(self, image: Image) -> None:
-        self.latest = image
-        self.rendered += 1
+        if image.jpegs:
+            self.latest = image
+            self.rendered += 1
         with self._lock:
             subscribers = list(self._subscribers)
         for callback in subscribers:

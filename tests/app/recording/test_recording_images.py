@@ -101,6 +101,12 @@ def test_images_and_camera_info_are_read_back_by_the_mcap_library(recording):
     assert all(math.floor((k - 1) * dt * RATE + 1e-9) == i - 1 for k, i in zip(steps, interval))
 
 
+def test_the_file_is_in_step_order_each_image_after_its_periods_row(recording):
+    with recording.open("rb") as f:
+        seqs = [(m.sequence, m.log_time) for _, _, m in make_reader(f).iter_messages(log_time_order=False)]
+    assert seqs == sorted(seqs)
+
+
 def test_camera_info_k_is_fx_of_the_vertical_field_of_view(recording):
     cam = load_scene("dvrk_peg_transfer").camera
     w, h = cam.resolution

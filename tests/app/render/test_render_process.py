@@ -45,16 +45,20 @@ def test_the_render_process_draws_the_image_periods_of_the_ring(registry):
     live = registry.create(SCENE)
     proc = RenderProcess(live.loop).start()
     try:
-        got = []
-        proc.subscribe(got.append)
+        heard = []
+        proc.subscribe(heard.append)
         assert proc.wait_ready(), proc.reason
-        _wait(lambda: len(got) >= 3)
+        _wait(lambda: sum(bool(im.jpegs) for im in heard) >= 3)
+        proc.unsubscribe(heard.append)
+        lost, got = proc.lost, list(heard)
         dt = live.scene.controller.dt
-        for im in got:
+        for im in got:  # every picked period, drawn or not, in order
             assert keep_step(im.step, dt, proc.rate_hz)  # the first period of its 1/30 s
             assert math.isclose(im.time, im.step * dt, rel_tol=0, abs_tol=1e-9)  # the control clock
-            assert decode_jpeg(im.jpegs[0]).shape == (480, 640, 3)
         assert [im.step for im in got] == sorted({im.step for im in got})
+        drawn = [im for im in got if im.jpegs]
+        assert all(decode_jpeg(im.jpegs[0]).shape == (480, 640, 3) for im in drawn)
+        assert len(got) - len(drawn) <= lost
         assert proc.latest is not None and proc.rendered >= 3
         assert [i.width for i in proc.infos] == [640]
     finally:
@@ -67,6 +71,7 @@ def test_a_served_recording_holds_the_render_process_images_and_checks(registry)
     info = registry.recordings.start(live)
     assert info["images_unavailable"] is None
     _wait(lambda: registry.recordings.info(live.id, info["id"])["images"] >= 3, timeout=300.0)
+    assert registry.recordings.renders.latest_image(live)[:2] == b"\xff\xd8"  # a JPEG, for the API
     done = registry.recordings.stop(live.id, info["id"])
     assert done["state"] == "stopped" and done["images"] >= 3
     path = registry.recordings.root / live.id / f"{info['id']}.mcap"
@@ -75,10 +80,11 @@ def test_a_served_recording_holds_the_render_process_images_and_checks(registry)
     steps = [m.sequence for ch, m in rf.messages() if ch.topic == image_topic(0)]
     assert steps and int(rf.end["images"]) == len(steps) and int(rf.end["images_lost"]) >= 0
     assert all(keep_step(k, dt, 30.0) for k in steps) and steps == sorted(steps)
+    times = [m.log_time for _, m in rf.messages()]
+    assert times == sorted(times)  # each image right after its period's row: the file in step order
     result = check_recording(path)
     assert result.ok, result.difference
     assert result.images == len(steps)
-    assert registry.recordings.renders.latest_image(live)[:2] == b"\xff\xd8"  # a JPEG, for the API
 
 
 NO_GL = """
