@@ -47,7 +47,7 @@ FLUSH_PERIOD = 0.5  # s: the file is complete on disk at least this often
 STOP_BUDGET = 0.5  # s: how long a stop may spend writing the rows that came before it
 BLOCK = 200  # rows encoded at once
 GONE = object()  # the inbox's end: the server closed the pipe
-IMAGE_WAIT = 1.0  # s the rows after an image period wait for its images
+IMAGE_WAIT = 0.3  # s an image period's row waits for its images (the file on disk then lags at most this more)
 
 
 @dataclass(frozen=True)

@@ -12,10 +12,12 @@ free (so it closes with its summary and input log before the disk is full). A re
 that stops says why (``reason``); one whose server stopped during it is listed as
 ``interrupted`` (its file is complete up to its last flush).
 
-A session whose scene has a ``[camera]`` records its endoscope images too (``images``, default
-on): its render process (``renders``, ``app.service.renders``) draws them at its rate and the
-recording takes every one (``app.recording.images``). When the renderer cannot start, the
-recording goes on without images and its info's ``images_unavailable`` says why.
+A recording of a session whose scene has a ``[camera]`` holds its endoscope images too when asked
+(``start(..., images=True)``, the API's ``{"images": true}``; the store's ``images`` is the default,
+off: drawing 30 images a second costs most of a core on a machine without a GPU). The session's
+render process (``renders``, ``app.service.renders``) draws them and the recording takes every one
+(``app.recording.images``). When the renderer cannot start, the recording goes on without images
+and its info's ``images_unavailable`` says why.
 """
 
 from __future__ import annotations
@@ -60,7 +62,7 @@ class RecordingStore:
 
     def __init__(self, root: str | Path | None = None, max_recording_bytes: int = MAX_RECORDING_BYTES,
                  max_total_bytes: int = MAX_TOTAL_BYTES, reserve_bytes: int = RESERVE_BYTES,
-                 renders: SessionRenders | None = None, images: bool = True):
+                 renders: SessionRenders | None = None, images: bool = False):
         self.root = Path(root) if root is not None else default_dir()
         self.renders = renders if renders is not None else SessionRenders()
         self.images = images  # record a camera's images (a recording's own ``images`` overrides it)

@@ -47,7 +47,7 @@ def _window(loop, seconds: float) -> dict:
 def bench_record(scene: str = DEFAULT_SCENE, seconds: float = 60.0, rate_hz: float | None = None,
                  process: bool = True, check: bool = True) -> dict:
     with tempfile.TemporaryDirectory() as d:
-        reg = Registry(console_factory=None, control_process=process, recordings=RecordingStore(Path(d), images=False))
+        reg = Registry(console_factory=None, control_process=process, recordings=RecordingStore(Path(d)))
         stop = threading.Event()
         try:
             live = reg.create(scene)

@@ -36,7 +36,7 @@ def bench_render(scene: str = DEFAULT_SCENE, seconds: float = 60.0, check: bool 
             live = reg.create(scene)
             driver = threading.Thread(target=_operator, args=(live.loop, stop), daemon=True)
             driver.start()
-            info = reg.recordings.start(live)
+            info = reg.recordings.start(live, images=True)
             proc = reg.recordings.renders.process(live)
             costs: list[float] = []
             proc.subscribe(lambda im: costs.append(im.seconds))

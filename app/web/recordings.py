@@ -26,6 +26,9 @@ MEDIA_TYPE = "application/octet-stream"
 class StartRecording(Strict):
     rate_hz: FiniteFloat | None = Field(
         None, description="rows per second of simulated time; null: every control period")
+    images: bool | None = Field(
+        None, description="the scene camera's images too (JPEG and CameraInfo at 30 Hz, /endoscope/left/...); "
+        "null: the server's default (off)")
 
 
 def _store(request: Request):
@@ -48,7 +51,8 @@ def _problem(exc: RecordingProblem) -> ApiError:
              "507 when the recordings folder is at its cap or the disk is nearly full.")
 def start_recording(live: Operator, request: Request, body: StartRecording | None = Body(None)) -> dict:
     try:
-        info = _store(request).start(live, None if body is None else body.rate_hz)
+        body = body or StartRecording()
+        info = _store(request).start(live, body.rate_hz, body.images)
     except RecordingProblem as exc:
         raise _problem(exc) from None
     return _described(request, live.id, info)

@@ -68,7 +68,7 @@ def test_the_render_process_draws_the_image_periods_of_the_ring(registry):
 
 def test_a_served_recording_holds_the_render_process_images_and_checks(registry):
     live = registry.create(SCENE)
-    info = registry.recordings.start(live)
+    info = registry.recordings.start(live, images=True)
     assert info["images_unavailable"] is None
     _wait(lambda: registry.recordings.info(live.id, info["id"])["images"] >= 3, timeout=300.0)
     assert registry.recordings.renders.latest_image(live)[:2] == b"\xff\xd8"  # a JPEG, for the API
@@ -97,7 +97,7 @@ renders = reg.recordings.renders
 first = renders.latest_image(live)
 proc = renders.wait_ready(live)
 why = renders.why_no_image(live)
-info = reg.recordings.start(live)
+info = reg.recordings.start(live, images=True)
 p0 = live.loop.stats().periods
 time.sleep(0.5)
 done = reg.recordings.stop(live.id, info["id"])
