@@ -13,14 +13,14 @@ The messages, one module for both ends (as ``runtime.protocol``):
   next rows, in order, none missing), ``Images`` (an image period's endoscope images from the
   render process, in order of their steps; none: a period it did not draw), ``Finish`` (write
   what came within ``STOP_BUDGET`` s, then close the file with its input log);
+- from it: ``Opened`` or ``Failed`` at the start, ``Progress`` after every flush,
+  ``AtCap`` once the file reaches its cap, then ``Closed`` or ``Failed``.
 
 The images go into the file in step order: the rows are written up to an image period (every
 ``keep_step`` period at ``image_rate_hz``), then its images, then the rows after it. An image
 period's row whose images have not come yet waits for them (or for the render process saying it
 did not draw it) for at most ``IMAGE_WAIT`` s; an image that comes after its place is gone is
 dropped. ``images_lost`` counts the image periods of the rows written without their images.
-- from it: ``Opened`` or ``Failed`` at the start, ``Progress`` after every flush,
-  ``AtCap`` once the file reaches its cap, then ``Closed`` or ``Failed``.
 """
 
 from __future__ import annotations
@@ -214,8 +214,8 @@ class Encoder:
         return msg
 
     def _write_block(self, wait: bool = True) -> None:
-        """Up to BLOCK rows of the backlog, each image period's images after its row; rows after an
-        image period whose images may still come are left for later (``wait``: IMAGE_WAIT s at most)."""
+        """Up to BLOCK rows of the backlog, each image period's images right after its row (``_writable``
+        says how many rows go now)."""
         rows = self.backlog[0][:BLOCK]
         n = self._writable(rows, wait)
         if n == 0:
