@@ -10,10 +10,12 @@ with its process, rows lost, and whether the file replays bit for bit.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import tempfile
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 from ..recording.check import check_recording
@@ -44,34 +46,41 @@ def _window(loop, seconds: float) -> dict:
             "realtime_priority": st1.realtime_priority}
 
 
-def bench_record(scene: str = DEFAULT_SCENE, seconds: float = 60.0, rate_hz: float | None = None,
-                 process: bool = True, check: bool = True) -> dict:
+@contextlib.contextmanager
+def driven_session(scene: str, process: bool = True) -> Iterator[tuple[Registry, object]]:
+    """(registry, live session) of ``scene`` served with a recordings folder of its own, its first
+    master driven by ``_operator``; closed on exit."""
     with tempfile.TemporaryDirectory() as d:
         reg = Registry(console_factory=None, control_process=process, recordings=RecordingStore(Path(d)))
         stop = threading.Event()
         try:
             live = reg.create(scene)
-            driver = threading.Thread(target=_operator, args=(live.loop, stop), daemon=True)
-            driver.start()
-            time.sleep(1.0)
-            without = _window(live.loop, seconds)
-            info = reg.recordings.start(live, rate_hz)
-            rec = reg.recordings._recorders[(live.id, info["id"])]
-            recording = _window(live.loop, seconds)
-            done = reg.recordings.stop(live.id, info["id"])
-            path = reg.recordings.root / live.id / f"{info['id']}.mcap"
-            ok = check_recording(path).ok if check else None
-            minutes = done["duration"] / 60.0
-            return {"scene": scene, "seconds": seconds, "rate_hz": rate_hz, "loop": "process" if process else "thread",
-                    "without_recording": without, "recording": recording, "size_bytes": done["size"],
-                    "mb_per_minute": done["size"] / 1e6 / minutes if minutes else None,
-                    "messages": done["messages"], "rows": done["rows"], "rows_lost": done["rows_lost"],
-                    "recorder_cpu_pct": 100.0 * rec.cpu_seconds / max(done["duration"], 1e-9),
-                    "server_cpu_pct": 100.0 * rec.server_cpu_seconds / max(done["duration"], 1e-9),
-                    "bit_for_bit": ok, "state": done["state"], "reason": done["reason"]}
+            threading.Thread(target=_operator, args=(live.loop, stop), daemon=True).start()
+            yield reg, live
         finally:
             stop.set()
             reg.close()
+
+
+def bench_record(scene: str = DEFAULT_SCENE, seconds: float = 60.0, rate_hz: float | None = None,
+                 process: bool = True, check: bool = True) -> dict:
+    with driven_session(scene, process) as (reg, live):
+        time.sleep(1.0)
+        without = _window(live.loop, seconds)
+        info = reg.recordings.start(live, rate_hz)
+        rec = reg.recordings._recorders[(live.id, info["id"])]
+        recording = _window(live.loop, seconds)
+        done = reg.recordings.stop(live.id, info["id"])
+        path = reg.recordings.root / live.id / f"{info['id']}.mcap"
+        ok = check_recording(path).ok if check else None
+        minutes = done["duration"] / 60.0
+        return {"scene": scene, "seconds": seconds, "rate_hz": rate_hz, "loop": "process" if process else "thread",
+                "without_recording": without, "recording": recording, "size_bytes": done["size"],
+                "mb_per_minute": done["size"] / 1e6 / minutes if minutes else None,
+                "messages": done["messages"], "rows": done["rows"], "rows_lost": done["rows_lost"],
+                "recorder_cpu_pct": 100.0 * rec.cpu_seconds / max(done["duration"], 1e-9),
+                "server_cpu_pct": 100.0 * rec.server_cpu_seconds / max(done["duration"], 1e-9),
+                "bit_for_bit": ok, "state": done["state"], "reason": done["reason"]}
 
 
 def encoder_costs(rows: int = 2000) -> dict:
