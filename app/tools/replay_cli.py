@@ -30,7 +30,9 @@ def serve_replay(path: str, host: str, port: int, ready: threading.Event | None 
     loop = ReplayLoop.open(path)
     console = Console(loop, host=host, port=port, timeline=loop)
     truncated = loop.run.file.truncated
+    images = len(loop.run.image_steps)
     print(f"replay of {path}: {loop.end_time - loop.start_time:.2f} s of scene {loop.scene.id!r}"
+          + (f", {images} endoscope images (ReplayLoop.latest_image)" if images else "")
           + (f" (truncated: {truncated})" if truncated else ""))
     print(f"console: {console.url}")
     sys.stdout.flush()
