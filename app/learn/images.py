@@ -11,15 +11,12 @@ narrows the horizontal view). The default keeps the scene's aspect at ``DEFAULT_
 wide (224 x 168 for a 4:3 camera), small enough for RL. The GL context is made on the first
 image, in the process that draws. Mesa's GL does not survive ``fork``: a process forked from one
 that had made a context hangs making its own, so ``images`` refuses with a RuntimeError saying to
-start the workers by ``spawn`` (``gym.make_vec(..., vector_kwargs={"context": "spawn"})``). And
-Mesa's llvmpipe and triton (torch's compiler, which lerobot's policies import) each bring an LLVM:
-triton loaded after a GL context crashes the process, before one it works; so with triton
-installed, ``images`` imports it before making the context.
+start the workers by ``spawn`` (``gym.make_vec(..., vector_kwargs={"context": "spawn"})``). (triton,
+which lerobot's policies import, must load before any GL context: ``render.gl.context`` sees to it.)
 """
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import sys
 
@@ -103,8 +100,6 @@ class Endoscope:
                                    f"(pid {_FORKED_AFTER_GL[0]}), and Mesa's GL hangs after fork; start the workers "
                                    "by spawn: gym.make_vec(..., vectorization_mode='async', "
                                    "vector_kwargs={'context': 'spawn'})")
-            if importlib.util.find_spec("triton") is not None:  # its LLVM before Mesa's (module docstring)
-                import triton  # noqa: F401
             self._renderer = Renderer(self.rig, camera=self.spec)
         return {n: img.copy() for n, img in zip(self.names, self._renderer.render(snap))}
 

@@ -8,7 +8,9 @@ moderngl (the ``[render]`` extra) or no EGL/GL library (Debian's Mesa packages, 
 from __future__ import annotations
 
 import ctypes.util
+import importlib.util
 import os
+import sys
 
 DEBIAN_PACKAGES = "libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri"
 AMBIENT = 0.35  # the light's share that does not depend on the surface's angle to the camera
@@ -46,8 +48,18 @@ class RendererUnavailable(RuntimeError):
     """The renderer cannot start on this machine; the message says what to install (one line)."""
 
 
+def _triton_first() -> None:
+    """Import triton (torch's compiler, which lerobot's policies load) before a GL context, if installed.
+
+    Mesa's llvmpipe and triton each bring an LLVM: triton loaded into a process after a GL context was
+    made crashes it (a segmentation fault in the import); loaded before, both work."""
+    if "triton" not in sys.modules and importlib.util.find_spec("triton") is not None:
+        import triton  # noqa: F401
+
+
 def context():
     """A standalone moderngl context on EGL (RendererUnavailable when it cannot be made)."""
+    _triton_first()
     try:
         import moderngl
     except ImportError:
