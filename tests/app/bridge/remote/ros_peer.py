@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import sys
 import threading
+import time
 
 from app.bridge.debian import import_rospy
 
@@ -37,7 +38,8 @@ class Peer:
         self.lock = threading.Lock()
         self.position = [0.0, 0.0, 0.0]
         self.seen = {"servo_jp": 0, "servo_jp_last": None, "servo_jp_stamp": None, "measured_js": None,
-                     "measured_js_stamp": None, "measured_cp": None, "servo_cf": None, "operating_state": None}
+                     "measured_js_stamp": None, "measured_js_received": None, "measured_cp": None, "servo_cf": None,
+                     "operating_state": None}
         self.pose = rospy.Publisher(MASTER + "/measured_cp", PoseStamped, queue_size=10)
         self.gripper = rospy.Publisher(MASTER + "/gripper/measured_js", JointState, queue_size=10)
         self.pedals = {k: rospy.Publisher(t, Joy, queue_size=10, latch=True) for k, t in TOPICS.items()}
@@ -57,6 +59,7 @@ class Peer:
     def _js(self, m):
         with self.lock:
             self.seen["measured_js"], self.seen["measured_js_stamp"] = list(m.position), m.header.stamp.to_sec()
+            self.seen["measured_js_received"] = time.time()  # when a subscriber got it, as the link did
 
     def _cp(self, m):
         p = m.pose.position

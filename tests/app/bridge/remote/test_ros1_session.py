@@ -180,7 +180,9 @@ def test_a_stopped_arm_holds_from_the_stale_bound_and_clutch_in_resumes(session,
         assert peer.sent_after(1.0) == 0
     finally:
         faults.resume(arm.proc.pid)
-    late = seen["servo_jp_stamp"] - seen["measured_js_stamp"]
+    # the bound counts from the last sample's receive time (the link's; this peer got it alongside), not
+    # from the arm's stamp, which also holds the message's time in transit
+    late = seen["servo_jp_stamp"] - seen["measured_js_received"]
     record_property("last_servo_jp_after_last_measured_js_s", late)
     assert late <= STALE + 0.01, late
     until(lambda: peer("get")["measured_js_stamp"] > seen["measured_js_stamp"], 10, "the arm did not resume")
