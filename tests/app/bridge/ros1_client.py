@@ -79,6 +79,15 @@ class Device:
             time.sleep(0.005)
         return self.latest[topic]
 
+    def wait(self, check, timeout):
+        """Poll ``check`` until true (True) or ``timeout`` s pass (False)."""
+        end = time.time() + timeout
+        while not check():
+            if time.time() > end:
+                return False
+            time.sleep(0.005)
+        return True
+
     def wait_move(self, start, timeout=30.0):
         """crtk's wait_move_handle.wait(): busy after ``start``, then not busy."""
         end = time.time() + timeout
@@ -151,6 +160,9 @@ def move_cp(d, args):
         t0 = rospy.Time.now()
         move.publish(pose_msg(goal, r))
         done = d.wait_move(t0)
+        idle = d.latest["operating_state"].header.stamp
+        # the setpoint of the period that said idle (the bridge stamps both alike; ROS 1 orders no two topics)
+        d.wait(lambda: d.latest["setpoint_cp"].header.stamp >= idle, 5.0)
         out.append({"goal": goal, "waited": done, "s": (rospy.Time.now() - t0).to_sec(),
                     "setpoint": pose(d.latest["setpoint_cp"])[0], "measured": pose(d.latest["measured_cp"])[0],
                     "busy_after_command": any(s > t0.to_sec() and b for s, _, b in d.states)})
