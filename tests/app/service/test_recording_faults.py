@@ -198,14 +198,16 @@ def test_a_recording_process_stopped_for_five_seconds_loses_no_row(tmp_path):
     350 rows missing), and a loaded machine can leave the recording process without a core.
     Here it is stopped for real (SIGSTOP) for 5 s, longer than the ring's 4 s: the server's
     thread keeps copying the rows out of the ring, they wait for the process, and the
-    recording keeps every row and replays bit for bit."""
+    recording keeps every row and replays bit for bit. The stop comes 3 s after the process
+    resumes: with 1 s, CI once stopped it 0.5 s short of catching up (a stop's budget, not a
+    stall's loss, which test_the_caps... and the stop tests cover)."""
     reg = _registry(tmp_path)
     try:
         live = reg.create("dvrk_peg_transfer")
         info = reg.recordings.start(live)
         pid = reg.recordings._recorders[(live.id, info["id"])].pid
         m = live.scene.masters[0]
-        for i in range(70):  # 7 s of master motion, through the stall
+        for i in range(90):  # 9 s of master motion: 1 s, the 5 s stall, then 3 s for the process to catch up
             p = list(m.start.position)
             p[2] -= 0.0002 * i
             live.loop.set_master_pose(m.name, p, m.start.wxyz)
